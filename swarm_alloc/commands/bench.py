@@ -1,0 +1,22 @@
+"""``swarm-alloc bench NAME``: benchmarks that run our code beside its peers in one process and print ratios.
+
+Each benchmark is a module with ``configure(parser)`` and ``run(args) -> int``; register it in ``BENCHES``.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+#: benchmark name → (module, one-line help)
+BENCHES: dict[str, tuple[str, str]] = {}
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    from swarm_alloc.cli import add_commands
+
+    add_commands(parser, BENCHES, "bench", key="_bench_module")
+
+
+def run(args: argparse.Namespace) -> int:
+    status: int = args._bench_module.run(args)
+    return status
