@@ -1,0 +1,569 @@
+"""The ground station's persistent store: SQLite in WAL mode.
+
+What is kept (one database file, any number of sessions):
+
+    sessions           one row per run of the station (mission, its SHA-256, estimator, m × n, seed,
+                       ``resumed_from`` when ``--resume`` continued an earlier session)
+    plans              every plan made: cycle number, time (s, station clock), trigger, mode,
+                       supply a (m,), demand b (n,), flows X (m, n), objective Σ ĉ·x, estimate Ĉ (m, n), sysids
+    uploads            every mission upload: plan, sysid, item count, ok, attempts, seconds, error
+    ratings            every rating: the plan it rates, the answer (good / bad / skip / lost), the situation
+                       {a, b} and plan X it was given on, the effect L(X) shown, who rated
+    estimator_states   the estimator's ``state()`` (JSON) after each rating, and the one a session starts from
+    events             anything else worth a line: vehicle found/lost, triggers, upload failures, …
+
+Durability contract: :meth:`Store.record_rating` writes the rating *and* the estimator state after it in one
+transaction and returns only after that transaction has committed (``synchronous=FULL``): a rating is
+acknowledged to the operator only once it has a rating id, so a ``kill -9`` at any moment loses no
+acknowledged rating. A killed process leaves the WAL behind; the next open recovers it.
+
+The schema is versioned with ``PRAGMA user_version`` (:data:`SCHEMA_VERSION`); a database from a newer version
+is refused with :class:`StoreError`, one from an older version is migrated in place.
+
+Arrays are stored as JSON lists (small: m × n ≤ a few thousand cells). Times are the station clock's seconds
+(the fleet's virtual time in a replay, monotonic time against a real fleet) plus a wall-clock ``created``
+stamp where useful.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from swarm_alloc.errors import SwarmAllocError
+
+#: the schema version written into ``PRAGMA user_version``
+SCHEMA_VERSION = 1
+
+#: answers a rating may carry; ``lost`` = the operator's answer never arrived (feedback channel lost it)
+Answer = Literal["good", "bad", "skip", "lost"]
+ANSWERS: tuple[str, ...] = ("good", "bad", "skip", "lost")
+
+_SCHEMA_V1 = """
+CREATE TABLE sessions (
+    id INTEGER PRIMARY KEY,
+    created REAL NOT NULL,
+    mission TEXT NOT NULL,
+    mission_sha256 TEXT NOT NULL,
+    estimator TEXT NOT NULL,
+    m INTEGER NOT NULL,
+    n INTEGER NOT NULL,
+    seed INTEGER NOT NULL,
+    resumed_from INTEGER REFERENCES sessions(id),
+    config_json TEXT NOT NULL DEFAULT '{}'
+);
+CREATE TABLE plans (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    cycle INTEGER NOT NULL,
+    t REAL NOT NULL,
+    trigger TEXT NOT NULL,
+    mode TEXT NOT NULL,
+    supply_json TEXT NOT NULL,
+    demand_json TEXT NOT NULL,
+    flows_json TEXT NOT NULL,
+    objective REAL NOT NULL,
+    estimate_json TEXT NOT NULL,
+    sysids_json TEXT NOT NULL
+);
+CREATE INDEX plans_by_session ON plans(session_id, cycle);
+CREATE TABLE uploads (
+    id INTEGER PRIMARY KEY,
+    plan_id INTEGER NOT NULL REFERENCES plans(id),
+    sysid INTEGER NOT NULL,
+    items INTEGER NOT NULL,
+    ok INTEGER NOT NULL,
+    attempts INTEGER NOT NULL,
+    seconds REAL NOT NULL,
+    error TEXT
+);
+CREATE TABLE ratings (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    plan_id INTEGER NOT NULL UNIQUE REFERENCES plans(id),
+    t REAL NOT NULL,
+    created REAL NOT NULL,
+    answer TEXT NOT NULL CHECK (answer IN ('good', 'bad', 'skip', 'lost')),
+    supply_json TEXT NOT NULL,
+    demand_json TEXT NOT NULL,
+    flows_json TEXT NOT NULL,
+    effect REAL NOT NULL,
+    operator TEXT NOT NULL
+);
+CREATE INDEX ratings_by_session ON ratings(session_id);
+CREATE TABLE estimator_states (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    rating_id INTEGER REFERENCES ratings(id),
+    t REAL NOT NULL,
+    estimator TEXT NOT NULL,
+    state_json TEXT NOT NULL
+);
+CREATE INDEX states_by_session ON estimator_states(session_id, id);
+CREATE TABLE events (
+    id INTEGER PRIMARY KEY,
+    session_id INTEGER NOT NULL REFERENCES sessions(id),
+    t REAL NOT NULL,
+    kind TEXT NOT NULL,
+    sysid INTEGER,
+    detail_json TEXT NOT NULL DEFAULT '{}'
+);
+CREATE INDEX events_by_session ON events(session_id, t);
+"""
+
+#: migrations: version reached → the SQL that gets there from the version before it
+_MIGRATIONS: dict[int, str] = {1: _SCHEMA_V1}
+
+
+class StoreError(SwarmAllocError):
+    """The database cannot be used: not SQLite, from a newer schema, or a lookup found nothing."""
+
+    def __init__(self, path: str, problem: str) -> None:
+        self.path = path
+        self.problem = problem
+        super().__init__(f"{path}: {problem}")
+
+
+@dataclass(frozen=True)
+class SessionRecord:
+    """One row of ``sessions``."""
+
+    id: int
+    created: float
+    mission: str
+    mission_sha256: str
+    estimator: str
+    m: int
+    n: int
+    seed: int
+    resumed_from: int | None
+    config: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class PlanRecord:
+    """One row of ``plans``; arrays as numpy (supply (m,), demand (n,), flows (m, n) int64, estimate (m, n))."""
+
+    id: int
+    session_id: int
+    cycle: int
+    t: float
+    trigger: str
+    mode: str
+    supply: np.ndarray
+    demand: np.ndarray
+    flows: np.ndarray
+    objective: float
+    estimate: np.ndarray
+    sysids: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class RatingRecord:
+    """One row of ``ratings``: the answer with the situation {a, b} and plan X it was given on."""
+
+    id: int
+    session_id: int
+    plan_id: int
+    t: float
+    answer: str
+    supply: np.ndarray
+    demand: np.ndarray
+    flows: np.ndarray
+    effect: float
+    operator: str
+
+
+@dataclass(frozen=True)
+class UploadRecord:
+    """One row of ``uploads``."""
+
+    id: int
+    plan_id: int
+    sysid: int
+    items: int
+    ok: bool
+    attempts: int
+    seconds: float
+    error: str | None
+
+
+@dataclass(frozen=True)
+class EventRecord:
+    """One row of ``events``."""
+
+    id: int
+    session_id: int
+    t: float
+    kind: str
+    sysid: int | None
+    detail: dict[str, Any]
+
+
+def _dumps(value: Any) -> str:
+    return json.dumps(value, separators=(",", ":"), sort_keys=True, default=_json_default)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    raise TypeError(f"cannot store {type(value).__name__} as JSON")
+
+
+def _array(value: ArrayLike) -> list[Any]:
+    listed: list[Any] = np.asarray(value).tolist()
+    return listed
+
+
+class Store:
+    """The SQLite store of one ground station. Use :meth:`open`; a context manager closes it.
+
+    All writes are synchronous and short; each ``record_*`` call is one committed transaction.
+    """
+
+    def __init__(self, connection: sqlite3.Connection, path: str) -> None:
+        self._db = connection
+        self.path = path
+
+    # -- opening -------------------------------------------------------------------------------------------
+
+    @classmethod
+    def open(cls, path: str | Path) -> Store:
+        """Open (creating or migrating) the database at ``path``; ``":memory:"`` for a throwaway store."""
+        where = str(path)
+        if where != ":memory:":
+            parent = Path(where).parent
+            if not parent.is_dir():
+                raise StoreError(where, "its folder does not exist")
+        try:
+            connection = sqlite3.connect(where, isolation_level=None, timeout=10.0)
+            connection.execute("PRAGMA journal_mode=WAL")
+            connection.execute("PRAGMA synchronous=FULL")
+            connection.execute("PRAGMA foreign_keys=ON")
+            version = int(connection.execute("PRAGMA user_version").fetchone()[0])
+        except sqlite3.DatabaseError as error:
+            raise StoreError(where, f"not a usable SQLite database ({error})") from None
+        if version > SCHEMA_VERSION:
+            connection.close()
+            raise StoreError(where, f"schema version {version} is newer than this program's {SCHEMA_VERSION}")
+        store = cls(connection, where)
+        store._migrate(version)
+        return store
+
+    def _migrate(self, version: int) -> None:
+        for target in range(version + 1, SCHEMA_VERSION + 1):
+            # one script = one transaction: the schema and its version number land together or not at all
+            self._db.executescript(f"BEGIN IMMEDIATE;{_MIGRATIONS[target]}PRAGMA user_version={target};COMMIT;")
+
+    def close(self) -> None:
+        """Close the connection (idempotent)."""
+        self._db.close()
+
+    def __enter__(self) -> Store:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None
+    ) -> None:
+        self.close()
+
+    @property
+    def schema_version(self) -> int:
+        return int(self._db.execute("PRAGMA user_version").fetchone()[0])
+
+    def _transaction(self) -> _Transaction:
+        return _Transaction(self._db)
+
+    # -- sessions ------------------------------------------------------------------------------------------
+
+    def start_session(
+        self,
+        *,
+        mission: str,
+        mission_sha256: str,
+        estimator: str,
+        m: int,
+        n: int,
+        seed: int,
+        resumed_from: int | None = None,
+        config: dict[str, Any] | None = None,
+        initial_state: dict[str, Any] | None = None,
+        t: float = 0.0,
+    ) -> int:
+        """Add a session (and, if given, the estimator state it starts from); returns its id."""
+        with self._transaction():
+            cursor = self._db.execute(
+                "INSERT INTO sessions (created, mission, mission_sha256, estimator, m, n, seed, resumed_from,"
+                " config_json) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (time.time(), mission, mission_sha256, estimator, m, n, seed, resumed_from, _dumps(config or {})),
+            )
+            session_id = int(cursor.lastrowid or 0)
+            if initial_state is not None:
+                self._db.execute(
+                    "INSERT INTO estimator_states (session_id, rating_id, t, estimator, state_json)"
+                    " VALUES (?, NULL, ?, ?, ?)",
+                    (session_id, t, estimator, _dumps(initial_state)),
+                )
+        return session_id
+
+    def session(self, session_id: int) -> SessionRecord:
+        row = self._db.execute("SELECT * FROM sessions WHERE id = ?", (session_id,)).fetchone()
+        if row is None:
+            raise StoreError(self.path, f"no session {session_id}")
+        return _session(row)
+
+    def sessions(self) -> list[SessionRecord]:
+        return [_session(row) for row in self._db.execute("SELECT * FROM sessions ORDER BY id")]
+
+    def latest_session(self) -> SessionRecord | None:
+        row = self._db.execute("SELECT * FROM sessions ORDER BY id DESC LIMIT 1").fetchone()
+        return None if row is None else _session(row)
+
+    def lineage(self, session_id: int) -> list[int]:
+        """The session ids from the first one this session resumed (transitively) up to itself."""
+        chain = [session_id]
+        seen = {session_id}
+        while True:
+            parent = self.session(chain[-1]).resumed_from
+            if parent is None or parent in seen:
+                return chain[::-1]
+            chain.append(parent)
+            seen.add(parent)
+
+    # -- plans, uploads, events ----------------------------------------------------------------------------
+
+    def record_plan(
+        self,
+        session_id: int,
+        *,
+        cycle: int,
+        t: float,
+        trigger: str,
+        mode: str,
+        supply: ArrayLike,
+        demand: ArrayLike,
+        flows: ArrayLike,
+        objective: float,
+        estimate: ArrayLike,
+        sysids: Sequence[int],
+    ) -> int:
+        """Store one plan; returns its id."""
+        with self._transaction():
+            cursor = self._db.execute(
+                "INSERT INTO plans (session_id, cycle, t, trigger, mode, supply_json, demand_json, flows_json,"
+                " objective, estimate_json, sysids_json) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    session_id,
+                    cycle,
+                    float(t),
+                    trigger,
+                    mode,
+                    _dumps(_array(supply)),
+                    _dumps(_array(demand)),
+                    _dumps(_array(flows)),
+                    float(objective),
+                    _dumps(_array(estimate)),
+                    _dumps([int(s) for s in sysids]),
+                ),
+            )
+            return int(cursor.lastrowid or 0)
+
+    def record_uploads(self, plan_id: int, uploads: Sequence[tuple[int, int, bool, int, float, str | None]]) -> None:
+        """Store the uploads of one plan: (sysid, items, ok, attempts, seconds, error) each, one transaction."""
+        with self._transaction():
+            self._db.executemany(
+                "INSERT INTO uploads (plan_id, sysid, items, ok, attempts, seconds, error)"
+                " VALUES (?, ?, ?, ?, ?, ?, ?)",
+                [(plan_id, int(s), int(k), int(ok), int(a), float(sec), err) for s, k, ok, a, sec, err in uploads],
+            )
+
+    def record_event(
+        self, session_id: int, t: float, kind: str, sysid: int | None = None, detail: dict[str, Any] | None = None
+    ) -> int:
+        """Store one event; returns its id."""
+        with self._transaction():
+            cursor = self._db.execute(
+                "INSERT INTO events (session_id, t, kind, sysid, detail_json) VALUES (?, ?, ?, ?, ?)",
+                (session_id, float(t), kind, sysid, _dumps(detail or {})),
+            )
+            return int(cursor.lastrowid or 0)
+
+    # -- ratings and estimator state -----------------------------------------------------------------------
+
+    def record_rating(
+        self,
+        session_id: int,
+        plan_id: int,
+        *,
+        t: float,
+        answer: str,
+        supply: ArrayLike,
+        demand: ArrayLike,
+        flows: ArrayLike,
+        effect: float,
+        operator: str,
+        estimator: str,
+        estimator_state: dict[str, Any] | None,
+    ) -> int:
+        """Store a rating and the estimator state after it in ONE transaction; returns the rating id.
+
+        The id is returned only after the commit (synchronous=FULL): it is the acknowledgement. A plan is
+        rated at most once (a second rating of the same plan raises :class:`StoreError`).
+        """
+        if answer not in ANSWERS:
+            raise StoreError(self.path, f"rating answer must be one of {', '.join(ANSWERS)}, got {answer!r}")
+        state_json = None if estimator_state is None else _dumps(estimator_state)
+        try:
+            with self._transaction():
+                cursor = self._db.execute(
+                    "INSERT INTO ratings (session_id, plan_id, t, created, answer, supply_json, demand_json,"
+                    " flows_json, effect, operator) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                    (
+                        session_id,
+                        plan_id,
+                        float(t),
+                        time.time(),
+                        answer,
+                        _dumps(_array(supply)),
+                        _dumps(_array(demand)),
+                        _dumps(_array(flows)),
+                        float(effect),
+                        operator,
+                    ),
+                )
+                rating_id = int(cursor.lastrowid or 0)
+                if state_json is not None:
+                    self._db.execute(
+                        "INSERT INTO estimator_states (session_id, rating_id, t, estimator, state_json)"
+                        " VALUES (?, ?, ?, ?, ?)",
+                        (session_id, rating_id, float(t), estimator, state_json),
+                    )
+        except sqlite3.IntegrityError as error:
+            raise StoreError(self.path, f"cannot store the rating of plan {plan_id}: {error}") from None
+        return rating_id
+
+    def latest_estimator_state(self, session_ids: Sequence[int]) -> tuple[str, dict[str, Any]] | None:
+        """The newest (estimator name, state) stored for any of ``session_ids``, or None."""
+        if not session_ids:
+            return None
+        marks = ",".join("?" * len(session_ids))
+        row = self._db.execute(
+            f"SELECT estimator, state_json FROM estimator_states WHERE session_id IN ({marks})"
+            " ORDER BY id DESC LIMIT 1",
+            tuple(session_ids),
+        ).fetchone()
+        if row is None:
+            return None
+        state: dict[str, Any] = json.loads(row[1])
+        return str(row[0]), state
+
+    # -- reading back --------------------------------------------------------------------------------------
+
+    def plans(self, session_ids: Sequence[int]) -> list[PlanRecord]:
+        return [_plan(row) for row in self._select("plans", session_ids)]
+
+    def ratings(self, session_ids: Sequence[int]) -> list[RatingRecord]:
+        return [_rating(row) for row in self._select("ratings", session_ids)]
+
+    def events(self, session_ids: Sequence[int]) -> list[EventRecord]:
+        return [_event(row) for row in self._select("events", session_ids)]
+
+    def uploads(self, plan_id: int) -> list[UploadRecord]:
+        rows = self._db.execute("SELECT * FROM uploads WHERE plan_id = ? ORDER BY id", (plan_id,))
+        return [UploadRecord(r[0], r[1], r[2], r[3], bool(r[4]), r[5], r[6], r[7]) for r in rows]
+
+    def count(self, table: str, session_ids: Sequence[int]) -> int:
+        if table not in ("plans", "ratings", "events", "estimator_states"):
+            raise StoreError(self.path, f"no table {table!r} to count")
+        marks = ",".join("?" * len(session_ids)) or "NULL"
+        row = self._db.execute(
+            f"SELECT COUNT(*) FROM {table} WHERE session_id IN ({marks})", tuple(session_ids)
+        ).fetchone()
+        return int(row[0])
+
+    def last_cycle(self, session_ids: Sequence[int]) -> int:
+        """The highest cycle number planned in these sessions, −1 when none."""
+        marks = ",".join("?" * len(session_ids)) or "NULL"
+        row = self._db.execute(
+            f"SELECT MAX(cycle) FROM plans WHERE session_id IN ({marks})", tuple(session_ids)
+        ).fetchone()
+        return -1 if row[0] is None else int(row[0])
+
+    def _select(self, table: str, session_ids: Sequence[int]) -> Iterator[tuple[Any, ...]]:
+        marks = ",".join("?" * len(session_ids)) or "NULL"
+        yield from self._db.execute(
+            f"SELECT * FROM {table} WHERE session_id IN ({marks}) ORDER BY id", tuple(session_ids)
+        )
+
+
+class _Transaction:
+    """``BEGIN IMMEDIATE`` … ``COMMIT`` (or ``ROLLBACK`` on an exception) on an autocommit connection."""
+
+    def __init__(self, db: sqlite3.Connection) -> None:
+        self._db = db
+
+    def __enter__(self) -> None:
+        self._db.execute("BEGIN IMMEDIATE")
+
+    def __exit__(
+        self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None
+    ) -> None:
+        if kind is None:
+            self._db.execute("COMMIT")
+        else:
+            self._db.execute("ROLLBACK")
+
+
+def _session(row: tuple[Any, ...]) -> SessionRecord:
+    return SessionRecord(row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], row[8], json.loads(row[9]))
+
+
+def _plan(row: tuple[Any, ...]) -> PlanRecord:
+    return PlanRecord(
+        id=row[0],
+        session_id=row[1],
+        cycle=row[2],
+        t=row[3],
+        trigger=row[4],
+        mode=row[5],
+        supply=np.asarray(json.loads(row[6]), dtype=np.int64),
+        demand=np.asarray(json.loads(row[7]), dtype=np.int64),
+        flows=np.asarray(json.loads(row[8]), dtype=np.int64),
+        objective=row[9],
+        estimate=np.asarray(json.loads(row[10]), dtype=float),
+        sysids=tuple(json.loads(row[11])),
+    )
+
+
+def _rating(row: tuple[Any, ...]) -> RatingRecord:
+    return RatingRecord(
+        id=row[0],
+        session_id=row[1],
+        plan_id=row[2],
+        t=row[3],
+        answer=row[5],
+        supply=np.asarray(json.loads(row[6]), dtype=np.int64),
+        demand=np.asarray(json.loads(row[7]), dtype=np.int64),
+        flows=np.asarray(json.loads(row[8]), dtype=np.int64),
+        effect=row[9],
+        operator=row[10],
+    )
+
+
+def _event(row: tuple[Any, ...]) -> EventRecord:
+    return EventRecord(row[0], row[1], row[2], row[3], row[4], json.loads(row[5]))
