@@ -1,0 +1,65 @@
+"""The operator interface: the terminal operator shows the plan and reads good / bad / skip; sim wraps a model."""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Iterator
+
+import numpy as np
+from rich.console import Console
+
+from swarm_alloc.operators_io import CliOperator, PlanReview, SimOperator
+
+
+def _review() -> PlanReview:
+    flows = np.array([[2, 0, 1], [0, 1, 0]])
+    return PlanReview(
+        cycle=3, t=120.0, trigger="vehicle_lost", mode="normal", class_names=("survey", "deliver"),
+        sysids=(1, 2, 3), supply=np.array([3, 2]), demand=np.array([2, 1, 1]), flows=flows, effect=7.25,
+        estimate=np.ones((2, 3)), done=np.array([[1, 0, 0], [0, 0, 0]]), unserved=np.array([0, 1]), lost=(3,),
+        notes=("drone 3 lost at t = 110 s",),
+    )
+
+
+def _answers(*lines: str) -> Iterator[str]:
+    yield from lines
+    raise EOFError
+
+
+def _cli(*lines: str) -> tuple[CliOperator, io.StringIO]:
+    out = io.StringIO()
+    feed = _answers(*lines)
+    return CliOperator(Console(file=out, width=120, color_system=None), ask=lambda _prompt: next(feed)), out
+
+
+async def test_cli_operator_shows_situation_plan_and_effect_then_reads_the_answer() -> None:
+    operator, out = _cli("b")
+    assert await operator.rate(_review()) == "bad"
+    screen = out.getvalue()
+    for text in ("cycle 3", "vehicle_lost", "survey", "deliver", "drone 3", "7.25", "1✓", "drone 3 lost at"):
+        assert text in screen, text
+
+
+async def test_cli_operator_asks_again_on_a_bad_answer_and_skips_at_end_of_input() -> None:
+    operator, out = _cli("maybe", " GOOD ")
+    assert await operator.rate(_review()) == "good"
+    assert "please answer g, b or s (got 'maybe')" in out.getvalue()
+    operator, _ = _cli()
+    assert await operator.rate(_review()) == "skip"
+
+
+class _Model:
+    def __init__(self, verdicts: list[bool | None]) -> None:
+        self.verdicts = verdicts
+        self.seen: list[np.ndarray] = []
+
+    def rate(self, supply: np.ndarray, demand: np.ndarray, plan: np.ndarray) -> bool | None:
+        self.seen.append(plan)
+        return self.verdicts.pop(0)
+
+
+async def test_sim_operator_maps_true_false_none_to_good_bad_lost() -> None:
+    model = _Model([True, False, None])
+    operator = SimOperator(model)
+    assert [await operator.rate(_review()) for _ in range(3)] == ["good", "bad", None]
+    np.testing.assert_array_equal(model.seen[0], _review().flows)
