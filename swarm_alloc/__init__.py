@@ -5,9 +5,13 @@ the application layer (the ground-station process, the CLI, persistence, replays
 """
 
 from swarm_alloc.errors import InputFileError, InvalidProblemError, SwarmAllocError
+from swarm_alloc.transport import TransportPlan, TransportSolver, solve_transport
 
 __all__ = [
     "InputFileError",
     "InvalidProblemError",
     "SwarmAllocError",
+    "TransportPlan",
+    "TransportSolver",
+    "solve_transport",
 ]

@@ -1,0 +1,251 @@
+"""``solve_transport`` and the warm-started :class:`TransportSolver`."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.transport.plan import TransportPlan
+from swarm_alloc.transport.problem import (
+    BalancedProblem,
+    balance,
+    check_amounts,
+    check_dummy_value,
+    check_value,
+    to_nonnegative_cost,
+)
+
+Floats = NDArray[np.float64]
+Backend = Callable[[Floats, Floats, Floats], tuple[Floats, float, Floats, Floats]]
+
+#: every method ``solve_transport`` accepts
+METHODS = ("auto", "network-simplex", "highs", "assignment")
+
+
+def solve_transport(
+    value: ArrayLike,
+    supply: ArrayLike,
+    demand: ArrayLike,
+    *,
+    maximize: bool = True,
+    method: str = "auto",
+    unserved_value: ArrayLike = 0.0,
+    unmet_value: ArrayLike = 0.0,
+    warm_start: TransportPlan | None = None,
+) -> TransportPlan:
+    r"""Solve the transportation problem; rows are task classes (supply), columns drones (demand).
+
+    .. math::
+        \max_X \sum_{ij} c_{ij} x_{ij} \quad \text{s.t.} \quad \sum_j x_{ij} \le a_i,\ \sum_i x_{ij} \le b_j,\
+        x_{ij} \in \mathbb{Z}_{\ge 0},
+
+    with every unit of the smaller side shipped: an unbalanced problem is closed by a dummy column (excess
+    supply, valued ``unserved_value`` per unit of row i) or a dummy row (excess demand, ``unmet_value`` per unit
+    of column j), which ``flows`` never contains.  ``maximize=False`` minimizes instead.
+
+    Args:
+        value: (m, n) finite values c_ij of one unit of class i done by drone j.
+        supply: (m,) non-negative integers a_i (integral floats accepted).
+        demand: (n,) non-negative integers b_j.
+        method: ``"auto"`` (the fastest exact method for the shape: ``"assignment"`` when every supply and
+            demand is 0 or 1, else ``"network-simplex"``), ``"network-simplex"`` (POT), ``"highs"`` (HiGHS
+            simplex), ``"assignment"`` (scipy), or ``"fictitious-play"`` (the seed's matrix-game route, approximate:
+            see ``duality_gap``).
+        unserved_value: scalar or (m,), the value of one unserved unit of supply of row i.
+        unmet_value: scalar or (n,), the value of one unmet unit of demand of column j.
+        warm_start: a previous plan of a problem of the same shape; its potentials start the network simplex.
+
+    Returns:
+        A :class:`TransportPlan` with integral vertex ``flows`` and the potentials proving it optimal.
+
+    Raises:
+        InvalidProblemError: a malformed argument (shape, NaN/inf, negative or fractional amount, unknown
+            method, an assignment method on non-0/1 amounts), naming the argument and the offending index.
+
+    >>> plan = solve_transport([[4.0, 1.0], [2.0, 3.0]], [2, 1], [1, 2])
+    >>> plan.flows.tolist(), plan.objective
+    ([[1, 1], [0, 1]], 8.0)
+    """
+    if method not in METHODS:
+        raise InvalidProblemError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    c = check_value(value)
+    m, n = c.shape
+    a = check_amounts(supply, "supply", m)
+    b = check_amounts(demand, "demand", n)
+    problem = balance(c, a, b, maximize, unserved_value, unmet_value)
+    if warm_start is not None and method in ("auto", "network-simplex"):
+        alpha_init, beta_init = _warm_potentials(problem, warm_start)
+        return _solve_network_simplex(problem, alpha_init, beta_init)
+    return solve_balanced(problem, method)
+
+
+def solve_balanced(problem: BalancedProblem, method: str = "auto") -> TransportPlan:
+    """Solve a checked, balanced problem by an exact ``method`` (not fictitious play)."""
+    m, n = problem.m, problem.n
+    if m == 0 or n == 0 or problem.supply.sum() == 0:
+        return _empty_plan(problem)
+    from swarm_alloc.transport.assignment import is_assignment
+
+    real_supply, real_demand = problem.supply[:m], problem.demand[:n]
+    if method == "auto":
+        method = "assignment" if is_assignment(real_supply, real_demand) else "network-simplex"
+    if method == "network-simplex":
+        return _solve_network_simplex(problem, None, None)
+    if method == "highs":
+        from swarm_alloc.transport.highs import solve_lp
+
+        return _plan(problem, *solve_lp(problem.cost, problem.supply, problem.demand), "highs")
+    if method == "assignment":
+        if not is_assignment(real_supply, real_demand):
+            name, amounts = ("supply", real_supply) if (real_supply > 1).any() else ("demand", real_demand)
+            k = int(np.argmax(amounts > 1))
+            raise InvalidProblemError(
+                f"{name}[{k}]: method 'assignment' expects every supply and demand to be 0 or 1, got {amounts[k]}"
+            )
+        from swarm_alloc.transport.assignment import solve_assignment
+
+        return _plan(problem, *solve_assignment(problem), "assignment")
+    raise InvalidProblemError(f"method: expected an exact method, got {method!r}")
+
+
+def _solve_network_simplex(
+    problem: BalancedProblem, alpha_init: Floats | None, beta_init: Floats | None
+) -> TransportPlan:
+    from swarm_alloc.transport.network_simplex import emd
+
+    if problem.m == 0 or problem.n == 0 or problem.supply.sum() == 0:
+        return _empty_plan(problem)
+    return _plan(problem, *emd(problem.cost, problem.supply, problem.demand, alpha_init, beta_init), "network-simplex")
+
+
+def _plan(
+    problem: BalancedProblem, flows: Floats, total: float, alpha: Floats, beta: Floats, method: str
+) -> TransportPlan:
+    """Strip the dummy, round the (integral) vertex flows, and turn minimization potentials into the plan's."""
+    m, n = problem.m, problem.n
+    total += problem.shift * float(problem.supply.sum())
+    alpha = alpha + problem.shift
+    x = np.rint(flows).astype(np.int64)
+    real = x[:m, :n]
+    unserved = x[:m, n] if problem.dummy_col else np.zeros(m, dtype=np.int64)
+    unmet = x[m, :n] if problem.dummy_row else np.zeros(n, dtype=np.int64)
+    if problem.maximize:
+        return TransportPlan(real, -total, -alpha[:m], -beta[:n], method, unserved, unmet, True)
+    return TransportPlan(real, total, alpha[:m].copy(), beta[:n].copy(), method, unserved, unmet, False)
+
+
+def _empty_plan(problem: BalancedProblem) -> TransportPlan:
+    """The plan of a problem with nothing to ship: every unit of the non-empty side goes to the dummy."""
+    from swarm_alloc.transport.potentials import potentials_from_plan
+
+    m, n = problem.m, problem.n
+    flows = np.zeros(problem.cost.shape)
+    if problem.dummy_col:
+        flows[:m, n] = problem.supply[:m]
+    if problem.dummy_row:
+        flows[m, :n] = problem.demand[:n]
+    total = float((problem.cost * flows).sum())
+    alpha, beta = potentials_from_plan(problem.cost, flows)
+    return _plan(problem, flows, total, alpha, beta, "empty")
+
+
+def _warm_potentials(problem: BalancedProblem, plan: TransportPlan) -> tuple[Floats, Floats]:
+    """Minimization potentials of ``problem``'s shape (dummy included) from a previous plan's."""
+    m, n = problem.m, problem.n
+    if plan.flows.shape != (m, n):
+        raise InvalidProblemError(f"warm_start: expected a plan of shape {(m, n)}, got {plan.flows.shape}")
+    sign = -1.0 if problem.maximize else 1.0
+    alpha = sign * plan.row_potentials - problem.shift
+    beta = sign * plan.col_potentials
+    if problem.dummy_col:
+        # the dummy column's feasible potential: min_i (cost_i,dummy − alpha_i)
+        beta = np.append(beta, (problem.cost[:, n] - alpha).min(initial=0.0))
+    if problem.dummy_row:
+        alpha = np.append(alpha, (problem.cost[m, :] - beta).min(initial=0.0))
+    return alpha, beta
+
+
+class TransportSolver:
+    """Re-solves one value matrix for changing supply and demand, warm-started from the previous solve.
+
+    The adaptive loop re-plans after small changes of a and b: the network simplex then starts from the last
+    potentials (≈0.5–0.7 × a cold solve at 300×300 and above).  The cost matrix is built once, with room for
+    both a dummy row and a dummy column, so consecutive problems keep one shape whatever their balance.
+
+    >>> solver = TransportSolver([[4.0, 1.0], [2.0, 3.0]])
+    >>> solver.solve([2, 1], [1, 2]).objective
+    8.0
+    >>> solver.solve([2, 2], [1, 2]).unserved_supply.tolist()
+    [1, 0]
+    """
+
+    def __init__(
+        self,
+        value: ArrayLike,
+        *,
+        maximize: bool = True,
+        unserved_value: ArrayLike = 0.0,
+        unmet_value: ArrayLike = 0.0,
+    ) -> None:
+        c = check_value(value)
+        m, n = c.shape
+        # room for both dummies; the dummy × dummy cell never carries flow (one of them is always empty)
+        cost = np.zeros((m + 1, n + 1))
+        cost[:m, :n] = c
+        cost[:m, n] = check_dummy_value(unserved_value, "unserved_value", m)
+        cost[m, :n] = check_dummy_value(unmet_value, "unmet_value", n)
+        cost[m, n] = cost[:m, :n].max(initial=0.0) if maximize else cost[:m, :n].min(initial=0.0)
+        self._cost, self._shift = to_nonnegative_cost(cost, maximize)
+        self._m = m
+        self._n = n
+        self._maximize = maximize
+        self._alpha: Floats | None = None
+        self._beta: Floats | None = None
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """(m, n)."""
+        return self._m, self._n
+
+    def reset(self) -> None:
+        """Forget the previous potentials: the next solve is cold."""
+        self._alpha = None
+        self._beta = None
+
+    def solve(self, supply: ArrayLike, demand: ArrayLike) -> TransportPlan:
+        """Solve for ``supply`` (m,) and ``demand`` (n,), starting from the previous solve's potentials."""
+        from swarm_alloc.transport.network_simplex import emd
+
+        m, n = self._m, self._n
+        a = check_amounts(supply, "supply", m)
+        b = check_amounts(demand, "demand", n)
+        excess = float(a.sum() - b.sum())
+        full_a = np.append(a, max(-excess, 0.0))
+        full_b = np.append(b, max(excess, 0.0))
+        problem = BalancedProblem(self._cost, full_a, full_b, m, n, True, True, self._maximize, self._shift)
+        if m == 0 or n == 0 or a.sum() == 0 or b.sum() == 0:
+            return _empty_plan(_shrink(problem, excess))
+        flows, total, alpha, beta = emd(self._cost, full_a, full_b, self._alpha, self._beta)
+        self._alpha, self._beta = alpha, beta
+        return _plan(problem, flows, total, alpha, beta, "network-simplex")
+
+
+def _shrink(problem: BalancedProblem, excess: float) -> BalancedProblem:
+    """The problem with only the dummy it needs (for the empty plan's bookkeeping)."""
+    m, n = problem.m, problem.n
+    rows = m + (1 if excess < 0 else 0)
+    cols = n + (1 if excess > 0 else 0)
+    return BalancedProblem(
+        np.ascontiguousarray(problem.cost[:rows, :cols]),
+        problem.supply[:rows],
+        problem.demand[:cols],
+        m,
+        n,
+        excess < 0,
+        excess > 0,
+        problem.maximize,
+        problem.shift,
+    )
