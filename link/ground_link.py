@@ -1,0 +1,666 @@
+"""``GroundLink``: the ground station's end of a MAVLink link to a swarm.
+
+One transport (``udpin:…`` serves a whole swarm from one socket) and one codec; vehicles are told apart by
+system id. Incoming packets are decoded, recorded to the tlog, and dispatched: HEARTBEATs drive liveness,
+mission and command replies go to the transfer that waits for them, the rest updates the vehicle's telemetry.
+Mission transfers and commands are the no-I/O state machines of ``link.mission_transfer``; this module is
+their one asyncio driver (a timer per transfer at its deadline, messages fed as they arrive). Transfers to
+different vehicles run concurrently; one vehicle has at most one mission transfer at a time.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import collections
+import contextlib
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from types import TracebackType
+from typing import BinaryIO, Protocol
+
+from link.clock import Clock, MonotonicClock
+from link.codec import CodecStats, MavCodec, Message, mavlink
+from link.errors import (
+    LinkError,
+    LinkTimeout,
+    RemoteProtocolError,
+    TransferCancelled,
+    TransportError,
+    UnknownVehicle,
+)
+from link.events import (
+    ArmedChanged,
+    DuplicateSystemId,
+    Event,
+    EventsDropped,
+    MissionCurrentChanged,
+    MissionItemReached,
+    ModeChanged,
+    StatusText,
+    VehicleFound,
+    VehicleLost,
+)
+from link.mission import MissionItem, items_equivalent, validate_mission
+from link.mission_transfer import (
+    CommandTransfer,
+    MissionClear,
+    MissionDownload,
+    MissionUpload,
+    Step,
+    UploadResult,
+)
+from link.telemetry import VehicleState, VehicleTelemetry
+from link.tlog import TlogWriter
+from link.transports import Address, Transport, open_transport
+
+__all__ = ["EventStream", "GroundLink"]
+
+_HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
+_MISSION_IDS = frozenset(
+    {
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST,
+        mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM,
+        mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT,
+        mavlink.MAVLINK_MSG_ID_MISSION_COUNT,
+        mavlink.MAVLINK_MSG_ID_MISSION_ACK,
+    }
+)
+_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+_ITEM_REACHED = mavlink.MAVLINK_MSG_ID_MISSION_ITEM_REACHED
+_MISSION_CURRENT = mavlink.MAVLINK_MSG_ID_MISSION_CURRENT
+_STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT
+_GCS_TYPE = mavlink.MAV_TYPE_GCS
+_NO_AUTOPILOT = mavlink.MAV_AUTOPILOT_INVALID
+
+
+class _Machine(Protocol):
+    error: LinkError | None
+
+    @property
+    def done(self) -> bool: ...
+
+    def start(self, now: float) -> Step: ...
+
+    def handle(self, message: Message, now: float) -> Step: ...
+
+    def poll(self, now: float) -> Step: ...
+
+    def cancel(self, now: float) -> Step: ...
+
+
+class _Driver:
+    """Runs one state machine: sends what it asks, wakes it at its deadline, resolves ``future`` when done."""
+
+    def __init__(self, link: GroundLink, machine: _Machine, sysid: int) -> None:
+        self.link = link
+        self.machine = machine
+        self.sysid = sysid
+        self.loop = asyncio.get_running_loop()
+        self.future: asyncio.Future[None] = self.loop.create_future()
+        self._timer: asyncio.TimerHandle | None = None
+        self._deadline: float | None = None
+
+    def apply(self, step: Step) -> None:
+        for message in step.send:
+            self.link._send_to(self.sysid, message)
+        if self.machine.done:
+            self.stop()
+            if not self.future.done():
+                self.future.set_result(None)
+            return
+        if step.deadline != self._deadline:
+            self._deadline = step.deadline
+            if self._timer is not None:
+                self._timer.cancel()
+                self._timer = None
+            if step.deadline is not None:
+                delay = max(step.deadline - self.link._clock.now(), 0.001)
+                self._timer = self.loop.call_later(delay, self._on_timer)
+
+    def _on_timer(self) -> None:
+        self._timer = None
+        self._deadline = None
+        self.apply(self.machine.poll(self.link._clock.now()))
+
+    def feed(self, message: Message, now: float) -> None:
+        self.apply(self.machine.handle(message, now))
+
+    def cancel(self) -> None:
+        if not self.machine.done:
+            self.apply(self.machine.cancel(self.link._clock.now()))
+
+    def fail(self, error: LinkError) -> None:
+        self.stop()
+        if not self.future.done():
+            self.future.set_exception(error)
+
+    def stop(self) -> None:
+        if self._timer is not None:
+            self._timer.cancel()
+            self._timer = None
+
+
+class EventStream:
+    """An async iterator over the link's events from the moment it was made; ends when the link closes.
+
+    A subscriber that falls more than ``maxlen`` events behind loses the oldest ones and gets one
+    ``EventsDropped`` saying how many.
+    """
+
+    def __init__(self, link: GroundLink, maxlen: int) -> None:
+        self._link = link
+        self._queue: collections.deque[Event] = collections.deque()
+        self._maxlen = maxlen
+        self._dropped = 0
+        self._wakeup = asyncio.Event()
+        self._closed = False
+
+    def _put(self, event: Event) -> None:
+        if len(self._queue) >= self._maxlen:
+            self._queue.popleft()
+            self._dropped += 1
+        self._queue.append(event)
+        self._wakeup.set()
+
+    def _end(self) -> None:
+        self._closed = True
+        self._wakeup.set()
+
+    def __aiter__(self) -> EventStream:
+        return self
+
+    async def __anext__(self) -> Event:
+        while True:
+            if self._dropped:
+                count, self._dropped = self._dropped, 0
+                return EventsDropped(0, self._link._clock.now(), count)
+            if self._queue:
+                return self._queue.popleft()
+            if self._closed:
+                raise StopAsyncIteration
+            self._wakeup.clear()
+            await self._wakeup.wait()
+
+    def pending(self) -> list[Event]:
+        """Take every event already queued, without waiting."""
+        events = list(self._queue)
+        self._queue.clear()
+        return events
+
+    def close(self) -> None:
+        """Unsubscribe."""
+        self._link._streams.discard(self)
+        self._end()
+
+    def __enter__(self) -> EventStream:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class GroundLink:
+    """The ground station's MAVLink link to a swarm; use as ``async with GroundLink("udpin:0.0.0.0:14550") as gl``.
+
+    ``url``: a transport URL (``link.transports``). ``sign_key``: 32 bytes to sign everything sent and reject
+    unsigned, wrongly signed and replayed packets (counted in ``stats()``). ``clock``: monotonic seconds (the
+    state machines' and liveness time). ``tlog``: a path or binary file to record all traffic to.
+    ``system_id``/``component_id``: our identity (255/190, a ground station). ``heartbeat_period_s``: our
+    HEARTBEAT period. ``lost_after_s``: silence after which a vehicle is reported lost.
+    """
+
+    def __init__(
+        self,
+        url: str,
+        *,
+        sign_key: bytes | None = None,
+        clock: Clock | None = None,
+        tlog: str | os.PathLike[str] | BinaryIO | None = None,
+        system_id: int = 255,
+        component_id: int = mavlink.MAV_COMP_ID_MISSIONPLANNER,
+        heartbeat_period_s: float = 1.0,
+        lost_after_s: float = 5.0,
+        wall_time: Callable[[], float] = time.time,
+        event_queue_size: int = 10_000,
+    ) -> None:
+        if heartbeat_period_s <= 0 or lost_after_s <= 0:
+            raise ValueError("heartbeat_period_s and lost_after_s must be positive")
+        self.url = url
+        self._clock: Clock = clock if clock is not None else MonotonicClock()
+        self._codec = MavCodec(system_id, component_id, sign_key=sign_key, wall_time=wall_time)
+        self._tlog_target = tlog
+        self._tlog: TlogWriter | None = None
+        self._wall_time = wall_time
+        self.system_id = system_id
+        self.component_id = component_id
+        self.heartbeat_period_s = heartbeat_period_s
+        self.lost_after_s = lost_after_s
+        self._event_queue_size = event_queue_size
+        self._transport: Transport | None = None
+        self._states: dict[int, VehicleState] = {}
+        self._addresses: dict[int, dict[Address, float]] = {}
+        self._identities: dict[int, dict[tuple[int, int], float]] = {}
+        self._duplicates_reported: dict[int, frozenset[str]] = {}
+        self._locks: dict[int, asyncio.Lock] = {}
+        self._active: dict[int, _Driver] = {}
+        self._commands: dict[tuple[int, int], _Driver] = {}
+        self._waiters: dict[int, list[asyncio.Future[None]]] = {}
+        self._uploaded: dict[tuple[int, int], tuple[tuple[MissionItem, ...], int]] = {}
+        self._streams: set[EventStream] = set()
+        self._tasks: list[asyncio.Task[None]] = []
+        self._heartbeat_message = mavlink.MAVLink_heartbeat_message(
+            _GCS_TYPE, _NO_AUTOPILOT, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
+        )
+        self._closed = False
+        self.transport_error: Exception | None = None
+
+    # ------------------------------------------------------------------ lifecycle
+
+    async def __aenter__(self) -> GroundLink:
+        await self.open()
+        return self
+
+    async def __aexit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        await self.close()
+
+    async def open(self) -> None:
+        """Open the transport and the tlog, and start the heartbeat/liveness loop."""
+        if self._transport is not None:
+            return
+        if self._tlog_target is not None:
+            self._tlog = TlogWriter(self._tlog_target, wall_time=self._wall_time)
+        self._transport = await open_transport(self.url, self)
+        self._tasks.append(asyncio.create_task(self._housekeeping(), name="groundlink-housekeeping"))
+        if self._transport.peers():
+            self._send_heartbeat()
+
+    async def close(self) -> None:
+        """Cancel running transfers (telling the vehicles), stop, close the transport, flush the tlog."""
+        if self._closed:
+            return
+        self._closed = True
+        for driver in [*self._active.values(), *self._commands.values()]:
+            driver.cancel()
+            driver.fail(TransferCancelled(driver.sysid, "transfer (link closed)"))
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        for waiters in self._waiters.values():
+            for future in waiters:
+                if not future.done():
+                    future.cancel()
+        for stream in list(self._streams):
+            stream._end()
+        if self._transport is not None:
+            self._transport.close()
+        if self._tlog is not None:
+            self._tlog.close()
+
+    # ------------------------------------------------------------------ what we know
+
+    @property
+    def local_port(self) -> int | None:
+        """The local port of the transport (the bound port for ``udpin:…:0``); None for serial."""
+        return None if self._transport is None else self._transport.local_port
+
+    def stats(self) -> CodecStats:
+        """Packet counters: decoded, sent, bad (CRC, framing, signature), unknown."""
+        return self._codec.stats()
+
+    def vehicles(self) -> dict[int, VehicleTelemetry]:
+        """A snapshot of every vehicle heard so far, by system id (lost ones have ``connected`` False)."""
+        return {sysid: state.snapshot() for sysid, state in sorted(self._states.items())}
+
+    def telemetry(self, sysid: int) -> VehicleTelemetry:
+        """A snapshot of one vehicle; ``UnknownVehicle`` if it was never heard."""
+        return self._state(sysid).snapshot()
+
+    def events(self) -> EventStream:
+        """Subscribe to the event stream (``async for event in link.events(): …``)."""
+        stream = EventStream(self, self._event_queue_size)
+        self._streams.add(stream)
+        if self._closed:
+            stream._end()
+        return stream
+
+    async def wait_vehicle(self, sysid: int, timeout: float = 10.0) -> VehicleTelemetry:
+        """Wait until vehicle ``sysid`` is connected (its HEARTBEAT heard); ``LinkTimeout`` after ``timeout`` s."""
+        state = self._states.get(sysid)
+        if state is not None and state.connected:
+            return state.snapshot()
+        future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._waiters.setdefault(sysid, []).append(future)
+        try:
+            await asyncio.wait_for(future, timeout)
+        except TimeoutError:
+            raise LinkTimeout("a HEARTBEAT", sysid, 1, timeout) from None
+        finally:
+            with contextlib.suppress(ValueError):
+                self._waiters.get(sysid, []).remove(future)
+        return self._states[sysid].snapshot()
+
+    # ------------------------------------------------------------------ missions and commands
+
+    async def upload_mission(
+        self,
+        sysid: int,
+        items: Sequence[MissionItem],
+        mission_type: int = 0,
+        *,
+        verify: bool = False,
+        skip_unchanged: bool = True,
+    ) -> UploadResult:
+        """Upload ``items`` to vehicle ``sysid``. The mission is validated first (``InvalidMission``).
+
+        ``skip_unchanged``: when the vehicle reports (MISSION_CURRENT.mission_id) the opaque id it gave the
+        last mission we uploaded, and ``items`` mean the same, nothing is sent (``skipped`` in the result).
+        ``verify``: download afterwards and compare item by item (``items_equivalent``); a difference raises
+        ``RemoteProtocolError``. Raises ``MissionRejected``, ``LinkTimeout``, ``TransferCancelled``.
+        """
+        validate_mission(items, mission_type)
+        state = self._state(sysid)
+        items = tuple(items)
+        if skip_unchanged:
+            last = self._uploaded.get((sysid, mission_type))
+            if last is not None and last[1] != 0 and state.mission_opaque_id == last[1] and _same(last[0], items):
+                return UploadResult(sysid, mission_type, len(items), last[1], 0, 0, skipped=True)
+        machine = MissionUpload(
+            items,
+            own_system=self.system_id,
+            own_component=self.component_id,
+            target_system=sysid,
+            target_component=state.component,
+            mission_type=mission_type,
+        )
+        await self._run_transfer(sysid, machine)
+        result = machine.result
+        if result is None:  # pragma: no cover - a finished machine without error has a result
+            raise RemoteProtocolError("upload finished without a result", sysid)
+        self._uploaded[(sysid, mission_type)] = (items, result.opaque_id)
+        if mission_type == 0:
+            state.items_reached.clear()
+        if verify:
+            downloaded = await self.download_mission(sysid, mission_type)
+            _check_same(sysid, items, downloaded)
+            result = replace(result, verified=True)
+        return result
+
+    async def download_mission(self, sysid: int, mission_type: int = 0) -> list[MissionItem]:
+        """Download vehicle ``sysid``'s mission of ``mission_type`` (items as the vehicle returns them)."""
+        state = self._state(sysid)
+        machine = MissionDownload(
+            own_system=self.system_id,
+            own_component=self.component_id,
+            target_system=sysid,
+            target_component=state.component,
+            mission_type=mission_type,
+        )
+        await self._run_transfer(sysid, machine)
+        return [] if machine.result is None else list(machine.result.items)
+
+    async def clear_mission(self, sysid: int, mission_type: int = 0) -> None:
+        """Clear vehicle ``sysid``'s mission of ``mission_type`` (255: all types)."""
+        state = self._state(sysid)
+        machine = MissionClear(
+            own_system=self.system_id,
+            own_component=self.component_id,
+            target_system=sysid,
+            target_component=state.component,
+            mission_type=mission_type,
+        )
+        await self._run_transfer(sysid, machine)
+        self._uploaded.pop((sysid, mission_type), None)
+
+    def cancel_transfer(self, sysid: int) -> bool:
+        """Cancel vehicle ``sysid``'s mission transfer, if one runs: it raises ``TransferCancelled``."""
+        driver = self._active.get(sysid)
+        if driver is None:
+            return False
+        driver.cancel()
+        driver.fail(TransferCancelled(sysid, "mission transfer"))
+        return True
+
+    async def command(self, sysid: int, command_id: int, *params: float, component: int | None = None) -> None:
+        """Send COMMAND_LONG ``command_id`` (≤ 7 params) and wait for its ACK, re-sending on silence.
+
+        Raises ``CommandRejected`` (with the MAV_RESULT) or ``LinkTimeout``.
+        """
+        state = self._state(sysid)
+        key = (sysid, command_id)
+        while key in self._commands:  # one of each command per vehicle at a time
+            with contextlib.suppress(LinkError):
+                await asyncio.shield(self._commands[key].future)
+        machine = CommandTransfer(
+            command_id,
+            params,
+            own_system=self.system_id,
+            own_component=self.component_id,
+            target_system=sysid,
+            target_component=state.component if component is None else component,
+        )
+        driver = _Driver(self, machine, sysid)
+        self._commands[key] = driver
+        try:
+            await self._drive(driver)
+        finally:
+            self._commands.pop(key, None)
+
+    async def start_mission(self, sysid: int, first_item: int = 0, last_item: int = 0) -> None:
+        """MAV_CMD_MISSION_START from ``first_item`` to ``last_item`` (0, 0: the whole mission)."""
+        await self.command(sysid, mavlink.MAV_CMD_MISSION_START, first_item, last_item)
+
+    async def arm(self, sysid: int, *, force: bool = False) -> None:
+        """MAV_CMD_COMPONENT_ARM_DISARM (arm); ``force`` bypasses pre-arm checks (21196)."""
+        await self.command(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196 if force else 0)
+
+    async def disarm(self, sysid: int, *, force: bool = False) -> None:
+        """MAV_CMD_COMPONENT_ARM_DISARM (disarm)."""
+        await self.command(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0)
+
+    def send(self, message: Message, sysid: int | None = None) -> None:
+        """Send any dialect message, to vehicle ``sysid`` or to every peer."""
+        if sysid is None:
+            self._send_raw(self._codec.encode(message), None)
+        else:
+            self._send_to(sysid, message)
+
+    # ------------------------------------------------------------------ driver
+
+    async def _run_transfer(self, sysid: int, machine: _Machine) -> None:
+        lock = self._locks.setdefault(sysid, asyncio.Lock())
+        async with lock:
+            if self._closed:
+                raise TransferCancelled(sysid, "transfer (link closed)")
+            driver = _Driver(self, machine, sysid)
+            self._active[sysid] = driver
+            try:
+                await self._drive(driver)
+            finally:
+                if self._active.get(sysid) is driver:
+                    del self._active[sysid]
+
+    async def _drive(self, driver: _Driver) -> None:
+        try:
+            driver.apply(driver.machine.start(self._clock.now()))
+            await driver.future
+        except asyncio.CancelledError:
+            driver.cancel()
+            raise
+        finally:
+            driver.stop()
+        if driver.machine.error is not None:
+            raise driver.machine.error
+
+    def _state(self, sysid: int) -> VehicleState:
+        state = self._states.get(sysid)
+        if state is None:
+            raise UnknownVehicle(sysid)
+        return state
+
+    def _send_to(self, sysid: int, message: Message) -> None:
+        state = self._states.get(sysid)
+        self._send_raw(self._codec.encode(message), None if state is None else state.address)
+
+    def _send_raw(self, data: bytes, address: Address | None) -> None:
+        if self._tlog is not None:
+            self._tlog.write(data)
+        if self._transport is not None:
+            self._transport.send(data, address)
+
+    def _send_heartbeat(self, address: Address | None = None) -> None:
+        self._send_raw(self._codec.encode(self._heartbeat_message), address)
+
+    def _emit(self, event: Event) -> None:
+        for stream in self._streams:
+            stream._put(event)
+
+    async def _housekeeping(self) -> None:
+        """1 Hz (``heartbeat_period_s``) ground-station HEARTBEAT; liveness of every vehicle; tlog flush."""
+        next_heartbeat = self._clock.now()
+        tick = min(0.1, self.heartbeat_period_s / 4)
+        while True:
+            now = self._clock.now()
+            if now >= next_heartbeat:
+                next_heartbeat = now + self.heartbeat_period_s
+                self._codec.tick_signing_clock()
+                self._send_heartbeat()
+                if self._tlog is not None:
+                    self._tlog.flush()
+            self.check_liveness(now)
+            await asyncio.sleep(tick)
+
+    def check_liveness(self, now: float | None = None) -> None:
+        """Report vehicles silent for ``lost_after_s`` as lost (runs by itself every 0.1 s)."""
+        now = self._clock.now() if now is None else now
+        for sysid, state in self._states.items():
+            if state.connected and now - state.last_heartbeat >= self.lost_after_s:
+                state.connected = False
+                self._emit(VehicleLost(sysid, now, now - state.last_heartbeat))
+
+    # ------------------------------------------------------------------ receiving (the hot path)
+
+    def on_datagram(self, data: bytes, address: Address) -> None:
+        """Transport callback: one UDP datagram from ``address``."""
+        now = self._clock.now()
+        dispatch = self._dispatch
+        for message in self._codec.decode_datagram(data):
+            dispatch(message, address, now)
+
+    def on_stream(self, data: bytes) -> None:
+        """Transport callback: bytes from a stream (TCP, serial)."""
+        now = self._clock.now()
+        dispatch = self._dispatch
+        for message in self._codec.decode_stream(data):
+            dispatch(message, None, now)
+
+    def on_closed(self, error: Exception | None) -> None:
+        """Transport callback: the transport closed (TCP peer gone, serial unplugged)."""
+        if self._closed:
+            return
+        self.transport_error = error
+        now = self._clock.now()
+        for sysid, state in self._states.items():
+            if state.connected:
+                state.connected = False
+                self._emit(VehicleLost(sysid, now, now - state.last_heartbeat))
+        reason = "the transport closed" if error is None else f"the transport closed: {error}"
+        for driver in [*self._active.values(), *self._commands.values()]:
+            driver.fail(TransportError(self.url, reason))
+
+    def _dispatch(self, message: Message, address: Address | None, now: float) -> None:
+        if self._tlog is not None:
+            self._tlog.write(message.get_msgbuf())
+        header = message._header
+        msg_id = header.msgId
+        sysid = header.srcSystem
+        if msg_id == _HEARTBEAT:
+            self._on_heartbeat(message, sysid, header.srcComponent, address, now)
+            return
+        state = self._states.get(sysid)
+        if state is None:
+            return
+        if msg_id in _MISSION_IDS:
+            driver = self._active.get(sysid)
+            if driver is not None:
+                driver.feed(message, now)
+            return
+        if msg_id == _COMMAND_ACK:
+            command_driver = self._commands.get((sysid, message.command))
+            if command_driver is not None:
+                command_driver.feed(message, now)
+            return
+        state.ingest(message, now)
+        if msg_id == _ITEM_REACHED:
+            if not state.items_reached or state.items_reached[-1] != message.seq:
+                state.item_reached(message.seq)
+                self._emit(MissionItemReached(sysid, now, message.seq))
+        elif msg_id == _MISSION_CURRENT:
+            if message.seq != state.last_current_seq:
+                state.last_current_seq = message.seq
+                self._emit(MissionCurrentChanged(sysid, now, message.seq, state.mission_total or 0))
+        elif msg_id == _STATUSTEXT:
+            text = message.text
+            if isinstance(text, bytes):
+                text = text.decode("utf-8", "replace")
+            self._emit(StatusText(sysid, now, message.severity, text))
+
+    def _on_heartbeat(self, message: Message, sysid: int, component: int, address: Address | None, now: float) -> None:
+        if message.type == _GCS_TYPE or message.autopilot == _NO_AUTOPILOT:
+            return  # another ground station, or a non-autopilot component
+        state = self._states.get(sysid)
+        if state is None:
+            state = self._states[sysid] = VehicleState(sysid, now)
+        self._check_duplicate(message, sysid, address, now)
+        state.component = component
+        state.address = address
+        previous_mode, mode, previous_armed = state.heartbeat(message, now)
+        if not state.connected:
+            state.connected = True
+            reconnected = bool(previous_mode)
+            self._emit(VehicleFound(sysid, now, component, message.autopilot, message.type, address, reconnected))
+            self._send_heartbeat(address)
+            for future in self._waiters.pop(sysid, []):
+                if not future.done():
+                    future.set_result(None)
+        elif mode != previous_mode:
+            self._emit(ModeChanged(sysid, now, mode, previous_mode))
+        if state.armed != previous_armed:
+            self._emit(ArmedChanged(sysid, now, state.armed))
+
+    def _check_duplicate(self, message: Message, sysid: int, address: Address | None, now: float) -> None:
+        window = self.lost_after_s
+        if address is not None:
+            seen = self._addresses.setdefault(sysid, {})
+            seen[address] = now
+            names = frozenset(f"{host}:{port}" for (host, port), t in seen.items() if now - t < window)
+        else:
+            identities = self._identities.setdefault(sysid, {})
+            identities[(message.autopilot, message.type)] = now
+            names = frozenset(f"autopilot {a} type {t}" for (a, t), when in identities.items() if now - when < window)
+        if len(names) < 2:
+            self._duplicates_reported.pop(sysid, None)
+            return
+        if self._duplicates_reported.get(sysid) != names:
+            self._duplicates_reported[sysid] = names
+            self._emit(DuplicateSystemId(sysid, now, tuple(sorted(names))))
+
+
+def _same(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
+    return len(a) == len(b) and all(items_equivalent(x, y) for x, y in zip(a, b, strict=True))
+
+
+def _check_same(sysid: int, sent: Sequence[MissionItem], received: Sequence[MissionItem]) -> None:
+    if len(sent) != len(received):
+        raise RemoteProtocolError(f"downloaded {len(received)} items after uploading {len(sent)}", sysid)
+    for index, (x, y) in enumerate(zip(sent, received, strict=True)):
+        if not items_equivalent(x, y):
+            raise RemoteProtocolError(f"downloaded item {index} differs from the upload: {y} != {x}", sysid)
+
+

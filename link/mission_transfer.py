@@ -1,0 +1,521 @@
+"""The MAVLink mission-transfer protocol (upload, download, clear) and COMMAND_LONG, as state machines with no I/O.
+
+Each machine is fed the messages that arrived and the current time, and answers with a ``Step``: the messages
+to send now and the time by which it wants to be polled again (its next deadline). It never reads a clock,
+opens a socket or sleeps: one asyncio driver (``link.ground_link``) runs all of them; tests run them with a
+fake clock. Replies are filtered by source (the vehicle's system and component) and target (us, or broadcast).
+
+Upload (MISSION_COUNT → MISSION_REQUEST[_INT] n → MISSION_ITEM_INT n → MISSION_ACK)::
+
+    COUNTING ──request 0──▶ SENDING ──ACK ACCEPTED after the last item──▶ DONE
+       │ ▲ NO_SPACE while the autopilot is starting: resend COUNT later     │
+       └─┴─ timeout: resend COUNT (≤ MAX_RETRIES)     timeout: resend the last item (≤ MAX_RETRIES)
+
+Download (MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_REQUEST_INT n → MISSION_ITEM[_INT] n → MISSION_ACK)
+and clear (MISSION_CLEAR_ALL → MISSION_ACK) follow the same pattern. Any state can be cancelled.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from link.codec import Message, extension_u32, mavlink
+from link.errors import (
+    CommandRejected,
+    LinkError,
+    LinkTimeout,
+    MissionRejected,
+    RemoteProtocolError,
+    TransferCancelled,
+)
+from link.mission import MissionItem, item_from_message, item_to_message, validate_mission
+
+__all__ = [
+    "ITEM_TIMEOUT_S",
+    "MAX_RETRIES",
+    "NO_SPACE_RETRY_S",
+    "NO_SPACE_WINDOW_S",
+    "TIMEOUT_S",
+    "CommandTransfer",
+    "DownloadResult",
+    "MissionClear",
+    "MissionDownload",
+    "MissionUpload",
+    "State",
+    "Step",
+    "UploadResult",
+]
+
+#: the mission protocol's default timeout: for an answer to COUNT, REQUEST_LIST, CLEAR_ALL, COMMAND_LONG, s
+TIMEOUT_S = 1.5
+#: the mission protocol's per-item timeout: silence during the item exchange before re-sending, s
+ITEM_TIMEOUT_S = 0.25
+#: how often a packet is re-sent before the transfer gives up
+MAX_RETRIES = 5
+#: how long after the first MISSION_ACK NO_SPACE to an upload's COUNT we keep retrying (autopilot starting), s
+NO_SPACE_WINDOW_S = 15.0
+#: the pause before re-sending COUNT after NO_SPACE, s
+NO_SPACE_RETRY_S = 1.0
+
+_ACK = mavlink.MAVLINK_MSG_ID_MISSION_ACK
+_REQUEST = mavlink.MAVLINK_MSG_ID_MISSION_REQUEST
+_REQUEST_INT = mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT
+_ITEM = mavlink.MAVLINK_MSG_ID_MISSION_ITEM
+_ITEM_INT = mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT
+_COUNT = mavlink.MAVLINK_MSG_ID_MISSION_COUNT
+_COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
+_ACCEPTED = mavlink.MAV_MISSION_ACCEPTED
+_NO_SPACE = mavlink.MAV_MISSION_NO_SPACE
+_INVALID_SEQUENCE = mavlink.MAV_MISSION_INVALID_SEQUENCE
+_CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
+#: byte offsets of the opaque_id extension (absent from pymavlink 2.4.50) in MISSION_ACK and MISSION_COUNT
+_ACK_OPAQUE_ID_OFFSET = 4
+_COUNT_OPAQUE_ID_OFFSET = 5
+
+
+class State(enum.Enum):
+    """Where a transfer is."""
+
+    IDLE = "idle"
+    COUNTING = "counting"  # upload: COUNT sent, waiting for the first request
+    SENDING = "sending"  # upload: answering requests, waiting for the final ACK
+    LISTING = "listing"  # download: REQUEST_LIST sent, waiting for COUNT
+    RECEIVING = "receiving"  # download: requesting items
+    CLEARING = "clearing"  # clear: CLEAR_ALL sent, waiting for ACK
+    COMMANDING = "commanding"  # command: COMMAND_LONG sent, waiting for COMMAND_ACK
+    DONE = "done"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+
+_FINISHED = frozenset({State.DONE, State.FAILED, State.CANCELLED})
+
+
+@dataclass(frozen=True)
+class Step:
+    """What a machine wants now: ``send`` these messages, and be polled again at ``deadline`` (None: finished)."""
+
+    send: tuple[Message, ...] = ()
+    deadline: float | None = None
+
+
+@dataclass(frozen=True)
+class UploadResult:
+    """A finished upload: ``count`` items; ``opaque_id`` the vehicle gave the new mission (0 if unsupported);
+    ``resent`` packets re-sent on timeouts; ``duplicate_requests`` requests answered more than once;
+    ``skipped``: nothing was sent, the vehicle already had this mission; ``verified``: downloaded and compared."""
+
+    sysid: int
+    mission_type: int
+    count: int
+    opaque_id: int
+    resent: int
+    duplicate_requests: int
+    skipped: bool = False
+    verified: bool = False
+
+
+@dataclass(frozen=True)
+class DownloadResult:
+    """A finished download: the ``items``, the vehicle's ``opaque_id`` (0 if unsupported), ``resent`` requests."""
+
+    sysid: int
+    mission_type: int
+    items: tuple[MissionItem, ...]
+    opaque_id: int
+    resent: int
+
+
+@dataclass
+class _Peer:
+    own_system: int
+    own_component: int
+    target_system: int
+    target_component: int
+
+    def accepts(self, message: Message) -> bool:
+        """From the vehicle's (system, component) and addressed to us or broadcast."""
+        header = message._header
+        if header.srcSystem != self.target_system:
+            return False
+        if self.target_component and header.srcComponent != self.target_component:
+            return False
+        target_system = getattr(message, "target_system", 0)
+        if target_system not in (0, self.own_system):
+            return False
+        target_component = getattr(message, "target_component", 0)
+        return target_component in (0, self.own_component)
+
+
+@dataclass
+class _Machine:
+    """What every transfer shares: state, retries, outcome."""
+
+    peer: _Peer
+    what: str
+    state: State = State.IDLE
+    error: LinkError | None = None
+    retries: int = 0
+    resent: int = 0
+    started_at: float = 0.0
+    deadline: float | None = None
+    _last_sent: tuple[Message, ...] = field(default=(), repr=False)
+
+    @property
+    def done(self) -> bool:
+        """Whether the transfer is over (succeeded, failed or cancelled)."""
+        return self.state in _FINISHED
+
+    @property
+    def sysid(self) -> int:
+        return self.peer.target_system
+
+    def _arm(self, now: float, timeout: float, send: tuple[Message, ...]) -> Step:
+        self.deadline = now + timeout
+        if send:
+            self._last_sent = send
+        return Step(send, self.deadline)
+
+    def _wait(self) -> Step:
+        return Step((), self.deadline)
+
+    def _fail(self, error: LinkError, send: tuple[Message, ...] = ()) -> Step:
+        self.state = State.FAILED
+        self.error = error
+        self.deadline = None
+        return Step(send, None)
+
+    def _retry(self, now: float, timeout: float) -> Step:
+        """Re-send the last packet(s), or give up after MAX_RETRIES."""
+        if self.retries >= MAX_RETRIES:
+            return self._fail(LinkTimeout(self.what, self.sysid, self.retries + 1, now - self.started_at))
+        self.retries += 1
+        self.resent += len(self._last_sent)
+        return self._arm(now, timeout, self._last_sent)
+
+    def poll(self, now: float) -> Step:
+        """Call at (or after) the deadline: handles the timeout, if it is due."""
+        if self.done or self.deadline is None:
+            return Step((), None)
+        if now < self.deadline:
+            return self._wait()
+        return self._timeout(now)
+
+    def _timeout(self, now: float) -> Step:
+        raise NotImplementedError
+
+    def _ack(self, result: int) -> Message:
+        return mavlink.MAVLink_mission_ack_message(
+            self.peer.target_system, self.peer.target_component, result, getattr(self, "mission_type", 0)
+        )
+
+    def cancel(self, now: float) -> Step:
+        """Stop the transfer; tells the vehicle (MISSION_ACK OPERATION_CANCELLED) if it was under way."""
+        if self.done:
+            return Step((), None)
+        busy = self.state not in (State.IDLE, State.COMMANDING, State.CLEARING)
+        self.state = State.CANCELLED
+        self.error = TransferCancelled(self.sysid, self.what)
+        self.deadline = None
+        return Step((self._ack(_CANCELLED),) if busy else (), None)
+
+
+class MissionUpload(_Machine):
+    """Upload ``items`` (validated first: ``InvalidMission`` before any packet) to one vehicle.
+
+    Answers MISSION_REQUEST and MISSION_REQUEST_INT alike with MISSION_ITEM_INT; answers duplicated, late and
+    reordered requests; ignores MISSION_ACK INVALID_SEQUENCE mid-transfer (ArduPilot sends it for an item it
+    did not expect); re-sends COUNT while the autopilot says NO_SPACE during its first seconds; an ACK
+    ACCEPTED before the last item was requested is a ``RemoteProtocolError``.
+    """
+
+    def __init__(
+        self,
+        items: Sequence[MissionItem],
+        *,
+        own_system: int,
+        own_component: int,
+        target_system: int,
+        target_component: int,
+        mission_type: int = 0,
+        no_space_window_s: float = NO_SPACE_WINDOW_S,
+    ) -> None:
+        validate_mission(items, mission_type)
+        super().__init__(_Peer(own_system, own_component, target_system, target_component), "mission upload")
+        self.items = tuple(items)
+        self.mission_type = mission_type
+        self.no_space_window_s = no_space_window_s
+        self.result: UploadResult | None = None
+        self._messages = [item_to_message(item, target_system, target_component) for item in self.items]
+        self._requested = [False] * len(self.items)
+        self._highest_requested = -1
+        self._duplicates = 0
+        self._first_no_space: float | None = None
+
+    def _count(self) -> Message:
+        return mavlink.MAVLink_mission_count_message(
+            self.peer.target_system, self.peer.target_component, len(self.items), self.mission_type
+        )
+
+    def start(self, now: float) -> Step:
+        """Send MISSION_COUNT."""
+        if self.state is not State.IDLE:
+            return Step((), self.deadline)
+        self.started_at = now
+        self.state = State.COUNTING
+        return self._arm(now, TIMEOUT_S, (self._count(),))
+
+    def handle(self, message: Message, now: float) -> Step:
+        """Feed one message (any message: what is not ours is ignored)."""
+        if self.done or self.state is State.IDLE:
+            return Step((), self.deadline)
+        msg_id = message._header.msgId
+        if msg_id not in (_REQUEST_INT, _REQUEST, _ACK) or not self.peer.accepts(message):
+            return self._wait()
+        if message.mission_type != self.mission_type:
+            return self._wait()
+        if msg_id == _ACK:
+            return self._on_ack(message, now)
+        return self._on_request(message.seq, now)
+
+    def _on_request(self, seq: int, now: float) -> Step:
+        if not 0 <= seq < len(self.items):
+            return self._fail(
+                RemoteProtocolError(f"requested mission item {seq} of {len(self.items)}", self.sysid),
+                (self._ack(mavlink.MAV_MISSION_INVALID_SEQUENCE),),
+            )
+        self.state = State.SENDING
+        if self._requested[seq]:
+            self._duplicates += 1
+        else:
+            self._requested[seq] = True
+        if seq > self._highest_requested:
+            self._highest_requested = seq
+            self.retries = 0  # progress: a fresh retry budget
+        return self._arm(now, ITEM_TIMEOUT_S, (self._messages[seq],))
+
+    def _on_ack(self, message: Message, now: float) -> Step:
+        result = message.type
+        if result == _ACCEPTED:
+            if self._highest_requested == len(self.items) - 1:
+                self.state = State.DONE
+                self.deadline = None
+                self.result = UploadResult(
+                    self.sysid,
+                    self.mission_type,
+                    len(self.items),
+                    extension_u32(message, _ACK_OPAQUE_ID_OFFSET),
+                    self.resent,
+                    self._duplicates,
+                )
+                return Step((), None)
+            return self._fail(
+                RemoteProtocolError(
+                    f"accepted the mission after {self._highest_requested + 1} of {len(self.items)} items", self.sysid
+                )
+            )
+        if result == _INVALID_SEQUENCE and self.state is State.SENDING:
+            return self._wait()  # ArduPilot: an item it did not ask for (a duplicate); it will re-request
+        if result == _NO_SPACE and self.state is State.COUNTING:
+            if self._first_no_space is None:
+                self._first_no_space = now
+            if now - self._first_no_space < self.no_space_window_s:
+                self.deadline = now + NO_SPACE_RETRY_S
+                self.retries = 0
+                return self._wait()  # the deadline re-sends COUNT
+        stage = "count" if self.state is State.COUNTING else "items"
+        return self._fail(MissionRejected(result, self.sysid, stage, self.mission_type))
+
+    def _timeout(self, now: float) -> Step:
+        if self.state is State.COUNTING:
+            return self._retry(now, TIMEOUT_S)
+        return self._retry(now, ITEM_TIMEOUT_S)
+
+
+class MissionDownload(_Machine):
+    """Download the vehicle's mission of ``mission_type`` (requests with MISSION_REQUEST_INT; takes
+    MISSION_ITEM_INT or legacy MISSION_ITEM; ignores duplicated and out-of-order items)."""
+
+    def __init__(
+        self,
+        *,
+        own_system: int,
+        own_component: int,
+        target_system: int,
+        target_component: int,
+        mission_type: int = 0,
+    ) -> None:
+        super().__init__(_Peer(own_system, own_component, target_system, target_component), "mission download")
+        self.mission_type = mission_type
+        self.result: DownloadResult | None = None
+        self._items: list[MissionItem] = []
+        self._count = -1
+        self._opaque_id = 0
+
+    def start(self, now: float) -> Step:
+        """Send MISSION_REQUEST_LIST."""
+        if self.state is not State.IDLE:
+            return Step((), self.deadline)
+        self.started_at = now
+        self.state = State.LISTING
+        request = mavlink.MAVLink_mission_request_list_message(
+            self.peer.target_system, self.peer.target_component, self.mission_type
+        )
+        return self._arm(now, TIMEOUT_S, (request,))
+
+    def _request(self, seq: int) -> Message:
+        return mavlink.MAVLink_mission_request_int_message(
+            self.peer.target_system, self.peer.target_component, seq, self.mission_type
+        )
+
+    def handle(self, message: Message, now: float) -> Step:
+        """Feed one message (any message: what is not ours is ignored)."""
+        if self.done or self.state is State.IDLE:
+            return Step((), self.deadline)
+        msg_id = message._header.msgId
+        if msg_id not in (_COUNT, _ITEM_INT, _ITEM, _ACK) or not self.peer.accepts(message):
+            return self._wait()
+        if message.mission_type != self.mission_type:
+            return self._wait()
+        if msg_id == _COUNT:
+            if self.state is State.LISTING:
+                self._count = message.count
+                self._opaque_id = extension_u32(message, _COUNT_OPAQUE_ID_OFFSET)
+                self.retries = 0
+                if self._count == 0:
+                    return self._finish()
+                self.state = State.RECEIVING
+                return self._arm(now, ITEM_TIMEOUT_S, (self._request(0),))
+            if not self._items:  # a repeated COUNT: our first request was lost
+                return self._arm(now, ITEM_TIMEOUT_S, (self._request(0),))
+            return self._wait()
+        if msg_id == _ACK:
+            if message.type == _ACCEPTED:
+                return self._wait()
+            return self._fail(MissionRejected(message.type, self.sysid, "download", self.mission_type))
+        if self.state is not State.RECEIVING or message.seq != len(self._items):
+            return self._wait()  # duplicated, late or reordered item
+        self._items.append(item_from_message(message))
+        self.retries = 0
+        if len(self._items) == self._count:
+            return self._finish()
+        return self._arm(now, ITEM_TIMEOUT_S, (self._request(len(self._items)),))
+
+    def _finish(self) -> Step:
+        self.state = State.DONE
+        self.deadline = None
+        self.result = DownloadResult(self.sysid, self.mission_type, tuple(self._items), self._opaque_id, self.resent)
+        return Step((self._ack(_ACCEPTED),), None)
+
+    def _timeout(self, now: float) -> Step:
+        return self._retry(now, TIMEOUT_S if self.state is State.LISTING else ITEM_TIMEOUT_S)
+
+
+class MissionClear(_Machine):
+    """Clear the vehicle's mission of ``mission_type`` (MISSION_CLEAR_ALL → MISSION_ACK)."""
+
+    def __init__(
+        self,
+        *,
+        own_system: int,
+        own_component: int,
+        target_system: int,
+        target_component: int,
+        mission_type: int = 0,
+    ) -> None:
+        super().__init__(_Peer(own_system, own_component, target_system, target_component), "mission clear")
+        self.mission_type = mission_type
+
+    def start(self, now: float) -> Step:
+        """Send MISSION_CLEAR_ALL."""
+        if self.state is not State.IDLE:
+            return Step((), self.deadline)
+        self.started_at = now
+        self.state = State.CLEARING
+        clear = mavlink.MAVLink_mission_clear_all_message(
+            self.peer.target_system, self.peer.target_component, self.mission_type
+        )
+        return self._arm(now, TIMEOUT_S, (clear,))
+
+    def handle(self, message: Message, now: float) -> Step:
+        """Feed one message (any message: what is not ours is ignored)."""
+        if self.done or self.state is State.IDLE:
+            return Step((), self.deadline)
+        if message._header.msgId != _ACK or not self.peer.accepts(message):
+            return self._wait()
+        if message.mission_type != self.mission_type:
+            return self._wait()
+        if message.type == _ACCEPTED:
+            self.state = State.DONE
+            self.deadline = None
+            return Step((), None)
+        return self._fail(MissionRejected(message.type, self.sysid, "clear", self.mission_type))
+
+    def _timeout(self, now: float) -> Step:
+        return self._retry(now, TIMEOUT_S)
+
+
+class CommandTransfer(_Machine):
+    """COMMAND_LONG ``command`` with up to 7 params; re-sent (confirmation + 1) until its COMMAND_ACK.
+
+    MAV_RESULT_IN_PROGRESS extends the wait; ACCEPTED finishes with ``result`` = 0; any other result fails with
+    ``CommandRejected``.
+    """
+
+    def __init__(
+        self,
+        command: int,
+        params: Sequence[float],
+        *,
+        own_system: int,
+        own_component: int,
+        target_system: int,
+        target_component: int,
+    ) -> None:
+        if len(params) > 7:
+            raise ValueError(f"COMMAND_LONG has 7 params, got {len(params)}")
+        super().__init__(_Peer(own_system, own_component, target_system, target_component), f"command {command}")
+        self.command = command
+        self.params = tuple(float(p) for p in params) + (0.0,) * (7 - len(params))
+        self.result: int | None = None
+        self.progress: int | None = None
+
+    def _message(self) -> Message:
+        return mavlink.MAVLink_command_long_message(
+            self.peer.target_system, self.peer.target_component, self.command, self.retries, *self.params
+        )
+
+    def start(self, now: float) -> Step:
+        if self.state is not State.IDLE:
+            return Step((), self.deadline)
+        self.started_at = now
+        self.state = State.COMMANDING
+        return self._arm(now, TIMEOUT_S, (self._message(),))
+
+    def handle(self, message: Message, now: float) -> Step:
+        if self.done or self.state is State.IDLE:
+            return Step((), self.deadline)
+        if message._header.msgId != _COMMAND_ACK or message.command != self.command:
+            return self._wait()
+        if not self.peer.accepts(message):
+            return self._wait()
+        if message.result == mavlink.MAV_RESULT_IN_PROGRESS:
+            self.progress = message.progress
+            self.deadline = now + TIMEOUT_S * MAX_RETRIES
+            return self._wait()
+        if message.result == mavlink.MAV_RESULT_ACCEPTED:
+            self.state = State.DONE
+            self.deadline = None
+            self.result = message.result
+            return Step((), None)
+        self.result = message.result
+        return self._fail(CommandRejected(self.command, message.result, self.sysid))
+
+    def _timeout(self, now: float) -> Step:
+        if self.retries >= MAX_RETRIES:
+            return self._fail(LinkTimeout(self.what, self.sysid, self.retries + 1, now - self.started_at))
+        self.retries += 1
+        self.resent += 1
+        return self._arm(now, TIMEOUT_S, (self._message(),))
