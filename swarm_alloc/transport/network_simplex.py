@@ -36,14 +36,16 @@ def emd(
     demand: Floats,
     alpha_init: Floats | None = None,
     beta_init: Floats | None = None,
+    live: bool = False,
 ) -> tuple[Floats, float, Floats, Floats]:
     """Solve the balanced ``min Σ cost·x`` TP; returns (flows float64 (m, n), cost, alpha (m,), beta (n,)).
 
     ``cost`` must be C-contiguous float64; ``alpha_init``/``beta_init`` warm-start the simplex from previous
-    potentials.  The potentials are feasible everywhere (those of zero-weight nodes are repaired).
+    potentials.  The potentials are feasible everywhere (those of zero-weight nodes are repaired).  ``live``
+    says the caller knows every supply and demand is positive.
     """
     m, n = cost.shape
-    if supply.all() and demand.all():
+    if live or (supply.all() and demand.all()):
         return _emd(cost, supply, demand, alpha_init, beta_init)
     # the C++ core reports zero-weight nodes infeasible: solve on the live rows and columns only
     rows = np.flatnonzero(supply)
@@ -69,7 +71,8 @@ def _emd(
     cost: Floats, supply: Floats, demand: Floats, alpha_init: Floats | None, beta_init: Floats | None
 ) -> tuple[Floats, float, Floats, Floats]:
     m, n = cost.shape
-    result: Any = emd_c(supply, demand, cost, max_iterations(m, n), 1, alpha_init, beta_init)
+    limit = max(100_000, 50 * (m + n) * max(m, n))  # max_iterations(m, n), inlined: this is the hot path
+    result: Any = emd_c(supply, demand, cost, limit, 1, alpha_init, beta_init)
     flows, total, alpha, beta, code = result
     if code != 1:
         raise SolverFailure(f"network simplex stopped: {_RESULTS.get(code, code)} on a {m}×{n} problem")

@@ -1,4 +1,8 @@
-"""Checking a transportation problem's arguments and closing it into a balanced minimization."""
+"""Checking a transportation problem's arguments and closing it into a balanced minimization.
+
+The checks are on the hot path of small re-solves (a 3×4 solve takes ~3 µs in the C++ core), so the common
+case of good input costs a few array reductions; the slow diagnostic path only runs to name a bad entry.
+"""
 
 from __future__ import annotations
 
@@ -18,20 +22,34 @@ Floats = NDArray[np.float64]
 
 def check_value(value: ArrayLike, name: str = "value") -> Floats:
     """``value`` as a finite float64 (m, n) array, or :class:`InvalidProblemError`."""
+    return checked_value(value, name)[0]
+
+
+def checked_value(value: ArrayLike, name: str = "value") -> tuple[Floats, float, float]:
+    """``value`` as a finite float64 (m, n) array, with its minimum and maximum (0 when empty)."""
     try:
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as error:
         raise InvalidProblemError(f"{name}: expected a 2-D array of real numbers ({error})") from None
     if array.ndim != 2:
         raise InvalidProblemError(f"{name}: expected a 2-D array, got shape {array.shape}")
-    if not np.isfinite(array).all():
+    if not array.size:
+        return array, 0.0, 0.0
+    low, high = float(array.min()), float(array.max())
+    # max is NaN or +inf, min is −inf, exactly when some entry is not finite
+    if not (math.isfinite(high) and math.isfinite(low)):
         i, j = np.argwhere(~np.isfinite(array))[0]
         raise InvalidProblemError(f"{name}[{i}, {j}]: expected a finite number, got {array[i, j]}")
-    return array
+    return array, low, high
 
 
 def check_amounts(amounts: ArrayLike, name: str, length: int | None) -> Floats:
     """``amounts`` (supply or demand) as a float64 vector of non-negative integers, or InvalidProblemError."""
+    return checked_amounts(amounts, name, length)[0]
+
+
+def checked_amounts(amounts: ArrayLike, name: str, length: int | None) -> tuple[Floats, float, bool]:
+    """``amounts`` as a float64 vector of non-negative integers, with its total and whether all are positive."""
     try:
         array = np.asarray(amounts, dtype=np.float64)
     except (TypeError, ValueError) as error:
@@ -40,30 +58,44 @@ def check_amounts(amounts: ArrayLike, name: str, length: int | None) -> Floats:
         raise InvalidProblemError(f"{name}: expected a 1-D array, got shape {array.shape}")
     if length is not None and array.shape[0] != length:
         raise InvalidProblemError(f"{name}: expected length {length} to match value's shape, got {array.shape[0]}")
+    if array.shape[0] <= 64:
+        items = array.tolist()
+        if not all(x >= 0.0 and x.is_integer() for x in items):  # NaN and inf fail both
+            _name_bad_amount(array, name)
+        total = float(sum(items))
+        positive = 0.0 not in items
+    else:
+        if not (array.min() >= 0.0 and (np.floor(array) == array).all()):
+            _name_bad_amount(array, name)
+        total = float(array.sum())
+        positive = bool(array.all())
+    if total > MAX_TOTAL:
+        raise InvalidProblemError(f"{name}: expected a total of at most 2**52 units, got {total:.6g}")
+    return array, total, positive
+
+
+def _name_bad_amount(array: Floats, name: str) -> None:
     bad = ~(np.isfinite(array) & (array >= 0))
     if bad.any():
         k = int(np.argmax(bad))
         raise InvalidProblemError(f"{name}[{k}]: expected a non-negative integer, got {array[k]}")
-    fractional = array != np.floor(array)
-    if fractional.any():
-        k = int(np.argmax(fractional))
-        raise InvalidProblemError(f"{name}[{k}]: expected an integer, got {array[k]}")
-    if array.sum() > MAX_TOTAL:
-        raise InvalidProblemError(f"{name}: expected a total of at most 2**52 units, got {array.sum():.6g}")
-    return array
+    k = int(np.argmax(array != np.floor(array)))
+    raise InvalidProblemError(f"{name}[{k}]: expected an integer, got {array[k]}")
 
 
-def check_dummy_value(dummy: ArrayLike, name: str, length: int) -> Floats:
-    """A scalar or (length,) dummy value as a finite float64 (length,) vector."""
+def check_dummy_value(dummy: ArrayLike, name: str, length: int) -> Floats | float:
+    """A dummy value: a finite number (returned as a float) or a finite (length,) float64 vector."""
     if isinstance(dummy, float | int) and math.isfinite(dummy):
-        return np.full(length, float(dummy))
+        return float(dummy)
     try:
         array = np.asarray(dummy, dtype=np.float64)
     except (TypeError, ValueError) as error:
         raise InvalidProblemError(f"{name}: expected a number or a 1-D array of numbers ({error})") from None
     if array.ndim == 0:
-        array = np.full(length, float(array))
-    elif array.shape != (length,):
+        if not math.isfinite(float(array)):
+            raise InvalidProblemError(f"{name}: expected a finite number, got {float(array)}")
+        return float(array)
+    if array.shape != (length,):
         raise InvalidProblemError(f"{name}: expected a number or shape ({length},), got shape {array.shape}")
     if not np.isfinite(array).all():
         k = int(np.argmax(~np.isfinite(array)))
@@ -71,7 +103,7 @@ def check_dummy_value(dummy: ArrayLike, name: str, length: int) -> Floats:
     return array
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(eq=False, slots=True)
 class BalancedProblem:
     """A balanced minimization ``min Σ (cost + shift)·x, x 1 = supply, xᵀ 1 = demand, x ≥ 0`` holding the real problem.
 
@@ -79,6 +111,8 @@ class BalancedProblem:
     maximization (the values for a minimization) minus their minimum ``shift``, with the dummy's in its last
     row (unmet demand) or column (unserved supply).  The shift changes no plan (every unit crosses one cell);
     it is there because POT's network simplex reports some problems with negative costs infeasible.
+    ``live`` is whether every supply and demand is positive (the network simplex needs no filtering);
+    ``small_totals`` whether Σa ≤ m and Σb ≤ n (necessary for an assignment); ``total`` the balanced total.
     """
 
     cost: Floats
@@ -90,35 +124,52 @@ class BalancedProblem:
     dummy_col: bool
     maximize: bool
     shift: float
+    live: bool
+    small_totals: bool = False
+    total: float = 0.0
 
 
 def balance(
-    value: Floats, supply: Floats, demand: Floats, maximize: bool, unserved_value: ArrayLike, unmet_value: ArrayLike
+    value: ArrayLike,
+    supply: ArrayLike,
+    demand: ArrayLike,
+    maximize: bool = True,
+    unserved_value: ArrayLike = 0.0,
+    unmet_value: ArrayLike = 0.0,
 ) -> BalancedProblem:
-    """Close an unbalanced problem with a dummy column (excess supply) or row (excess demand)."""
-    m, n = value.shape
-    excess = float(supply.sum() - demand.sum())
+    """Check a problem and close it with a dummy column (excess supply) or row (excess demand)."""
+    c, low, high = checked_value(value)
+    m, n = c.shape
+    a, total_supply, a_positive = checked_amounts(supply, "supply", m)
+    b, total_demand, b_positive = checked_amounts(demand, "demand", n)
+    unserved = check_dummy_value(unserved_value, "unserved_value", m)
+    unmet = check_dummy_value(unmet_value, "unmet_value", n)
+    excess = total_supply - total_demand
+    small = total_supply <= m and total_demand <= n
+    if excess == 0:
+        if maximize:
+            cost, shift = np.subtract(high, c), -high
+        else:
+            cost, shift = np.subtract(c, low), low
+        return BalancedProblem(
+            cost, a, b, m, n, False, False, maximize, shift, a_positive and b_positive, small, total_supply
+        )
     if excess > 0:
-        dummy = check_dummy_value(unserved_value, "unserved_value", m)
-        check_dummy_value(unmet_value, "unmet_value", n)
         cost = np.empty((m, n + 1))
-        cost[:, :n] = value
-        cost[:, n] = dummy
-        supply_out, demand_out = supply, np.append(demand, excess)
-    elif excess < 0:
-        check_dummy_value(unserved_value, "unserved_value", m)
-        dummy = check_dummy_value(unmet_value, "unmet_value", n)
-        cost = np.empty((m + 1, n))
-        cost[:m] = value
-        cost[m] = dummy
-        supply_out, demand_out = np.append(supply, -excess), demand
+        cost[:, :n] = c
+        cost[:, n] = unserved
+        a_out, b_out = a, np.append(b, excess)
+        live = a_positive and b_positive
+        total = total_supply
     else:
-        check_dummy_value(unserved_value, "unserved_value", m)
-        check_dummy_value(unmet_value, "unmet_value", n)
-        cost = np.array(value, dtype=np.float64, order="C")
-        supply_out, demand_out = supply, demand
+        cost = np.empty((m + 1, n))
+        cost[:m] = c
+        cost[m] = unmet
+        a_out, b_out = np.append(a, -excess), b
+        live = a_positive and b_positive
+        total = total_demand
     cost, shift = to_nonnegative_cost(cost, maximize)
-    return BalancedProblem(cost, supply_out, demand_out, m, n, excess < 0, excess > 0, maximize, shift)
+    return BalancedProblem(cost, a_out, b_out, m, n, excess < 0, excess > 0, maximize, shift, live, small, total)
 
 
 def to_nonnegative_cost(value: Floats, maximize: bool) -> tuple[Floats, float]:

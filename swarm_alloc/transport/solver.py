@@ -71,11 +71,7 @@ def solve_transport(
     """
     if method not in METHODS:
         raise InvalidProblemError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
-    c = check_value(value)
-    m, n = c.shape
-    a = check_amounts(supply, "supply", m)
-    b = check_amounts(demand, "demand", n)
-    problem = balance(c, a, b, maximize, unserved_value, unmet_value)
+    problem = balance(value, supply, demand, maximize, unserved_value, unmet_value)
     if warm_start is not None and method in ("auto", "network-simplex"):
         alpha_init, beta_init = _warm_potentials(problem, warm_start)
         return _solve_network_simplex(problem, alpha_init, beta_init)
@@ -85,21 +81,25 @@ def solve_transport(
 def solve_balanced(problem: BalancedProblem, method: str = "auto") -> TransportPlan:
     """Solve a checked, balanced problem by an exact ``method`` (not fictitious play)."""
     m, n = problem.m, problem.n
-    if m == 0 or n == 0 or problem.supply.sum() == 0:
+    if method == "network-simplex" or (method == "auto" and not problem.small_totals):
+        return _solve_network_simplex(problem, None, None)
+    if m == 0 or n == 0 or not problem.supply.any():
         return _empty_plan(problem)
     from swarm_alloc.transport.assignment import is_assignment
 
     real_supply, real_demand = problem.supply[:m], problem.demand[:n]
+    unit = is_assignment(real_supply, real_demand)
     if method == "auto":
-        method = "assignment" if is_assignment(real_supply, real_demand) else "network-simplex"
+        method = "assignment" if unit else "network-simplex"
     if method == "network-simplex":
         return _solve_network_simplex(problem, None, None)
     if method == "highs":
         from swarm_alloc.transport.highs import solve_lp
 
-        return _plan(problem, *solve_lp(problem.cost, problem.supply, problem.demand), "highs")
+        flows, total, alpha, beta = solve_lp(problem.cost, problem.supply, problem.demand)
+        return _plan(problem, np.rint(flows), total, alpha, beta, "highs")
     if method == "assignment":
-        if not is_assignment(real_supply, real_demand):
+        if not unit:
             name, amounts = ("supply", real_supply) if (real_supply > 1).any() else ("demand", real_demand)
             k = int(np.argmax(amounts > 1))
             raise InvalidProblemError(
@@ -116,25 +116,38 @@ def _solve_network_simplex(
 ) -> TransportPlan:
     from swarm_alloc.transport.network_simplex import emd
 
-    if problem.m == 0 or problem.n == 0 or problem.supply.sum() == 0:
+    if problem.live:
+        # the common case: no zero amounts to filter, and the balanced total is positive
+        if problem.m and problem.n:
+            return _plan(problem, *emd(problem.cost, problem.supply, problem.demand, alpha_init, beta_init, True))
+    elif problem.m == 0 or problem.n == 0 or not problem.supply.any():
         return _empty_plan(problem)
-    return _plan(problem, *emd(problem.cost, problem.supply, problem.demand, alpha_init, beta_init), "network-simplex")
+    else:
+        return _plan(problem, *emd(problem.cost, problem.supply, problem.demand, alpha_init, beta_init, False))
+    return _empty_plan(problem)
 
 
 def _plan(
-    problem: BalancedProblem, flows: Floats, total: float, alpha: Floats, beta: Floats, method: str
+    problem: BalancedProblem,
+    flows: Floats,
+    total: float,
+    alpha: Floats,
+    beta: Floats,
+    method: str = "network-simplex",
 ) -> TransportPlan:
-    """Strip the dummy, round the (integral) vertex flows, and turn minimization potentials into the plan's."""
+    """Strip the dummy, cast the integral vertex flows, and turn minimization potentials into the plan's."""
     m, n = problem.m, problem.n
-    total += problem.shift * float(problem.supply.sum())
-    alpha = alpha + problem.shift
-    x = np.rint(flows).astype(np.int64)
-    real = x[:m, :n]
-    unserved = x[:m, n] if problem.dummy_col else np.zeros(m, dtype=np.int64)
-    unmet = x[m, :n] if problem.dummy_row else np.zeros(n, dtype=np.int64)
+    total += problem.shift * problem.total
+    x = flows.astype(np.int64)
+    unserved = x[:m, n].copy() if problem.dummy_col else np.zeros(m, dtype=np.int64)
+    unmet = x[m, :n].copy() if problem.dummy_row else np.zeros(n, dtype=np.int64)
+    if problem.dummy_col or problem.dummy_row:
+        x = np.ascontiguousarray(x[:m, :n])
     if problem.maximize:
-        return TransportPlan(real, -total, -alpha[:m], -beta[:n], method, unserved, unmet, True)
-    return TransportPlan(real, total, alpha[:m].copy(), beta[:n].copy(), method, unserved, unmet, False)
+        u = np.subtract(-problem.shift, alpha[:m])
+        return TransportPlan(x, -total, u, np.negative(beta[:n]), method, unserved, unmet, True)
+    u = np.add(alpha[:m], problem.shift)
+    return TransportPlan(x, total, u, beta[:n].copy(), method, unserved, unmet, False)
 
 
 def _empty_plan(problem: BalancedProblem) -> TransportPlan:
@@ -195,7 +208,7 @@ class TransportSolver:
         # room for both dummies; the dummy × dummy cell never carries flow (one of them is always empty)
         cost = np.zeros((m + 1, n + 1))
         cost[:m, :n] = c
-        cost[:m, n] = check_dummy_value(unserved_value, "unserved_value", m)
+        cost[:m, n] = check_dummy_value(unserved_value, "unserved_value", m)  # broadcasts a scalar
         cost[m, :n] = check_dummy_value(unmet_value, "unmet_value", n)
         cost[m, n] = cost[:m, :n].max(initial=0.0) if maximize else cost[:m, :n].min(initial=0.0)
         self._cost, self._shift = to_nonnegative_cost(cost, maximize)
@@ -225,10 +238,12 @@ class TransportSolver:
         excess = float(a.sum() - b.sum())
         full_a = np.append(a, max(-excess, 0.0))
         full_b = np.append(b, max(excess, 0.0))
-        problem = BalancedProblem(self._cost, full_a, full_b, m, n, True, True, self._maximize, self._shift)
-        if m == 0 or n == 0 or a.sum() == 0 or b.sum() == 0:
+        problem = BalancedProblem(
+            self._cost, full_a, full_b, m, n, True, True, self._maximize, self._shift, False, False, float(full_a.sum())
+        )
+        if m == 0 or n == 0 or not a.any() or not b.any():
             return _empty_plan(_shrink(problem, excess))
-        flows, total, alpha, beta = emd(self._cost, full_a, full_b, self._alpha, self._beta)
+        flows, total, alpha, beta = emd(self._cost, full_a, full_b, self._alpha, self._beta, False)
         self._alpha, self._beta = alpha, beta
         return _plan(problem, flows, total, alpha, beta, "network-simplex")
 
@@ -248,4 +263,7 @@ def _shrink(problem: BalancedProblem, excess: float) -> BalancedProblem:
         excess > 0,
         problem.maximize,
         problem.shift,
+        False,
+        False,
+        problem.total,
     )
