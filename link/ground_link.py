@@ -549,8 +549,11 @@ class GroundLink:
     def on_datagram(self, data: bytes, address: Address) -> None:
         """Transport callback: one UDP datagram from ``address``."""
         now = self._clock.now()
+        messages = self._codec.decode_datagram(data)
+        if messages and self._transport is not None:
+            self._transport.remember(address)
         dispatch = self._dispatch
-        for message in self._codec.decode_datagram(data):
+        for message in messages:
             dispatch(message, address, now)
 
     def on_stream(self, data: bytes) -> None:

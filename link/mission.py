@@ -232,7 +232,8 @@ def items_equivalent(sent: MissionItem, received: MissionItem) -> bool:
 
     Frames compare by meaning (GLOBAL_RELATIVE_ALT_INT == GLOBAL_RELATIVE_ALT, as ArduPilot returns them);
     float fields compare within float32 rounding; ``current`` is ignored (it moves as the mission runs); a
-    return-to-launch item's frame and position are ignored; float-frame coordinates within 1e-7° (≈1 cm).
+    return-to-launch item's frame and position are ignored; coordinates agree within 1 unit (1e-7°, ≈1 cm) in
+    INT frames, within float32 rounding (≈0.3 m) when the received frame is a float one.
     """
     if sent.seq != received.seq or sent.command != received.command:
         return False
@@ -246,7 +247,11 @@ def items_equivalent(sent: MissionItem, received: MissionItem) -> bool:
         return True
     if a.frame != b.frame:
         return False
-    return abs(a.x - b.x) <= 1 and abs(a.y - b.y) <= 1 and _float_equal(a.z, b.z)
+    # INT frames carry exact ints; a float frame may have travelled as float32 degrees (one ulp ≈ 2^-23 relative)
+    float_frame = received.frame not in _INT_TO_FLOAT_FRAME
+    tol_x = 1 + (abs(a.x) * 2**-23 if float_frame else 0)
+    tol_y = 1 + (abs(a.y) * 2**-23 if float_frame else 0)
+    return abs(a.x - b.x) <= tol_x and abs(a.y - b.y) <= tol_y and _float_equal(a.z, b.z)
 
 
 def mission_checksum(items: Sequence[MissionItem]) -> int:

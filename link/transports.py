@@ -2,7 +2,7 @@
 
 =============================  ======================================================================
 ``udpin:HOST:PORT``            bind a UDP socket (port 0: any free port, see ``local_port``); answers every
-                               peer it has heard, so one socket serves a whole swarm
+                               peer that sent it valid packets, so one socket serves a whole swarm
 ``udpout:HOST:PORT``           send UDP to a fixed peer (from an ephemeral local port)
 ``tcp:HOST:PORT``              connect to a TCP server (what SITL autopilots offer)
 ``serial:DEVICE:BAUD``         a serial port, e.g. ``serial:/dev/ttyUSB0:57600`` (telemetry radios), raw 8N1
@@ -17,7 +17,6 @@ from __future__ import annotations
 import asyncio
 import os
 import socket
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -99,22 +98,22 @@ class Transport:
         raise NotImplementedError
 
     def peers(self) -> tuple[Address, ...]:
-        """Addresses heard from (udpin) or the fixed peer; empty for serial."""
+        """The peers ``send(data)`` reaches: those remembered (udpin) or the fixed peer; empty for serial."""
         return ()
+
+    def remember(self, address: Address) -> None:
+        """Add a peer that sent valid packets (udpin answers every such peer); others ignore it."""
 
     def close(self) -> None:
         raise NotImplementedError
 
 
 class _UdpProtocol(asyncio.DatagramProtocol):
-    def __init__(self, receiver: Receiver, on_peer: Callable[[Address], None]) -> None:
+    def __init__(self, receiver: Receiver) -> None:
         self._receiver = receiver
-        self._on_peer = on_peer
 
     def datagram_received(self, data: bytes, addr: tuple[str | int, ...]) -> None:
-        address = (str(addr[0]), int(addr[1]))
-        self._on_peer(address)
-        self._receiver.on_datagram(data, address)
+        self._receiver.on_datagram(data, (str(addr[0]), int(addr[1])))
 
     def error_received(self, exc: Exception) -> None:
         pass  # ICMP port unreachable from a peer that went away: nothing to do
@@ -131,7 +130,7 @@ class _UdpTransport(Transport):
         if endpoint.kind == "udpout":
             self._peers[(endpoint.host, endpoint.port)] = None
 
-    def _heard(self, address: Address) -> None:
+    def remember(self, address: Address) -> None:
         if address not in self._peers:
             self._peers[address] = None
 
@@ -141,7 +140,7 @@ class _UdpTransport(Transport):
         try:
             if endpoint.kind == "udpin":
                 transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _UdpProtocol(receiver, self._heard), local_addr=(endpoint.host, endpoint.port)
+                    lambda: _UdpProtocol(receiver), local_addr=(endpoint.host, endpoint.port)
                 )
             else:
                 family = socket.AF_INET6 if ":" in endpoint.host else socket.AF_INET
@@ -149,7 +148,7 @@ class _UdpTransport(Transport):
                 if endpoint.host.startswith("127.") or endpoint.host in ("localhost", "::1"):
                     local = "::1" if family == socket.AF_INET6 else "127.0.0.1"
                 transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _UdpProtocol(receiver, self._heard), local_addr=(local, 0), family=family
+                    lambda: _UdpProtocol(receiver), local_addr=(local, 0), family=family
                 )
         except OSError as error:
             raise TransportError(f"{endpoint.kind}:{endpoint.host}:{endpoint.port}", str(error)) from error

@@ -1,0 +1,219 @@
+"""GroundLink over real UDP on 127.0.0.1 against independent peers: MAVSDK as the autopilot, pymavlink sockets."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from link import (
+    DuplicateSystemId,
+    GroundLink,
+    LinkTimeout,
+    MissionItemReached,
+    StatusText,
+    TransferCancelled,
+    UnknownVehicle,
+    VehicleFound,
+    VehicleLost,
+)
+
+pytestmark = pytest.mark.timeout(120)
+
+
+async def test_a_200_item_upload_to_mavsdk_arrives_identical(mavsdk_vehicle: Any, make_waypoints: Any) -> None:
+    items = make_waypoints(200)
+    async with GroundLink("udpin:127.0.0.1:0") as gl:
+        assert gl.local_port
+        async with mavsdk_vehicle(gl.local_port, 7) as (_, incoming):
+            await gl.wait_vehicle(7, timeout=10)
+            result = await gl.upload_mission(7, items)
+            assert result.count == 200 and not result.skipped
+            _, plan = await asyncio.wait_for(incoming.get(), 10)
+            got = plan.mission_items
+            assert len(got) == 200
+            for ours, theirs in zip(items, got, strict=True):
+                assert (theirs.seq, theirs.frame, theirs.command, theirs.current, theirs.autocontinue) == (
+                    ours.seq, ours.frame, ours.command, ours.current, ours.autocontinue)
+                assert (theirs.x, theirs.y, theirs.z, theirs.param1) == (ours.x, ours.y, ours.z, ours.param1)
+            downloaded = await gl.download_mission(7)
+            assert downloaded == items
+
+
+async def test_uploads_to_several_vehicles_run_concurrently(mavsdk_vehicle: Any, make_waypoints: Any) -> None:
+    async with GroundLink("udpin:127.0.0.1:0") as gl:
+        port = gl.local_port
+        assert port
+        async with mavsdk_vehicle(port, 11) as (_, q11), mavsdk_vehicle(port, 12) as (_, q12), \
+                mavsdk_vehicle(port, 13) as (_, q13):
+            await asyncio.gather(*(gl.wait_vehicle(s, 10) for s in (11, 12, 13)))
+            missions = {s: make_waypoints(50 + s, lat=40.0 + s) for s in (11, 12, 13)}
+            results = await asyncio.gather(*(gl.upload_mission(s, missions[s]) for s in missions))
+            assert [r.count for r in results] == [61, 62, 63]
+            for sysid, queue in ((11, q11), (12, q12), (13, q13)):
+                _, plan = await asyncio.wait_for(queue.get(), 10)
+                assert [i.x for i in plan.mission_items] == [i.x for i in missions[sysid]]
+            # two transfers for one vehicle queue up instead of colliding
+            first, second = await asyncio.gather(
+                gl.upload_mission(11, missions[12], skip_unchanged=False), gl.download_mission(11)
+            )
+            assert first.count == 62 and len(second) == 62
+
+
+async def test_garbage_datagrams_during_an_upload_crash_nothing(mavsdk_vehicle: Any, make_waypoints: Any,
+                                                                 udp_peer: Any) -> None:
+    rng = np.random.default_rng(5)
+    items = make_waypoints(200)
+    async with GroundLink("udpin:127.0.0.1:0") as gl:
+        port = gl.local_port
+        async with mavsdk_vehicle(port, 7) as (_, incoming), udp_peer(port, 7) as attacker:
+            await gl.wait_vehicle(7, 10)
+            valid = attacker.wire(mavlink.MAVLink_mission_request_int_message(255, 190, 3, 0))
+            bad_crc = bytearray(valid)
+            bad_crc[-1] ^= 0xFF
+            junk = [bytes(rng.integers(0, 256, int(rng.integers(1, 300)), dtype=np.uint8)) for _ in range(100)]
+            junk += [bytes([0xFD]) + bytes(rng.integers(0, 256, 40, dtype=np.uint8)) for _ in range(50)]
+            junk += [valid[: int(rng.integers(1, len(valid)))] for _ in range(50)] + [bytes(bad_crc)] * 50
+
+            async def fire() -> None:
+                for datagram in junk:
+                    attacker.send_bytes(datagram)
+                    await asyncio.sleep(0)
+
+            upload = asyncio.create_task(gl.upload_mission(7, items))
+            await asyncio.gather(fire(), upload)
+            _, plan = await asyncio.wait_for(incoming.get(), 10)
+            assert len(plan.mission_items) == 200
+            stats = gl.stats()
+            assert stats.bad_packets >= 100 and stats.bad_bytes > 0
+            assert await gl.download_mission(7) == items
+
+
+async def test_wait_vehicle_times_out_and_unknown_vehicles_are_refused(make_waypoints: Any) -> None:
+    async with GroundLink("udpin:127.0.0.1:0") as gl:
+        with pytest.raises(LinkTimeout, match="system 42"):
+            await gl.wait_vehicle(42, timeout=0.2)
+        with pytest.raises(UnknownVehicle, match="42"):
+            await gl.upload_mission(42, make_waypoints(2))
+        with pytest.raises(UnknownVehicle):
+            gl.telemetry(42)
+
+
+async def test_telemetry_view_and_events_from_a_vehicle(udp_peer: Any, wait_until: Any) -> None:
+    async with GroundLink("udpin:127.0.0.1:0", lost_after_s=0.5) as gl:
+        events = gl.events()
+        async with udp_peer(gl.local_port, 3) as peer:
+            armed_auto = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+            peer.send(mavlink.MAVLink_heartbeat_message(2, 3, armed_auto, 3, 4, 3))
+            peer.send(mavlink.MAVLink_global_position_int_message(1000, 473977000, 85456000, 510000, 20500, 300, 400,
+                                                                  0, 9000))
+            peer.send(mavlink.MAVLink_sys_status_message(0, 0, 0, 0, 15800, 100, 73, 0, 0, 0, 0, 0, 0))
+            peer.send(mavlink.MAVLink_named_value_float_message(1200, b"demand.0", 4.5))
+            peer.send(mavlink.MAVLink_named_value_float_message(1300, b"demand.2", 1.25))
+            peer.send(mavlink.MAVLink_mission_current_message(2, 5, 2, 1))
+            peer.send(mavlink.MAVLink_mission_item_reached_message(1))
+            peer.send(mavlink.MAVLink_mission_item_reached_message(1))  # repeated: one event
+            peer.send(mavlink.MAVLink_statustext_message(4, b"Low battery", 0, 0))
+            await wait_until(lambda: 3 in gl.vehicles() and gl.telemetry(3).named_values.get("demand.2") is not None)
+            t = gl.telemetry(3)
+            assert t.connected and t.armed and t.mode == "AUTO" and t.system_status == 4
+            assert t.lat_deg == pytest.approx(47.3977) and t.lon_deg == pytest.approx(8.5456)
+            assert t.rel_alt_m == pytest.approx(20.5) and t.alt_msl_m == pytest.approx(510.0)
+            assert t.heading_deg == pytest.approx(90.0) and t.ground_speed_m_s == pytest.approx(5.0)
+            assert t.battery_remaining_pct == 73 and t.battery_voltage_v == pytest.approx(15.8)
+            assert t.mission_seq == 2 and t.mission_total == 5 and t.items_reached == (1,)
+            assert t.named_values["demand.0"].value == pytest.approx(4.5)
+            assert t.named_values["demand.0"].time_boot_ms == 1200
+            # the station's heartbeat reaches the vehicle
+            await wait_until(lambda: bool(peer.of_type("HEARTBEAT")))
+            assert peer.of_type("HEARTBEAT")[0].type == mavlink.MAV_TYPE_GCS
+            # silence: lost; heard again: found
+            await wait_until(lambda: not gl.telemetry(3).connected, timeout=3)
+            peer.heartbeat()
+            await wait_until(lambda: gl.telemetry(3).connected)
+        kinds = [type(e) for e in events.pending()]
+        assert kinds.count(VehicleFound) == 2 and kinds.count(VehicleLost) == 1
+        assert kinds.count(MissionItemReached) == 1 and StatusText in kinds
+
+
+async def test_two_vehicles_with_one_system_id_are_reported(udp_peer: Any, wait_until: Any) -> None:
+    async with GroundLink("udpin:127.0.0.1:0") as gl:
+        events = gl.events()
+        async with udp_peer(gl.local_port, 5) as a, udp_peer(gl.local_port, 5) as b:
+            a.heartbeat()
+            b.heartbeat()
+            await wait_until(lambda: any(isinstance(e, DuplicateSystemId) for e in list(events._queue)))
+            duplicate = next(e for e in events.pending() if isinstance(e, DuplicateSystemId))
+            assert duplicate.sysid == 5 and len(duplicate.addresses) == 2
+
+
+async def test_an_upload_to_a_silent_vehicle_can_be_cancelled(udp_peer: Any, make_waypoints: Any,
+                                                               wait_until: Any) -> None:
+    async with GroundLink("udpin:127.0.0.1:0") as gl, udp_peer(gl.local_port, 4) as peer:
+        peer.heartbeat()
+        await gl.wait_vehicle(4, 5)
+        task = asyncio.create_task(gl.upload_mission(4, make_waypoints(3)))
+        await wait_until(lambda: bool(peer.of_type("MISSION_COUNT")))
+        peer.send(mavlink.MAVLink_mission_request_int_message(255, 190, 0, 0))
+        await wait_until(lambda: bool(peer.of_type("MISSION_ITEM_INT")))
+        assert gl.cancel_transfer(4)
+        with pytest.raises(TransferCancelled):
+            await task
+        await wait_until(lambda: bool(peer.of_type("MISSION_ACK")))
+        assert peer.of_type("MISSION_ACK")[-1].type == mavlink.MAV_MISSION_OPERATION_CANCELLED
+        # cancelling the awaiting task tells the vehicle too
+        task = asyncio.create_task(gl.download_mission(4))
+        await wait_until(lambda: bool(peer.of_type("MISSION_REQUEST_LIST")))
+        peer.send(mavlink.MAVLink_mission_count_message(255, 190, 4, 0))
+        await wait_until(lambda: bool(peer.of_type("MISSION_REQUEST_INT")))
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+        await wait_until(lambda: len(peer.of_type("MISSION_ACK")) == 2)
+
+
+async def test_signed_link_rejects_unsigned_wrong_key_and_replayed_packets(udp_peer: Any, wait_until: Any) -> None:
+    key = bytes(range(32))
+    async with GroundLink("udpin:127.0.0.1:0", sign_key=key) as gl:
+        port = gl.local_port
+        async with udp_peer(port, 8) as unsigned, udp_peer(port, 9, sign_key=bytes(32)) as wrong, \
+                udp_peer(port, 10, sign_key=key) as good:
+            unsigned.heartbeat()
+            wrong.heartbeat()
+            first = good.heartbeat()
+            await gl.wait_vehicle(10, 5)
+            await wait_until(lambda: gl.stats().bad_signatures >= 2)
+            assert set(gl.vehicles()) == {10}
+            good.heartbeat()
+            await wait_until(lambda: gl.stats().packets_in >= 2)
+            before = gl.stats().bad_signatures
+            good.send_bytes(first)  # a replay: its timestamp is not newer than the last one seen
+            await wait_until(lambda: gl.stats().bad_signatures == before + 1)
+            # what the station sends is signed with the key
+            await wait_until(lambda: bool(good.of_type("HEARTBEAT")))
+            assert good.of_type("HEARTBEAT")[0]._signed
+            assert not unsigned.of_type("HEARTBEAT")
+
+
+async def test_tlog_records_all_traffic_readably_by_mavlogdump(mavsdk_vehicle: Any, make_waypoints: Any,
+                                                                 tmp_path: Path) -> None:
+    path = tmp_path / "flight.tlog"
+    async with GroundLink("udpin:127.0.0.1:0", tlog=path) as gl, mavsdk_vehicle(gl.local_port, 7):
+        await gl.wait_vehicle(7, 10)
+        await gl.upload_mission(7, make_waypoints(5))
+    script = Path(sys.executable).with_name("mavlogdump.py")
+    env = {**os.environ, "MAVLINK20": "1"}
+    out = subprocess.run([sys.executable, str(script), "--types", "MISSION_ITEM_INT,MISSION_COUNT,HEARTBEAT",
+                          str(path)], capture_output=True, text=True, env=env, timeout=60, check=True).stdout
+    lines = out.splitlines()
+    assert sum("MISSION_ITEM_INT" in line for line in lines) == 5
+    assert sum("MISSION_COUNT" in line for line in lines) == 1
+    assert any("HEARTBEAT" in line and "type : 6," in line for line in lines)  # ours (MAV_TYPE_GCS)
+    assert any("HEARTBEAT" in line and "type : 6," not in line for line in lines)  # the vehicle's
