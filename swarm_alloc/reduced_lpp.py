@@ -41,7 +41,8 @@ def reduced_matrix(value: ArrayLike) -> Floats:
     c = np.asarray(value, dtype=np.float64)
     if c.ndim != 2 or 0 in c.shape:
         raise InvalidProblemError(f"value: expected a non-empty 2-D array, got shape {c.shape}")
-    return c[0, 0] - c[1:, :1] - c[:1, 1:] + c[1:, 1:]
+    reduced: Floats = c[0, 0] - c[1:, :1] - c[:1, 1:] + c[1:, 1:]
+    return reduced
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,7 +123,8 @@ def solve_reduced_lpp(reduced: ReducedLPP) -> Floats:
     )
     if result.status != 0:
         raise InvalidProblemError(f"reduced LPP: expected a solvable problem, got: {result.message}")
-    return np.rint(np.asarray(result.x)).reshape(shape)
+    x_tilde: Floats = np.rint(np.asarray(result.x, dtype=np.float64)).reshape(shape)
+    return x_tilde
 
 
 @dataclass(frozen=True, eq=False)
