@@ -1,0 +1,153 @@
+"""Transports from URLs: parsing, TCP and serial (a real pseudo-terminal) streams, udpout; the public API."""
+
+from __future__ import annotations
+
+import asyncio
+import os
+from typing import Any
+
+import pytest
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+import link
+from link import GroundLink, TransportError, parse_url
+
+pytestmark = pytest.mark.timeout(60)
+
+
+def _telemetry_bytes(sysid: int) -> bytes:
+    mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=1)
+    out = b""
+    for message in (
+        mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3),
+        mavlink.MAVLink_global_position_int_message(5, 100000000, 200000000, 1000, 2000, 0, 0, 0, 0),
+        mavlink.MAVLink_named_value_float_message(5, b"demand.1", 2.5),
+    ):
+        out += message.pack(mav)
+        mav.seq += 1
+    return out
+
+
+@pytest.mark.parametrize(
+    ("url", "kind", "host", "port"),
+    [
+        ("udpin:0.0.0.0:14550", "udpin", "0.0.0.0", 14550),
+        ("udpin://127.0.0.1:0", "udpin", "127.0.0.1", 0),
+        ("udpout:10.0.0.2:14555", "udpout", "10.0.0.2", 14555),
+        ("tcp:127.0.0.1:5760", "tcp", "127.0.0.1", 5760),
+        ("udpin:[::1]:0", "udpin", "::1", 0),
+    ],
+)
+def test_urls_parse(url: str, kind: str, host: str, port: int) -> None:
+    endpoint = parse_url(url)
+    assert (endpoint.kind, endpoint.host, endpoint.port) == (kind, host, port)
+
+
+def test_serial_url_parses_device_and_baud() -> None:
+    endpoint = parse_url("serial:/dev/ttyUSB0:57600")
+    assert (endpoint.kind, endpoint.device, endpoint.baud) == ("serial", "/dev/ttyUSB0", 57600)
+
+
+@pytest.mark.parametrize(
+    ("url", "says"),
+    [
+        ("14550", "KIND"),
+        ("carrier-pigeon:1:2", "unknown transport"),
+        ("udpin:127.0.0.1", "HOST:PORT"),
+        ("udpin:127.0.0.1:99999", "port number"),
+        ("tcp:127.0.0.1:0", "peer's port"),
+        ("serial:/dev/ttyUSB0:12345", "baud"),
+        ("serial:57600", "DEVICE:BAUD"),
+    ],
+)
+def test_bad_urls_say_what_is_wrong(url: str, says: str) -> None:
+    with pytest.raises(TransportError, match=says) as caught:
+        parse_url(url)
+    assert caught.value.url == url
+
+
+async def test_an_unopenable_endpoint_is_a_transport_error() -> None:
+    with pytest.raises(TransportError):
+        async with GroundLink("serial:/nonexistent/tty:57600"):
+            pass
+
+
+async def test_tcp_transport_parses_packets_split_across_reads(wait_until: Any) -> None:
+    got_from_station = bytearray()
+
+    async def serve(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        data = _telemetry_bytes(4)
+        for i in range(0, len(data), 7):  # a stream cut at arbitrary places
+            writer.write(data[i : i + 7])
+            await writer.drain()
+            await asyncio.sleep(0.001)
+        got_from_station.extend(await reader.read(1000))
+        writer.close()
+
+    server = await asyncio.start_server(serve, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    async with server, GroundLink(f"tcp:127.0.0.1:{port}") as gl:
+        await gl.wait_vehicle(4, 5)
+        await wait_until(lambda: "demand.1" in gl.telemetry(4).named_values)
+        assert gl.telemetry(4).lat_deg == pytest.approx(10.0) and gl.telemetry(4).autopilot == 12
+        await wait_until(lambda: len(got_from_station) > 0)
+        parser = mavlink.MAVLink(None)
+        assert parser.parse_buffer(bytes(got_from_station))[0].get_type() == "HEARTBEAT"
+        await wait_until(lambda: not gl.telemetry(4).connected)  # the server hung up: the vehicle is lost
+
+
+async def test_serial_transport_over_a_pseudo_terminal(wait_until: Any) -> None:
+    master, slave = os.openpty()
+    try:
+        async with GroundLink(f"serial:{os.ttyname(slave)}:57600") as gl:
+            os.write(master, _telemetry_bytes(6))
+            await gl.wait_vehicle(6, 5)
+            await wait_until(lambda: "demand.1" in gl.telemetry(6).named_values)
+            assert gl.telemetry(6).rel_alt_m == pytest.approx(2.0)
+            # the station's heartbeat goes out on the serial line
+            loop = asyncio.get_running_loop()
+            os.set_blocking(master, False)
+            received = bytearray()
+            end = loop.time() + 3
+            while loop.time() < end and not received:
+                try:
+                    received += os.read(master, 1000)
+                except BlockingIOError:
+                    await asyncio.sleep(0.05)
+            parsed = mavlink.MAVLink(None).parse_buffer(bytes(received)) or []
+            assert parsed and parsed[0].get_type() == "HEARTBEAT" and parsed[0].type == mavlink.MAV_TYPE_GCS
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+async def test_udpout_sends_to_its_peer_from_the_start(udp_peer: Any, wait_until: Any) -> None:
+    loop = asyncio.get_running_loop()
+    received: list[bytes] = []
+
+    class Sink(asyncio.DatagramProtocol):
+        def datagram_received(self, data: bytes, addr: Any) -> None:
+            received.append(data)
+
+    transport, _ = await loop.create_datagram_endpoint(Sink, local_addr=("127.0.0.1", 0))
+    port = transport.get_extra_info("sockname")[1]
+    try:
+        async with GroundLink(f"udpout:127.0.0.1:{port}") as gl:
+            assert gl.local_port
+            await wait_until(lambda: bool(received))
+            assert mavlink.MAVLink(None).parse_buffer(received[0])[0].get_type() == "HEARTBEAT"
+    finally:
+        transport.close()
+
+
+def test_the_public_api_is_pinned() -> None:
+    assert set(link.__all__) >= {
+        "GroundLink", "MissionItem", "LinkError", "LinkTimeout", "MissionRejected", "LocalProtocolError",
+        "RemoteProtocolError", "Clock", "FakeClock", "VehicleTelemetry", "NamedValue", "VehicleFound", "VehicleLost",
+        "MissionItemReached", "StatusText", "DuplicateSystemId", "UploadResult",
+    }
+    for name in link.__all__:
+        assert hasattr(link, name), name
+    assert issubclass(link.LinkTimeout, link.LinkError) and issubclass(link.InvalidMission, link.LocalProtocolError)
+    error = link.MissionRejected(4, 3, "count")
+    assert (error.result, error.sysid, error.stage) == (4, 3, "count") and "NO_SPACE" in str(error)
