@@ -5,13 +5,34 @@ the application layer (the ground-station process, the CLI, persistence, replays
 """
 
 from swarm_alloc.errors import InputFileError, InvalidProblemError, SwarmAllocError
+from swarm_alloc.mission_file import Mission, WorkUnit, find_mission, load_mission, parse_mission, work_units
+from swarm_alloc.situation import DemandReading, DroneSnapshot, FleetSnapshot, Situation, SituationBuilder
+from swarm_alloc.smoothing import DemandSmoother, Reading
 from swarm_alloc.transport import TransportPlan, TransportSolver, solve_transport
+from swarm_alloc.value_model import OperatorTruth, operator_truth, prior_matrix, value_matrix
 
 __all__ = [
+    "DemandReading",
+    "DemandSmoother",
+    "DroneSnapshot",
+    "FleetSnapshot",
     "InputFileError",
     "InvalidProblemError",
+    "Mission",
+    "OperatorTruth",
+    "Reading",
+    "Situation",
+    "SituationBuilder",
     "SwarmAllocError",
     "TransportPlan",
     "TransportSolver",
+    "WorkUnit",
+    "find_mission",
+    "load_mission",
+    "operator_truth",
+    "parse_mission",
+    "prior_matrix",
     "solve_transport",
+    "value_matrix",
+    "work_units",
 ]

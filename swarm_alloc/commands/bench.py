@@ -8,7 +8,9 @@ from __future__ import annotations
 import argparse
 
 #: benchmark name → (module, one-line help)
-BENCHES: dict[str, tuple[str, str]] = {}
+BENCHES: dict[str, tuple[str, str]] = {
+    "smoothing": ("swarm_alloc.bench.smoothing", "sensed demand: RMSE and plan regret, raw against Kalman-smoothed"),
+}
 
 
 def configure(parser: argparse.ArgumentParser) -> None:

@@ -1,0 +1,286 @@
+"""Kalman smoothing of sensed demand: one filter per task class, fusing every drone's reading.
+
+Each drone reports the open work of each class it senses (``demand.k``), truth plus Gaussian noise of σ_z,
+with dropouts. The smoother keeps, per class i, a filterpy ``KalmanFilter`` with the state
+
+    model "level":  x = [ℓ]          (open units)
+    model "trend":  x = [ℓ, ṫ]       (open units, net arrival rate in units/s)
+
+and between two instants dt apart (``predict``)::
+
+    x ← F x + B u          F = [1] or [[1, dt], [0, 1]],  B = [1] or [1, 0]ᵀ,  u = −(units done in dt)
+    P ← F P Fᵀ + Q         Q = q²·dt (level) or filterpy's discrete white noise of the rate (trend)
+
+where q = ``process_sigma`` (units/√s) and u is the work the fleet is known to have completed (from
+MISSION_ITEM_REACHED), so the filter need not learn the drops it caused itself. Each reading z (``update``)::
+
+    y = z − H x,  S = H P Hᵀ + σ_z²,  K = P Hᵀ S⁻¹,  x ← x + K y,  P ← (I − K H) P
+
+Readings are fused one at a time in time order (equivalent to one stacked update for independent noise), each
+after a prediction to its own time. A reading whose innovation exceeds ``gate_sigma``·√S is rejected as an
+outlier (counted) — unless ``gate_reset`` readings in a row are rejected on the same side and agree with
+each other (within ``gate_sigma``·σ_z of their mean), which means the
+demand jumped (a burst of new work, a failed sensor's last value) rather than an outlier: the level is then
+re-initialized from those readings. After each update the level is projected onto ℓ ≥ 0 (open work is never
+negative). A class without readings carries its prediction (``update(None)``). Readings already fused
+— the same (drone, class, time) seen again in the next snapshot — are skipped, so the caller may pass the
+latest telemetry as often as it likes. A class is unknown (level NaN) until its first reading, which
+initializes it. Levels are reported clipped at 0 (open work is never negative).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm_alloc.errors import InvalidProblemError
+
+#: the smoothing models
+MODELS = ("level", "trend")
+#: the uncertainty of the trend model's arrival rate before anything is known, units/s
+INITIAL_RATE_SIGMA = 0.05
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One sensed-demand reading: drone ``sysid`` saw ``value`` open units of class ``class_index`` at
+    ``time_s`` (s, the station's clock)."""
+
+    sysid: int
+    class_index: int
+    value: float
+    time_s: float
+
+
+class DemandSmoother:
+    """One Kalman filter per task class over the readings of every drone.
+
+    ``measurement_sigma`` σ_z (units) is the sensors' noise; ``process_sigma`` q (units/√s) how fast true
+    demand wanders beyond the completions passed as ``done``; ``gate_sigma`` rejects outliers (0 = off);
+    ``initial_sigma`` (units) is the uncertainty given to a level initialized from a single reading — by
+    default σ_z; ``rate_sigma`` r (units/s per √s) how fast the trend model's arrival rate wanders.
+    """
+
+    def __init__(
+        self,
+        n_classes: int,
+        *,
+        model: str = "level",
+        measurement_sigma: float = 1.0,
+        process_sigma: float = 0.05,
+        gate_sigma: float = 5.0,
+        initial_sigma: float | None = None,
+        rate_sigma: float = 0.001,
+        gate_reset: int = 3,
+    ) -> None:
+        if model not in MODELS:
+            raise InvalidProblemError(f"model: expected one of {', '.join(MODELS)}, got {model!r}")
+        if n_classes < 0:
+            raise InvalidProblemError(f"n_classes: expected >= 0, got {n_classes}")
+        for name, value in (("measurement_sigma", measurement_sigma), ("process_sigma", process_sigma)):
+            if not (math.isfinite(value) and value > 0):
+                raise InvalidProblemError(f"{name}: expected a number > 0, got {value!r}")
+        self.model = model
+        self.measurement_sigma = float(measurement_sigma)
+        self.process_sigma = float(process_sigma)
+        self.gate_sigma = float(gate_sigma)
+        self.initial_sigma = float(initial_sigma if initial_sigma is not None else measurement_sigma)
+        self.rate_sigma = float(rate_sigma)
+        self.gate_reset = int(gate_reset)
+        # filterpy (and the scipy it imports) is loaded only when a smoother is built: ~0.6 s of import
+        from filterpy.common import Q_continuous_white_noise
+        from filterpy.kalman import KalmanFilter
+
+        self._q_rate = Q_continuous_white_noise
+        dim = 1 if model == "level" else 2
+        self._filters = [KalmanFilter(dim_x=dim, dim_z=1) for _ in range(n_classes)]
+        for kf in self._filters:
+            kf.H = np.eye(1, dim)
+            kf.R = np.array([[self.measurement_sigma**2]])
+            kf.B = np.eye(dim, 1)
+        self._known = [False] * n_classes
+        self._rejected: list[list[float]] = [[] for _ in range(n_classes)]
+        self._time: float | None = None
+        self._last_seen: dict[tuple[int, int], float] = {}
+        self.fused = 0
+        self.rejected = 0
+        self.skipped = 0
+
+    @property
+    def n_classes(self) -> int:
+        return len(self._filters)
+
+    @property
+    def time_s(self) -> float | None:
+        """The instant the filters were last advanced to (s), or None before the first step."""
+        return self._time
+
+    def _predict(self, kf: Any, dt: float, done: float) -> None:
+        if self.model == "level":
+            f = np.array([[1.0]])
+            q = np.array([[self.process_sigma**2 * dt]])
+        else:
+            f = np.array([[1.0, dt], [0.0, 1.0]])
+            # level noise q²·dt plus a rate that wanders as continuous white noise of density r²
+            q = np.diag([self.process_sigma**2 * dt, 0.0])
+            if dt > 0:
+                q = q + self._q_rate(dim=2, dt=dt, spectral_density=self.rate_sigma**2)
+        # x ← F x + B u,  P ← F P Fᵀ + Q
+        kf.predict(u=np.array([[-done]]), F=f, Q=q)
+
+    def _advance(self, t: float, done: Sequence[float]) -> None:
+        """Predict every known class from the present to ``t``, applying the completions ``done``."""
+        dt = 0.0 if self._time is None else max(0.0, t - self._time)
+        for i, kf in enumerate(self._filters):
+            if self._known[i]:
+                self._predict(kf, dt, float(done[i]))
+        self._time = t
+
+    def step(
+        self, time_s: float, readings: Iterable[Reading] = (), *, done: Sequence[float] | None = None
+    ) -> NDArray[np.float64]:
+        """Advance every filter to ``time_s`` fusing the new ``readings``; return the levels (m,), NaN where
+        a class has never been read. ``done`` (m,) are the units completed since the previous step."""
+        if done is not None and len(done) != self.n_classes:
+            raise InvalidProblemError(f"done: expected {self.n_classes} values, got {len(done)}")
+        fresh: list[Reading] = []
+        for r in readings:
+            if not 0 <= r.class_index < self.n_classes:
+                raise InvalidProblemError(f"readings: class_index {r.class_index} outside 0..{self.n_classes - 1}")
+            key = (r.sysid, r.class_index)
+            if not math.isfinite(r.value) or (key in self._last_seen and r.time_s <= self._last_seen[key]):
+                self.skipped += 1
+                continue
+            self._last_seen[key] = r.time_s
+            fresh.append(r)
+        fresh.sort(key=lambda r: r.time_s)
+        pending = list(done) if done is not None else [0.0] * self.n_classes
+        for r in fresh:
+            # fuse each reading at its own time, never before the filters' present
+            t = r.time_s if self._time is None else max(r.time_s, self._time)
+            self._advance(t, pending)
+            pending = [0.0] * self.n_classes
+            self._fuse(r)
+        self._advance(time_s if self._time is None else max(time_s, self._time), pending)
+        for i, kf in enumerate(self._filters):
+            if self._known[i] and not any(r.class_index == i for r in fresh):
+                kf.update(None)  # no reading: the prior carries through
+        return self.levels()
+
+    def _fuse(self, reading: Reading) -> None:
+        i = reading.class_index
+        kf = self._filters[i]
+        z = np.array([[reading.value]])
+        if not self._known[i]:
+            self._initialize(i, [reading.value])
+            self._known[i] = True
+            self.fused += 1
+            return
+        # innovation y = z − H x and its variance S = H P Hᵀ + R, for the gate
+        y = float((z - kf.H @ kf.x)[0, 0])
+        s = float((kf.H @ kf.P @ kf.H.T + kf.R)[0, 0])
+        if self.gate_sigma > 0 and abs(y) > self.gate_sigma * math.sqrt(s):
+            self.rejected += 1
+            pending = self._rejected[i]
+            spread = self.gate_sigma * self.measurement_sigma
+            other_side = bool(pending) and (pending[-1] - float(kf.x[0, 0])) * y < 0
+            if other_side or (pending and abs(reading.value - float(np.mean(pending))) > spread):
+                pending.clear()  # rejected readings that disagree with each other: outliers, not a jump
+            pending.append(reading.value)
+            if self.gate_reset > 0 and len(pending) >= self.gate_reset:
+                self._initialize(i, pending)
+                pending.clear()
+            return
+        self._rejected[i].clear()
+        kf.update(z)
+        # project onto ℓ ≥ 0
+        kf.x[0, 0] = max(0.0, float(kf.x[0, 0]))
+        self.fused += 1
+
+    def _initialize(self, i: int, values: list[float]) -> None:
+        """Start class i's level at the mean of ``values`` with variance σ_init²/k (rate 0, uncertain)."""
+        kf = self._filters[i]
+        kf.x = np.zeros((kf.dim_x, 1))
+        kf.x[0, 0] = max(0.0, float(np.mean(values)))
+        kf.P = np.diag([self.initial_sigma**2 / len(values)] + [INITIAL_RATE_SIGMA**2] * (kf.dim_x - 1))
+
+    def levels(self) -> NDArray[np.float64]:
+        """The smoothed open work per class (m,), clipped at 0; NaN for a class never read."""
+        pairs = zip(self._filters, self._known, strict=True)
+        return np.array([max(0.0, float(kf.x[0, 0])) if known else math.nan for kf, known in pairs], dtype=np.float64)
+
+    def sigmas(self) -> NDArray[np.float64]:
+        """The standard deviation of each level (m,), units; NaN for a class never read."""
+        pairs = zip(self._filters, self._known, strict=True)
+        return np.array([math.sqrt(float(kf.P[0, 0])) if known else math.nan for kf, known in pairs], dtype=np.float64)
+
+    def rates(self) -> NDArray[np.float64]:
+        """The net arrival rate per class (units/s) of the trend model; zeros for the level model."""
+        if self.model == "level":
+            return np.zeros(self.n_classes)
+        pairs = zip(self._filters, self._known, strict=True)
+        return np.array([float(kf.x[1, 0]) if known else 0.0 for kf, known in pairs], dtype=np.float64)
+
+    # ------------------------------------------------------------------ persistence
+
+    def state(self) -> dict[str, Any]:
+        """A JSON-serializable snapshot of the filters, restored exactly by :meth:`from_state`."""
+        return {
+            "n_classes": self.n_classes,
+            "model": self.model,
+            "measurement_sigma": self.measurement_sigma,
+            "process_sigma": self.process_sigma,
+            "gate_sigma": self.gate_sigma,
+            "initial_sigma": self.initial_sigma,
+            "rate_sigma": self.rate_sigma,
+            "gate_reset": self.gate_reset,
+            "rejected_run": [list(r) for r in self._rejected],
+            "time_s": self._time,
+            "known": list(self._known),
+            "x": [kf.x[:, 0].tolist() for kf in self._filters],
+            "P": [kf.P.tolist() for kf in self._filters],
+            "last_seen": [[sysid, k, t] for (sysid, k), t in sorted(self._last_seen.items())],
+            "counters": [self.fused, self.rejected, self.skipped],
+        }
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> DemandSmoother:
+        """Rebuild a smoother from :meth:`state`."""
+        smoother = cls(
+            int(state["n_classes"]),
+            model=str(state["model"]),
+            measurement_sigma=float(state["measurement_sigma"]),
+            process_sigma=float(state["process_sigma"]),
+            gate_sigma=float(state["gate_sigma"]),
+            initial_sigma=float(state["initial_sigma"]),
+            rate_sigma=float(state["rate_sigma"]),
+            gate_reset=int(state["gate_reset"]),
+        )
+        smoother._rejected = [[float(v) for v in r] for r in state["rejected_run"]]
+        smoother._time = None if state["time_s"] is None else float(state["time_s"])
+        smoother._known = [bool(k) for k in state["known"]]
+        for kf, x, p in zip(smoother._filters, state["x"], state["P"], strict=True):
+            kf.x = np.array(x, dtype=np.float64).reshape(-1, 1)
+            kf.P = np.array(p, dtype=np.float64)
+        smoother._last_seen = {(int(s), int(k)): float(t) for s, k, t in state["last_seen"]}
+        smoother.fused, smoother.rejected, smoother.skipped = (int(c) for c in state["counters"])
+        return smoother
+
+
+def raw_levels(readings: Iterable[Reading], n_classes: int) -> NDArray[np.float64]:
+    """The unsmoothed estimate: per class the mean of the given readings (m,), NaN where there is none —
+    what a station without a filter would use (the latest reading of each drone)."""
+    sums = np.zeros(n_classes)
+    counts = np.zeros(n_classes)
+    for r in readings:
+        if 0 <= r.class_index < n_classes and math.isfinite(r.value):
+            sums[r.class_index] += r.value
+            counts[r.class_index] += 1
+    with np.errstate(invalid="ignore", divide="ignore"):
+        result: NDArray[np.float64] = np.where(counts > 0, sums / np.maximum(counts, 1), np.nan)
+    return result
