@@ -22,7 +22,7 @@ Floats = NDArray[np.float64]
 Backend = Callable[[Floats, Floats, Floats], tuple[Floats, float, Floats, Floats]]
 
 #: every method ``solve_transport`` accepts
-METHODS = ("auto", "network-simplex", "highs", "assignment")
+METHODS = ("auto", "network-simplex", "highs", "assignment", "fictitious-play")
 
 
 def solve_transport(
@@ -71,6 +71,12 @@ def solve_transport(
     """
     if method not in METHODS:
         raise InvalidProblemError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if method == "fictitious-play":
+        from swarm_alloc.fictitious_play import solve_fictitious_play
+
+        return solve_fictitious_play(
+            value, supply, demand, maximize=maximize, unserved_value=unserved_value, unmet_value=unmet_value
+        )
     problem = balance(value, supply, demand, maximize, unserved_value, unmet_value)
     if warm_start is not None and method in ("auto", "network-simplex"):
         alpha_init, beta_init = _warm_potentials(problem, warm_start)
