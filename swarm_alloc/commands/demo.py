@@ -1,0 +1,22 @@
+"""``swarm-alloc demo``: a replay of the built-in ``demo`` mission into ``./swarm-alloc-demo/``, with a summary."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", default="swarm-alloc-demo", metavar="DIR",
+                        help="where to write (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=None, help="the replay's seed (default: the mission's)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from swarm_alloc.replay import print_summary, run_replay
+
+    result = run_replay("demo", seed=args.seed, out_dir=Path(args.out), progress=not args.no_progress)
+    print_summary(result)
+    return 0

@@ -1,0 +1,31 @@
+"""``swarm-alloc replay MISSION --seed S --out DIR``: fleet, station and simulated operator end to end.
+
+The fleet (``sitl_mock`` as a subprocess on loopback) runs in lockstep virtual time driven by the station, so
+the same seed gives the same ``report.json`` (apart from its ``timing`` section). Writes ``report.json``,
+``report.html``, ``session.tlog``, ``station.db``, the fleet's scenario and summary, and each drone's last mission
+as QGC WPL 110 and ``.plan`` files into DIR.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("mission", metavar="MISSION", help="a mission file, or a built-in mission's name (demo, …)")
+    parser.add_argument("--seed", type=int, default=None, help="the replay's seed (default: the mission's)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="the folder to write the replay into")
+    parser.add_argument("--duration", type=float, default=None, metavar="S",
+                        help="replay only the first S s of mission time")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from swarm_alloc.replay import print_summary, run_replay
+
+    result = run_replay(args.mission, seed=args.seed, out_dir=Path(args.out), duration=args.duration,
+                        progress=not args.no_progress)
+    print_summary(result)
+    return 0
