@@ -10,6 +10,8 @@ import argparse
 #: benchmark name → (module, one-line help)
 BENCHES: dict[str, tuple[str, str]] = {
     "smoothing": ("swarm_alloc.bench.smoothing", "sensed demand: RMSE and plan regret, raw against Kalman-smoothed"),
+    "upload": ("swarm_alloc.bench.upload", "mission upload time: link beside MAVSDK and a plain pymavlink loop"),
+    "telemetry": ("swarm_alloc.bench.telemetry", "telemetry ingest rate: link beside pymavlink's raw parser"),
 }
 
 
