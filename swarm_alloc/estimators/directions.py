@@ -1,0 +1,110 @@
+"""Distributions of directions on the unit sphere S^{d−1}: uniform and von Mises–Fisher (vMF).
+
+vMF(μ, κ) has density C_d(κ) exp(κ μ·x) on the sphere; κ = 0 is uniform.  Sampling is Wood's (1994)
+rejection method; every function takes a numpy ``Generator``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.optimize import brentq
+from scipy.special import gammaln, ive
+
+Floats = NDArray[np.float64]
+
+
+def uniform_directions(rng: np.random.Generator, count: int, d: int) -> Floats:
+    """(count, d) unit vectors, uniform on the sphere."""
+    x: Floats = rng.normal(size=(count, d))
+    out: Floats = x / np.linalg.norm(x, axis=1, keepdims=True)
+    return out
+
+
+def log_sphere_area(d: int) -> float:
+    """log of the area of S^{d−1}: 2 π^{d/2} / Γ(d/2)."""
+    return math.log(2.0) + 0.5 * d * math.log(math.pi) - float(gammaln(0.5 * d))
+
+
+def vmf_log_normalizer(d: int, kappa: float) -> float:
+    """log C_d(κ) = (d/2 − 1) log κ − (d/2) log 2π − log I_{d/2−1}(κ) (with the scaled Bessel for stability)."""
+    if kappa < 1e-9:
+        return -log_sphere_area(d)
+    nu = 0.5 * d - 1.0
+    # log I_nu(κ) = log ive(nu, κ) + κ
+    return nu * math.log(kappa) - 0.5 * d * math.log(2.0 * math.pi) - (math.log(float(ive(nu, kappa))) + kappa)
+
+
+def vmf_mean_cosine(d: int, kappa: float) -> float:
+    """E[μ·x] = I_{d/2}(κ) / I_{d/2−1}(κ)."""
+    if kappa < 1e-9:
+        return 0.0
+    return float(ive(0.5 * d, kappa) / ive(0.5 * d - 1.0, kappa))
+
+
+def vmf_concentration(d: int, angle_deg: float) -> float:
+    """The κ whose mean cosine is cos(angle): a prior "typically off by ``angle_deg`` degrees"."""
+    target = math.cos(math.radians(min(max(angle_deg, 1e-3), 89.9)))
+    return float(brentq(lambda k: vmf_mean_cosine(d, k) - target, 1e-6, 1e7, xtol=1e-9))
+
+
+def vmf_sample(rng: np.random.Generator, mu: Floats, kappa: float, count: int) -> Floats:
+    """(count, d) draws of vMF(μ, κ) (Wood 1994)."""
+    d = mu.size
+    if kappa < 1e-9 or d < 2:
+        return uniform_directions(rng, count, d)
+    b = (-2.0 * kappa + math.sqrt(4.0 * kappa**2 + (d - 1.0) ** 2)) / (d - 1.0)
+    x0 = (1.0 - b) / (1.0 + b)
+    c = kappa * x0 + (d - 1.0) * math.log(1.0 - x0**2)
+    w = np.empty(count)
+    filled = 0
+    while filled < count:
+        need = count - filled
+        z = rng.beta(0.5 * (d - 1.0), 0.5 * (d - 1.0), size=2 * need + 8)
+        u = rng.uniform(size=z.size)
+        cand = (1.0 - (1.0 + b) * z) / (1.0 - (1.0 - b) * z)
+        ok = kappa * cand + (d - 1.0) * np.log(1.0 - x0 * cand) - c >= np.log(u)
+        take = cand[ok][:need]
+        w[filled : filled + take.size] = take
+        filled += take.size
+    # a uniform tangent direction orthogonal to μ
+    v = rng.normal(size=(count, d))
+    v -= (v @ mu)[:, None] * mu[None, :]
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    return w[:, None] * mu[None, :] + np.sqrt(np.clip(1.0 - w**2, 0.0, None))[:, None] * v
+
+
+class DirectionPrior:
+    """A prior over directions: uniform, or the mixture ``trust``·vMF(μ, κ) + (1 − ``trust``)·uniform.
+
+    The uniform share keeps a wrong prior from ruling the truth out.
+    """
+
+    def __init__(self, d: int, mean: Floats | None = None, angle_deg: float = 60.0, trust: float = 0.8) -> None:
+        self.d = d
+        self.mean = None if mean is None else mean / np.linalg.norm(mean)
+        self.angle_deg = angle_deg
+        self.trust = trust if mean is not None else 0.0
+        self.kappa = vmf_concentration(d, angle_deg) if mean is not None else 0.0
+        self._log_vmf_norm = vmf_log_normalizer(d, self.kappa)
+        self._log_uniform = -log_sphere_area(d)
+
+    def sample(self, rng: np.random.Generator, count: int) -> Floats:
+        """(count, d) draws."""
+        if self.mean is None:
+            return uniform_directions(rng, count, self.d)
+        from_vmf = rng.uniform(size=count) < self.trust
+        out = uniform_directions(rng, count, self.d)
+        k = int(from_vmf.sum())
+        if k:
+            out[from_vmf] = vmf_sample(rng, self.mean, self.kappa, k)
+        return out
+
+    def log_density(self, x: Floats) -> Floats:
+        """log density at the rows of x (K, d) (unit vectors)."""
+        if self.mean is None:
+            return np.full(x.shape[0], self._log_uniform)
+        log_v = self._log_vmf_norm + self.kappa * (x @ self.mean)
+        return np.logaddexp(math.log(self.trust) + log_v, math.log1p(-self.trust) + self._log_uniform)
