@@ -42,7 +42,7 @@ from link.events import (
     VehicleFound,
     VehicleLost,
 )
-from link.mission import MissionItem, items_equivalent, validate_mission
+from link.mission import MissionItem, items_equivalent
 from link.mission_transfer import (
     CommandTransfer,
     MissionClear,
@@ -364,14 +364,9 @@ class GroundLink:
         ``verify``: download afterwards and compare item by item (``items_equivalent``); a difference raises
         ``RemoteProtocolError``. Raises ``MissionRejected``, ``LinkTimeout``, ``TransferCancelled``.
         """
-        validate_mission(items, mission_type)
         state = self._state(sysid)
         items = tuple(items)
-        if skip_unchanged:
-            last = self._uploaded.get((sysid, mission_type))
-            if last is not None and last[1] != 0 and state.mission_opaque_id == last[1] and _same(last[0], items):
-                return UploadResult(sysid, mission_type, len(items), last[1], 0, 0, skipped=True)
-        machine = MissionUpload(
+        machine = MissionUpload(  # validates the mission
             items,
             own_system=self.system_id,
             own_component=self.component_id,
@@ -379,11 +374,17 @@ class GroundLink:
             target_component=state.component,
             mission_type=mission_type,
         )
+        if skip_unchanged:
+            last = self._uploaded.get((sysid, mission_type))
+            if last is not None and last[1] != 0 and state.mission_opaque_id == last[1] and _same(last[0], items):
+                return UploadResult(sysid, mission_type, len(items), last[1], 0, 0, skipped=True)
         await self._run_transfer(sysid, machine)
         result = machine.result
         if result is None:  # pragma: no cover - a finished machine without error has a result
             raise RemoteProtocolError("upload finished without a result", sysid)
         self._uploaded[(sysid, mission_type)] = (items, result.opaque_id)
+        if mission_type == 0 and result.opaque_id:
+            state.mission_opaque_id = result.opaque_id  # what the vehicle's next MISSION_CURRENT will say
         if mission_type == 0:
             state.items_reached.clear()
         if verify:

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import math
-import struct
-import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -19,7 +17,6 @@ __all__ = [
     "item_from_message",
     "item_to_message",
     "items_equivalent",
-    "mission_checksum",
     "validate_mission",
 ]
 
@@ -252,21 +249,3 @@ def items_equivalent(sent: MissionItem, received: MissionItem) -> bool:
     tol_x = 1 + (abs(a.x) * 2**-23 if float_frame else 0)
     tol_y = 1 + (abs(a.y) * 2**-23 if float_frame else 0)
     return abs(a.x - b.x) <= tol_x and abs(a.y - b.y) <= tol_y and _float_equal(a.z, b.z)
-
-
-def mission_checksum(items: Sequence[MissionItem]) -> int:
-    """A CRC-32 over the items' canonical fields: equal for missions that ``items_equivalent`` calls equal
-    in frames, commands and integer positions (float fields are rounded to float32)."""
-    crc = 0
-    for item in items:
-        c = _canonical(item)
-        text = (
-            f"{c.seq},{c.frame},{c.command},{c.autocontinue},{c.x},{c.y},"
-            f"{_f32(c.z)},{_f32(c.param1)},{_f32(c.param2)},{_f32(c.param3)},{_f32(c.param4)};"
-        )
-        crc = zlib.crc32(text.encode(), crc)
-    return crc
-
-
-def _f32(value: float) -> str:
-    return struct.pack("<f", value).hex()
