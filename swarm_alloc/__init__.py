@@ -6,6 +6,7 @@ the application layer (the ground-station process, the CLI, persistence, replays
 
 from swarm_alloc.errors import InputFileError, InvalidProblemError, SwarmAllocError
 from swarm_alloc.mission_file import Mission, WorkUnit, find_mission, load_mission, parse_mission, work_units
+from swarm_alloc.missions import DroneMission, MissionPlan, plan_missions, write_mission_files
 from swarm_alloc.situation import DemandReading, DroneSnapshot, FleetSnapshot, Situation, SituationBuilder
 from swarm_alloc.smoothing import DemandSmoother, Reading
 from swarm_alloc.transport import TransportPlan, TransportSolver, solve_transport
@@ -14,11 +15,13 @@ from swarm_alloc.value_model import OperatorTruth, operator_truth, prior_matrix,
 __all__ = [
     "DemandReading",
     "DemandSmoother",
+    "DroneMission",
     "DroneSnapshot",
     "FleetSnapshot",
     "InputFileError",
     "InvalidProblemError",
     "Mission",
+    "MissionPlan",
     "OperatorTruth",
     "Reading",
     "Situation",
@@ -31,8 +34,10 @@ __all__ = [
     "load_mission",
     "operator_truth",
     "parse_mission",
+    "plan_missions",
     "prior_matrix",
     "solve_transport",
     "value_matrix",
     "work_units",
+    "write_mission_files",
 ]
