@@ -1,0 +1,31 @@
+"""Flat-earth geometry around a point: good to centimetres over the few kilometres a mock fleet flies.
+
+Angles in degrees, distances in metres; north/east offsets are a local tangent plane at the reference point.
+"""
+
+from __future__ import annotations
+
+import math
+
+#: mean Earth radius, m
+EARTH_RADIUS_M = 6_371_000.0
+
+
+def offset(lat: float, lon: float, north_m: float, east_m: float) -> tuple[float, float]:
+    """The point ``north_m`` north and ``east_m`` east of (lat, lon), degrees."""
+    dlat = math.degrees(north_m / EARTH_RADIUS_M)
+    dlon = math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat))))
+    return lat + dlat, lon + dlon
+
+
+def local_m(lat0: float, lon0: float, lat: float, lon: float) -> tuple[float, float]:
+    """(north, east) metres of (lat, lon) from the reference (lat0, lon0)."""
+    north = math.radians(lat - lat0) * EARTH_RADIUS_M
+    east = math.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
+    return north, east
+
+
+def distance_m(lat0: float, lon0: float, lat: float, lon: float) -> float:
+    """Horizontal distance between two points, m."""
+    north, east = local_m(lat0, lon0, lat, lon)
+    return math.hypot(north, east)

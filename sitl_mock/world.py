@@ -1,0 +1,104 @@
+"""Work units and the true demand they make: open units of class k are the truth of class k.
+
+A unit is open from its appearance time until a vehicle completes it: airborne, within the unit's radius
+(horizontally) for ``hold_s`` seconds without interruption. Positions are metres north/east of a reference
+point; the check is vectorized over vehicles × units (numpy) once per physics step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl_mock.geo import local_m
+from sitl_mock.scenario import WorkUnit
+
+
+@dataclass(frozen=True)
+class Completion:
+    """Unit ``unit`` (index in the scenario) of class ``task_class`` was completed by ``sysid`` at ``t_s``."""
+
+    unit: int
+    task_class: int
+    sysid: int
+    t_s: float
+
+
+class WorkField:
+    """The units of a scenario, their state, and the per-class truth over time."""
+
+    def __init__(self, units: Sequence[WorkUnit], classes: int, sysids: Sequence[int],
+                 radii_m: Sequence[float], origin: tuple[float, float]) -> None:
+        """``radii_m[v]`` is vehicle v's acceptance radius (used for units without their own radius)."""
+        self.units = tuple(units)
+        self.classes = classes
+        self.sysids = tuple(sysids)
+        self.origin = origin
+        n_units = len(self.units)
+        self.pos = np.zeros((n_units, 2))
+        for i, unit in enumerate(self.units):
+            self.pos[i] = local_m(origin[0], origin[1], unit.lat, unit.lon)
+        self.task_class = np.array([u.task_class for u in self.units], dtype=np.int64)
+        self.appear = np.array([u.appear_s for u in self.units], dtype=float)
+        self.hold = np.array([u.hold_s for u in self.units], dtype=float)
+        unit_radius = np.array([math.nan if u.radius_m is None else u.radius_m for u in self.units], dtype=float)
+        vehicle_radius = np.asarray(radii_m, dtype=float)[:, None]
+        # radius[v, u]: the unit's own radius, or vehicle v's acceptance radius
+        self.radius = np.where(np.isnan(unit_radius)[None, :], vehicle_radius, unit_radius[None, :])
+        self.done = np.zeros(n_units, dtype=bool)
+        self.done_at = np.full(n_units, math.nan)
+        self.done_by = np.zeros(n_units, dtype=np.int64)
+        self.dwell = np.zeros((len(self.sysids), n_units))
+        self.completions: list[Completion] = []
+        self.history: list[tuple[float, tuple[int, ...]]] = []
+        self._last_truth: tuple[int, ...] | None = None
+
+    def open_mask(self, t: float) -> np.ndarray:
+        return (self.appear <= t + 1e-9) & ~self.done
+
+    def truth(self, t: float) -> np.ndarray:
+        """Open units per class at virtual time ``t``, shape (classes,), int."""
+        return np.bincount(self.task_class[self.open_mask(t)], minlength=self.classes)[: self.classes]
+
+    def truth_near(self, t: float, north: float, east: float, range_m: float) -> np.ndarray:
+        """Open units per class within ``range_m`` of (north, east), shape (classes,)."""
+        if math.isinf(range_m):
+            return self.truth(t)
+        mask = self.open_mask(t)
+        near = np.hypot(self.pos[:, 0] - north, self.pos[:, 1] - east) <= range_m
+        return np.bincount(self.task_class[mask & near], minlength=self.classes)[: self.classes]
+
+    def record(self, t: float) -> None:
+        """Append the truth to the history if it changed."""
+        truth = tuple(int(x) for x in self.truth(t))
+        if truth != self._last_truth:
+            self.history.append((t, truth))
+            self._last_truth = truth
+
+    def step(self, t: float, dt: float, positions: np.ndarray, airborne: np.ndarray) -> list[Completion]:
+        """Accumulate dwell over [t, t+dt); ``positions`` (V, 2) north/east m, ``airborne`` (V,) bool.
+
+        Returns the units completed in this step (in unit order; a unit goes to the vehicle that dwelt longest,
+        the lowest index on ties).
+        """
+        if not self.units:
+            return []
+        open_now = self.open_mask(t)
+        distance = np.hypot(positions[:, None, 0] - self.pos[None, :, 0], positions[:, None, 1] - self.pos[None, :, 1])
+        inside = (distance <= self.radius) & airborne[:, None] & open_now[None, :]
+        self.dwell = np.where(inside, self.dwell + dt, 0.0)
+        finished = np.flatnonzero((self.dwell >= self.hold[None, :] - 1e-9).any(axis=0) & open_now)
+        out = []
+        for unit in finished:
+            vehicle = int(np.argmax(self.dwell[:, unit]))
+            self.done[unit] = True
+            self.done_at[unit] = t + dt
+            self.done_by[unit] = self.sysids[vehicle]
+            self.dwell[:, unit] = 0.0
+            completion = Completion(int(unit), int(self.task_class[unit]), self.sysids[vehicle], t + dt)
+            self.completions.append(completion)
+            out.append(completion)
+        return out
