@@ -308,3 +308,19 @@ def test_solver_handles_empty_and_zero_amounts_and_minimization() -> None:
     check_plan(plan, value, np.ones(2), np.ones(2), maximize=False)
     with pytest.raises(InvalidProblemError, match=r"supply: expected length 2"):
         solver.solve([1], [1, 1])
+
+
+def test_solver_switches_between_balanced_and_either_dummy_with_its_potentials() -> None:
+    rng = np.random.default_rng(13)
+    value = rng.uniform(-3, 10, (12, 9))
+    solver = TransportSolver(value, unserved_value=-1.0, unmet_value=0.5)
+    for _ in range(12):
+        supply = rng.integers(0, 12, 12).astype(float)
+        demand = rng.integers(0, 12, 9).astype(float)
+        kind = rng.integers(3)
+        if kind == 0:  # balanced
+            demand = np.bincount(rng.integers(0, 9, int(supply.sum())), minlength=9).astype(float)
+        warm = solver.solve(supply, demand)
+        check_plan(warm, value, supply, demand, True, -1.0, 0.5)
+        cold = solve_transport(value, supply, demand, method="highs", unserved_value=-1.0, unmet_value=0.5)
+        assert warm.objective == pytest.approx(cold.objective, abs=1e-8)

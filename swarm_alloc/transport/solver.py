@@ -12,9 +12,9 @@ from swarm_alloc.transport.plan import TransportPlan
 from swarm_alloc.transport.problem import (
     BalancedProblem,
     balance,
-    check_amounts,
     check_dummy_value,
     check_value,
+    checked_amounts,
     to_nonnegative_cost,
 )
 
@@ -191,8 +191,9 @@ class TransportSolver:
     """Re-solves one value matrix for changing supply and demand, warm-started from the previous solve.
 
     The adaptive loop re-plans after small changes of a and b: the network simplex then starts from the last
-    potentials (≈0.5–0.7 × a cold solve at 300×300 and above).  The cost matrix is built once, with room for
-    both a dummy row and a dummy column, so consecutive problems keep one shape whatever their balance.
+    potentials (≈0.5–0.7 × a cold solve at 300×300 and above).  The cost matrix is checked, shifted and laid
+    out once per shape it needs (balanced, with a dummy column, with a dummy row); the potentials of the real
+    rows and columns carry over between them.
 
     >>> solver = TransportSolver([[4.0, 1.0], [2.0, 3.0]])
     >>> solver.solve([2, 1], [1, 2]).objective
@@ -211,13 +212,14 @@ class TransportSolver:
     ) -> None:
         c = check_value(value)
         m, n = c.shape
-        # room for both dummies; the dummy × dummy cell never carries flow (one of them is always empty)
-        cost = np.zeros((m + 1, n + 1))
-        cost[:m, :n] = c
-        cost[:m, n] = check_dummy_value(unserved_value, "unserved_value", m)  # broadcasts a scalar
-        cost[m, :n] = check_dummy_value(unmet_value, "unmet_value", n)
-        cost[m, n] = cost[:m, :n].max(initial=0.0) if maximize else cost[:m, :n].min(initial=0.0)
-        self._cost, self._shift = to_nonnegative_cost(cost, maximize)
+        # both dummies in one padded matrix so that one shift serves every layout; its corner is never used
+        padded = np.zeros((m + 1, n + 1))
+        padded[:m, :n] = c
+        padded[:m, n] = check_dummy_value(unserved_value, "unserved_value", m)  # broadcasts a scalar
+        padded[m, :n] = check_dummy_value(unmet_value, "unmet_value", n)
+        padded[m, n] = padded[:m, :n].max(initial=0.0) if maximize else padded[:m, :n].min(initial=0.0)
+        self._padded, self._shift = to_nonnegative_cost(padded, maximize)
+        self._layouts: dict[tuple[bool, bool], Floats] = {}
         self._m = m
         self._n = n
         self._maximize = maximize
@@ -234,42 +236,50 @@ class TransportSolver:
         self._alpha = None
         self._beta = None
 
+    def _cost(self, dummy_row: bool, dummy_col: bool) -> Floats:
+        """The C-contiguous cost matrix of one layout (cached)."""
+        key = (dummy_row, dummy_col)
+        cost = self._layouts.get(key)
+        if cost is None:
+            cost = np.ascontiguousarray(self._padded[: self._m + dummy_row, : self._n + dummy_col])
+            self._layouts[key] = cost
+        return cost
+
     def solve(self, supply: ArrayLike, demand: ArrayLike) -> TransportPlan:
         """Solve for ``supply`` (m,) and ``demand`` (n,), starting from the previous solve's potentials."""
         from swarm_alloc.transport.network_simplex import emd
 
         m, n = self._m, self._n
-        a = check_amounts(supply, "supply", m)
-        b = check_amounts(demand, "demand", n)
-        excess = float(a.sum() - b.sum())
-        full_a = np.append(a, max(-excess, 0.0))
-        full_b = np.append(b, max(excess, 0.0))
+        a, total_a, a_positive = checked_amounts(supply, "supply", m)
+        b, total_b, b_positive = checked_amounts(demand, "demand", n)
+        excess = total_a - total_b
+        dummy_row, dummy_col = excess < 0, excess > 0
+        cost = self._cost(dummy_row, dummy_col)
+        full_a = np.append(a, -excess) if dummy_row else a
+        full_b = np.append(b, excess) if dummy_col else b
+        live = a_positive and b_positive
         problem = BalancedProblem(
-            self._cost, full_a, full_b, m, n, True, True, self._maximize, self._shift, False, False, float(full_a.sum())
+            cost,
+            full_a,
+            full_b,
+            m,
+            n,
+            dummy_row,
+            dummy_col,
+            self._maximize,
+            self._shift,
+            live,
+            False,
+            max(total_a, total_b),
         )
-        if m == 0 or n == 0 or not a.any() or not b.any():
-            return _empty_plan(_shrink(problem, excess))
-        flows, total, alpha, beta = emd(self._cost, full_a, full_b, self._alpha, self._beta, False)
-        self._alpha, self._beta = alpha, beta
+        if m == 0 or n == 0 or total_a == 0 or total_b == 0:
+            return _empty_plan(problem)
+        alpha_init, beta_init = self._alpha, self._beta
+        if alpha_init is not None and beta_init is not None:
+            if dummy_col:
+                beta_init = np.append(beta_init, (cost[:, n] - alpha_init).min())
+            if dummy_row:
+                alpha_init = np.append(alpha_init, (cost[m] - beta_init).min())
+        flows, total, alpha, beta = emd(cost, full_a, full_b, alpha_init, beta_init, live)
+        self._alpha, self._beta = alpha[:m], beta[:n]
         return _plan(problem, flows, total, alpha, beta, "network-simplex")
-
-
-def _shrink(problem: BalancedProblem, excess: float) -> BalancedProblem:
-    """The problem with only the dummy it needs (for the empty plan's bookkeeping)."""
-    m, n = problem.m, problem.n
-    rows = m + (1 if excess < 0 else 0)
-    cols = n + (1 if excess > 0 else 0)
-    return BalancedProblem(
-        np.ascontiguousarray(problem.cost[:rows, :cols]),
-        problem.supply[:rows],
-        problem.demand[:cols],
-        m,
-        n,
-        excess < 0,
-        excess > 0,
-        problem.maximize,
-        problem.shift,
-        False,
-        False,
-        problem.total,
-    )
