@@ -17,7 +17,8 @@ timing and faults. The schema is documented for users in ``missions/README.md``;
     [situation]     low_battery_pct, demand_threshold (units), max_units_per_drone
     [value_model]   distance_weight (per km), energy_weight (per Wh), incapable_value
     [fleet.defaults] and [[fleet.drones]]   sysid, name, home {lat, lon, alt} or {east_m, north_m},
-                    speed_mps, battery_wh, wh_per_km, hover_w, reserve_pct, capabilities, senses, flavor
+                    speed_mps, climb_mps, battery_wh, wh_per_km, hover_w, reserve_pct, capabilities, senses,
+                    flavor
     [[classes]]     name, area {east_m, north_m, radius_m}, hold_s, altitude_m, acceptance_m, reward,
                     initial_units, arrivals [{t_s, units}], arrival_rate_per_min,
                     units [{east_m, north_m, t_s}] (explicit)
@@ -167,8 +168,9 @@ class ValueModelSpec:
 class Drone:
     """One vehicle of the fleet.
 
-    Energy: flying costs ``wh_per_km`` Wh per km, hovering ``hover_w`` W; ``reserve_pct`` of the battery is
-    never planned. ``capabilities`` are the class indices it can serve, ``senses`` those whose demand it
+    Energy (as ``sitl_mock`` flies it): ``hover_w`` W for every second airborne, plus ``wh_per_km`` Wh per km
+    flown (horizontal and vertical); ``reserve_pct`` of the battery is never planned (reaching it while flying
+    sends the drone home). Speeds: ``speed_mps`` cruise, ``climb_mps`` vertical. ``capabilities`` are the class indices it can serve, ``senses`` those whose demand it
     reports; ``flavor`` is its autopilot ("px4" or "ardupilot"), which changes mission numbering.
     """
 
@@ -183,6 +185,7 @@ class Drone:
     capabilities: tuple[int, ...]
     senses: tuple[int, ...]
     flavor: str = "px4"
+    climb_mps: float = 3.0
 
     @property
     def wh_per_m(self) -> float:
@@ -627,6 +630,7 @@ def _read_timing(root: _Table) -> Timing:
 
 _DRONE_KEYS = (
     "speed_mps",
+    "climb_mps",
     "battery_wh",
     "wh_per_km",
     "hover_w",
@@ -681,6 +685,7 @@ def _read_fleet(root: _Table, origin: GeoPoint, class_names: Sequence[str]) -> t
             capabilities=capabilities,
             senses=_class_refs(d, "senses", class_names, capabilities),
             flavor=d.text("flavor", "px4", choices=FLAVORS),
+            climb_mps=d.number("climb_mps", 3.0, lo=0.0, lo_open=True),
         )
         d.done()
         drones.append(drone)

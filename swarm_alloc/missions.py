@@ -24,8 +24,9 @@ the station knows of:
 
    The first item has ``current`` = 1; yaw (param4) is NaN (keep heading), as QGroundControl writes it.
 
-Energy of a route: ``wh_per_m`` · (length of the legs + the climb) + ``wh_per_hover_s`` · Σ holds; its
-duration: legs and climb at ``speed_mps`` plus the holds.
+Duration of a route: the legs at ``speed_mps``, the climb (unless airborne) and the final descent at
+``climb_mps``, and the holds; its energy: ``wh_per_m`` · (legs + climb + descent) + ``wh_per_hover_s`` ·
+duration (hover power is drawn all the time airborne, as ``sitl_mock`` flies it).
 """
 
 from __future__ import annotations
@@ -191,15 +192,22 @@ def order_route(start: GeoPoint, units: Sequence[WorkUnit], end: GeoPoint) -> li
 
 
 def route_cost(
-    drone: Drone, start: GeoPoint, units: Sequence[WorkUnit], *, airborne: bool
+    drone: Drone, start: GeoPoint, units: Sequence[WorkUnit], *, airborne: bool, start_alt_m: float | None = None
 ) -> tuple[float, float, float]:
-    """(length m, energy Wh, duration s) of flying ``units`` in order from ``start`` back to the drone's home."""
+    """(length m, energy Wh, duration s) of flying ``units`` in order from ``start`` back to the drone's home
+    and landing; an ``airborne`` drone starts at ``start_alt_m`` above home (default: already at the first
+    unit's altitude) instead of climbing from the ground."""
     points = [start, *(u.position for u in units), drone.home]
     length = sum(points[k].distance_to(points[k + 1]) for k in range(len(points) - 1))
-    climb = 0.0 if airborne or not units else units[0].altitude_m
+    if not units:
+        return length, 0.0, 0.0
+    climb = 0.0 if airborne else units[0].altitude_m
+    level = units[0].altitude_m if start_alt_m is None else start_alt_m
+    vertical = climb + units[-1].altitude_m + (abs(units[0].altitude_m - level) if airborne else 0.0)
+    vertical += sum(abs(a.altitude_m - b.altitude_m) for a, b in zip(units, units[1:], strict=False))
     hold = sum(u.hold_s for u in units)
-    energy = drone.wh_per_m * (length + climb) + drone.wh_per_hover_s * hold
-    duration = (length + climb) / drone.speed_mps + hold
+    duration = length / drone.speed_mps + vertical / drone.climb_mps + hold
+    energy = drone.wh_per_m * (length + vertical) + drone.wh_per_hover_s * duration
     return length, energy, duration
 
 

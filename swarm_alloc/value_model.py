@@ -5,12 +5,14 @@ For task class i (row) and drone j (column), with d_ij the distance in m from th
 for C0) to the centre of class i's area, r_i the area's radius and K the units of one sortie
 (``situation.max_units_per_drone``, or 1 if uncapped)::
 
-    E_ij = wh_per_m_j · (2·d_ij / K + r_i) + wh_per_hover_s_j · hold_i      # Wh one unit costs
+    s_ij = 2·d_ij / K + r_i                                                   # m flown per unit
+    E_ij = wh_per_m_j · s_ij + wh_per_hover_s_j · (s_ij / speed_j + hold_i)   # Wh one unit costs
     c0_ij = reward_i − distance_weight · d_ij / 1000 − energy_weight · E_ij  # if j can serve i
     c0_ij = incapable_value                                                  # otherwise
 
-A unit's energy is its share of the round trip to the area (the commute split over the sortie's K units), a hop
-inside the area (about its radius) and the hold. The operator's truth (``[operator.truth]``) is either an
+A unit's flight is its share of the round trip to the area (the commute split over the sortie's K units) and a
+hop inside the area (about its radius); the drone draws its hover power all the time it is airborne (flying and
+holding), as ``sitl_mock``'s vehicles do. The operator's truth (``[operator.truth]``) is either an
 explicit matrix or this model recomputed with the operator's own ``weights`` and ``rewards``, plus per-cell
 deltas and seeded Gaussian noise; each ``[[operator.drift]]`` entry gives the matrix from its cycle on.
 """
@@ -35,7 +37,7 @@ def unit_energy_wh(drone: Drone, task_class: TaskClass, position: GeoPoint, unit
     """E_ij: the energy in Wh drone ``drone`` at ``position`` spends on one unit of ``task_class``."""
     distance = position.distance_to(task_class.area.center)
     travel = 2.0 * distance / max(1, units_per_sortie) + task_class.area.radius_m
-    return drone.wh_per_m * travel + drone.wh_per_hover_s * task_class.hold_s
+    return drone.wh_per_m * travel + drone.wh_per_hover_s * (travel / drone.speed_mps + task_class.hold_s)
 
 
 def energy_matrix(mission: Mission, positions: list[GeoPoint] | None = None) -> NDArray[np.float64]:

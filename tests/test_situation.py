@@ -35,7 +35,7 @@ low_battery_pct = 30.0
 demand_threshold = 1.5
 max_units_per_drone = 6
 [fleet.defaults]
-battery_wh = 100.0
+battery_wh = 300.0
 wh_per_km = 20.0
 hover_w = 360.0
 reserve_pct = 20.0
@@ -95,12 +95,12 @@ def test_supply_is_smoothed_demand_in_whole_units_minus_work_in_flight() -> None
 def test_capacity_follows_battery_reserve_and_unit_energy() -> None:
     mission = parse_mission(MISSION, "s.toml")
     builder = SituationBuilder(mission)
-    situation = builder.situation(snapshot(0.0, [3.0, 0.0], d1={"battery_pct": 60.0}))
-    # drone 1: W = 100 Wh · (60 − 20) / 100 = 40 Wh; only class a has work, so Ē = E_a
+    situation = builder.situation(snapshot(0.0, [3.0, 0.0], d1={"battery_pct": 35.0}))
+    # drone 1: W = 300 Wh · (35 − 20) / 100 = 45 Wh; only class a has work, so Ē = E_a
     energy = unit_energy_wh(mission.drones[0], mission.classes[0], mission.drones[0].home, 6)
-    assert situation.available_wh[0] == pytest.approx(40.0)
+    assert situation.available_wh[0] == pytest.approx(45.0)
     assert situation.unit_energy_wh[0] == pytest.approx(energy, rel=1e-3)
-    assert situation.demand[0] == min(3, math.floor(40.0 / energy))
+    assert situation.demand[0] == math.floor(45.0 / energy) < 3  # energy binds, not the work
     # drone 2 serves only class b, which has no work
     assert situation.demand[1] == 0 and situation.reasons[1] == "no work it can do"
 

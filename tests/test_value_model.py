@@ -52,15 +52,16 @@ reward = 20.0
 
 def test_c0_follows_the_documented_formula() -> None:
     mission = parse_mission(BASE, "vm.toml")
-    # drone 1 → "near": 1 km; E = 0.01 Wh/m · (2·1000/2 + 100) + 0.1 Wh/s · 10 s = 11 + 1 = 12 Wh
+    # drone 1 → "near": 1 km, s = 2·1000/2 + 100 = 1100 m at 10 m/s; E = 0.01 · 1100 + 0.1 · (110 + 10) = 23 Wh
     drone = mission.drones[0]
-    assert unit_energy_wh(drone, mission.classes[0], drone.home, 2) == pytest.approx(12.0, rel=1e-4)
+    assert unit_energy_wh(drone, mission.classes[0], drone.home, 2) == pytest.approx(23.0, rel=1e-4)
     c0 = value_matrix(mission)
     assert c0.shape == (2, 2)
-    assert c0[0, 0] == pytest.approx(10.0 - 2.0 * 1.0 - 0.5 * 12.0, rel=1e-3)
-    # drone 2 is 2 km from "near": E = 0.01 · (2000 + 100) + 1 = 22 Wh
-    assert c0[0, 1] == pytest.approx(10.0 - 2.0 * 2.0 - 0.5 * 22.0, rel=1e-3)
-    assert c0[1, 0] == pytest.approx(20.0 - 2.0 * 3.0 - 0.5 * 30.0, rel=1e-3)
+    assert c0[0, 0] == pytest.approx(10.0 - 2.0 * 1.0 - 0.5 * 23.0, rel=1e-3)
+    # drone 2 is 2 km from "near": s = 2100 m; E = 0.01 · 2100 + 0.1 · 210 + 1 = 43 Wh
+    assert c0[0, 1] == pytest.approx(10.0 - 2.0 * 2.0 - 0.5 * 43.0, rel=1e-3)
+    # "far" is 3 km away, no hold: s = 3000 m; E = 30 + 0.1 · 300 = 60 Wh
+    assert c0[1, 0] == pytest.approx(20.0 - 2.0 * 3.0 - 0.5 * 60.0, rel=1e-3)
     assert c0[1, 1] == -7.0  # drone 2 cannot serve "far"
     assert np.all(energy_matrix(mission) > 0)
 
