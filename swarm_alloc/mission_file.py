@@ -170,8 +170,9 @@ class Drone:
 
     Energy (as ``sitl_mock`` flies it): ``hover_w`` W for every second airborne, plus ``wh_per_km`` Wh per km
     flown (horizontal and vertical); ``reserve_pct`` of the battery is never planned (reaching it while flying
-    sends the drone home). Speeds: ``speed_mps`` cruise, ``climb_mps`` vertical. ``capabilities`` are the class indices it can serve, ``senses`` those whose demand it
-    reports; ``flavor`` is its autopilot ("px4" or "ardupilot"), which changes mission numbering.
+    sends the drone home). Speeds: ``speed_mps`` cruise, ``climb_mps`` vertical. ``capabilities`` are the
+    class indices it can serve, ``senses`` those whose demand it reports; ``flavor`` is its autopilot ("px4" or
+    "ardupilot"), which changes mission numbering.
     """
 
     sysid: int

@@ -31,6 +31,7 @@ duration (hover power is drawn all the time airborne, as ``sitl_mock`` flies it)
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 from collections.abc import Collection, Mapping, Sequence
@@ -204,7 +205,7 @@ def route_cost(
     climb = 0.0 if airborne else units[0].altitude_m
     level = units[0].altitude_m if start_alt_m is None else start_alt_m
     vertical = climb + units[-1].altitude_m + (abs(units[0].altitude_m - level) if airborne else 0.0)
-    vertical += sum(abs(a.altitude_m - b.altitude_m) for a, b in zip(units, units[1:], strict=False))
+    vertical += sum(abs(a.altitude_m - b.altitude_m) for a, b in itertools.pairwise(units))
     hold = sum(u.hold_s for u in units)
     duration = length / drone.speed_mps + vertical / drone.climb_mps + hold
     energy = drone.wh_per_m * (length + vertical) + drone.wh_per_hover_s * duration
