@@ -1,0 +1,306 @@
+"""Replays: a mission flown end to end by the simulated fleet, the ground station and the simulated operator.
+
+``run_replay(mission, seed=S, out_dir=DIR)``:
+
+1. writes the fleet's scenario from the mission file (``scenario.toml``, :mod:`swarm_alloc.scenario_export`);
+2. opens the station's link on a free loopback port (recording ``session.tlog``) and starts ``sitl_mock`` as a
+   subprocess in ``--lockstep`` mode talking to it;
+3. runs :class:`~swarm_alloc.station.Station` with a :class:`~swarm_alloc.station.LockstepDriver` — the
+   station's clock is the fleet's virtual time, advanced step by step as fast as the machine allows — and the
+   mission's simulated operator, persisting into ``station.db``;
+4. stops the fleet (which writes ``fleet-summary.json``: the truth over time, units done and by whom), and writes
+   ``report.json`` + ``report.html`` (:mod:`swarm_alloc.report`) and each drone's last mission as QGC WPL 110
+   (``missions/drone-<sysid>.waypoints``) and QGC ``.plan``.
+
+The same mission and seed give the same ``report.json`` apart from its ``timing`` section: virtual time only
+moves when the station says so, every random stream is seeded, and wall-clock figures live in ``timing``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm_alloc.errors import InputFileError
+from swarm_alloc.station_app import CycleAlignedOperator, open_session, resolve_mission, simulated_operator
+from swarm_alloc.store import Store
+
+
+@dataclass
+class ReplayResult:
+    """What a replay produced: the report (as written), its files, and the wall time it took."""
+
+    out_dir: Path
+    report: dict[str, Any]
+    json_path: Path
+    html_path: Path
+    wall_s: float
+    files: list[Path] = field(default_factory=list)
+
+
+def run_replay(
+    mission_ref: str,
+    *,
+    seed: int | None,
+    out_dir: Path,
+    duration: float | None = None,
+    progress: bool = True,
+    settings: Any | None = None,
+) -> ReplayResult:
+    """Replay the mission (a path or a built-in name) with ``seed`` into ``out_dir``; see the module docstring."""
+    mission = resolve_mission(mission_ref)
+    seed = mission.seed if seed is None else int(seed)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputFileError(str(out_dir), "", "a folder to write the replay into (it is a file)")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for stale in ("station.db", "station.db-wal", "station.db-shm", "session.tlog", "fleet-summary.json"):
+        (out_dir / stale).unlink(missing_ok=True)
+    started = time.perf_counter()
+    run = asyncio.run(_replay(mission, seed, out_dir, duration, progress, settings))
+    wall = time.perf_counter() - started
+    report = build_report(mission, seed, run, wall)
+    from swarm_alloc.report import write_report
+
+    json_path, html_path = write_report(out_dir, report)
+    report["timing"]["wall_s_with_report"] = time.perf_counter() - started
+    files = [json_path, html_path, out_dir / "session.tlog", out_dir / "station.db", *run.mission_files]
+    return ReplayResult(out_dir, report, json_path, html_path, wall, files)
+
+
+@dataclass
+class _Run:
+    station: Any
+    records: list[Any]
+    summary: dict[str, Any]
+    mission_files: list[Path]
+    fleet_status: int | None
+    lockstep_steps: int
+    sim_s: float
+    loop_wall_s: float
+
+
+async def _replay(
+    mission: Any, seed: int, out_dir: Path, duration: float | None, progress: bool, settings: Any | None
+) -> _Run:
+    from link import GroundLink
+    from sitl_mock.process import start_fleet
+    from swarm_alloc.scenario_export import write_scenario
+    from swarm_alloc.station import LockstepDriver, Station, StationSettings
+
+    scenario_path = out_dir / "scenario.toml"
+    write_scenario(mission, scenario_path, seed=seed)
+    summary_path = out_dir / "fleet-summary.json"
+    model, truth = simulated_operator(mission, seed)
+    total = mission.timing.duration_s if duration is None else float(duration)
+    with Store.open(out_dir / "station.db") as store:
+        session = open_session(store, mission, seed=seed, resume=False, config={"replay": True, "seed": seed})
+        async with GroundLink("udpin:127.0.0.1:0", tlog=out_dir / "session.tlog") as link:
+            fleet_args = [
+                "--scenario", str(scenario_path), "--gcs", f"127.0.0.1:{link.local_port}", "--lockstep",
+                "--seed", str(seed), "--summary", str(summary_path),
+            ]
+            with start_fleet(fleet_args) as fleet:
+                for drone in mission.drones:
+                    await link.wait_vehicle(drone.sysid, timeout=30.0)
+                everyone = [d.sysid for d in mission.drones]
+                avoid = sorted({f.sysid for f in mission.faults.vehicle_lost}
+                               | {s for b in mission.faults.blackouts for s in (b.sysids or everyone)})
+                driver = LockstepDriver(link, [d.sysid for d in mission.drones], avoid=avoid)
+                with _progress(progress, total) as advance:
+                    station = Station(
+                        mission, link=link, driver=driver, operator=CycleAlignedOperator(model),
+                        estimator=session.estimator, store=store, session_id=session.session_id, seed=seed,
+                        truth=truth, duration_s=total, settings=settings or StationSettings(), on_step=advance,
+                    )
+                    loop_started = time.perf_counter()
+                    records = await station.run()
+                    loop_wall = time.perf_counter() - loop_started
+                mission_files = _export_missions(station, out_dir / "missions")
+                status = fleet.stop()
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    return _Run(station, records, summary, mission_files, status, driver.steps, driver.now(), loop_wall)
+
+
+class _progress:
+    """A rich progress bar over mission time (or nothing)."""
+
+    def __init__(self, enabled: bool, total: float) -> None:
+        self.enabled = enabled
+        self.total = total
+        self._bar: Any = None
+        self._task: Any = None
+
+    def __enter__(self) -> Callable[[float], None]:
+        if not self.enabled:
+            return lambda _t: None
+        from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self._bar = Progress(TextColumn("replay"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
+                             TimeElapsedColumn(), transient=True)
+        self._bar.start()
+        self._task = self._bar.add_task("mission", total=self.total)
+        return lambda t: self._bar.update(self._task, completed=t)
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.stop()
+
+
+def _export_missions(station: Any, folder: Path) -> list[Path]:
+    """Each drone's last uploaded mission as QGC WPL 110 (``drone-<sysid>.waypoints``) and QGC ``.plan``."""
+    from swarm_alloc.missions import MissionPlan, write_mission_files
+
+    missions = tuple(mission for _sysid, mission in sorted(station.last_missions.items()))
+    if not missions:
+        return []
+    return write_mission_files(station.mission, MissionPlan(missions, (0,) * station.m), folder)
+
+
+def _truth_at(history: list[dict[str, Any]], t: float, m: int) -> list[float]:
+    current: list[float] = [math.nan] * m
+    for entry in history:
+        if entry["t"] <= t + 1e-9:
+            current = [float(v) for v in entry["demand"]][:m]
+        else:
+            break
+    return current
+
+
+def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str, Any]:
+    """The ``report.json`` content of a replay (see :mod:`swarm_alloc.report`)."""
+    station = run.station
+    m = mission.m
+    history = run.summary.get("truth", [])
+    times = [t for t, _raw, _smooth in station.series]
+    raw = [r for _t, r, _s in station.series]
+    smoothed = [s for _t, _r, s in station.series]
+    truth = [_truth_at(history, t, m) for t in times]
+    cycles = []
+    for record in run.records:
+        data = record.as_json()
+        span = [k for k, t in enumerate(times) if record.t_start - 1e-9 <= t <= (record.t_end or record.t_start) + 1e-9]
+        data["demand_rmse_raw"] = _rmse([raw[k] for k in span], [truth[k] for k in span])
+        data["demand_rmse_smoothed"] = _rmse([smoothed[k] for k in span], [truth[k] for k in span])
+        data["demand_truth"] = truth[span[0]] if span else None
+        data["demand_raw"] = raw[span[0]] if span else None
+        data["demand_smoothed"] = smoothed[span[0]] if span else None
+        data.pop("replan_wall_s", None)
+        cycles.append(data)
+    answers = [r.rating for r in run.records]
+    last = run.records[-1] if run.records else None
+    units = run.summary.get("units", [])
+    lost = sorted({e["sysid"] for e in station.events if e["kind"] == "vehicle_lost"})
+    summary = {
+        "cycles": len(run.records),
+        "ratings_good": answers.count("good"),
+        "ratings_bad": answers.count("bad"),
+        "ratings_skip": answers.count("skip"),
+        "ratings_lost": answers.count("lost"),
+        "first_coincidence": run.records[0].coincidence if run.records else None,
+        "final_coincidence": last.coincidence if last else None,
+        "final_regret": last.regret if last else None,
+        "final_angle_deg": last.angle_deg if last else None,
+        "units_done_fleet": sum(1 for u in units if u.get("done_by") is not None),
+        "units_total": len(units),
+        "units_done_seen_by_station": sum(r.units_done for r in run.records),
+        "uploads": sum(len(r.uploads) for r in run.records),
+        "upload_retries": sum(r.retries for r in run.records),
+        "failed_uploads": sum(r.failed_uploads for r in run.records),
+        "lost_drones": lost,
+        "demand_rmse_raw": _rmse(raw, truth),
+        "demand_rmse_smoothed": _rmse(smoothed, truth),
+        "triggers": {k: sum(r.trigger == k for r in run.records) for k in sorted({r.trigger for r in run.records})},
+        "mission_time_s": run.sim_s,
+    }
+    replans = [r.replan_wall_s for r in run.records if r.replan_wall_s is not None]
+    timing = {
+        "wall_s": wall_s,
+        "station_loop_wall_s": run.loop_wall_s,
+        "speed_x": run.sim_s / run.loop_wall_s if run.loop_wall_s > 0 else None,
+        "lockstep_steps": run.lockstep_steps,
+        "plan_and_upload_wall_s_p50": float(np.percentile(replans, 50)) if replans else None,
+        "plan_and_upload_wall_s_p95": float(np.percentile(replans, 95)) if replans else None,
+        "fleet_exit_status": run.fleet_status,
+    }
+    homes = {d.sysid: [d.home.lat, d.home.lon] for d in mission.drones}
+    sites = [{"class": u.class_index, "lat": u.position.lat, "lon": u.position.lon,
+              "done_by": station.done_by.get(u.uid)} for u in station.units.values()]
+    routes = {sysid: track.route for sysid, track in station.tracks.items()}
+    return {
+        "mission": {
+            "name": mission.name, "sha256": _sha(mission.path), "seed": seed, "m": mission.m, "n": mission.n,
+            "class_names": [c.name for c in mission.classes], "sysids": [d.sysid for d in mission.drones],
+            "estimator": station.estimator.name, "mode": mission.learning.mode, "duration_s": run.sim_s,
+        },
+        "summary": summary,
+        "cycles": cycles,
+        "demand": {"t": times, "raw": raw, "smoothed": smoothed, "truth": truth},
+        "map": {"homes": homes, "sites": sites, "routes": routes},
+        "events": station.events,
+        "timing": timing,
+    }
+
+
+def _sha(path: str) -> str:
+    from swarm_alloc.station_app import mission_digest
+
+    return mission_digest(path)
+
+
+def _rmse(values: list[list[float | None]], truth: list[list[float]]) -> float | None:
+    errors = []
+    for row, true_row in zip(values, truth, strict=True):
+        for v, t in zip(row, true_row, strict=False):
+            if v is not None and t is not None and math.isfinite(v) and math.isfinite(t):
+                errors.append((v - t) ** 2)
+    return float(math.sqrt(sum(errors) / len(errors))) if errors else None
+
+
+def print_summary(result: ReplayResult) -> None:
+    """The one-screen summary of a replay (rich)."""
+    from rich.console import Console
+    from rich.table import Table
+
+    report = result.report
+    summary = report["summary"]
+    timing = report["timing"]
+    mission = report["mission"]
+    console = Console()
+    table = Table(title=f"replay of “{mission['name']}”, seed {mission['seed']}: {mission['m']} classes × "
+                        f"{mission['n']} drones, estimator {mission['estimator']} ({mission['mode']} mode)")
+    table.add_column("what")
+    table.add_column("value", justify="right")
+
+    def fmt(value: Any, spec: str = ".3f") -> str:
+        return "–" if value is None else format(value, spec)
+
+    rows = [
+        ("decision cycles", str(summary["cycles"])),
+        ("triggers", ", ".join(f"{k} {v}" for k, v in summary["triggers"].items())),
+        ("ratings good / bad / skip / lost",
+         " / ".join(str(summary[f"ratings_{k}"]) for k in ("good", "bad", "skip", "lost"))),
+        ("coincidence first → final", f"{fmt(summary['first_coincidence'])} → {fmt(summary['final_coincidence'])}"),
+        ("final regret", fmt(summary["final_regret"])),
+        ("final angle to the true matrix", f"{fmt(summary['final_angle_deg'], '.1f')}°"),
+        ("work units done (fleet) / total", f"{summary['units_done_fleet']} / {summary['units_total']}"),
+        ("uploads (retries, failed)",
+         f"{summary['uploads']} ({summary['upload_retries']}, {summary['failed_uploads']})"),
+        ("drones lost", ", ".join(map(str, summary["lost_drones"])) or "none"),
+        ("demand RMSE raw → smoothed",
+         f"{fmt(summary['demand_rmse_raw'], '.2f')} → {fmt(summary['demand_rmse_smoothed'], '.2f')} units"),
+        ("mission time / wall time", f"{summary['mission_time_s']:.0f} s / {timing['wall_s']:.1f} s"
+                                     f" ({fmt(timing['speed_x'], '.0f')}× real time)"),
+    ]
+    for name, value in rows:
+        table.add_row(name, value)
+    console.print(table)
+    console.print(f"report: {result.html_path}  ·  data: {result.json_path}"
+                  f"  ·  tlog: {result.out_dir / 'session.tlog'}")
