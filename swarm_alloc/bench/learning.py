@@ -1,0 +1,359 @@
+"""``swarm-alloc bench learning``: every inverse-TP estimator side by side on the protocol of DESIGN §5.
+
+The grid: estimator × (m, n) ∈ {(2, 3), (3, 4), (5, 10)} × ε ∈ {0, 0.1} × prior ∈ {none, σ 0.3, σ 1.0} × mode ∈
+{normal, experiment}, 10 seeds, 250 rounds; a drift case (C* replaced at round 100); and the uncertainty cases at
+3×4 (30 % of ratings lost; type I 0.1 alone; type II 0.1 alone; a noisy perceived situation; execution losing
+units).  Per cell: rounds to 95 % (the first round after which the seed-mean coincidence stays ≥ 0.95), exact
+coincidence and regret at rounds 25/100/250 on 300 held-out situations, recovery after the drift.  Runs are
+paired: a seed fixes C*, the prior, the held-out set and the operator for every estimator and mode.  ``--png``
+draws angle and coincidence against the round per estimator (the seed paper's Fig. 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+ESTIMATOR_NAMES = ("seed", "bayes")
+SIZES = ((2, 3), (3, 4), (5, 10))
+CHECKPOINTS = (25, 100, 250)
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run: an estimator on one seed of one configuration."""
+
+    estimator: str
+    m: int
+    n: int
+    mode: str
+    seed: int
+    rounds: int
+    error: float = 0.1
+    type_one: float | None = None
+    type_two: float | None = None
+    prior: float | None = None
+    drift_at: int | None = None
+    loss: float = 0.0
+    perception_noise: float = 0.0
+    unit_loss: float = 0.0
+    label: str = "grid"
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def group(self) -> tuple[Any, ...]:
+        """The key of the seed-mean this run belongs to."""
+        return (
+            self.label,
+            self.estimator,
+            self.m,
+            self.n,
+            self.mode,
+            self.error,
+            self.type_one,
+            self.type_two,
+            self.prior,
+            self.drift_at,
+            self.loss,
+            self.perception_noise,
+            self.unit_loss,
+        )
+
+
+def estimator_options(name: str, m: int, n: int) -> dict[str, Any]:
+    """Benchmark settings: the posterior learner is thinned at 5×10 to keep the full grid in minutes."""
+    if name in ("bayes", "posterior") and (m - 1) * (n - 1) > 20:
+        return {"particles": 500, "samples_per_candidate": 3}
+    return {}
+
+
+def run_case(case: Case) -> dict[str, Any]:
+    """Run one case; the learning curves (fast coincidence and angle per round) and the exact checkpoints."""
+    from swarm_alloc.adaptive import AdaptiveLoop
+    from swarm_alloc.estimators import make_estimator
+    from swarm_alloc.operator import Drift, SimulatedOperator
+    from swarm_alloc.protocol_sampling import prior_matrix, true_matrix
+    from swarm_alloc.scores import held_out_situations
+
+    rng = np.random.default_rng([case.seed, case.m, case.n])
+    true = true_matrix(rng, case.m, case.n)
+    prior = prior_matrix(rng, true, case.prior)
+    operator = SimulatedOperator(
+        true,
+        error=case.error,
+        type_one=case.type_one,
+        type_two=case.type_two,
+        loss=case.loss,
+        drift=[Drift(at=case.drift_at)] if case.drift_at is not None else [],
+        seed=case.seed,
+    )
+    options = {**estimator_options(case.estimator, case.m, case.n), **case.options}
+    estimator = make_estimator(case.estimator, case.m, case.n, prior=prior, seed=case.seed, **options)
+    loop = AdaptiveLoop(
+        estimator,
+        operator,
+        mode=case.mode,
+        held_out=held_out_situations(case.m, case.n, 1000 + case.seed),
+        exact_at=[c for c in CHECKPOINTS if c <= case.rounds],
+        perception_noise=case.perception_noise,
+        unit_loss=case.unit_loss,
+        seed=case.seed,
+    )
+    records = loop.run(case.rounds)
+    exact = {
+        str(r.round): {"coincidence": r.exact.coincidence, "regret": r.exact.regret, "angle": r.exact.angle}
+        for r in records
+        if r.exact is not None
+    }
+    return {
+        "case": asdict(case),
+        "coincidence": [float(r.coincidence or 0.0) for r in records],
+        "angle": [float(r.angle or 0.0) for r in records],
+        "exact": exact,
+        "good": sum(r.rating is True for r in records),
+        "lost": sum(r.rating is None for r in records),
+    }
+
+
+def rounds_to(curve: np.ndarray, level: float, start: int = 0) -> int | None:
+    """The first round (1-based) ≥ start after which the curve stays ≥ level; None if it never does."""
+    below = np.flatnonzero(curve[start:] < level)
+    if below.size == 0:
+        return start
+    last = int(below[-1]) + start + 1
+    return last if last < curve.size else None
+
+
+def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Seed means per configuration."""
+    groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
+    for res in results:
+        groups.setdefault(Case(**res["case"]).group(), []).append(res)
+    rows = []
+    for runs in groups.values():
+        case = runs[0]["case"]
+        curve = np.mean([r["coincidence"] for r in runs], axis=0)
+        angle = np.mean([r["angle"] for r in runs], axis=0)
+        row: dict[str, Any] = {
+            k: case[k]
+            for k in (
+                "label",
+                "estimator",
+                "m",
+                "n",
+                "mode",
+                "error",
+                "type_one",
+                "type_two",
+                "prior",
+                "drift_at",
+                "loss",
+                "perception_noise",
+                "unit_loss",
+                "rounds",
+            )
+        }
+        row["seeds"] = len(runs)
+        row["rounds_to_95"] = rounds_to(curve, 0.95)
+        for c in CHECKPOINTS:
+            vals = [r["exact"][str(c)] for r in runs if str(c) in r["exact"]]
+            if vals:
+                row[f"coincidence@{c}"] = float(np.mean([v["coincidence"] for v in vals]))
+                row[f"regret@{c}"] = float(np.mean([v["regret"] for v in vals]))
+        if case["drift_at"] is not None:
+            at = int(case["drift_at"])
+            back = rounds_to(curve, 0.95, at)
+            row["recovery_rounds"] = None if back is None else back - at
+            row["coincidence_before_drift"] = float(curve[at - 1])
+        row["curve"] = curve.tolist()
+        row["angle_curve"] = angle.tolist()
+        rows.append(row)
+    return rows
+
+
+def build_cases(quick: bool, seeds: int | None) -> list[Case]:
+    """The grid, the drift case and the uncertainty cases (smaller with ``quick``)."""
+    n_seeds = seeds or (4 if quick else 10)
+    rounds = 100 if quick else 250
+    sizes = SIZES[:2] if quick else SIZES
+    errors = (0.1,) if quick else (0.0, 0.1)
+    priors: tuple[float | None, ...] = (None,) if quick else (None, 0.3, 1.0)
+    cases = [
+        Case(e, m, n, mode, s, rounds, error=err, prior=p)
+        for e, (m, n), err, p, mode, s in itertools.product(
+            ESTIMATOR_NAMES, sizes, errors, priors, ("normal", "experiment"), range(n_seeds)
+        )
+    ]
+    drift_at = 50 if quick else 100
+    drift_sizes = SIZES[1:2] if quick else SIZES[:2]
+    cases += [
+        Case(e, m, n, mode, s, rounds, error=0.1, drift_at=drift_at, label="drift")
+        for e, (m, n), mode, s in itertools.product(ESTIMATOR_NAMES, drift_sizes, ("experiment",), range(n_seeds))
+    ]
+    u_seeds = 2 if quick else n_seeds
+    u_rounds = 60 if quick else rounds
+    uncertain: list[dict[str, Any]] = [
+        {"label": "lost 30%", "loss": 0.3},
+        {"label": "type I 0.1", "error": 0.0, "type_one": 0.1},
+        {"label": "type II 0.1", "error": 0.0, "type_two": 0.1},
+        {"label": "perception σ1", "perception_noise": 1.0},
+        {"label": "unit loss 2%", "unit_loss": 0.02},
+    ]
+    for spec, e, s in itertools.product(uncertain, ESTIMATOR_NAMES, range(u_seeds)):
+        cases.append(Case(e, 3, 4, "experiment", s, u_rounds, **{"error": 0.1, **spec}))
+    return cases
+
+
+def format_table(rows: list[dict[str, Any]]) -> str:
+    """A markdown table of the seed means."""
+
+    def f(v: Any, pct: bool = False) -> str:
+        if v is None:
+            return "–"
+        if isinstance(v, float):
+            return f"{100 * v:.1f}" if pct else f"{v:.3g}"
+        return str(v)
+
+    head = (
+        "case",
+        "est",
+        "m×n",
+        "mode",
+        "ε",
+        "prior",
+        "seeds",
+        "r→95%",
+        "coin@25",
+        "coin@100",
+        "coin@250",
+        "regret@25 %",
+        "regret@250 %",
+        "recover",
+    )
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        err = (f"I {r['type_one']}" if r["type_one"] is not None else "") + (
+            f" II {r['type_two']}" if r["type_two"] is not None else ""
+        )
+        prior = "none" if r["prior"] is None else f"σ {r['prior']}"
+        rounds_to_95 = r["rounds_to_95"]
+        lines.append(
+            "| "
+            + " | ".join(
+                [
+                    r["label"],
+                    r["estimator"],
+                    f"{r['m']}×{r['n']}",
+                    r["mode"][:3],
+                    err.strip() or f(r["error"]),
+                    prior,
+                    str(r["seeds"]),
+                    f">{r['rounds']}" if rounds_to_95 is None else str(rounds_to_95),
+                    f(r.get("coincidence@25")),
+                    f(r.get("coincidence@100")),
+                    f(r.get("coincidence@250")),
+                    f(r.get("regret@25"), True),
+                    f(r.get("regret@250"), True),
+                    (
+                        "–"
+                        if r["drift_at"] is None
+                        else f">{r['rounds'] - r['drift_at']}"
+                        if r.get("recovery_rounds") is None
+                        else str(r["recovery_rounds"])
+                    ),
+                ]
+            )
+            + " |"
+        )
+    return "\n".join(lines)
+
+
+def plot_curves(rows: list[dict[str, Any]], path: str) -> None:
+    """Angle and coincidence against the round per estimator and mode (3×4, ε 0.1, no prior), like Fig. 2."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    chosen = [
+        r
+        for r in rows
+        if r["label"] == "grid" and (r["m"], r["n"]) == (3, 4) and r["error"] == 0.1 and r["prior"] is None
+    ]
+    fig, (ax_angle, ax_coin) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
+    for r in chosen:
+        style = "-" if r["mode"] == "experiment" else "--"
+        label = f"{r['estimator']} ({r['mode']})"
+        x = np.arange(1, len(r["curve"]) + 1)
+        ax_angle.plot(x, r["angle_curve"], style, label=label)
+        ax_coin.plot(x, r["curve"], style, label=label)
+    ax_angle.set_ylabel("angle to C* (degrees)")
+    ax_angle.set_title("Learning at 3×4, ε = 0.1, no prior (mean of seeds)")
+    ax_coin.set_ylabel("coincidence on held-out situations")
+    ax_coin.axhline(0.95, color="grey", lw=0.8, ls=":")
+    ax_coin.set_xlabel("round")
+    ax_coin.legend(loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--quick", action="store_true", help="a small grid (about a minute or two)")
+    parser.add_argument("--seeds", type=int, help="seeds per configuration (default 10, quick 4)")
+    parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
+    parser.add_argument("--png", default="learning.png", help="where to write the learning-curve figure")
+    parser.add_argument("--json", action="store_true", help="print the results as JSON")
+
+
+def run(args: argparse.Namespace) -> int:
+    from rich.progress import Progress
+
+    from swarm_alloc.errors import InvalidProblemError
+
+    if args.seeds is not None and args.seeds < 1:
+        raise InvalidProblemError("--seeds: expected at least 1")
+    cases = build_cases(args.quick, args.seeds)
+    # the slow cases first, so that the workers finish together
+    cases.sort(key=lambda c: -(c.m * c.n * c.rounds * (3 if c.mode == "experiment" else 1)))
+    results: list[dict[str, Any]] = []
+    with Progress(transient=True, disable=not sys.stderr.isatty()) as progress:
+        task = progress.add_task("learning benchmark", total=len(cases))
+        if args.jobs <= 1:
+            for case in cases:
+                results.append(run_case(case))
+                progress.advance(task)
+        else:
+            with ProcessPoolExecutor(max_workers=args.jobs) as pool:
+                for res in pool.map(run_case, cases, chunksize=1):
+                    results.append(res)
+                    progress.advance(task)
+    rows = summarize(results)
+    rows.sort(
+        key=lambda r: (
+            r["label"] != "grid",
+            r["label"],
+            r["m"] * r["n"],
+            r["error"],
+            str(r["prior"]),
+            r["mode"],
+            r["estimator"],
+        )
+    )
+    if args.png:
+        plot_curves(rows, args.png)
+    if args.json:
+        print(json.dumps({"rows": rows}, allow_nan=False))
+    else:
+        print(format_table(rows))
+        if args.png:
+            print(f"\nfigure: {args.png}")
+    return 0 if all(math.isfinite(sum(r["curve"])) for r in rows) else 1
