@@ -815,8 +815,10 @@ def _read_learning(root: _Table) -> LearningSpec:
         candidates=ln.integer("candidates", 20, lo=1),
         options=dict(options.data),
     )
-    if not spec.estimator:
-        raise ln.error("estimator", "an estimator name", spec.estimator)
+    from swarm_alloc.estimators import ESTIMATORS
+
+    if spec.estimator not in ESTIMATORS:
+        raise ln.error("estimator", "one of " + ", ".join(f'"{name}"' for name in ESTIMATORS), spec.estimator)
     ln.done()
     return spec
 
