@@ -129,10 +129,13 @@ class FleetProcess:
         self.stop()
 
 
-def start_fleet(args: Sequence[str], *, timeout: float = READY_TIMEOUT_S, python: str | None = None,
+def start_fleet(args: Sequence[str], *, timeout: float = READY_TIMEOUT_S, command: Sequence[str] | None = None,
                 env: dict[str, str] | None = None, cwd: str | None = None) -> FleetProcess:
-    """Run ``python -m sitl_mock *args`` and return once it is ready (its sockets are bound)."""
-    command = [python or sys.executable, "-m", "sitl_mock", *args]
+    """Run ``python -m sitl_mock *args`` and return once it is ready (its sockets are bound).
+
+    ``command`` replaces ``[sys.executable, "-m", "sitl_mock"]``, e.g. ``["swarm-alloc", "sim"]``.
+    """
+    command = [*(command or [sys.executable, "-m", "sitl_mock"]), *args]
     popen = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                              text=True, bufsize=1, env={**os.environ, **(env or {})}, cwd=cwd)
     fleet = FleetProcess(popen, args)

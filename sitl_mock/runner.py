@@ -102,6 +102,7 @@ class FleetRunner:
         self.wall_time = wall_time
         self.status_stream = status_stream
         self.endpoints: list[Endpoint] = []
+        self.closed = False
         self.by_sysid: dict[int, Endpoint] = {}
         self.encoders: dict[int, Any] = {}
         self.selector = selectors.DefaultSelector()
@@ -165,6 +166,10 @@ class FleetRunner:
         }
 
     def close(self) -> None:
+        """Close every socket (idempotent)."""
+        if self.closed:
+            return
+        self.closed = True
         for endpoint in self.endpoints:
             with contextlib.suppress(KeyError, ValueError):
                 self.selector.unregister(endpoint.sock)
@@ -401,3 +406,57 @@ class FleetRunner:
         with open(path, "w", encoding="utf-8") as stream:
             json.dump(self.summary(), stream, indent=1, sort_keys=True)
             stream.write("\n")
+
+
+class RunningFleet:
+    """A fleet running in a background thread of this process (``start_in_process``); a context manager."""
+
+    def __init__(self, runner: FleetRunner) -> None:
+        self.runner = runner
+        self.error: BaseException | None = None
+        self._thread = threading.Thread(target=self._run, name="sitl_mock", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            self.runner.run()
+        except BaseException as error:  # reported by stop()
+            self.error = error
+
+    @property
+    def fleet(self) -> Fleet:
+        return self.runner.fleet
+
+    @property
+    def ports(self) -> dict[int, int]:
+        """sysid → the UDP port of that vehicle's socket."""
+        return {s: self.runner.by_sysid[s].port for s in self.runner.fleet.sysids}
+
+    def stop(self, timeout: float = 10.0) -> dict[str, Any]:
+        """Stop the loop, close the sockets; the summary. Re-raises an error the loop died of."""
+        self.runner.stop()
+        self._thread.join(timeout)
+        if self._thread.is_alive():
+            raise RuntimeError("sitl_mock loop did not stop")
+        self.runner.close()
+        if self.error is not None:
+            raise self.error
+        return self.runner.summary()
+
+    def __enter__(self) -> RunningFleet:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if not self.runner.closed:
+            self.stop()
+
+
+def start_in_process(scenario: Any, options: Any = None, config: RunConfig | None = None, *,
+                     clock: Callable[[], float] = time.monotonic) -> RunningFleet:
+    """Bind a fleet's sockets and run it in a background thread; returns once the sockets are bound."""
+    from sitl_mock.fleet import FleetOptions
+
+    fleet = Fleet(scenario, options or FleetOptions(), wall_start=clock())
+    runner = FleetRunner(fleet, config or RunConfig(gcs=None, listen=("127.0.0.1", 0)), clock=clock)
+    runner.open()
+    return RunningFleet(runner)

@@ -456,9 +456,10 @@ class Vehicle:
     def _touch_down(self) -> None:
         self.landed = True
         self.vn = self.ve = self.vd = 0.0
+        disarm = self.mode in (Mode.LAND, Mode.RTL, Mode.MISSION)
         if self.mode is Mode.MISSION and self.current < len(self.mission) and self.mission[self.current].command in (
                 mavlink.MAV_CMD_NAV_LAND, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH):
             self._advance(self.mission[self.current])
-        if self.mode in (Mode.LAND, Mode.RTL) or (self.mode is Mode.MISSION):
+        if disarm:
             self.armed = False  # auto-disarm on touchdown
             self._pending.append(StatusText(mavlink.MAV_SEVERITY_INFO, "Landed: disarmed"))
