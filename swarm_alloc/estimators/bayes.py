@@ -58,7 +58,9 @@ from swarm_alloc.optimality import (
 )
 
 #: the grid of error rates learned over (both types), unless a rate is given
-ERROR_GRID = (0.01, 0.04, 0.08, 0.13, 0.2, 0.3)
+ERROR_GRID = (0.01, 0.03, 0.06, 0.1, 0.15, 0.22, 0.3)
+#: the prior weight of an error rate ε on the grid: ∝ (1 − ε)^9, a Beta(1, 10) kernel (operators are mostly right)
+ERROR_PRIOR_POWER = 9.0
 #: the grid of tolerances learned over with ``tolerance="learn"`` (unit-direction units per unit of work)
 TOLERANCE_GRID = (0.0, 0.01, 0.03, 0.08)
 
@@ -189,19 +191,19 @@ class BayesEstimator:
         g1, g2 = np.meshgrid(e1, e2, indexing="ij")
         self._e1: Floats = g1.ravel()
         self._e2: Floats = g2.ravel()
+        log_prior = ERROR_PRIOR_POWER * (np.log1p(-self._e1) + np.log1p(-self._e2))
         # log P(outcome | ε) per grid point h, outcomes in the order of the counts: (4, H)
         self._logp_outcome: Floats = np.log(np.stack([1.0 - self._e2, self._e2, self._e1, 1.0 - self._e1]))
         tol = o["tolerance"]
         self._taus: Floats = np.array(TOLERANCE_GRID if tol == "learn" else [float(tol)], dtype=np.float64)
+        self._log_hyper_prior: Floats = (log_prior - logsumexp(log_prior))[None, :] - math.log(self._taus.size)
         self._lambda = 0.5 ** (1.0 / o["half_life"]) if math.isfinite(o["half_life"]) else 1.0
 
     # -- the posterior -------------------------------------------------------------------------------------------
 
     def _log_joint(self, counts: Floats) -> Floats:
         """log P(ratings, τ_l, ε_h | c_k) up to a constant, (K, L, H) from counts (K, L, 4)."""
-        loglik = counts @ self._logp_outcome
-        prior = -math.log(self._taus.size * self._e1.size)
-        out: Floats = loglik + prior
+        out: Floats = counts @ self._logp_outcome + self._log_hyper_prior
         return out
 
     def _log_ml(self, counts: Floats) -> Floats:
