@@ -10,10 +10,14 @@ vehicle (``target_system`` = its sysid) or to all (0). The whole fleet steps tog
 as the CPU allows, emitting exactly the telemetry that falls due in it); then each addressed live vehicle answers
 COMMAND_ACK (command 31010, MAV_RESULT_ACCEPTED). Spans accumulate exactly: the fleet stands at
 ``floor(Σ param1 / dt)`` steps. Copies of one request (a broadcast that reaches every vehicle's socket, or a
-duplicated datagram: same sender, packet sequence number, confirmation and param1) advance once; a retransmission
-(``confirmation`` > 0, same sender and param1 as the last advance) is only acknowledged again. Without lockstep
-the command is refused (MAV_RESULT_DENIED). Mission-protocol messages and all other commands are answered at
-once in every mode.
+duplicated datagram: same sender, packet sequence number, confirmation and param1) advance once.
+Retransmissions: give ``param2`` = a request id (a positive integer, new for each request; a lossy link needs
+it): a request whose id equals the sender's last executed id is only acknowledged again, and every ACK echoes
+the id in ``result_param2``. Without an id, a request with ``confirmation`` > 0 and the same sender and param1
+as the last advance is taken for a retransmission of it. Without lockstep the command is refused
+(MAV_RESULT_DENIED). Mission-protocol messages and all other commands are answered at once in every mode.
+A ground station that needs heartbeats while time stands still can ask for ``--keepalive-s`` (wall-clock
+heartbeats outside the fault model and the summary).
 
 **Sensed demand**: every ``1 / sensors.rate_hz`` virtual s each live vehicle sends, for each class k it senses,
 NAMED_VALUE_FLOAT ``name = f"demand.{k}"`` (k ≤ 999 fits the 10 characters), ``value`` = the open units of class
@@ -23,7 +27,8 @@ sensor has failed. A completed work unit is announced by the completing vehicle 
 
 **Determinism**: every random stream is its own numpy Generator seeded from (seed, sysid, stream): sensor noise
 here, link faults per vehicle and direction in :mod:`sitl_mock.link_faults`. The same seed, scenario and sequence
-of requests give the same behaviour and the same :meth:`Fleet.summary`.
+of requests give the same behaviour and the same :meth:`Fleet.summary` (the runner adds link counters, and a
+``"wall"`` section that depends on wall-clock pacing and is excluded from that promise).
 """
 
 from __future__ import annotations
@@ -97,6 +102,7 @@ class Fleet:
         self.demand_dropouts = 0
         self._recent_advances: deque[tuple[int, int, int, int, float]] = deque(maxlen=64)
         self._last_advance: tuple[int, int, float] | None = None
+        self._last_request_id: dict[tuple[int, int], float] = {}
 
     # ------------------------------------------------------------------------------------------------ time
 
@@ -252,16 +258,25 @@ class Fleet:
             return []
         self._recent_advances.append(key)
 
+        request_id = float(msg.param2)
+        echo = round(request_id) if 0 < request_id < 2**31 else 0
+
         def acks(result: int) -> list[Out]:
-            return [(s, mavlink.MAVLink_command_ack_message(MAV_CMD_ADVANCE, result, 0, 0, src, comp))
+            return [(s, mavlink.MAVLink_command_ack_message(MAV_CMD_ADVANCE, result, 0, echo, src, comp))
                     for s in recipients]
 
         if not self.options.lockstep or not 0 < seconds <= MAX_ADVANCE_S:
             return acks(mavlink.MAV_RESULT_DENIED)
         out: list[Out] = []
-        if not (confirmation > 0 and self._last_advance == (src, comp, seconds)):
+        if request_id > 0:
+            repeat = self._last_request_id.get((src, comp)) == request_id
+        else:
+            repeat = confirmation > 0 and self._last_advance == (src, comp, seconds)
+        if not repeat:
             out = self.advance(seconds)
             self._last_advance = (src, comp, seconds)
+            if request_id > 0:
+                self._last_request_id[(src, comp)] = request_id
         return out + acks(mavlink.MAV_RESULT_ACCEPTED)
 
     def poll(self, wall_now: float) -> list[Out]:
