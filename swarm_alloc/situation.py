@@ -264,13 +264,16 @@ def replan_reasons(
     current: FleetSnapshot,
     planned_levels: NDArray[np.float64] | None,
     levels: NDArray[np.float64],
+    done_since: Sequence[float] | None = None,
 ) -> tuple[str, ...]:
     """Why a new decision cycle should start now, besides the period (empty if none):
 
     - ``"lost <sysid>"`` — a drone lost since ``previous``;
     - ``"battery <sysid>"`` — a drone's battery crossed ``low_battery_pct`` downwards since ``previous``;
     - ``"demand <class>"`` — smoothed demand of a class moved more than ``demand_threshold`` units from the
-      ``planned_levels`` the last plan was made with.
+      ``planned_levels`` the last plan was made with, beyond what the fleet's own work explains:
+      |ℓ_i + done_i − planned_i| > threshold, with ``done_since`` (m,) the units of class i completed since
+      that plan (the plan's own progress is no surprise and is no reason to re-plan).
     """
     reasons: list[str] = []
     before = {d.sysid: d for d in previous.drones} if previous else {}
@@ -284,7 +287,8 @@ def replan_reasons(
         if old.battery_pct >= limit > drone.battery_pct:
             reasons.append(f"battery {drone.sysid}")
     if planned_levels is not None:
-        moved = np.abs(np.nan_to_num(levels) - np.nan_to_num(planned_levels))
+        done = np.zeros(len(levels)) if done_since is None else np.asarray(done_since, dtype=np.float64)
+        moved = np.abs(np.nan_to_num(levels) + done - np.nan_to_num(planned_levels))
         for i in np.flatnonzero(moved > mission.situation.demand_threshold):
             reasons.append(f"demand {mission.classes[int(i)].name}")
     return tuple(reasons)

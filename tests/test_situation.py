@@ -157,4 +157,7 @@ def test_replan_triggers_lost_battery_crossing_and_demand_moved() -> None:
         "demand b",
     )
     assert replan_reasons(mission, after, after, levels, levels) == ()
+    # the fleet did 3 units of class b since the plan: a drop of 3 is no surprise, a drop of 3 with none done is
+    assert replan_reasons(mission, after, after, np.array([5.0, 7.0]), np.array([5.0, 4.0]), [0.0, 3.0]) == ()
+    assert replan_reasons(mission, after, after, np.array([5.0, 7.0]), np.array([5.0, 4.0])) == ("demand b",)
     assert replan_reasons(mission, None, after, None, levels) == ()
