@@ -18,6 +18,7 @@ from swarm_alloc.errors import SwarmAllocError
 #: subcommand name → (module, one-line help)
 COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("swarm_alloc.commands.bench", "run a benchmark side by side with its peers"),
+    "plot": ("swarm_alloc.commands.plot", "draw figures: the 2×3 reduced LPP's feasible region (rof)"),
     "sim": ("swarm_alloc.commands.sim", "run a simulated MAVLink fleet (PX4/ArduPilot flavors, faults, lockstep)"),
     "solve": ("swarm_alloc.commands.solve", "solve a transportation problem from a TOML file and print the plan"),
     "gcs": ("swarm_alloc.commands.gcs", "run the ground station against a fleet (learns from the operator's ratings)"),

@@ -6,7 +6,8 @@ The grid: estimator × (m, n) ∈ {(2, 3), (3, 4), (5, 10)} × ε ∈ {0, 0.1} �
 units).  Per cell: rounds to 95 % (the first round after which the seed-mean coincidence stays ≥ 0.95), exact
 coincidence and regret at rounds 25/100/250 on 300 held-out situations, recovery after the drift.  Runs are
 paired: a seed fixes C*, the prior, the held-out set and the operator for every estimator and mode.  ``--png``
-draws angle and coincidence against the round per estimator (the seed paper's Fig. 2).
+draws angle and coincidence against the round per estimator (the seed paper's Fig. 2).  Last, the supervisor's
+audit (:func:`swarm_alloc.audit.audit_power`): how often honest, careless and corrupt operators are flagged.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 ESTIMATOR_NAMES = ("seed", "bayes")
 SIZES = ((2, 3), (3, 4), (5, 10))
 CHECKPOINTS = (25, 100, 250)
+ERRORS = (0.0, 0.1)
 
 
 @dataclass(frozen=True)
@@ -124,12 +126,12 @@ def run_case(case: Case) -> dict[str, Any]:
 
 
 def rounds_to(curve: np.ndarray, level: float, start: int = 0) -> int | None:
-    """The first round (1-based) ≥ start after which the curve stays ≥ level; None if it never does."""
+    """The first round (1-based, > start) from which the curve stays ≥ level to its end; None if it never does."""
     below = np.flatnonzero(curve[start:] < level)
     if below.size == 0:
-        return start
-    last = int(below[-1]) + start + 1
-    return last if last < curve.size else None
+        return start + 1
+    first_ok = start + int(below[-1]) + 1
+    return first_ok + 1 if first_ok < curve.size else None
 
 
 def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -179,12 +181,17 @@ def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-def build_cases(quick: bool, seeds: int | None) -> list[Case]:
+def build_cases(
+    quick: bool,
+    seeds: int | None,
+    rounds: int | None = None,
+    sizes: tuple[tuple[int, int], ...] | None = None,
+) -> list[Case]:
     """The grid, the drift case and the uncertainty cases (smaller with ``quick``)."""
     n_seeds = seeds or (4 if quick else 10)
-    rounds = 100 if quick else 250
-    sizes = SIZES[:2] if quick else SIZES
-    errors = (0.1,) if quick else (0.0, 0.1)
+    rounds = rounds or (100 if quick else 250)
+    sizes = sizes or (SIZES[:2] if quick else SIZES)
+    errors = ERRORS[1:] if quick else ERRORS
     priors: tuple[float | None, ...] = (None,) if quick else (None, 0.3, 1.0)
     cases = [
         Case(e, m, n, mode, s, rounds, error=err, prior=p)
@@ -192,14 +199,16 @@ def build_cases(quick: bool, seeds: int | None) -> list[Case]:
             ESTIMATOR_NAMES, sizes, errors, priors, ("normal", "experiment"), range(n_seeds)
         )
     ]
-    drift_at = 50 if quick else 100
-    drift_sizes = SIZES[1:2] if quick else SIZES[:2]
+    drift_at = min(50 if quick else 100, rounds // 2)
+    small = [s for s in sizes if s[0] * s[1] <= 12] or [min(sizes, key=lambda s: s[0] * s[1])]
+    drift_sizes = small[-1:] if quick else small
     cases += [
         Case(e, m, n, mode, s, rounds, error=0.1, drift_at=drift_at, label="drift")
         for e, (m, n), mode, s in itertools.product(ESTIMATOR_NAMES, drift_sizes, ("experiment",), range(n_seeds))
     ]
     u_seeds = 2 if quick else n_seeds
-    u_rounds = 60 if quick else rounds
+    u_rounds = min(60, rounds) if quick else rounds
+    um, un = small[-1]
     uncertain: list[dict[str, Any]] = [
         {"label": "lost 30%", "loss": 0.3},
         {"label": "type I 0.1", "error": 0.0, "type_one": 0.1},
@@ -208,7 +217,7 @@ def build_cases(quick: bool, seeds: int | None) -> list[Case]:
         {"label": "unit loss 2%", "unit_loss": 0.02},
     ]
     for spec, e, s in itertools.product(uncertain, ESTIMATOR_NAMES, range(u_seeds)):
-        cases.append(Case(e, 3, 4, "experiment", s, u_rounds, **{"error": 0.1, **spec}))
+        cases.append(Case(e, um, un, "experiment", s, u_rounds, **{"error": 0.1, **spec}))
     return cases
 
 
@@ -277,17 +286,15 @@ def format_table(rows: list[dict[str, Any]]) -> str:
 
 
 def plot_curves(rows: list[dict[str, Any]], path: str) -> None:
-    """Angle and coincidence against the round per estimator and mode (3×4, ε 0.1, no prior), like Fig. 2."""
+    """Angle and coincidence against the round per estimator and mode (3×4 if run, ε 0.1, no prior): Fig. 2."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    chosen = [
-        r
-        for r in rows
-        if r["label"] == "grid" and (r["m"], r["n"]) == (3, 4) and r["error"] == 0.1 and r["prior"] is None
-    ]
+    plain = [r for r in rows if r["label"] == "grid" and r["prior"] is None and r["error"] == max(ERRORS)]
+    sizes = sorted({(r["m"], r["n"]) for r in plain}, key=lambda s: (s != (3, 4), s[0] * s[1]))
+    chosen = [r for r in plain if sizes and (r["m"], r["n"]) == sizes[0]]
     fig, (ax_angle, ax_coin) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     for r in chosen:
         style = "-" if r["mode"] == "experiment" else "--"
@@ -296,19 +303,41 @@ def plot_curves(rows: list[dict[str, Any]], path: str) -> None:
         ax_angle.plot(x, r["angle_curve"], style, label=label)
         ax_coin.plot(x, r["curve"], style, label=label)
     ax_angle.set_ylabel("angle to C* (degrees)")
-    ax_angle.set_title("Learning at 3×4, ε = 0.1, no prior (mean of seeds)")
+    where = f"{sizes[0][0]}×{sizes[0][1]}" if sizes else "–"
+    ax_angle.set_title(f"Learning at {where}, ε = {max(ERRORS)}, no prior (mean of seeds)")
     ax_coin.set_ylabel("coincidence on held-out situations")
     ax_coin.axhline(0.95, color="grey", lw=0.8, ls=":")
     ax_coin.set_xlabel("round")
-    ax_coin.legend(loc="lower right")
+    if chosen:
+        ax_coin.legend(loc="lower right")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
+def parse_sizes(text: str | None) -> tuple[tuple[int, int], ...] | None:
+    """``"2x3,3x4"`` → ((2, 3), (3, 4)); None stays None."""
+    from swarm_alloc.errors import InvalidProblemError
+
+    if text is None:
+        return None
+    sizes = []
+    for part in text.split(","):
+        try:
+            m, n = (int(v) for v in part.lower().replace("×", "x").split("x"))
+        except ValueError:
+            raise InvalidProblemError(f"--sizes: expected sizes like 2x3,3x4, got {text!r}") from None
+        if m < 2 or n < 2 or 9 * m < n:
+            raise InvalidProblemError(f"--sizes: expected m, n ≥ 2 and n ≤ 9m, got {part!r}")
+        sizes.append((m, n))
+    return tuple(sizes)
+
+
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quick", action="store_true", help="a small grid (about a minute or two)")
     parser.add_argument("--seeds", type=int, help="seeds per configuration (default 10, quick 4)")
+    parser.add_argument("--rounds", type=int, help="rounds per run (default 250, quick 100)")
+    parser.add_argument("--sizes", help="comma-separated m×n sizes, e.g. 2x3,3x4 (default 2x3,3x4,5x10)")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
     parser.add_argument("--png", default="learning.png", help="where to write the learning-curve figure")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -321,7 +350,9 @@ def run(args: argparse.Namespace) -> int:
 
     if args.seeds is not None and args.seeds < 1:
         raise InvalidProblemError("--seeds: expected at least 1")
-    cases = build_cases(args.quick, args.seeds)
+    if args.rounds is not None and args.rounds < 2:
+        raise InvalidProblemError("--rounds: expected at least 2")
+    cases = build_cases(args.quick, args.seeds, args.rounds, parse_sizes(args.sizes))
     # the slow cases first, so that the workers finish together
     cases.sort(key=lambda c: -(c.m * c.n * c.rounds * (3 if c.mode == "experiment" else 1)))
     results: list[dict[str, Any]] = []
@@ -348,12 +379,18 @@ def run(args: argparse.Namespace) -> int:
             r["estimator"],
         )
     )
+    from swarm_alloc.audit import audit_power
+
+    audit = audit_power(3, 4, trials=100 if args.quick else 300, seed=0)
     if args.png:
         plot_curves(rows, args.png)
     if args.json:
-        print(json.dumps({"rows": rows}, allow_nan=False))
+        print(json.dumps({"rows": rows, "audit_3x4": audit}, allow_nan=False))
     else:
         print(format_table(rows))
+        print("\nsupervisor's audit at 3×4 (share flagged within k ratings; honest = type I/II 0.1):")
+        for kind, shares in audit.items():
+            print(f"  {kind:9s} " + "  ".join(f"k={k}: {100 * v:5.1f} %" for k, v in shares.items()))
         if args.png:
             print(f"\nfigure: {args.png}")
     return 0 if all(math.isfinite(sum(r["curve"])) for r in rows) else 1
