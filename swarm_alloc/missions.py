@@ -5,7 +5,8 @@ the station knows of:
 
 1. **Pick units** (:func:`assign_units`): per class, all (drone, unit) pairs with x_ij > 0 sorted by distance
    from the drone's position, taken greedily — each drone gets its x_ij nearest free units, the nearest pairs
-   first. Units the plan asks for but that do not exist are reported as ``shortfall``.
+   first. Units the plan asks for but that do not exist are reported as ``shortfall``; units of a class the
+   drone cannot serve (a balanced TP may force some) are not flown and are reported as ``incapable``.
 2. **Order them** (:func:`order_route`): a path from the drone's position through its units to its home (the
    mission ends with return to launch): nearest neighbour, then 2-opt until no reversal shortens it.
 3. **Check energy**: with the energy the drone may spend (``available_wh``, from the situation), units are
@@ -117,11 +118,12 @@ class DroneMission:
 class MissionPlan:
     """Every drone's mission (drones given no units have none), and what could not be flown:
     ``shortfall`` (m,) units the plan asked for that no open unit could fill, ``dropped`` units left out for
-    energy."""
+    energy, ``incapable`` (m,) units the plan gave to drones that cannot serve their class (not flown)."""
 
     missions: tuple[DroneMission, ...]
     shortfall: tuple[int, ...]
     dropped: tuple[WorkUnit, ...] = field(default=())
+    incapable: tuple[int, ...] = field(default=())
 
     def by_sysid(self) -> dict[int, DroneMission]:
         return {m.sysid: m for m in self.missions}
@@ -337,7 +339,10 @@ def plan_missions(
     for name, values in (("airborne", flying), ("available_wh", available_wh)):
         if values is not None and len(values) != mission.n:
             raise InvalidProblemError(f"{name}: expected {mission.n} values (one per drone), got {len(values)}")
-    chosen, shortfall = assign_units(plan.astype(np.int64), open_units, where, taken=taken)
+    capable = np.array([[i in d.capabilities for d in mission.drones] for i in range(mission.m)], dtype=bool)
+    flyable = np.where(capable, plan, 0).astype(np.int64)
+    incapable = tuple(int(v) for v in np.where(capable, 0, plan).sum(axis=1))
+    chosen, shortfall = assign_units(flyable, open_units, where, taken=taken)
     missions: list[DroneMission] = []
     all_dropped: list[WorkUnit] = []
     for j, drone in enumerate(mission.drones):
@@ -369,7 +374,7 @@ def plan_missions(
                 dropped=tuple(dropped),
             )
         )
-    return MissionPlan(tuple(missions), tuple(shortfall), tuple(all_dropped))
+    return MissionPlan(tuple(missions), tuple(shortfall), tuple(all_dropped), incapable)
 
 
 # --------------------------------------------------------------------------------------------- export

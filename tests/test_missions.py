@@ -212,3 +212,36 @@ def test_plan_export_is_strict_json_with_home_outside_the_items(mission, tmp_pat
         "cycle-1-drone-1.plan", "cycle-1-drone-1.waypoints", "cycle-1-drone-2.plan", "cycle-1-drone-2.waypoints",
     ]
     assert all(p.read_text().strip() for p in written)
+
+
+def test_any_plan_gives_valid_missions_using_each_unit_once() -> None:
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    mission = load_mission(find_mission("demo"))
+    units = work_units(mission)
+
+    @settings(max_examples=40, deadline=None)
+    @given(st.lists(st.integers(0, 4), min_size=mission.m * mission.n, max_size=mission.m * mission.n),
+           st.integers(0, len(units) - 1))
+    def check(cells: list[int], cut: int) -> None:
+        flows = np.array(cells, dtype=np.int64).reshape(mission.m, mission.n)
+        open_units = units[cut : cut + 40]
+        plan = plan_missions(mission, flows, open_units, available_wh=[200.0] * mission.n)
+        used = [u.uid for dm in plan.missions for u in dm.units]
+        assert len(used) == len(set(used))
+        assert all(u.uid in {o.uid for o in open_units} for dm in plan.missions for u in dm.units)
+        for dm in plan.missions:
+            validate_items(dm.items)
+            link.validate_mission([link.MissionItem(**asdict(item)) for item in dm.items])
+            assert dm.energy_wh <= 200.0 + 1e-9
+            j = mission.drone_index(dm.sysid)
+            for i in range(mission.m):
+                assert sum(1 for u in dm.units if u.class_index == i) <= flows[i, j]
+        flown = sum(len(dm.units) for dm in plan.missions) + len(plan.dropped)
+        assert flown + sum(plan.shortfall) + sum(plan.incapable) == int(flows.sum())
+        for dm in plan.missions:
+            drone = mission.drones[mission.drone_index(dm.sysid)]
+            assert all(u.class_index in drone.capabilities for u in dm.units)
+
+    check()
