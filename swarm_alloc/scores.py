@@ -82,8 +82,10 @@ class HeldOut:
         for (a, b), best in zip(self.cases, self.best_values, strict=True):
             x = solve_transport(c_hat, a, b).flows
             value = float((self.true * x).sum())
-            gap = max(0.0, best - value)
-            hits += gap <= 1e-9 * max(1.0, abs(best))
+            gap = float(best - value)
+            if gap <= 1e-9 * max(1.0, abs(best)):
+                hits += 1
+                continue
             regret += gap / abs(best) if best != 0 else 0.0
         count = len(self.cases)
         return Scores(hits / count, regret / count, angle_between(reduced_vector(c_hat), self._true_reduced))
