@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -47,7 +49,7 @@ def test_both_modes_learn_a_2x3_operator(mode: str) -> None:
 def test_lost_ratings_keep_the_estimate_and_repeat_the_experiment() -> None:
     loop = make_loop("experiment", seed=1, loss=0.6, stale_after=2, max_repeats=2)
     records = loop.run(30)
-    for before, after in zip(records, records[1:], strict=False):
+    for before, after in itertools.pairwise(records):
         if after.rating is None:
             assert np.array_equal(after.estimate, before.estimate)
             assert after.rounds_since_rating == before.rounds_since_rating + 1
