@@ -54,6 +54,7 @@ def run_replay(
     duration: float | None = None,
     progress: bool = True,
     settings: Any | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> ReplayResult:
     """Replay the mission (a path or a built-in name) with ``seed`` into ``out_dir``; see the module docstring."""
     mission = resolve_mission(mission_ref)
@@ -64,7 +65,7 @@ def run_replay(
     for stale in ("station.db", "station.db-wal", "station.db-shm", "session.tlog", "fleet-summary.json"):
         (out_dir / stale).unlink(missing_ok=True)
     started = time.perf_counter()
-    run = asyncio.run(_replay(mission, seed, out_dir, duration, progress, settings))
+    run = asyncio.run(_replay(mission, seed, out_dir, duration, progress, settings, log))
     wall = time.perf_counter() - started
     report = build_report(mission, seed, run, wall)
     from swarm_alloc.report import write_report
@@ -88,12 +89,18 @@ class _Run:
 
 
 async def _replay(
-    mission: Any, seed: int, out_dir: Path, duration: float | None, progress: bool, settings: Any | None
+    mission: Any,
+    seed: int,
+    out_dir: Path,
+    duration: float | None,
+    progress: bool,
+    settings: Any | None,
+    log: Callable[[str], None] | None,
 ) -> _Run:
     from link import GroundLink
     from sitl_mock.process import start_fleet
     from swarm_alloc.scenario_export import write_scenario
-    from swarm_alloc.station import LockstepDriver, Station, StationSettings
+    from swarm_alloc.station import Station
 
     scenario_path = out_dir / "scenario.toml"
     write_scenario(mission, scenario_path, seed=seed)
@@ -108,17 +115,13 @@ async def _replay(
                 "--seed", str(seed), "--summary", str(summary_path),
             ]
             with start_fleet(fleet_args) as fleet:
-                for drone in mission.drones:
-                    await link.wait_vehicle(drone.sysid, timeout=30.0)
-                everyone = [d.sysid for d in mission.drones]
-                avoid = sorted({f.sysid for f in mission.faults.vehicle_lost}
-                               | {s for b in mission.faults.blackouts for s in (b.sysids or everyone)})
-                driver = LockstepDriver(link, [d.sysid for d in mission.drones], avoid=avoid)
+                driver = await _meet_fleet(link, mission)
                 with _progress(progress, total) as advance:
                     station = Station(
                         mission, link=link, driver=driver, operator=CycleAlignedOperator(model),
                         estimator=session.estimator, store=store, session_id=session.session_id, seed=seed,
-                        truth=truth, duration_s=total, settings=settings or StationSettings(), on_step=advance,
+                        truth=truth, duration_s=total, settings=settings or replay_settings(mission),
+                        on_step=advance, log=log,
                     )
                     loop_started = time.perf_counter()
                     records = await station.run()
@@ -127,6 +130,49 @@ async def _replay(
                 status = fleet.stop()
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     return _Run(station, records, summary, mission_files, status, driver.steps, driver.now(), loop_wall)
+
+
+def replay_settings(mission: Any) -> Any:
+    """The station's settings for a replay: 1 s lockstep steps; 5 s when the link drops or delays packets,
+    since each lost advance request or acknowledgement costs the link's 1.5 s command timeout in wall time."""
+    from swarm_alloc.station import StationSettings
+
+    faults = mission.faults
+    lossy = faults.loss > 0 or faults.duplicate > 0 or faults.reorder > 0 or faults.delay_ms > 0
+    return StationSettings(step_s=5.0, min_cycle_s=10.0) if lossy else StationSettings()
+
+
+async def _meet_fleet(link: Any, mission: Any) -> Any:
+    """Wait for the fleet's first HEARTBEATs and return the lockstep driver.
+
+    In lockstep the fleet sends one HEARTBEAT per vehicle at t = 0 and then waits; on a lossy link some are
+    lost, so the vehicles not heard yet are waited for while advancing virtual time a second at a time (at most
+    ``_MEET_S``). Vehicles never heard count as lost from the start.
+    """
+    from link import LinkError
+    from swarm_alloc.station import LockstepDriver, StationError
+
+    sysids = [d.sysid for d in mission.drones]
+    found = await asyncio.gather(*(link.wait_vehicle(s, timeout=3.0) for s in sysids), return_exceptions=True)
+    heard = [s for s, r in zip(sysids, found, strict=True) if not isinstance(r, BaseException)]
+    if not heard:
+        raise StationError(f"no vehicle of the replay's fleet answered ({', '.join(map(str, sysids))})")
+    for result in found:
+        if isinstance(result, BaseException) and not isinstance(result, LinkError):
+            raise result
+    doomed = {f.sysid for f in mission.faults.vehicle_lost}
+    doomed |= {s for b in mission.faults.blackouts for s in (b.sysids or sysids)}
+    avoid = [s for s in sysids if s in doomed or s not in heard]
+    driver = LockstepDriver(link, heard + [s for s in sysids if s not in heard], avoid=avoid)
+    waited = 0.0
+    while waited < _MEET_S and any(s not in link.vehicles() for s in sysids):
+        await driver.advance(1.0)
+        waited += 1.0
+    return driver
+
+
+#: how long (virtual s) a replay waits for vehicles whose first HEARTBEAT was lost
+_MEET_S = 5.0
 
 
 class _progress:
