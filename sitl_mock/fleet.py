@@ -100,6 +100,7 @@ class Fleet:
         self.advances = 0
         self.demand_reports = 0
         self.demand_dropouts = 0
+        self.blackout_dropped = dict.fromkeys(self.sysids, 0)
         self._recent_advances: deque[tuple[int, int, int, int, float]] = deque(maxlen=64)
         self._last_advance: tuple[int, int, float] | None = None
         self._last_request_id: dict[tuple[int, int], float] = {}
@@ -130,7 +131,7 @@ class Fleet:
         """Reach t = 0: the telemetry due at 0."""
         self.started = True
         self.world.record(0.0)
-        return self._reach()
+        return self._through_link(self._reach())
 
     def step(self) -> list[Out]:
         """Integrate one ``dt`` for every vehicle and reach the next virtual time."""
@@ -145,7 +146,23 @@ class Fleet:
             out.extend(self._work(t0, dt))
         self.steps += 1
         out.extend(self._reach())
-        return out
+        return self._through_link(out)
+
+    def _through_link(self, out: list[Out]) -> list[Out]:
+        """Drop what vehicles under a blackout emit at the current virtual time (counted per vehicle)."""
+        blackouts = self.scenario.faults.blackouts
+        if not blackouts or not out:
+            return out
+        down = {s for s in self.sysids if not self.link_up(s)}
+        if not down:
+            return out
+        kept = []
+        for sysid, message in out:
+            if sysid in down:
+                self.blackout_dropped[sysid] += 1
+            else:
+                kept.append((sysid, message))
+        return kept
 
     def _work(self, t0: float, dt: float) -> list[Out]:
         vehicles = [a.vehicle for a in self.autopilots.values()]
@@ -245,7 +262,7 @@ class Fleet:
             if kind != "TIMESYNC":
                 autopilot.link.received += 1
             out.extend((sysid, m) for m in autopilot.receive(msg, wall_now, t))
-        return out
+        return self._through_link(out)
 
     def _advance_request(self, msg: Any, recipients: list[int], via: int | None) -> list[Out]:
         src, comp = msg.get_srcSystem(), msg.get_srcComponent()
@@ -266,7 +283,7 @@ class Fleet:
                     for s in recipients]
 
         if not self.options.lockstep or not 0 < seconds <= MAX_ADVANCE_S:
-            return acks(mavlink.MAV_RESULT_DENIED)
+            return self._through_link(acks(mavlink.MAV_RESULT_DENIED))
         out: list[Out] = []
         if request_id > 0:
             repeat = self._last_request_id.get((src, comp)) == request_id
@@ -277,7 +294,7 @@ class Fleet:
             self._last_advance = (src, comp, seconds)
             if request_id > 0:
                 self._last_request_id[(src, comp)] = request_id
-        return out + acks(mavlink.MAV_RESULT_ACCEPTED)
+        return out + self._through_link(acks(mavlink.MAV_RESULT_ACCEPTED))
 
     def poll(self, wall_now: float) -> list[Out]:
         """Mission-protocol re-requests and timeouts due at ``wall_now``."""
@@ -286,7 +303,7 @@ class Fleet:
         for sysid, autopilot in self.autopilots.items():
             if autopilot.server.busy and not autopilot.vehicle.dead:
                 out.extend((sysid, m) for m in autopilot.poll(wall_now, t))
-        return out
+        return self._through_link(out)
 
     def deadline(self) -> float | None:
         """The earliest wall time :meth:`poll` has work, or None."""
@@ -316,6 +333,7 @@ class Fleet:
                 "items_reached": [[t, seq] for t, seq in autopilot.reached],
                 "units_done": [c.unit for c in world.completions if c.sysid == sysid],
                 "received": autopilot.link.received, "commands": autopilot.commands,
+                "blackout_dropped": self.blackout_dropped[sysid],
                 "uploads": autopilot.server.counters.uploads, "downloads": autopilot.server.counters.downloads,
             })
         return {

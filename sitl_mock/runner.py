@@ -87,6 +87,14 @@ class Endpoint:
         return port
 
 
+def _reset_parser(parser: Any) -> None:
+    """Forget a partial packet (pymavlink's parser is made for byte streams)."""
+    parser.buf = bytearray()
+    parser.buf_index = 0
+    parser.expected_length = mavlink.HEADER_LEN_V1 + 2
+    parser.have_prefix_error = False
+
+
 def _signing_timestamp(wall: float) -> int:
     return int((wall - SIGNING_EPOCH) * 100_000)
 
@@ -179,12 +187,9 @@ class FleetRunner:
     # ------------------------------------------------------------------------------------------------ output
 
     def send(self, outs: list[tuple[int, Any]], now: float) -> None:
-        fleet = self.fleet
+        """Pack and send the fleet's output (blackouts were applied by the fleet at emission time)."""
         for sysid, message in outs:
             endpoint = self.by_sysid[sysid]
-            if not fleet.link_up(sysid):
-                endpoint.downlink.counters.blackout += 1
-                continue
             encoder = self.encoders[sysid]
             data = message.pack(encoder)
             encoder.seq = (encoder.seq + 1) % 256
@@ -232,13 +237,18 @@ class FleetRunner:
         parser = endpoint.parser
         counters = endpoint.counters
         badsig_before = parser.signing.badsig_count
+        if parser.buf_len():  # a datagram is whole: a truncated packet must not swallow the next datagram
+            counters.malformed += 1
+            _reset_parser(parser)
         try:
             messages = parser.parse_buffer(datagram) or []
         except Exception:  # pymavlink raises assorted errors on garbage; count and drop, never crash
             counters.malformed += 1
-            parser.buf = bytearray()
-            parser.buf_index = 0
+            _reset_parser(parser)
             return []
+        if parser.buf_len():  # the tail of the datagram was not a whole packet
+            counters.malformed += 1
+            _reset_parser(parser)
         good = []
         for message in messages:
             kind = message.get_type()

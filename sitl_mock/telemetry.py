@@ -83,8 +83,10 @@ class TelemetrySchedule:
             self.intervals[msg_id] = 1.0 / hz if hz > 0 else None
         else:
             self.intervals[msg_id] = interval_us / 1e6
-        self.next_due[msg_id] = now
-        self._earliest = min(self._earliest, now)
+        interval = self.intervals[msg_id]
+        if interval is not None:  # the first message one interval from now, then every interval
+            self.next_due[msg_id] = now + interval
+            self._earliest = min(self._earliest, now + interval)
         return True
 
     def interval_us(self, msg_id: int) -> int:

@@ -40,6 +40,7 @@ class MavClient:
                 codec.signing.timestamp = int((time.time() - 1_420_070_400) * 100_000)
             self.mav.signing.sign_outgoing = True
         self.received: list[Any] = []
+        self.inbox: list[Any] = []  # received and not yet taken by wait_for
 
     def send(self, message: Any) -> None:
         self.sock.sendto(message.pack(self.mav), self.target)
@@ -69,20 +70,26 @@ class MavClient:
                 if message.get_type() != "BAD_DATA":
                     got.append(message)
         self.received.extend(got)
+        self.inbox.extend(got)
+        del self.inbox[:-5000]
         return got
 
     def wait_for(self, kind: str, condition: Callable[[Any], bool] = lambda m: True, timeout: float = 5.0) -> Any:
         """The first message of type ``kind`` meeting ``condition`` (raises AssertionError on timeout)."""
         end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            for message in self.poll(0.02):
+        while True:
+            for i, message in enumerate(self.inbox):
                 if message.get_type() == kind and condition(message):
+                    del self.inbox[i]
                     return message
-        raise AssertionError(f"no {kind} within {timeout} s")
+            if time.monotonic() >= end:
+                raise AssertionError(f"no {kind} within {timeout} s")
+            self.poll(0.02)
 
     def command(self, target: int, command: int, *params: float, timeout: float = 5.0) -> Any:
         """COMMAND_LONG to ``target``; its COMMAND_ACK."""
         p = [*params, *([0.0] * (7 - len(params)))]
+        self.inbox.clear()
         self.send(mavlink.MAVLink_command_long_message(target, 1, command, 0, *p))
         return self.wait_for("COMMAND_ACK", lambda m: m.command == command and m.get_srcSystem() == target,
                              timeout)
