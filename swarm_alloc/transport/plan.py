@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
 
+Potentials = tuple[NDArray[np.float64], NDArray[np.float64]]
 
-@dataclass(frozen=True, eq=False)
+
 class TransportPlan:
     """An optimal (or, for ``"fictitious-play"``, approximate) integral plan of a transportation problem.
 
     Rows are task classes (supply ``a``, shape (m,)), columns are drones (demand ``b``, shape (n,)).
+    Read-only; the arrays are the plan's own (do not modify them).
 
     Attributes:
         flows: int64 (m, n), a vertex (basic) solution; never contains the dummy row/column that closes an
@@ -20,6 +22,8 @@ class TransportPlan:
         objective: Σ value·flows, plus the dummy values times the unserved/unmet units (zero by default).
         row_potentials: float64 (m,), u.  For a maximization u_i + v_j ≥ value_ij everywhere, with equality where
             flows_ij > 0 (for a minimization ≤); with the dummy's potential this proves the plan optimal.
+            For ``"assignment"`` they are computed on first access (scipy's matching gives none: a Bellman–Ford
+            pass over the matching, about the matching's own time again).
         col_potentials: float64 (n,), v.
         method: the method that actually ran (``"network-simplex"``, ``"highs"``, ``"assignment"``,
             ``"fictitious-play"``, or ``"empty"``).
@@ -27,20 +31,90 @@ class TransportPlan:
         unmet_demand: int64 (n,), units of demand b_j − Σ_i flows_ij that no row fills.
         maximize: whether ``objective`` was maximized.
         duality_gap: an upper bound on how far ``objective`` is from the optimum, in objective units: 0 for the
-            exact methods; the game's bound gap for ``"fictitious-play"`` (whose potentials are approximate).
-        iterations: the iterations the method ran (simplex pivots are not reported by every solver: 0 there).
+            exact methods; for ``"fictitious-play"`` the bound from its (feasible, approximate) potentials.
+        iterations: the iterations the method ran (0 where the solver does not report them).
     """
+
+    __slots__ = (
+        "_potentials",
+        "_source",
+        "duality_gap",
+        "flows",
+        "iterations",
+        "maximize",
+        "method",
+        "objective",
+        "unmet_demand",
+        "unserved_supply",
+    )
 
     flows: NDArray[np.int64]
     objective: float
-    row_potentials: NDArray[np.float64]
-    col_potentials: NDArray[np.float64]
     method: str
     unserved_supply: NDArray[np.int64]
     unmet_demand: NDArray[np.int64]
-    maximize: bool = True
-    duality_gap: float = 0.0
-    iterations: int = 0
+    maximize: bool
+    duality_gap: float
+    iterations: int
+
+    def __init__(
+        self,
+        flows: NDArray[np.int64],
+        objective: float,
+        row_potentials: NDArray[np.float64] | None,
+        col_potentials: NDArray[np.float64] | None,
+        method: str,
+        unserved_supply: NDArray[np.int64],
+        unmet_demand: NDArray[np.int64],
+        maximize: bool = True,
+        duality_gap: float = 0.0,
+        iterations: int = 0,
+        *,
+        potentials: Callable[[], Potentials] | None = None,
+    ) -> None:
+        """Potentials are given directly, or (both ``None``) by ``potentials``, called once on first access."""
+        setattr_ = object.__setattr__
+        setattr_(self, "flows", flows)
+        setattr_(self, "objective", objective)
+        setattr_(self, "method", method)
+        setattr_(self, "unserved_supply", unserved_supply)
+        setattr_(self, "unmet_demand", unmet_demand)
+        setattr_(self, "maximize", maximize)
+        setattr_(self, "duality_gap", duality_gap)
+        setattr_(self, "iterations", iterations)
+        if row_potentials is not None and col_potentials is not None:
+            setattr_(self, "_potentials", (row_potentials, col_potentials))
+            setattr_(self, "_source", None)
+        elif potentials is not None:
+            setattr_(self, "_potentials", None)
+            setattr_(self, "_source", potentials)
+        else:
+            raise TypeError("TransportPlan needs row_potentials and col_potentials, or potentials=")
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise AttributeError(f"TransportPlan is read-only (tried to set {name})")
+
+    _potentials: Potentials | None
+    _source: Callable[[], Potentials] | None
+
+    def _get_potentials(self) -> Potentials:
+        potentials = self._potentials
+        if potentials is None:
+            assert self._source is not None  # __init__ sets one of the two
+            potentials = self._source()
+            object.__setattr__(self, "_potentials", potentials)
+            object.__setattr__(self, "_source", None)
+        return potentials
+
+    @property
+    def row_potentials(self) -> NDArray[np.float64]:
+        """u, float64 (m,): see the class docstring."""
+        return self._get_potentials()[0]
+
+    @property
+    def col_potentials(self) -> NDArray[np.float64]:
+        """v, float64 (n,): see the class docstring."""
+        return self._get_potentials()[1]
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -52,3 +126,11 @@ class TransportPlan:
     def exact(self) -> bool:
         """Whether the plan is proven optimal (every method but fictitious play)."""
         return self.method != "fictitious-play"
+
+    def __repr__(self) -> str:
+        m, n = self.shape
+        return (
+            f"TransportPlan({m}×{n}, objective={self.objective!r}, method={self.method!r}, "
+            f"maximize={self.maximize}, unserved={int(self.unserved_supply.sum())}, "
+            f"unmet={int(self.unmet_demand.sum())}, flows={self.flows.tolist() if m * n <= 64 else '…'})"
+        )

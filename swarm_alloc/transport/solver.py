@@ -113,7 +113,8 @@ def solve_balanced(problem: BalancedProblem, method: str = "auto") -> TransportP
             )
         from swarm_alloc.transport.assignment import solve_assignment
 
-        return _plan(problem, *solve_assignment(problem), "assignment")
+        matching, total, source = solve_assignment(problem)
+        return _plan(problem, matching, total, None, None, "assignment", source)
     raise InvalidProblemError(f"method: expected an exact method, got {method!r}")
 
 
@@ -135,25 +136,37 @@ def _solve_network_simplex(
 
 def _plan(
     problem: BalancedProblem,
-    flows: Floats,
+    flows: Floats | NDArray[np.int64],
     total: float,
-    alpha: Floats,
-    beta: Floats,
+    alpha: Floats | None,
+    beta: Floats | None,
     method: str = "network-simplex",
+    source: Callable[[], tuple[Floats, Floats]] | None = None,
 ) -> TransportPlan:
-    """Strip the dummy, cast the integral vertex flows, and turn minimization potentials into the plan's."""
+    """Strip the dummy, cast the integral vertex flows, and turn minimization potentials into the plan's.
+
+    The potentials are (alpha, beta) of the balanced minimization, or come from ``source`` on first access;
+    either way they are converted to the caller's sense only when asked for.
+    """
     m, n = problem.m, problem.n
-    total += problem.shift * problem.total
-    x = flows.astype(np.int64)
+    shift, maximize = problem.shift, problem.maximize
+    total += shift * problem.total
+    x = flows.astype(np.int64, copy=False)
     unserved = x[:m, n].copy() if problem.dummy_col else np.zeros(m, dtype=np.int64)
     unmet = x[m, :n].copy() if problem.dummy_row else np.zeros(n, dtype=np.int64)
     if problem.dummy_col or problem.dummy_row:
         x = np.ascontiguousarray(x[:m, :n])
-    if problem.maximize:
-        u = np.subtract(-problem.shift, alpha[:m])
-        return TransportPlan(x, -total, u, np.negative(beta[:n]), method, unserved, unmet, True)
-    u = np.add(alpha[:m], problem.shift)
-    return TransportPlan(x, total, u, beta[:n].copy(), method, unserved, unmet, False)
+
+    def potentials() -> tuple[Floats, Floats]:
+        a, b = (alpha, beta) if source is None else source()
+        assert a is not None and b is not None  # one of the two is always given
+        if maximize:
+            return np.subtract(-shift, a[:m]), np.negative(b[:n])
+        return np.add(a[:m], shift), b[:n].copy()
+
+    return TransportPlan(
+        x, -total if maximize else total, None, None, method, unserved, unmet, maximize, potentials=potentials
+    )
 
 
 def _empty_plan(problem: BalancedProblem) -> TransportPlan:
