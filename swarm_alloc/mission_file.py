@@ -13,7 +13,7 @@ timing and faults. The schema is documented for users in ``missions/README.md``;
     [origin]        lat, lon (deg), alt (m AMSL)           the reference point of the mission area
     [timing]        decision_period_s, duration_s, speedup
     [sensing]       noise_sigma (units), dropout (0..1), period_s
-    [smoothing]     model ("level" | "trend"), process_sigma (units/√s), gate_sigma
+    [smoothing]     model ("level" | "trend" | "count"), process_sigma (units/√s), gate_sigma
     [situation]     low_battery_pct, demand_threshold (units), max_units_per_drone
     [value_model]   distance_weight (per km), energy_weight (per Wh), incapable_value
     [fleet.defaults] and [[fleet.drones]]   sysid, name, home {lat, lon, alt} or {east_m, north_m},
@@ -60,7 +60,7 @@ EARTH_RADIUS_M = 6_371_008.8
 #: the flavours of autopilot a drone may have (they number mission items differently)
 FLAVORS = ("px4", "ardupilot")
 #: the smoothing models of :mod:`swarm_alloc.smoothing`
-SMOOTHING_MODELS = ("level", "trend")
+SMOOTHING_MODELS = ("level", "trend", "count")
 #: the learning modes (DESIGN §3)
 MODES = ("normal", "experiment")
 #: what the estimator's prior is

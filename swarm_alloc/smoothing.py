@@ -1,4 +1,5 @@
-"""Kalman smoothing of sensed demand: one filter per task class, fusing every drone's reading.
+"""Smoothing of sensed demand: one filter per task class (Kalman, or over whole units), fusing every drone's
+reading.
 
 Each drone reports the open work of each class it senses (``demand.k``), truth plus Gaussian noise of σ_z,
 with dropouts. The smoother keeps, per class i, a filterpy ``KalmanFilter`` with the state
@@ -9,7 +10,7 @@ with dropouts. The smoother keeps, per class i, a filterpy ``KalmanFilter`` with
 and between two instants dt apart (``predict``)::
 
     x ← F x + B u          F = [1] or [[1, dt], [0, 1]],  B = [1] or [1, 0]ᵀ,  u = −(units done in dt)
-    P ← F P Fᵀ + Q         Q = q²·dt (level) or filterpy's discrete white noise of the rate (trend)
+    P ← F P Fᵀ + Q         Q = q²·dt (level), plus filterpy's continuous white noise of the rate (trend)
 
 where q = ``process_sigma`` (units/√s) and u is the work the fleet is known to have completed (from
 MISSION_ITEM_REACHED), so the filter need not learn the drops it caused itself. Each reading z (``update``)::
@@ -26,6 +27,13 @@ negative). A class without readings carries its prediction (``update(None)``). R
 — the same (drone, class, time) seen again in the next snapshot — are skipped, so the caller may pass the
 latest telemetry as often as it likes. A class is unknown (level NaN) until its first reading, which
 initializes it. Levels are reported clipped at 0 (open work is never negative).
+
+Model ``"count"`` (beyond Kalman, for comparison): open work is a whole number, so :class:`CountFilter` keeps
+the posterior over ℓ ∈ {0, 1, 2, …} itself. Prediction shifts it down by the known completions (mass below 0
+stays at 0) and convolves it with a Skellam kernel — up and down jumps of one unit, each at rate q²/2, the
+integer random walk of the same variance q²·dt as the Kalman models; each reading multiplies it by the
+likelihood (1 − ε)·N(z; ℓ, σ_z²) + ε/size, whose outlier share ε makes gating unnecessary (a reading is
+counted as rejected when the outlier term explains it better). The level is the posterior mean.
 """
 
 from __future__ import annotations
@@ -41,7 +49,9 @@ from numpy.typing import NDArray
 from swarm_alloc.errors import InvalidProblemError
 
 #: the smoothing models
-MODELS = ("level", "trend")
+MODELS = ("level", "trend", "count")
+#: the count model's share of readings that are outliers (ε)
+COUNT_OUTLIER = 0.01
 #: the uncertainty of the trend model's arrival rate before anything is known, units/s
 INITIAL_RATE_SIGMA = 0.05
 
@@ -57,8 +67,81 @@ class Reading:
     time_s: float
 
 
+class CountFilter:
+    """The posterior over whole open units ℓ = 0, 1, …, len(p) − 1 of one class (see the module docstring)."""
+
+    def __init__(self, measurement_sigma: float, process_sigma: float, outlier: float = COUNT_OUTLIER) -> None:
+        self.sigma = measurement_sigma
+        self.q = process_sigma
+        self.outlier = outlier
+        self.p = np.ones(1)
+
+    def _likelihood(self, z: float) -> NDArray[np.float64]:
+        levels = np.arange(len(self.p))
+        gauss = np.exp(-0.5 * ((z - levels) / self.sigma) ** 2) / (self.sigma * math.sqrt(2 * math.pi))
+        result: NDArray[np.float64] = (1 - self.outlier) * gauss + self.outlier / len(self.p)
+        return result
+
+    def _cover(self, z: float) -> None:
+        """Grow the grid so that it reaches well beyond ``z``."""
+        top = math.ceil(z + 8 * self.sigma) + 8
+        if top > len(self.p):
+            self.p = np.concatenate([self.p, np.zeros(top - len(self.p))])
+
+    def initialize(self, values: Sequence[float]) -> None:
+        """The posterior from ``values`` alone (flat prior)."""
+        self.p = np.ones(1)
+        self._cover(max(values))
+        levels = np.arange(len(self.p))
+        log_likelihood = sum(-0.5 * ((v - levels) / self.sigma) ** 2 for v in values)
+        weights = np.exp(log_likelihood - np.max(log_likelihood))
+        self.p = weights / weights.sum()
+
+    def predict(self, dt: float, done: float) -> None:
+        """Shift by the ``done`` completions, then spread by dt seconds of ±1 jumps."""
+        from scipy.special import ive
+
+        shift = round(done)
+        if shift > 0:
+            head = self.p[: shift + 1].sum()
+            self.p = np.concatenate([[head], self.p[shift + 1 :], np.zeros(shift)])
+        spread = self.q**2 * dt  # 2μ of the Skellam distribution, μ = q²dt/2 each way
+        if spread <= 0:
+            return
+        width = math.ceil(6 * math.sqrt(spread)) + 3
+        jumps = np.arange(-width, width + 1)
+        # Skellam(μ, μ) pmf: e^{−2μ} I_|k|(2μ) = ive(|k|, 2μ)
+        kernel = ive(np.abs(jumps), spread)
+        kernel = kernel / kernel.sum()
+        self.p = np.concatenate([self.p, np.zeros(width)])  # room to grow upwards
+        full = np.convolve(self.p, kernel)
+        spread_p = full[width : width + len(self.p)].copy()
+        spread_p[0] += full[:width].sum()  # below zero: no open work
+        spread_p[-1] += full[width + len(self.p) :].sum()
+        spread_p = spread_p / spread_p.sum()
+        # drop the empty tail again (keeping a margin), so the grid does not grow step by step
+        last = int(np.flatnonzero(spread_p > 1e-15)[-1]) if np.any(spread_p > 1e-15) else 0
+        self.p = spread_p[: max(last + 1 + width, 2)]
+
+    def update(self, z: float) -> bool:
+        """Fuse the reading z; True if it was more likely an outlier than a reading of the level."""
+        self._cover(z)
+        likelihood = self._likelihood(z)
+        outlier_share = self.outlier / len(self.p) / float(np.dot(self.p, likelihood))
+        posterior = self.p * likelihood
+        self.p = posterior / posterior.sum()
+        return outlier_share > 0.5
+
+    def mean(self) -> float:
+        return float(np.dot(np.arange(len(self.p)), self.p))
+
+    def std(self) -> float:
+        levels = np.arange(len(self.p))
+        return math.sqrt(max(0.0, float(np.dot(levels**2, self.p)) - self.mean() ** 2))
+
+
 class DemandSmoother:
-    """One Kalman filter per task class over the readings of every drone.
+    """One filter per task class over the readings of every drone (Kalman, or :class:`CountFilter`).
 
     ``measurement_sigma`` σ_z (units) is the sensors' noise; ``process_sigma`` q (units/√s) how fast true
     demand wanders beyond the completions passed as ``done``; ``gate_sigma`` rejects outliers (0 = off);
@@ -92,17 +175,21 @@ class DemandSmoother:
         self.initial_sigma = float(initial_sigma if initial_sigma is not None else measurement_sigma)
         self.rate_sigma = float(rate_sigma)
         self.gate_reset = int(gate_reset)
-        # filterpy (and the scipy it imports) is loaded only when a smoother is built: ~0.6 s of import
-        from filterpy.common import Q_continuous_white_noise
-        from filterpy.kalman import KalmanFilter
+        self._filters: list[Any]
+        if model == "count":
+            self._filters = [CountFilter(self.measurement_sigma, self.process_sigma) for _ in range(n_classes)]
+        else:
+            # filterpy (and the scipy it imports) is loaded only when a smoother is built: ~0.6 s of import
+            from filterpy.common import Q_continuous_white_noise
+            from filterpy.kalman import KalmanFilter
 
-        self._q_rate = Q_continuous_white_noise
-        dim = 1 if model == "level" else 2
-        self._filters = [KalmanFilter(dim_x=dim, dim_z=1) for _ in range(n_classes)]
-        for kf in self._filters:
-            kf.H = np.eye(1, dim)
-            kf.R = np.array([[self.measurement_sigma**2]])
-            kf.B = np.eye(dim, 1)
+            self._q_rate = Q_continuous_white_noise
+            dim = 1 if model == "level" else 2
+            self._filters = [KalmanFilter(dim_x=dim, dim_z=1) for _ in range(n_classes)]
+            for kf in self._filters:
+                kf.H = np.eye(1, dim)
+                kf.R = np.array([[self.measurement_sigma**2]])
+                kf.B = np.eye(dim, 1)
         self._known = [False] * n_classes
         self._rejected: list[list[float]] = [[] for _ in range(n_classes)]
         self._time: float | None = None
@@ -121,6 +208,9 @@ class DemandSmoother:
         return self._time
 
     def _predict(self, kf: Any, dt: float, done: float) -> None:
+        if self.model == "count":
+            kf.predict(dt, done)
+            return
         if self.model == "level":
             f = np.array([[1.0]])
             q = np.array([[self.process_sigma**2 * dt]])
@@ -168,13 +258,21 @@ class DemandSmoother:
             self._fuse(r)
         self._advance(time_s if self._time is None else max(time_s, self._time), pending)
         for i, kf in enumerate(self._filters):
-            if self._known[i] and not any(r.class_index == i for r in fresh):
+            if self.model != "count" and self._known[i] and not any(r.class_index == i for r in fresh):
                 kf.update(None)  # no reading: the prior carries through
         return self.levels()
 
     def _fuse(self, reading: Reading) -> None:
         i = reading.class_index
         kf = self._filters[i]
+        if self.model == "count":
+            if self._known[i]:
+                self.rejected += int(kf.update(reading.value))
+            else:
+                kf.initialize([reading.value])
+                self._known[i] = True
+            self.fused += 1
+            return
         z = np.array([[reading.value]])
         if not self._known[i]:
             self._initialize(i, [reading.value])
@@ -212,16 +310,20 @@ class DemandSmoother:
     def levels(self) -> NDArray[np.float64]:
         """The smoothed open work per class (m,), clipped at 0; NaN for a class never read."""
         pairs = zip(self._filters, self._known, strict=True)
+        if self.model == "count":
+            return np.array([kf.mean() if known else math.nan for kf, known in pairs], dtype=np.float64)
         return np.array([max(0.0, float(kf.x[0, 0])) if known else math.nan for kf, known in pairs], dtype=np.float64)
 
     def sigmas(self) -> NDArray[np.float64]:
         """The standard deviation of each level (m,), units; NaN for a class never read."""
         pairs = zip(self._filters, self._known, strict=True)
+        if self.model == "count":
+            return np.array([kf.std() if known else math.nan for kf, known in pairs], dtype=np.float64)
         return np.array([math.sqrt(float(kf.P[0, 0])) if known else math.nan for kf, known in pairs], dtype=np.float64)
 
     def rates(self) -> NDArray[np.float64]:
-        """The net arrival rate per class (units/s) of the trend model; zeros for the level model."""
-        if self.model == "level":
+        """The net arrival rate per class (units/s) of the trend model; zeros for the other models."""
+        if self.model != "trend":
             return np.zeros(self.n_classes)
         pairs = zip(self._filters, self._known, strict=True)
         return np.array([float(kf.x[1, 0]) if known else 0.0 for kf, known in pairs], dtype=np.float64)
@@ -242,8 +344,8 @@ class DemandSmoother:
             "rejected_run": [list(r) for r in self._rejected],
             "time_s": self._time,
             "known": list(self._known),
-            "x": [kf.x[:, 0].tolist() for kf in self._filters],
-            "P": [kf.P.tolist() for kf in self._filters],
+            "x": [kf.p.tolist() if self.model == "count" else kf.x[:, 0].tolist() for kf in self._filters],
+            "P": [[] if self.model == "count" else kf.P.tolist() for kf in self._filters],
             "last_seen": [[sysid, k, t] for (sysid, k), t in sorted(self._last_seen.items())],
             "counters": [self.fused, self.rejected, self.skipped],
         }
@@ -265,8 +367,11 @@ class DemandSmoother:
         smoother._time = None if state["time_s"] is None else float(state["time_s"])
         smoother._known = [bool(k) for k in state["known"]]
         for kf, x, p in zip(smoother._filters, state["x"], state["P"], strict=True):
-            kf.x = np.array(x, dtype=np.float64).reshape(-1, 1)
-            kf.P = np.array(p, dtype=np.float64)
+            if smoother.model == "count":
+                kf.p = np.array(x, dtype=np.float64)
+            else:
+                kf.x = np.array(x, dtype=np.float64).reshape(-1, 1)
+                kf.P = np.array(p, dtype=np.float64)
         smoother._last_seen = {(int(s), int(k)): float(t) for s, k, t in state["last_seen"]}
         smoother.fused, smoother.rejected, smoother.skipped = (int(c) for c in state["counters"])
         return smoother

@@ -29,9 +29,10 @@ def test_the_same_seed_gives_the_same_run_and_another_seed_another() -> None:
 
 def test_streamed_kalman_beats_raw_readings_at_the_demos_noise() -> None:
     summary = compare(short_demo(), [0, 1])
-    raw, stream = summary["estimates"]["raw"], summary["estimates"]["stream"]
-    assert stream["rmse"] < raw["rmse"]
-    assert stream["regret"] <= raw["regret"]
+    raw = summary["estimates"]["raw"]
+    for name in ("stream", "count"):
+        assert summary["estimates"][name]["rmse"] < raw["rmse"]
+        assert summary["estimates"][name]["regret"] <= raw["regret"]
 
 
 def test_regret_counts_work_planned_for_units_that_are_not_there() -> None:
@@ -48,5 +49,5 @@ def test_the_command_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
     status = cli.main(["bench", "smoothing", "--duration", "240", "--seeds", "1", "--json"])
     assert status == 0
     report = json.loads(capsys.readouterr().out)
-    assert set(report["estimates"]) == {"raw", "snapshot", "stream"}
+    assert set(report["estimates"]) == {"raw", "snapshot", "stream", "count"}
     assert report["mission"] == "demo" and report["noise_sigma"] == pytest.approx(1.5)

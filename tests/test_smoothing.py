@@ -87,7 +87,7 @@ def test_the_trend_model_lags_less_behind_growing_demand() -> None:
     assert trend.rates()[0] == pytest.approx(0.05, abs=0.02)
 
 
-@pytest.mark.parametrize("model", ["level", "trend"])
+@pytest.mark.parametrize("model", ["level", "trend", "count"])
 def test_state_round_trips_exactly_through_json(model: str) -> None:
     smoother = DemandSmoother(2, model=model, measurement_sigma=1.2, process_sigma=0.2)
     noisy_run(smoother, [3.0, 4.0, 5.0, 4.0] * 10)
@@ -100,7 +100,7 @@ def test_state_round_trips_exactly_through_json(model: str) -> None:
 
 
 def test_bad_arguments_raise_with_the_argument_named() -> None:
-    with pytest.raises(InvalidProblemError, match="model: expected one of level, trend"):
+    with pytest.raises(InvalidProblemError, match="model: expected one of level, trend, count"):
         DemandSmoother(1, model="spline")
     with pytest.raises(InvalidProblemError, match="measurement_sigma: expected a number > 0"):
         DemandSmoother(1, measurement_sigma=0.0)
@@ -109,3 +109,23 @@ def test_bad_arguments_raise_with_the_argument_named() -> None:
         smoother.step(0.0, [Reading(1, 5, 1.0, 0.0)])
     with pytest.raises(InvalidProblemError, match="done: expected 2 values"):
         smoother.step(0.0, [], done=[1.0])
+
+
+def test_the_count_model_settles_on_the_whole_number_and_follows_a_jump() -> None:
+    smoother = DemandSmoother(1, model="count", measurement_sigma=1.5, process_sigma=0.1)
+    smoothed, raw = noisy_run(smoother, [6.0] * 120 + [10.0] * 120, sigma=1.5, seed=3)
+    assert smoothed[110] == pytest.approx(6.0, abs=0.2) and smoother.sigmas()[0] < 0.4
+    assert smoothed[239] == pytest.approx(10.0, abs=0.2)
+    count_rmse = math.sqrt(np.mean((smoothed[20:] - np.array(([6.0] * 120 + [10.0] * 120)[20:])) ** 2))
+    raw_rmse = math.sqrt(np.mean((raw[20:] - np.array(([6.0] * 120 + [10.0] * 120)[20:])) ** 2))
+    assert count_rmse < 0.5 * raw_rmse
+
+
+def test_the_count_model_shifts_by_known_completions_and_shrugs_off_an_outlier() -> None:
+    smoother = DemandSmoother(1, model="count", measurement_sigma=1.0, process_sigma=0.05)
+    noisy_run(smoother, [8.0] * 60, sigma=1.0)
+    assert smoother.step(60.5, [], done=[3.0])[0] == pytest.approx(5.0, abs=0.3)
+    before = smoother.levels()[0]
+    smoother.step(61.0, [Reading(7, 0, 40.0, 61.0)])
+    assert smoother.rejected == 1 and smoother.levels()[0] == pytest.approx(before, abs=0.1)
+    assert 0.0 <= smoother.step(62.0, [], done=[10.0])[0] < 0.05  # never below zero

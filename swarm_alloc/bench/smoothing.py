@@ -5,9 +5,10 @@ Poisson process at about the arrival rate, so open work wanders), and every dron
 readings once per sensing period. At each decision instant it compares:
 
 - **raw**: per class, the mean of each sensing drone's latest reading (what a station without a filter sees);
-- **smoothed**: :class:`~swarm_alloc.smoothing.DemandSmoother` fed every reading as it arrives, with the
-  completions as its control input (``stream``), or only the latest readings at decision instants
-  (``snapshot``: a station that polls telemetry once per cycle).
+- **smoothed**: :class:`~swarm_alloc.smoothing.DemandSmoother` (the mission's Kalman model) fed every reading
+  as it arrives, with the completions as its control input (``stream``), or only the latest readings at
+  decision instants (``snapshot``: a station that polls telemetry once per cycle);
+- **count**: the same stream through the ``"count"`` model (a posterior over whole units), for comparison.
 
 Scores: RMSE against the truth (units), and the regret of the plans made from each: the plan solved with the
 rounded estimate a, fleet capacity b and the operator's true matrix C, flown against the true demand — a class
@@ -30,7 +31,7 @@ from swarm_alloc.mission_file import Mission, find_mission, load_mission, work_u
 from swarm_alloc.smoothing import DemandSmoother, Reading, raw_levels
 
 #: the estimates compared, in report order
-ESTIMATES = ("raw", "snapshot", "stream")
+ESTIMATES = ("raw", "snapshot", "stream", "count")
 
 
 @dataclass(frozen=True)
@@ -59,16 +60,16 @@ def simulate_demand(mission: Mission, seed: int, *, model: str | None = None) ->
     every = max(1, round(mission.timing.decision_period_s / period))
     smooth_spec = mission.smoothing
 
-    def smoother() -> DemandSmoother:
+    def smoother(kind: str | None = None) -> DemandSmoother:
         return DemandSmoother(
             m,
-            model=model or smooth_spec.model,
+            model=kind or model or smooth_spec.model,
             measurement_sigma=max(mission.sensing.noise_sigma, 1e-6),
             process_sigma=smooth_spec.process_sigma,
             gate_sigma=smooth_spec.gate_sigma,
         )
 
-    stream, snapshot = smoother(), smoother()
+    stream, snapshot, count = smoother(), smoother(), smoother("count")
     latest: dict[tuple[int, int], Reading] = {}
     open_units = np.zeros(m)
     done_since_cycle = np.zeros(m)
@@ -91,6 +92,7 @@ def simulate_demand(mission: Mission, seed: int, *, model: str | None = None) ->
                 latest[(sysid, i)] = reading
                 fresh.append(reading)
         stream.step(t, fresh, done=done.tolist())
+        count.step(t, fresh, done=done.tolist())
         if k % every == 0 and k > 0:
             snapshot.step(t, list(latest.values()), done=done_since_cycle.tolist())
             done_since_cycle[:] = 0
@@ -99,6 +101,7 @@ def simulate_demand(mission: Mission, seed: int, *, model: str | None = None) ->
             rows["raw"].append(raw_levels(latest.values(), m))
             rows["snapshot"].append(snapshot.levels())
             rows["stream"].append(stream.levels())
+            rows["count"].append(count.levels())
     return DemandTrace(
         np.array(times),
         np.array(truth_rows).reshape(len(times), m),
@@ -182,7 +185,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mission", default="demo", help="mission file or built-in name (default: demo)")
     parser.add_argument("--seeds", type=int, default=10, help="number of seeded runs (default: 10)")
     parser.add_argument("--first-seed", type=int, default=0, help="the first seed (default: 0)")
-    parser.add_argument("--model", choices=("level", "trend"), help="smoothing model (default: the mission's)")
+    parser.add_argument("--model", choices=("level", "trend", "count"), help="smoothing model (default: the mission's)")
     parser.add_argument("--noise", type=float, help="override the sensors' noise σ (units)")
     parser.add_argument("--dropout", type=float, help="override the readings' dropout probability")
     parser.add_argument("--duration", type=float, help="override the mission duration (s)")
@@ -213,8 +216,9 @@ def run(args: argparse.Namespace) -> int:
         table.add_column(column, justify="right" if column != "estimate" else "left")
     labels = {
         "raw": "raw (mean of latest readings)",
-        "snapshot": "Kalman, latest readings per cycle",
-        "stream": "Kalman, every reading",
+        "snapshot": f"{summary['model']}, latest readings per cycle",
+        "stream": f"{summary['model']}, every reading",
+        "count": "count model, every reading",
     }
     for name in ESTIMATES:
         e = summary["estimates"][name]
