@@ -15,11 +15,6 @@ from swarm_alloc.transport.problem import BalancedProblem
 Floats = NDArray[np.float64]
 
 
-def is_assignment(supply: Floats, demand: Floats) -> bool:
-    """Whether every supply and demand is 0 or 1 (and there is something to assign)."""
-    return bool(supply.size and demand.size and (supply <= 1).all() and (demand <= 1).all())
-
-
 def solve_assignment(
     problem: BalancedProblem,
 ) -> tuple[NDArray[np.int64], float, Callable[[], tuple[Floats, Floats]]]:

@@ -112,7 +112,7 @@ class BalancedProblem:
     row (unmet demand) or column (unserved supply).  The shift changes no plan (every unit crosses one cell);
     it is there because POT's network simplex reports some problems with negative costs infeasible.
     ``live`` is whether every supply and demand is positive (the network simplex needs no filtering);
-    ``small_totals`` whether Σa ≤ m and Σb ≤ n (necessary for an assignment); ``total`` the balanced total.
+    ``unit`` whether every real supply and demand is 0 or 1 (an assignment); ``total`` the balanced total.
     """
 
     cost: Floats
@@ -125,7 +125,7 @@ class BalancedProblem:
     maximize: bool
     shift: float
     live: bool
-    small_totals: bool = False
+    unit: bool = False
     total: float = 0.0
 
 
@@ -145,7 +145,8 @@ def balance(
     unserved = check_dummy_value(unserved_value, "unserved_value", m)
     unmet = check_dummy_value(unmet_value, "unmet_value", n)
     excess = total_supply - total_demand
-    small = total_supply <= m and total_demand <= n
+    # Σa ≤ m is necessary for 0/1 amounts and cheap; only then look at the largest
+    small = total_supply <= m and total_demand <= n and a.max(initial=0.0) <= 1.0 and b.max(initial=0.0) <= 1.0
     if excess == 0:
         if maximize:
             cost, shift = np.subtract(high, c), -high

@@ -87,14 +87,12 @@ def solve_transport(
 def solve_balanced(problem: BalancedProblem, method: str = "auto") -> TransportPlan:
     """Solve a checked, balanced problem by an exact ``method`` (not fictitious play)."""
     m, n = problem.m, problem.n
-    if method == "network-simplex" or (method == "auto" and not problem.small_totals):
+    if method == "network-simplex" or (method == "auto" and not problem.unit):
         return _solve_network_simplex(problem, None, None)
     if m == 0 or n == 0 or not problem.supply.any():
         return _empty_plan(problem)
-    from swarm_alloc.transport.assignment import is_assignment
-
     real_supply, real_demand = problem.supply[:m], problem.demand[:n]
-    unit = is_assignment(real_supply, real_demand)
+    unit = problem.unit
     if method == "auto":
         method = "assignment" if unit else "network-simplex"
     if method == "network-simplex":
