@@ -324,3 +324,18 @@ def test_solver_switches_between_balanced_and_either_dummy_with_its_potentials()
         check_plan(warm, value, supply, demand, True, -1.0, 0.5)
         cold = solve_transport(value, supply, demand, method="highs", unserved_value=-1.0, unmet_value=0.5)
         assert warm.objective == pytest.approx(cold.objective, abs=1e-8)
+
+
+def test_plan_is_read_only_and_pickles_with_its_potentials() -> None:
+    import pickle
+
+    value = np.array([[4.0, 1.0], [2.0, 3.0]])
+    plan = solve_transport(value, [1, 1], [1, 1])  # an assignment: potentials computed lazily
+    assert plan.method == "assignment"
+    with pytest.raises(AttributeError, match="read-only"):
+        plan.objective = 0.0  # type: ignore[misc]
+    copy = pickle.loads(pickle.dumps(plan))
+    assert copy.flows.tolist() == plan.flows.tolist() and copy.objective == plan.objective
+    np.testing.assert_array_equal(copy.row_potentials, plan.row_potentials)
+    check_plan(copy, value, np.ones(2), np.ones(2))
+    assert "objective=7.0" in repr(plan)

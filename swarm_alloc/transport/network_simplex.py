@@ -71,8 +71,7 @@ def _emd(
     cost: Floats, supply: Floats, demand: Floats, alpha_init: Floats | None, beta_init: Floats | None
 ) -> tuple[Floats, float, Floats, Floats]:
     m, n = cost.shape
-    limit = max(100_000, 50 * (m + n) * max(m, n))  # max_iterations(m, n), inlined: this is the hot path
-    result: Any = emd_c(supply, demand, cost, limit, 1, alpha_init, beta_init)
+    result: Any = emd_c(supply, demand, cost, max_iterations(m, n), 1, alpha_init, beta_init)
     flows, total, alpha, beta, code = result
     if code != 1:
         raise SolverFailure(f"network simplex stopped: {_RESULTS.get(code, code)} on a {m}×{n} problem")

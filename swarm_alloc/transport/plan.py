@@ -91,6 +91,25 @@ class TransportPlan:
         else:
             raise TypeError("TransportPlan needs row_potentials and col_potentials, or potentials=")
 
+    def __reduce__(self) -> tuple[type[TransportPlan], tuple[object, ...]]:
+        """Pickle with the potentials computed (a lazy source is a closure)."""
+        u, v = self._get_potentials()
+        return (
+            TransportPlan,
+            (
+                self.flows,
+                self.objective,
+                u,
+                v,
+                self.method,
+                self.unserved_supply,
+                self.unmet_demand,
+                self.maximize,
+                self.duality_gap,
+                self.iterations,
+            ),
+        )
+
     def __setattr__(self, name: str, value: object) -> None:
         raise AttributeError(f"TransportPlan is read-only (tried to set {name})")
 
