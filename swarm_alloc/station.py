@@ -170,6 +170,9 @@ class CycleRecord:
     demand_raw: list[float | None] = field(default_factory=list)
     demand_smoothed: list[float] = field(default_factory=list)
     replan_wall_s: float | None = None
+    #: the field's situation {a, b} (unbalanced); ``supply``/``demand`` are the balanced one X serves
+    field_supply: list[int] = field(default_factory=list)
+    field_demand: list[int] = field(default_factory=list)
 
     def as_json(self) -> dict[str, Any]:
         return {k: v for k, v in self.__dict__.items()}
@@ -472,12 +475,14 @@ class Station:
         flows, shown_supply, shown_demand = self._plan(estimate, supply, demand, mode)
         objective = float((estimate * flows).sum())
         unserved = (supply - flows.sum(axis=1)).astype(np.int64)
+        field_supply, field_demand = supply, demand
         supply, demand = shown_supply, shown_demand
         lost = [t.sysid for t in self.tracks.values() if t.lost]
         record = CycleRecord(
             cycle=self.cycle_index, t_start=now, trigger=trigger, mode=mode, supply=supply.tolist(),
             demand=demand.tolist(), flows=flows.tolist(), objective=objective, unserved=unserved.tolist(),
-            lost=lost, units_planned=int(flows.sum()),
+            lost=lost, units_planned=int(flows.sum()), field_supply=field_supply.tolist(),
+            field_demand=field_demand.tolist(),
         )
         self._plan_id = self.store.record_plan(
             self.session_id, cycle=self.cycle_index, t=now, trigger=trigger, mode=mode, supply=supply,
@@ -510,37 +515,49 @@ class Station:
     def _plan(
         self, estimate: np.ndarray, supply: np.ndarray, demand: np.ndarray, mode: str
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(X, a, b): the DTP under Ĉ for {a, b} (normal mode), or in experiment mode the estimator's most
-        informative plan among sub-situations of {a, b} (returned with the sub-situation it was made for)."""
+        """(X, a', b'): the plan and the balanced situation it is shown and rated on.
+
+        The field's {a, b} is rarely balanced. The DTP under Ĉ (its dummy row/column worth 0) decides how much
+        of each class is served and by whom; what ratings can teach is the *direction* of Ĉ (DESIGN §2), which
+        decides the latter only. So the situation shown to the operator and fed to the estimator is the
+        balanced one the plan serves: a' = X·1 (units of each class planned), b' = Xᵀ·1 (units per drone).
+        Normal mode: X = DTP(Ĉ; a, b). Experiment mode: the estimator chooses among balanced sub-situations
+        of {a, b} (:meth:`_candidates`) the one, and the plan for it, whose rating it expects to teach most.
+        """
         from swarm_alloc.transport import solve_transport
 
+        zero = np.zeros((self.m, self.n), dtype=np.int64)
         if supply.sum() == 0 or demand.sum() == 0:
-            return np.zeros((self.m, self.n), dtype=np.int64), supply, demand
-        if mode == "experiment":
-            candidates = self._candidates(supply, demand)
+            return zero, np.zeros(self.m, dtype=np.int64), np.zeros(self.n, dtype=np.int64)
+        flows = np.asarray(solve_transport(estimate, supply, demand).flows, dtype=np.int64)
+        served_a, served_b = flows.sum(axis=1), flows.sum(axis=0)
+        if mode == "experiment" and served_a.sum() > 0:
+            candidates = self._candidates(supply, demand, served_a, served_b)
             index, plan = self.estimator.choose(candidates)
-            flows = np.asarray(plan, dtype=np.int64)
+            chosen = np.asarray(plan, dtype=np.int64)
             shown_a, shown_b = candidates[index]
             if (
-                flows.shape == (self.m, self.n)
-                and (flows.sum(axis=1) <= shown_a).all()
-                and (flows.sum(axis=0) <= shown_b).all()
+                chosen.shape == (self.m, self.n)
+                and (chosen.sum(axis=1) == shown_a).all()
+                and (chosen.sum(axis=0) == shown_b).all()
             ):
-                return flows, shown_a, shown_b
-        return np.asarray(solve_transport(estimate, supply, demand).flows, dtype=np.int64), supply, demand
+                return chosen, shown_a, shown_b
+        return flows, served_a, served_b
 
-    def _candidates(self, supply: np.ndarray, demand: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Experiment mode: the real situation and sub-situations of it (fewer units, fewer drones' capacity).
-
-        A plan for a sub-situation is feasible for the real one (what it leaves is unserved this cycle).
-        """
+    def _candidates(
+        self, supply: np.ndarray, demand: np.ndarray, served_a: np.ndarray, served_b: np.ndarray
+    ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Experiment mode: balanced situations the fleet could fly now — the one the DTP serves, and variants
+        that serve the same number of units T spread differently over the classes (a' ≤ a drawn without
+        replacement from the open units) and over the drones (b' ≤ b likewise), or fewer units."""
         count = max(1, int(self.mission.learning.candidates))
-        found = [(supply.copy(), demand.copy())]
-        for _ in range(count - 1):
-            a = np.array([self.rng.integers((s + 1) // 2, s + 1) if s else 0 for s in supply], dtype=np.int64)
-            b = np.array([self.rng.integers((d + 1) // 2, d + 1) if d else 0 for d in demand], dtype=np.int64)
-            if a.sum() and b.sum():
-                found.append((a, b))
+        total = int(served_a.sum())
+        found = [(served_a.copy(), served_b.copy())]
+        for k in range(count - 1):
+            units = total if k % 3 else max(1, total - int(self.rng.integers(0, max(1, total // 3) + 1)))
+            a = self.rng.multivariate_hypergeometric(supply.astype(np.int64), units).astype(np.int64)
+            b = self.rng.multivariate_hypergeometric(demand.astype(np.int64), units).astype(np.int64)
+            found.append((a, b))
         return found
 
     async def _finish_cycle(self) -> None:
