@@ -9,6 +9,7 @@ from swarm_alloc.mission_file import Mission, WorkUnit, find_mission, load_missi
 from swarm_alloc.missions import DroneMission, MissionPlan, plan_missions, write_mission_files
 from swarm_alloc.situation import DemandReading, DroneSnapshot, FleetSnapshot, Situation, SituationBuilder
 from swarm_alloc.smoothing import DemandSmoother, Reading
+from swarm_alloc.study import Study, StudyResult, load_study, run_study
 from swarm_alloc.transport import TransportPlan, TransportSolver, solve_transport
 from swarm_alloc.value_model import OperatorTruth, operator_truth, prior_matrix, value_matrix
 
@@ -26,16 +27,20 @@ __all__ = [
     "Reading",
     "Situation",
     "SituationBuilder",
+    "Study",
+    "StudyResult",
     "SwarmAllocError",
     "TransportPlan",
     "TransportSolver",
     "WorkUnit",
     "find_mission",
+    "load_study",
     "load_mission",
     "operator_truth",
     "parse_mission",
     "plan_missions",
     "prior_matrix",
+    "run_study",
     "solve_transport",
     "value_matrix",
     "work_units",

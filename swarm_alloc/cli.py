@@ -24,6 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "gcs": ("swarm_alloc.commands.gcs", "run the ground station against a fleet (learns from the operator's ratings)"),
     "replay": ("swarm_alloc.commands.replay", "replay a mission end to end: simulated fleet, station and operator"),
     "demo": ("swarm_alloc.commands.demo", "replay the built-in demo mission into ./swarm-alloc-demo/ with a summary"),
+    "study": ("swarm_alloc.commands.study", "run many replays (missions × parameter grid × seeds) as tasks on Dask"),
 }
 
 

@@ -1,0 +1,442 @@
+"""Study files: many replays described once — missions × configurations (a parameter grid) × seeds.
+
+A study file (TOML, ``schema = "swarm-alloc/study"``, version 1)::
+
+    schema = "swarm-alloc/study"
+    version = 1
+    name = "estimators"                  # required
+    description = "..."
+    missions = ["demo", "drift.toml"]    # built-in mission names, or paths relative to this file
+    seeds = [1, 2, 3]                    # or { first = 1, count = 10 }
+    duration_s = 600                     # optional: replay only the first S s of mission time
+    retries = 1                          # a failed replay is tried this many more times (default 1)
+
+    [set]                                # overrides for every replay: mission-file fields, dotted
+    "timing.decision_period_s" = 30.0
+
+    [grid]                               # every combination of these values is one configuration
+    "learning.estimator" = ["seed", "bayes"]
+    "learning.mode" = ["normal", "experiment"]
+    "faults.loss" = [0.0, 0.1]
+    error = [                            # an axis of linked fields: each value a table (with a label)
+        { label = "0", "operator.type_i" = 0.0, "operator.type_ii" = 0.0 },
+        { label = "0.1", "operator.type_i" = 0.1, "operator.type_ii" = 0.1 },
+    ]
+
+    [[variants]]                         # optional named configurations, each crossed with the grid
+    name = "bayes-500"
+    set = { "learning.estimator" = "bayes", "learning.options.particles" = 500 }
+
+A field is any mission-file field (``missions/README.md``): ``learning.estimator``, ``learning.options.*``,
+``learning.mode``, ``learning.prior``, ``operator.type_i``/``type_ii``/``lost_rating``/``tolerance``,
+``faults.loss``/``duplicate``/``reorder``/``delay_ms``, ``fleet.drones[k].battery_wh``, ``timing.*`` …
+Dotted keys may be quoted (``"learning.mode" = …``) or nested tables (``[grid.learning] mode = […]``).
+
+Each (mission, configuration, seed) is one task. Every configuration is applied to every mission and checked
+by the mission parser (and the estimator's constructor) when the study is loaded, so a typo fails at once with
+one error naming the study file and field — not half way through a night of replays.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import re
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from swarm_alloc.errors import InputFileError
+from swarm_alloc.study.overrides import OverrideError, apply_overrides, flatten
+
+#: the value of the ``schema`` key of every study file
+SCHEMA = "swarm-alloc/study"
+#: the study-file schema version this module reads
+SCHEMA_VERSION = 1
+#: bumped when what a task computes changes, so that finished results of an older kind are not reused
+TASK_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """One point of the grid: a label, the value of each axis (for the tables) and the field overrides."""
+
+    index: int
+    label: str
+    params: Mapping[str, Any]
+    overrides: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class MissionSource:
+    """A mission of the study: its reference as written, the file found and its TOML data."""
+
+    ref: str
+    path: Path
+    name: str
+    data: Mapping[str, Any]
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One replay to run: what the worker needs (the mission's text with the overrides applied, the seed and the
+    duration) and where its results go. ``key`` is a digest of everything that determines the result."""
+
+    task_id: str
+    key: str
+    mission: str
+    config: str
+    config_index: int
+    params: Mapping[str, Any]
+    seed: int
+    duration_s: float | None
+    mission_text: str
+
+    @property
+    def folder(self) -> str:
+        """The task's folder under ``DIR/replays``."""
+        return self.task_id
+
+
+@dataclass(frozen=True)
+class Study:
+    """A loaded, validated study file."""
+
+    path: str
+    name: str
+    description: str
+    missions: tuple[MissionSource, ...]
+    seeds: tuple[int, ...]
+    configurations: tuple[Configuration, ...]
+    axes: tuple[str, ...]
+    duration_s: float | None
+    retries: int
+    tasks: tuple[TaskSpec, ...] = field(default=(), repr=False)
+
+
+# ------------------------------------------------------------------------------------------------ reading
+
+
+def load_study(
+    path: str | Path, *, seeds: Sequence[int] | None = None, duration_s: float | None = None
+) -> Study:
+    """Read and validate the study file at ``path``; ``seeds`` / ``duration_s`` replace the file's (a quick
+    look at a big study). Raises :class:`InputFileError` naming the file and field on the first problem."""
+    file = Path(path)
+    try:
+        text = file.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputFileError(str(path), "", "an existing study file") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise InputFileError(str(path), "", f"a readable UTF-8 text file ({error})") from None
+    return parse_study(text, str(path), base=file.resolve().parent, seeds=seeds, duration_s=duration_s)
+
+
+def parse_study(
+    text: str,
+    path: str = "<study>",
+    *,
+    base: Path | None = None,
+    seeds: Sequence[int] | None = None,
+    duration_s: float | None = None,
+) -> Study:
+    """Parse and validate a study's TOML ``text`` (``path`` names it in errors, ``base`` resolves mission paths)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as error:
+        raise InputFileError(path, "", f"valid TOML ({error})") from None
+    known = ("schema", "version", "name", "description", "missions", "seeds", "duration_s", "retries", "set",
+             "grid", "variants")
+    for key in data:
+        if key not in known:
+            raise InputFileError(path, key, "a known key (one of " + ", ".join(known) + ")", key)
+    if data.get("schema") != SCHEMA:
+        raise InputFileError(path, "schema", f'"{SCHEMA}"', data.get("schema"))
+    if data.get("version") != SCHEMA_VERSION:
+        raise InputFileError(path, "version", f"{SCHEMA_VERSION} (the study-file schema version this program reads)",
+                             data.get("version"))
+    name = data.get("name")
+    if not isinstance(name, str) or not name:
+        raise InputFileError(path, "name", "a non-empty study name (required)", name)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise InputFileError(path, "description", "a string", description)
+    missions = _read_missions(path, data.get("missions"), base or Path.cwd())
+    seed_list = tuple(int(s) for s in seeds) if seeds is not None else _read_seeds(path, data.get("seeds"))
+    duration = _read_duration(path, data.get("duration_s")) if duration_s is None else float(duration_s)
+    retries = data.get("retries", 1)
+    if isinstance(retries, bool) or not isinstance(retries, int) or not 0 <= retries <= 10:
+        raise InputFileError(path, "retries", "an integer in [0, 10]", retries)
+    fixed = _read_table(path, "set", data.get("set", {}))
+    axes = _read_grid(path, data.get("grid", {}))
+    variants = _read_variants(path, data.get("variants", []))
+    configurations = _configurations(fixed, axes, variants)
+    axis_names = tuple(["variant"] if variants else []) + tuple(name for name, _values in axes)
+    tasks = _tasks(path, missions, configurations, seed_list, duration, fixed, axes, variants)
+    return Study(path, name, description, missions, seed_list, configurations, axis_names, duration, retries, tasks)
+
+
+def _read_missions(path: str, value: Any, base: Path) -> tuple[MissionSource, ...]:
+    from swarm_alloc.mission_file import find_mission
+
+    if not isinstance(value, list) or not value:
+        raise InputFileError(path, "missions", "a non-empty array of mission names or paths", value)
+    found: list[MissionSource] = []
+    for k, ref in enumerate(value):
+        if not isinstance(ref, str) or not ref:
+            raise InputFileError(path, f"missions[{k}]", "a mission name or path", ref)
+        local = base / ref
+        try:
+            file = local if local.is_file() else find_mission(ref)
+        except InputFileError as error:
+            raise InputFileError(path, f"missions[{k}]", error.expected, ref) from None
+        try:
+            mission_data = tomllib.loads(file.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
+            raise InputFileError(path, f"missions[{k}]", f"a readable mission file ({error})", ref) from None
+        mission_name = mission_data.get("name")
+        label = mission_name if isinstance(mission_name, str) and mission_name else file.stem
+        if any(m.name == label for m in found):
+            raise InputFileError(path, f"missions[{k}]", f"missions of distinct names ({label!r} twice)", ref)
+        found.append(MissionSource(ref, file, label, mission_data))
+    return tuple(found)
+
+
+def _read_seeds(path: str, value: Any) -> tuple[int, ...]:
+    if isinstance(value, dict):
+        first, count = value.get("first", 0), value.get("count")
+        extra = set(value) - {"first", "count"}
+        if extra:
+            raise InputFileError(path, f"seeds.{sorted(extra)[0]}", "a known key (first, count)", sorted(extra)[0])
+        if isinstance(first, bool) or not isinstance(first, int) or first < 0:
+            raise InputFileError(path, "seeds.first", "an integer >= 0", first)
+        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+            raise InputFileError(path, "seeds.count", "an integer >= 1 (required)", count)
+        return tuple(range(first, first + count))
+    if not isinstance(value, list) or not value:
+        raise InputFileError(path, "seeds", "a non-empty array of integers or { first, count }", value)
+    for k, seed in enumerate(value):
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise InputFileError(path, f"seeds[{k}]", "an integer >= 0", seed)
+    if len(set(value)) != len(value):
+        raise InputFileError(path, "seeds", "distinct seeds", value)
+    return tuple(value)
+
+
+def _read_duration(path: str, value: Any) -> float | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+        raise InputFileError(path, "duration_s", "a number > 0 (s of mission time)", value)
+    return float(value)
+
+
+def _read_table(path: str, where: str, value: Any) -> dict[str, Any]:
+    if not isinstance(value, dict):
+        raise InputFileError(path, where, "a table of mission-file fields", value)
+    return flatten(value)
+
+
+def _read_grid(path: str, value: Any) -> list[tuple[str, list[tuple[str, dict[str, Any]]]]]:
+    """The grid's axes: (name, [(value label, overrides)]) in file order."""
+    if not isinstance(value, dict):
+        raise InputFileError(path, "grid", "a table of axes", value)
+    axes: list[tuple[str, list[tuple[str, dict[str, Any]]]]] = []
+    for key, values in _grid_leaves(value).items():
+        where = f"grid.{_quote(key)}"
+        if not isinstance(values, list) or not values:
+            raise InputFileError(path, where, "a non-empty array of values", values)
+        points: list[tuple[str, dict[str, Any]]] = []
+        linked = all(isinstance(v, dict) for v in values)
+        for k, item in enumerate(values):
+            if linked:
+                fields = flatten({f: v for f, v in item.items() if f != "label"})
+                if not fields:
+                    raise InputFileError(path, f"{where}[{k}]", "a table of at least one mission-file field", item)
+                label = item.get("label", ", ".join(f"{_short(f)}={_text(v)}" for f, v in fields.items()))
+                points.append((str(label), fields))
+            elif isinstance(item, dict):
+                raise InputFileError(path, f"{where}[{k}]", "values of one kind (all tables or no table)", item)
+            else:
+                points.append((_text(item), {key: item}))
+        labels = [p[0] for p in points]
+        if len(set(labels)) != len(labels):
+            raise InputFileError(path, where, "distinct values (labels)", labels)
+        axes.append((key, points))
+    return axes
+
+
+def _grid_leaves(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Nested grid tables → dotted axis names; a leaf is an array (of values, or of linked tables)."""
+    leaves: dict[str, Any] = {}
+    for key, value in table.items():
+        name = f"{prefix}.{key}" if prefix else str(key)
+        if isinstance(value, dict):
+            leaves.update(_grid_leaves(value, name))
+        else:
+            leaves[name] = value
+    return leaves
+
+
+def _read_variants(path: str, value: Any) -> list[tuple[str, dict[str, Any]]]:
+    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
+        raise InputFileError(path, "variants", "an array of tables [[variants]] with name and set", value)
+    variants: list[tuple[str, dict[str, Any]]] = []
+    for k, entry in enumerate(value):
+        for key in entry:
+            if key not in ("name", "set"):
+                raise InputFileError(path, f"variants[{k}].{key}", "a known key (name, set)", key)
+        name = entry.get("name")
+        if not isinstance(name, str) or not name or any(n == name for n, _ in variants):
+            raise InputFileError(path, f"variants[{k}].name", "a non-empty name unique among the variants", name)
+        variants.append((name, _read_table(path, f"variants[{k}].set", entry.get("set", {}))))
+    return variants
+
+
+def _configurations(
+    fixed: dict[str, Any],
+    axes: list[tuple[str, list[tuple[str, dict[str, Any]]]]],
+    variants: list[tuple[str, dict[str, Any]]],
+) -> tuple[Configuration, ...]:
+    configurations: list[Configuration] = []
+    variant_points: list[tuple[str | None, dict[str, Any]]] = list(variants) if variants else [(None, {})]
+    for variant, variant_set in variant_points:
+        for combo in itertools.product(*(points for _name, points in axes)):
+            overrides = {**fixed, **variant_set}
+            params: dict[str, Any] = {} if variant is None else {"variant": variant}
+            parts = [] if variant is None else [variant]
+            for (axis, _points), (label, fields) in zip(axes, combo, strict=True):
+                overrides.update(fields)
+                params[axis] = next(iter(fields.values())) if list(fields) == [axis] else label
+                parts.append(f"{_short(axis)}={label}")
+            configurations.append(Configuration(len(configurations), " ".join(parts) or "base", params, overrides))
+    return tuple(configurations)
+
+
+def _tasks(
+    path: str,
+    missions: tuple[MissionSource, ...],
+    configurations: tuple[Configuration, ...],
+    seeds: tuple[int, ...],
+    duration: float | None,
+    fixed: dict[str, Any],
+    axes: list[tuple[str, list[tuple[str, dict[str, Any]]]]],
+    variants: list[tuple[str, dict[str, Any]]],
+) -> tuple[TaskSpec, ...]:
+    import tomli_w
+
+    tasks = []
+    for mission in missions:
+        for config in configurations:
+            where = _where(config, fixed, axes, variants)
+            mission_text = _mission_text(path, mission, config, where, tomli_w)
+            slug = _slug(config.label)
+            for seed in seeds:
+                material = json.dumps([TASK_FORMAT, mission_text, seed, duration], sort_keys=True)
+                key = hashlib.sha256(material.encode()).hexdigest()
+                task_id = f"{_slug(mission.name)}--{slug}--s{seed}-{key[:8]}"
+                tasks.append(TaskSpec(task_id, key, mission.name, config.label, config.index, config.params, seed,
+                                      duration, mission_text))
+    return tuple(tasks)
+
+
+def _where(
+    config: Configuration,
+    fixed: dict[str, Any],
+    axes: list[tuple[str, list[tuple[str, dict[str, Any]]]]],
+    variants: list[tuple[str, dict[str, Any]]],
+) -> dict[str, str]:
+    """For each overridden field, the study field it comes from (for error messages)."""
+    where = {f: f"set.{_quote(f)}" for f in fixed}
+    for k, (name, fields) in enumerate(variants):
+        if config.params.get("variant") == name:
+            where.update({f: f"variants[{k}].set.{_quote(f)}" for f in fields})
+    for axis, points in axes:
+        for k, (_label, fields) in enumerate(points):
+            if all(config.overrides.get(f) == v for f, v in fields.items()):
+                where.update({f: f"grid.{_quote(axis)}[{k}]" for f in fields})
+                break
+    return where
+
+
+def _mission_text(path: str, mission: MissionSource, config: Configuration, where: dict[str, str], tomli_w: Any) -> str:
+    from swarm_alloc.mission_file import parse_mission
+
+    def blame(field_name: str) -> str:
+        for override in sorted(config.overrides, key=len, reverse=True):
+            if field_name == override or field_name.startswith(override + ".") or field_name.startswith(override + "["):
+                return where.get(override, f"grid ({config.label})")
+        for override in config.overrides:
+            if override.startswith(field_name + ".") or override.startswith(field_name + "["):
+                return where.get(override, f"grid ({config.label})")
+        return f"missions ({mission.ref} with {config.label})"
+
+    try:
+        data = apply_overrides(mission.data, config.overrides)
+    except OverrideError as error:
+        bad = next(iter(config.overrides), "")
+        for override in config.overrides:
+            try:
+                apply_overrides(mission.data, {override: config.overrides[override]})
+            except OverrideError:
+                bad = override
+                break
+        raise InputFileError(path, where.get(bad, bad), f"{error} in mission {mission.ref}", bad) from None
+    text: str = tomli_w.dumps(data)
+    try:
+        parsed = parse_mission(text, f"{mission.ref} with {config.label}")
+    except InputFileError as error:
+        value = _lookup(config.overrides, error.field)
+        raise InputFileError(path, blame(error.field), f"a value mission {mission.ref} accepts "
+                             f"({error.field}: expected {error.expected})", value) from None
+    _check_estimator(path, parsed, mission, config, where)
+    return text
+
+
+def _check_estimator(path: str, mission: Any, source: MissionSource, config: Configuration,
+                     where: dict[str, str]) -> None:
+    """Build the estimator once, so that a bad ``learning.options`` entry fails now, not in every task."""
+    from swarm_alloc.errors import InvalidProblemError
+    from swarm_alloc.estimators import make_estimator
+
+    learning = mission.learning
+    try:
+        make_estimator(learning.estimator, mission.m, mission.n, seed=0, **dict(learning.options))
+    except (InvalidProblemError, TypeError, ValueError) as error:
+        fields = [f for f in config.overrides if f.startswith("learning.")]
+        field_name = where.get(fields[0], fields[0]) if fields else "missions"
+        raise InputFileError(path, field_name, f"estimator options that {learning.estimator!r} accepts in mission "
+                             f"{source.ref} ({error})", dict(learning.options)) from None
+
+
+def _lookup(overrides: Mapping[str, Any], field_name: str) -> Any:
+    for override, value in overrides.items():
+        if field_name == override or field_name.startswith(override):
+            return value
+    return None
+
+
+def _short(axis: str) -> str:
+    """The last component of a dotted field (``learning.estimator`` → ``estimator``)."""
+    return axis.rsplit(".", 1)[-1]
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, float):
+        return format(value, "g")
+    if isinstance(value, str):
+        return value
+    return json.dumps(value, separators=(",", ":"))
+
+
+def _quote(key: str) -> str:
+    return f'"{key}"' if "." in key else key
+
+
+def _slug(text: str) -> str:
+    slug = re.sub(r"[^A-Za-z0-9_.=+-]+", "_", text).strip("_")
+    return slug[:80] or "base"

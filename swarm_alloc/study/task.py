@@ -1,0 +1,74 @@
+"""One study task, as a Dask worker runs it: a headless replay of one (mission, configuration, seed).
+
+The task carries the mission's text (with the configuration applied), so a worker on another machine needs
+nothing but this package installed. The replay starts its own ``sitl_mock`` subprocess on its own loopback
+ports and runs in the fleet's virtual time (:func:`swarm_alloc.replay.run_replay`), so tasks in one worker
+process or in many never share a port, a clock or a random stream.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import tempfile
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from swarm_alloc.study.spec import TaskSpec
+
+#: the report sections a task sends back in every case (the demand series and the map stay in report.json)
+COMPACT_SECTIONS = ("mission", "summary", "cycles", "events", "timing")
+
+
+def run_task(spec: TaskSpec, folder: str | None) -> dict[str, Any]:
+    """Replay ``spec`` and return its outcome (a plain dict, cheap to ship).
+
+    With ``folder`` (a path the worker shares with the client) the replay writes all its files there —
+    ``mission.toml``, ``report.json``/``.html``, ``session.tlog``, ``station.db``, the drones' missions — and
+    the outcome carries the compact report; without, the replay runs in a scratch folder that is removed and the
+    outcome also carries the full report (``"full_report"``) for the client to write.
+
+    Never raises for a failed replay: the outcome is ``{"ok": False, "error": "Type: message", "traceback": …}``
+    so that the client decides about retries; ``ok``, ``key``, ``worker`` and ``wall_s`` are always there.
+    """
+    started = time.perf_counter()
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    try:
+        if folder is not None:
+            report = _replay(spec, Path(folder))
+            full = None
+        else:
+            with tempfile.TemporaryDirectory(prefix="swarm-alloc-task-") as scratch:
+                report = _replay(spec, Path(scratch))
+            full = report
+    except Exception as error:
+        return {
+            "ok": False, "key": spec.key, "worker": worker, "wall_s": time.perf_counter() - started,
+            "error": f"{type(error).__name__}: {error}", "traceback": traceback.format_exc(),
+        }
+    outcome: dict[str, Any] = {
+        "ok": True, "key": spec.key, "worker": worker, "wall_s": time.perf_counter() - started,
+        "report": {k: report[k] for k in COMPACT_SECTIONS if k in report},
+    }
+    if full is not None:
+        outcome["full_report"] = full
+    return outcome
+
+
+def _replay(spec: TaskSpec, folder: Path) -> dict[str, Any]:
+    from swarm_alloc.replay import run_replay
+    from swarm_alloc.report import _clean
+
+    if folder.exists() and not folder.is_dir():
+        from swarm_alloc.errors import InputFileError
+
+        raise InputFileError(str(folder), "", "a folder to write the replay into (it is a file)")
+    folder.mkdir(parents=True, exist_ok=True)
+    mission_path = folder / "mission.toml"
+    mission_path.write_text(spec.mission_text, encoding="utf-8")
+    result = run_replay(str(mission_path), seed=spec.seed, out_dir=folder, duration=spec.duration_s,
+                        progress=False)
+    report: dict[str, Any] = _clean(result.report)
+    return report
