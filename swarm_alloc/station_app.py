@@ -162,6 +162,10 @@ async def _gcs(args: argparse.Namespace, mission: Any, seed: int, sign_key: byte
     if args.operator == "sim":
         model, truth = simulated_operator(mission, seed)
         operator = CycleAlignedOperator(model)
+    elif args.operator == "web":
+        from swarm_alloc.web.options import web_operator
+
+        operator = web_operator(args, _say)
     else:
         operator = CliOperator()
     async with GroundLink(args.connect, sign_key=sign_key, tlog=args.tlog) as link:
@@ -182,7 +186,10 @@ async def _gcs(args: argparse.Namespace, mission: Any, seed: int, sign_key: byte
             store=session.store, session_id=session.session_id, seed=seed, truth=truth,
             first_cycle=session.first_cycle, duration_s=args.duration, log=_say,
         )
-        records = await station.run()
+        from swarm_alloc.web import serving
+
+        async with serving(operator, station):  # the browser console, with --operator web
+            records = await station.run()
     good = sum(r.rating == "good" for r in records)
     bad = sum(r.rating == "bad" for r in records)
     _say(f"done: {len(records)} cycles, {good} rated good, {bad} bad; store {session.store.path}")

@@ -16,8 +16,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="the link: udpin:HOST:PORT (one port for the swarm), udpout:HOST:PORT, tcp:HOST:PORT, "
                              "serial:DEVICE:BAUD")
     parser.add_argument("--mission", required=True, metavar="FILE", help="the mission file (or a built-in name)")
-    parser.add_argument("--operator", choices=("sim", "cli"), default="cli",
-                        help="who rates the plans: the mission file's simulated operator, or you at the terminal")
+    parser.add_argument("--operator", choices=("sim", "cli", "web"), default="cli",
+                        help="who rates the plans: the mission file's simulated operator, you at the terminal, or "
+                             "you in the browser console (its URL is printed)")
     parser.add_argument("--db", default="swarm-alloc.db", metavar="PATH",
                         help="the SQLite store (default: %(default)s)")
     parser.add_argument("--resume", action="store_true",
@@ -33,6 +34,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tlog", default=None, metavar="PATH", help="record all traffic to this .tlog")
     parser.add_argument("--wait", type=float, default=30.0, metavar="S",
                         help="how long to wait for the fleet's vehicles at start (default: %(default)s s)")
+    from swarm_alloc.web.options import add_arguments as add_web_arguments
+
+    add_web_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,119 @@
+"""Pausing and resuming the fleet's missions from the console.
+
+Pausing does two things: every drone flying a mission of this station is told to hold where it is
+(``MAV_CMD_DO_PAUSE_CONTINUE`` param1 = 0, as PX4 and ArduPilot take it; a vehicle that refuses that command gets
+``MAV_CMD_NAV_LOITER_UNLIM`` instead), and the station's clock stops being advanced (:class:`PausableDriver`),
+so the station plans nothing new while paused. Resuming continues those drones' missions at their current item
+(``MAV_CMD_DO_PAUSE_CONTINUE`` param1 = 1, or ``MAV_CMD_MISSION_START`` with first item 0 = "from the current
+item") and lets the clock run again; a cycle whose decision period ran out during the pause ends at the next
+step and is re-planned from the fleet's situation then.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from dataclasses import dataclass, field
+from typing import Any
+
+#: MAV_CMD_DO_PAUSE_CONTINUE (param1: 0 = pause/hold, 1 = continue)
+MAV_CMD_DO_PAUSE_CONTINUE = 193
+#: MAV_CMD_NAV_LOITER_UNLIM (hold position; the fall-back pause)
+MAV_CMD_NAV_LOITER_UNLIM = 17
+#: MAV_CMD_MISSION_START (param1 first item, 0 = the current one; the fall-back continue)
+MAV_CMD_MISSION_START = 300
+
+
+class PausableDriver:
+    """A station clock (``TimeDriver``) whose ``advance`` waits while paused; ``now`` is the wrapped clock's."""
+
+    def __init__(self, inner: Any) -> None:
+        self.inner = inner
+        self._running = asyncio.Event()
+        self._running.set()
+
+    @property
+    def paused(self) -> bool:
+        return not self._running.is_set()
+
+    def pause(self) -> None:
+        self._running.clear()
+
+    def resume(self) -> None:
+        self._running.set()
+
+    def now(self) -> float:
+        return float(self.inner.now())
+
+    async def advance(self, seconds: float) -> None:
+        await self._running.wait()
+        await self.inner.advance(seconds)
+
+    def __getattr__(self, name: str) -> Any:  # steps, failed_masters, … of the wrapped driver
+        return getattr(self.inner, name)
+
+
+@dataclass
+class PauseResult:
+    """What one pause or resume did: per drone, the command that took, or the error of the last one tried."""
+
+    paused: bool
+    commanded: dict[int, str] = field(default_factory=dict)
+    failed: dict[int, str] = field(default_factory=dict)
+
+    def as_json(self) -> dict[str, Any]:
+        return {"paused": self.paused, "commanded": self.commanded, "failed": self.failed}
+
+
+class FleetPause:
+    """Pause and resume the missions of ``station``'s drones through its link (see the module docstring)."""
+
+    def __init__(self, station: Any, driver: PausableDriver) -> None:
+        self.station = station
+        self.driver = driver
+        self._held: list[int] = []
+
+    @property
+    def paused(self) -> bool:
+        return self.driver.paused
+
+    async def pause(self) -> PauseResult:
+        if self.paused:
+            return PauseResult(True)
+        self.driver.pause()
+        flying = [t.sysid for t in self.station.tracks.values() if not t.lost and t.armed and t.seq_units]
+        result = PauseResult(True)
+        await asyncio.gather(*(self._send(s, result, (MAV_CMD_DO_PAUSE_CONTINUE, 0.0),
+                                          (MAV_CMD_NAV_LOITER_UNLIM,)) for s in flying))
+        self._held = [s for s in flying if s in result.commanded]
+        return result
+
+    async def resume(self) -> PauseResult:
+        if not self.paused:
+            return PauseResult(False)
+        result = PauseResult(False)
+        held, self._held = self._held, []
+        await asyncio.gather(*(self._send(s, result, (MAV_CMD_DO_PAUSE_CONTINUE, 1.0),
+                                          (MAV_CMD_MISSION_START, 0.0, 0.0)) for s in held))
+        self.driver.resume()
+        return result
+
+    async def _send(self, sysid: int, result: PauseResult, first: tuple[float, ...],
+                    fallback: tuple[float, ...]) -> None:
+        from link import LinkError
+
+        for command in (first, fallback):
+            try:
+                await self.station.link.command(sysid, int(command[0]), *command[1:])
+            except LinkError as error:
+                result.failed[sysid] = str(error)
+                continue
+            result.commanded[sysid] = _NAMES[int(command[0])] + (f"({command[1]:g})" if len(command) > 1 else "")
+            result.failed.pop(sysid, None)
+            return
+
+
+_NAMES = {
+    MAV_CMD_DO_PAUSE_CONTINUE: "DO_PAUSE_CONTINUE",
+    MAV_CMD_NAV_LOITER_UNLIM: "NAV_LOITER_UNLIM",
+    MAV_CMD_MISSION_START: "MISSION_START",
+}

@@ -1,0 +1,279 @@
+"""The console's HTTP server (aiohttp): the page, its assets, a websocket of live snapshots, and the actions.
+
+Routes (all behind :class:`~swarm_alloc.web.security.Guard`; anything refused gets 403)::
+
+    GET  /                 the page (the token is put in a <meta> of it; the cookie is set)
+    GET  /static/{name}    the page's own script and style (package data; no CDN, no map tiles)
+    GET  /api/layout       the mission's static layout (classes, areas, drones, homes)
+    GET  /api/state        one live snapshot (the same JSON the websocket pushes)
+    GET  /ws               websocket: {"type": "state", ...} every push interval and at once on a new review
+    POST /api/rate         {"cycle": k, "answer": "good" | "bad" | "skip"}
+    POST /api/override     {"cycle": k, "flows": [[...], ...]}   → 400 with {"error": ...} if infeasible
+    POST /api/pause        hold the fleet and the station's clock
+    POST /api/resume       continue
+
+POST bodies must be ``application/json``. Responses carry a strict Content-Security-Policy (only the console's
+own origin), ``Referrer-Policy: no-referrer`` (the token is in the URL) and ``Cache-Control: no-store``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import logging
+from importlib import resources
+from typing import Any
+
+from aiohttp import WSMsgType, web
+
+from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.web.operator import NoPendingReview
+from swarm_alloc.web.pause import FleetPause, PausableDriver
+from swarm_alloc.web.security import COOKIE, Guard
+from swarm_alloc.web.view import ConsoleView, mission_layout
+
+_log = logging.getLogger(__name__)
+
+#: the page's assets (package data of swarm_alloc.web) and their content types
+ASSETS = {"console.js": "text/javascript", "console.css": "text/css"}
+
+
+def _asset(name: str) -> str:
+    return resources.files("swarm_alloc.web").joinpath("static", name).read_text(encoding="utf-8")
+
+
+class ConsoleServer:
+    """Serves one operator's console for one station on ``host``:``port`` (0 = a free port)."""
+
+    def __init__(self, operator: Any, station: Any, *, host: str, port: int, token: str,
+                 push_interval_s: float = 0.5) -> None:
+        self.operator = operator
+        self.station = station
+        self.host = host
+        self.requested_port = port
+        self.token = token
+        self.push_interval_s = push_interval_s
+        self.driver = station.driver if isinstance(station.driver, PausableDriver) else PausableDriver(station.driver)
+        station.driver = self.driver  # the console can stop the station's clock (pause)
+        self.pause = FleetPause(station, self.driver)
+        self.view = ConsoleView(station, station.link)
+        self.guard: Guard | None = None
+        self._runner: web.AppRunner | None = None
+        self._sockets: set[web.WebSocketResponse] = set()
+        self._changed = asyncio.Event()
+
+    # -- life cycle --------------------------------------------------------------------------------------
+
+    def app(self) -> web.Application:
+        app = web.Application(middlewares=[self._guard_middleware], client_max_size=256 * 1024)
+        app.router.add_get("/", self._index)
+        app.router.add_get("/static/{name}", self._static)
+        app.router.add_get("/favicon.ico", self._no_icon)
+        app.router.add_get("/api/layout", self._layout)
+        app.router.add_get("/api/state", self._state)
+        app.router.add_get("/ws", self._websocket)
+        app.router.add_post("/api/rate", self._rate)
+        app.router.add_post("/api/override", self._override)
+        app.router.add_post("/api/pause", self._pause)
+        app.router.add_post("/api/resume", self._resume)
+        return app
+
+    async def start(self) -> None:
+        self._runner = web.AppRunner(self.app(), access_log=None, handle_signals=False)
+        await self._runner.setup()
+        site = web.TCPSite(self._runner, self.host, self.requested_port)
+        await site.start()
+        address = self._runner.addresses[0]
+        self.guard = Guard(self.token, self.host, int(address[1]))
+
+    async def stop(self) -> None:
+        for ws in list(self._sockets):
+            with contextlib.suppress(Exception):
+                await ws.close()
+        if self._runner is not None:
+            await self._runner.cleanup()
+            self._runner = None
+
+    @property
+    def port(self) -> int:
+        if self.guard is None:
+            raise RuntimeError("the console is not started")
+        return self.guard.port
+
+    @property
+    def url(self) -> str:
+        """``http://host:port/?token=…`` — what the operator opens."""
+        if self.guard is None:
+            raise RuntimeError("the console is not started")
+        return f"{self.guard.origin()}/?token={self.token}"
+
+    def notify(self) -> None:
+        """Push a snapshot to every open console now (a review arrived or was answered, …)."""
+        self._changed.set()
+        self._changed = asyncio.Event()
+
+    # -- security ----------------------------------------------------------------------------------------
+
+    @web.middleware
+    async def _guard_middleware(self, request: web.Request, handler: Any) -> web.StreamResponse:
+        if self.guard is None:  # the app serves only after start()
+            raise web.HTTPServiceUnavailable()
+        websocket = request.path == "/ws"
+        reason = self.guard.refusal(request.method, request.query.get("token"), request.headers, request.cookies,
+                                    websocket=websocket)
+        if reason is not None:
+            response: web.StreamResponse = web.Response(status=403, text=f"403 forbidden: {reason}\n")
+        else:
+            if request.method == "POST" and request.content_type != "application/json":
+                response = web.json_response({"error": "expected an application/json body"}, status=415)
+            else:
+                response = await handler(request)
+        if not response.prepared:
+            connect = " ".join(f"ws://{h}" for h in sorted(self.guard.allowed_hosts()) if not h.startswith("["))
+            response.headers["Content-Security-Policy"] = (
+                f"default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
+                f"connect-src 'self' {connect}; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"
+            )
+            response.headers["X-Frame-Options"] = "DENY"
+            response.headers["X-Content-Type-Options"] = "nosniff"
+            response.headers["Referrer-Policy"] = "no-referrer"
+            response.headers["Cache-Control"] = "no-store"
+        return response
+
+    # -- pages and data ----------------------------------------------------------------------------------
+
+    async def _index(self, request: web.Request) -> web.Response:
+        page = _asset("index.html").replace("{{TOKEN}}", self.token)
+        response = web.Response(text=page, content_type="text/html")
+        response.set_cookie(COOKIE, self.token, httponly=True, samesite="Strict", path="/")
+        return response
+
+    async def _no_icon(self, request: web.Request) -> web.Response:
+        return web.Response(status=204)
+
+    async def _static(self, request: web.Request) -> web.Response:
+        name = request.match_info["name"]
+        if name not in ASSETS:
+            raise web.HTTPNotFound()
+        return web.Response(text=_asset(name), content_type=ASSETS[name])
+
+    async def _layout(self, request: web.Request) -> web.Response:
+        return web.json_response(mission_layout(self.station.mission))
+
+    def state(self) -> dict[str, Any]:
+        """One live snapshot plus the console's own state (pending review, paused)."""
+        snapshot = self.view.snapshot()
+        pending = self.operator.pending
+        snapshot["review"] = None if pending is None or pending.answer.done() else pending.as_json()
+        snapshot["paused"] = self.pause.paused
+        snapshot["type"] = "state"
+        return snapshot
+
+    async def _state(self, request: web.Request) -> web.Response:
+        return web.json_response(self.state(), dumps=_dumps)
+
+    async def _websocket(self, request: web.Request) -> web.WebSocketResponse:
+        ws = web.WebSocketResponse(heartbeat=20.0)
+        await ws.prepare(request)
+        self._sockets.add(ws)
+        reader = asyncio.ensure_future(self._drain(ws))
+        try:
+            while not ws.closed and not reader.done():
+                changed = self._changed
+                await ws.send_str(_dumps(self.state()))
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(changed.wait(), self.push_interval_s)
+        except (ConnectionResetError, RuntimeError):
+            pass
+        finally:
+            reader.cancel()
+            self._sockets.discard(ws)
+        return ws
+
+    @staticmethod
+    async def _drain(ws: web.WebSocketResponse) -> None:
+        async for message in ws:  # the page sends nothing that matters; this notices the close
+            if message.type == WSMsgType.ERROR:
+                break
+
+    # -- actions -----------------------------------------------------------------------------------------
+
+    async def _body(self, request: web.Request) -> dict[str, Any]:
+        try:
+            body = await request.json()
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise web.HTTPBadRequest(text="expected a JSON body") from None
+        if not isinstance(body, dict):
+            raise web.HTTPBadRequest(text="expected a JSON object")
+        return body
+
+    @staticmethod
+    def _cycle(body: dict[str, Any]) -> int:
+        cycle = body.get("cycle")
+        if not isinstance(cycle, int) or isinstance(cycle, bool):
+            raise InvalidProblemError(f"cycle: expected an integer, got {cycle!r}")
+        return cycle
+
+    async def _rate(self, request: web.Request) -> web.Response:
+        body = await self._body(request)
+        try:
+            self.operator.answer(self._cycle(body), str(body.get("answer")))
+        except InvalidProblemError as error:
+            return web.json_response({"error": str(error)}, status=409)
+        self.notify()
+        return web.json_response({"ok": True})
+
+    async def _override(self, request: web.Request) -> web.Response:
+        body = await self._body(request)
+        try:
+            result = self.operator.override(self._cycle(body), body.get("flows"))
+        except InvalidProblemError as error:
+            status = 409 if isinstance(error, NoPendingReview) else 400
+            return web.json_response({"error": str(error)}, status=status)
+        self.notify()
+        return web.json_response({"ok": True, **result})
+
+    async def _pause(self, request: web.Request) -> web.Response:
+        result = await self.pause.pause()
+        self.view.add_event(self.driver.now(), "paused", None, result.as_json())
+        self.notify()
+        return web.json_response(result.as_json())
+
+    async def _resume(self, request: web.Request) -> web.Response:
+        result = await self.pause.resume()
+        self.view.add_event(self.driver.now(), "resumed", None, result.as_json())
+        self.notify()
+        return web.json_response(result.as_json())
+
+
+def _dumps(value: Any) -> str:
+    """JSON for the page: numpy values as plain ones, NaN and infinities as null."""
+    try:
+        return json.dumps(value, allow_nan=False, default=_default, separators=(",", ":"))
+    except ValueError:
+        return json.dumps(_no_nan(value), allow_nan=False, default=_default, separators=(",", ":"))
+
+
+def _no_nan(value: Any) -> Any:
+    import math
+
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _no_nan(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_no_nan(v) for v in value]
+    return value
+
+
+def _default(value: Any) -> Any:
+    import numpy as np
+
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(value) if np.isfinite(value) else None
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON-serializable: {type(value).__name__}")
