@@ -118,6 +118,7 @@ class FleetRunner:
         self._wall0 = 0.0
         self.lag_s = 0.0
         self.cpu_s = 0.0
+        self._last_load = (clock(), time.process_time())
 
     # ------------------------------------------------------------------------------------------------ setup
 
@@ -380,8 +381,12 @@ class FleetRunner:
         c = self.counters()
         truth = ",".join(str(int(x)) for x in fleet.world.truth(fleet.t))
         clock = "lockstep" if fleet.options.lockstep else f"x{self.config.speedup:g} lag {self.lag_s:.1f}s"
-        return (f"sitl_mock t={fleet.t:.1f}s {clock} | {alive}/{len(vehicles)} alive {armed} armed {flying} flying "
-                f"{in_mission} mission | demand [{truth}] units done {len(fleet.world.completions)} | "
+        wall, cpu = self.clock(), time.process_time()
+        last_wall, last_cpu = self._last_load
+        self._last_load = (wall, cpu)
+        load = 100 * (cpu - last_cpu) / (wall - last_wall) if wall > last_wall else 0.0
+        return (f"sitl_mock t={fleet.t:.1f}s {clock} cpu {load:.0f}% | {alive}/{len(vehicles)} alive {armed} armed "
+                f"{flying} flying {in_mission} mission | demand [{truth}] units done {len(fleet.world.completions)} | "
                 f"rx {c['messages_in']} tx {c['sent']} lost up/down {c['uplink_lost']}/{c['downlink_lost']} "
                 f"| malformed {c['malformed']} unsigned {c['unsigned']} badsig {c['bad_signature']}")
 
