@@ -23,28 +23,36 @@ def solve_lp(cost: Floats, supply: Floats, demand: Floats) -> tuple[Floats, floa
     The row duals y satisfy y_i + y_{m+j} ≤ cost_ij (reduced costs ≥ 0 at a minimum): alpha, beta = y.
     """
     m, n = cost.shape
-    lp = highspy.HighsLp()
-    lp.num_col_ = m * n
-    lp.num_row_ = m + n
-    lp.col_cost_ = cost.ravel()
-    lp.col_lower_ = np.zeros(m * n)
-    lp.col_upper_ = np.full(m * n, highspy.kHighsInf)
-    bounds = np.concatenate([supply, demand])
-    lp.row_lower_ = bounds
-    lp.row_upper_ = bounds
-    lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
-    lp.a_matrix_.start_ = np.arange(0, 2 * m * n + 1, 2, dtype=np.int32)
-    index = np.empty((m, n, 2), dtype=np.int32)
-    index[:, :, 0] = np.arange(m, dtype=np.int32)[:, None]
-    index[:, :, 1] = m + np.arange(n, dtype=np.int32)[None, :]
-    lp.a_matrix_.index_ = index.ravel()
-    lp.a_matrix_.value_ = np.ones(2 * m * n)
     # the plain core object: highspy.Highs() adds callbacks and prints a banner on stdout at its first use
     h = _Highs()
     h.setOptionValue("output_flag", False)
     h.setOptionValue("presolve", "off")
     h.setOptionValue("solver", "simplex")
-    h.passModel(lp)
+    index = np.empty((m, n, 2), dtype=np.int32)
+    index[:, :, 0] = np.arange(m, dtype=np.int32)[:, None]
+    index[:, :, 1] = m + np.arange(n, dtype=np.int32)[None, :]
+    bounds = np.concatenate([supply, demand])
+    cells = m * n
+    # passModel's array form (no HighsLp setters): column-wise, two unit entries per column
+    passed = h.passModel(
+        cells,
+        m + n,
+        2 * cells,
+        int(highspy.MatrixFormat.kColwise),
+        int(highspy.ObjSense.kMinimize),
+        0.0,
+        cost.ravel(),
+        np.zeros(cells),
+        np.full(cells, highspy.kHighsInf),
+        bounds,
+        bounds,
+        np.arange(0, 2 * cells, 2, dtype=np.int32),
+        index.ravel(),
+        np.ones(2 * cells),
+        np.zeros(cells, dtype=np.int32),
+    )
+    if passed != highspy.HighsStatus.kOk:
+        raise SolverFailure(f"HiGHS rejected the {m}×{n} model: {passed}")
     h.run()
     status = h.getModelStatus()
     if status != highspy.HighsModelStatus.kOptimal:
