@@ -192,7 +192,7 @@ function drawPlan() {
     + (failed.length ? ` · uploads failed: ${failed.join(", ")}` : "");
 }
 
-function drawReview() {
+function drawReview(force = false) {
   const review = state.review;
   const panel = $("review");
   if (!review) {
@@ -201,8 +201,8 @@ function drawReview() {
     return;
   }
   panel.classList.remove("hidden");
-  if (shownReview === review.cycle && editing) return; // keep the operator's edits
-  if (shownReview !== review.cycle) { editing = false; $("review-error").textContent = ""; }
+  if (shownReview !== review.cycle) { editing = false; force = true; $("review-error").textContent = ""; }
+  if (editing && !force) return; // keep the operator's edits
   shownReview = review.cycle;
   $("review-cycle").textContent = review.cycle;
   $("review-head").textContent = `t = ${fmt(review.t, 0)} s · trigger ${review.trigger} · ${review.mode} mode · `
@@ -322,13 +322,13 @@ async function rate(answer) {
 
 function startEdit() {
   if (!state || !state.review) return;
-  editing = true; shownReview = null;
-  drawReview();
+  editing = true;
+  drawReview(true);
   const first = $("review-table").querySelector("input:not([disabled])");
   if (first) first.focus();
 }
 
-function cancelEdit() { editing = false; shownReview = null; $("review-error").textContent = ""; drawReview(); }
+function cancelEdit() { editing = false; $("review-error").textContent = ""; drawReview(true); }
 
 async function submitOverride() {
   if (!state || !state.review) return;

@@ -1,0 +1,142 @@
+"""A live console to test against: ``swarm-alloc gcs --operator web`` flying a ``swarm-alloc sim`` fleet (both
+real subprocesses on loopback, ports picked by the OS), and headless Chromium from the system's packages driven
+by Playwright (no browser download).
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import re
+import shutil
+import sqlite3
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+#: Debian's chromium package (installed by .ci/run)
+CHROMIUM = os.environ.get("SWARM_ALLOC_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync",
+]
+#: the fleet and the station run this many times faster than real time (a 60 s decision period ≈ 3 s)
+SPEEDUP = 20.0
+
+
+@dataclass
+class Process:
+    """A subprocess whose output lines are collected by a thread (so it never blocks on a full pipe)."""
+
+    popen: subprocess.Popen[str]
+    lines: queue.Queue[str] = field(default_factory=queue.Queue)
+    seen: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.popen.stdout is not None
+        for line in self.popen.stdout:
+            self.lines.put(line.rstrip("\n"))
+
+    def wait_for(self, pattern: str, timeout: float = 60.0) -> re.Match[str]:
+        deadline = time.monotonic() + timeout
+        regex = re.compile(pattern)
+        for line in self.seen:
+            if (found := regex.search(line)) is not None:
+                return found
+        while time.monotonic() < deadline:
+            try:
+                line = self.lines.get(timeout=0.2)
+            except queue.Empty:
+                if self.popen.poll() is not None:
+                    break
+                continue
+            self.seen.append(line)
+            if (found := regex.search(line)) is not None:
+                return found
+        raise AssertionError(f"no line matching {pattern!r} within {timeout} s; output so far:\n"
+                             + "\n".join(self.seen[-40:]))
+
+    def stop(self) -> None:
+        if self.popen.poll() is None:
+            self.popen.terminate()
+            try:
+                self.popen.wait(10)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(10)
+
+
+def _spawn(args: list[str], cwd: Path) -> Process:
+    return Process(subprocess.Popen([sys.executable, "-m", "swarm_alloc", *args], cwd=cwd, stdout=subprocess.PIPE,
+                                    stderr=subprocess.STDOUT, text=True, bufsize=1))
+
+
+@dataclass
+class LiveConsole:
+    """The running station (its console URL, token and store) and the fleet it flies."""
+
+    url: str
+    base: str
+    token: str
+    db: Path
+    gcs: Process
+    fleet: Process
+    folder: Path
+
+    def query(self, sql: str, *params: Any) -> list[tuple[Any, ...]]:
+        """Read the station's store (SQLite in WAL mode: a reader never blocks the station)."""
+        with sqlite3.connect(f"file:{self.db}?mode=ro", uri=True, timeout=10) as db:
+            return db.execute(sql, params).fetchall()
+
+
+@pytest.fixture(scope="module")
+def live_console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveConsole]:
+    from swarm_alloc.scenario_export import write_scenario
+    from swarm_alloc.station_app import resolve_mission
+
+    folder = tmp_path_factory.mktemp("console")
+    mission = resolve_mission("demo")
+    write_scenario(mission, folder / "scenario.toml", seed=mission.seed)
+    db = folder / "station.db"
+    gcs = _spawn(["gcs", "--connect", "udpin:127.0.0.1:0", "--mission", "demo", "--operator", "web",
+                  "--db", str(db), "--speedup", str(SPEEDUP), "--duration", "36000", "--wait", "60"], folder)
+    fleet: Process | None = None
+    try:
+        port = gcs.wait_for(r"listening on udpin:127\.0\.0\.1:(\d+)").group(1)
+        fleet = _spawn(["sim", "--scenario", str(folder / "scenario.toml"), "--gcs", f"127.0.0.1:{port}",
+                        "--speedup", str(SPEEDUP)], folder)
+        found = gcs.wait_for(r"console: (http://127\.0\.0\.1:\d+)/\?token=([\w-]+)")
+        yield LiveConsole(found.group(0).split(" ", 1)[1], found.group(1), found.group(2), db, gcs, fleet, folder)
+    finally:
+        gcs.stop()
+        if fleet is not None:
+            fleet.stop()
+
+
+@pytest.fixture(scope="module")
+def browser_context(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
+    """Headless Chromium with a fresh profile (``--user-data-dir``), through Playwright's sync API."""
+    from playwright.sync_api import sync_playwright
+
+    if shutil.which(CHROMIUM) is None and not Path(CHROMIUM).exists():
+        raise AssertionError(f"{CHROMIUM} not found: install Debian's chromium (apt-get install -y chromium)")
+    profile = tmp_path_factory.mktemp("chromium-profile")
+    with sync_playwright() as playwright:
+        context = playwright.chromium.launch_persistent_context(
+            str(profile), executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS,
+            viewport={"width": 1600, "height": 1000},
+        )
+        try:
+            yield context
+        finally:
+            context.close()
