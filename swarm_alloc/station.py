@@ -340,6 +340,16 @@ class Station:
         await self._finish_cycle()
         return self.records
 
+    async def replan(self, trigger: str) -> CycleRecord:
+        """End the running cycle (the operator rates it) and plan a new one now; returns the new cycle's record
+        (its uploads acknowledged and missions started). For callers that drive the station themselves."""
+        self._look()
+        await self._finish_cycle()
+        await self._start_cycle(trigger)
+        if self._current is None:  # pragma: no cover - _start_cycle always sets it
+            raise StationError("no cycle was planned")
+        return self._current
+
     # -- looking at the fleet ----------------------------------------------------------------------------
 
     def _telemetry(self, sysid: int) -> Any | None:

@@ -1,0 +1,195 @@
+"""``swarm-alloc bench station``: the ground station's decision cycle and replay speed, against real fleets.
+
+Two measurements, each against a ``sitl_mock`` fleet running as a subprocess on loopback:
+
+1. **Cycle latency** at ``--drones`` (50) drones: a mission like ``survey-10`` widened to that many drones
+   (and work), its fleet in lockstep so virtual time stands still while one cycle is timed. One cycle =
+   telemetry snapshot → situation {a, b} → DTP under the estimate (experiment mode: the estimator's choice) →
+   per-drone missions → every drone's upload acknowledged and its mission started. Between two timed cycles
+   the fleet flies ``--gap`` virtual seconds so that each cycle has new positions and new missions.
+   p50 / p95 / max over ``--cycles`` cycles, and the share spent in planning vs. the link.
+2. **Replay speed** of ``survey-10`` (10 drones): ``--replay-s`` seconds of mission time replayed end to end
+   (fleet, station, simulated operator, store, report), as simulated seconds per wall second.
+
+Goals (issue 6): cycle p95 < 1 s at 50 drones; replay ≥ 60× real time at 10 drones. The machine is shared:
+run it twice and compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import math
+import re
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--drones", type=int, default=50, help="drones in the latency fleet (default: %(default)s)")
+    parser.add_argument("--cycles", type=int, default=20, help="timed cycles (default: %(default)s)")
+    parser.add_argument("--gap", type=float, default=15.0, metavar="S",
+                        help="virtual seconds flown between two timed cycles (default: %(default)s)")
+    parser.add_argument("--replay-s", type=float, default=900.0, metavar="S",
+                        help="mission seconds of the survey-10 replay (default: %(default)s; 0 skips it)")
+    parser.add_argument("--json", action="store_true", help="print the figures as JSON")
+
+
+def widened_mission_text(base: str, drones: int) -> str:
+    """``survey-10``'s text with ``drones`` drones (its ten kinds repeated on rings around the station) and
+    ``drones / 10`` times its initial work."""
+    blocks = re.split(r"(?m)^(?=\[\[fleet\.drones\]\])", base.split("[[classes]]", 1)[0])
+    head, kinds = blocks[0], blocks[1:]
+    rest = "[[classes]]" + base.split("[[classes]]", 1)[1]
+    out = [head]
+    for k in range(drones):
+        block = kinds[k % len(kinds)]
+        ring, angle = divmod(k, 10)
+        east = (40.0 + 25.0 * ring) * math.cos(2 * math.pi * angle / 10)
+        north = (40.0 + 25.0 * ring) * math.sin(2 * math.pi * angle / 10)
+        block = re.sub(r"(?m)^sysid = \d+", f"sysid = {k + 1}", block)
+        block = re.sub(r'(?m)^name = "([a-z]+)-\d+"', rf'name = "\g<1>-{k + 1}"', block)
+        block = re.sub(r"(?m)^home = \{.*\}", f"home = {{ east_m = {east:.1f}, north_m = {north:.1f} }}", block)
+        out.append(block)
+    scale = max(1, drones // 10)
+    rest = re.sub(r"(?m)^initial_units = (\d+)", lambda m: f"initial_units = {int(m.group(1)) * scale}", rest)
+    return "".join(out) + rest
+
+
+async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdir: Path) -> dict[str, Any]:
+    from link import GroundLink
+    from sitl_mock.process import start_fleet
+    from swarm_alloc.replay import _meet_fleet
+    from swarm_alloc.station import Station, StationSettings
+    from swarm_alloc.station_app import CycleAlignedOperator, open_session, simulated_operator
+    from swarm_alloc.store import Store
+
+    model, _truth = simulated_operator(mission, mission.seed)
+    with Store.open(workdir / "bench.db") as store:
+        session = open_session(store, mission, seed=mission.seed, resume=False, config={"bench": True})
+        async with GroundLink("udpin:127.0.0.1:0") as link:
+            args = ["--scenario", str(scenario), "--gcs", f"127.0.0.1:{link.local_port}", "--lockstep",
+                    "--status-s", "0"]
+            with start_fleet(args, timeout=60.0) as fleet:
+                driver = await _meet_fleet(link, mission)
+                station = Station(
+                    mission, link=link, driver=driver, operator=CycleAlignedOperator(model),
+                    estimator=session.estimator, store=store, session_id=session.session_id, seed=mission.seed,
+                    truth=None, duration_s=1e9, settings=StationSettings(held_out=0),
+                )
+                for _ in range(5):
+                    await driver.advance(1.0)
+                    station._look()
+                await station._start_cycle("start")
+                wall: list[float] = []
+                units: list[int] = []
+                uploads: list[int] = []
+                for _ in range(cycles):
+                    for _ in range(max(1, round(gap))):
+                        await driver.advance(gap / max(1, round(gap)))
+                        station._look()
+                    started = time.perf_counter()
+                    record = await station.replan("bench")
+                    wall.append(time.perf_counter() - started)
+                    units.append(record.units_planned)
+                    uploads.append(sum(not u["skipped"] for u in record.uploads))
+                fleet.stop()
+    seconds = np.array(wall)
+    return {
+        "drones": mission.n, "classes": mission.m, "cycles": cycles,
+        "p50_s": float(np.percentile(seconds, 50)), "p95_s": float(np.percentile(seconds, 95)),
+        "max_s": float(seconds.max()), "mean_units_planned": float(np.mean(units)),
+        "mean_missions_uploaded": float(np.mean(uploads)),
+    }
+
+
+def _replay_speed(seconds: float, workdir: Path, mode: str | None = None) -> dict[str, Any]:
+    """Replay ``survey-10`` (in ``mode`` if given: the shipped file runs the experiment mode, whose estimator
+    ``choose`` is the dearest step of a cycle) and time it."""
+    from swarm_alloc.mission_file import find_mission
+    from swarm_alloc.replay import run_replay
+
+    source = find_mission("survey-10")
+    if mode is not None:
+        text = re.sub(r'(?m)^mode = ".*"', f'mode = "{mode}"', source.read_text())
+        source = workdir / f"survey-10-{mode}.toml"
+        source.write_text(text)
+    out = workdir / f"replay-{mode or 'shipped'}"
+    result = run_replay(str(source), seed=None, out_dir=out, duration=seconds, progress=False)
+    timing = result.report["timing"]
+    return {
+        "mission": "survey-10", "mode": result.report["mission"]["mode"], "drones": result.report["mission"]["n"],
+        "mission_s": seconds,
+        "wall_s": timing["wall_s"], "station_loop_wall_s": timing["station_loop_wall_s"],
+        "speed_x": timing["speed_x"], "speed_x_with_startup_and_report": seconds / timing["wall_s"],
+        "cycles": result.report["summary"]["cycles"],
+    }
+
+
+def run(args: argparse.Namespace) -> int:
+    from swarm_alloc.mission_file import find_mission, parse_mission
+    from swarm_alloc.scenario_export import write_scenario
+
+    figures: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory(prefix="bench-station-") as tmp:
+        workdir = Path(tmp)
+        text = widened_mission_text(find_mission("survey-10").read_text(), args.drones)
+        path = workdir / f"survey-{args.drones}.toml"
+        path.write_text(text)
+        mission = parse_mission(text, str(path))
+        note = None
+        try:
+            from swarm_alloc.estimators import make_estimator
+            from swarm_alloc.value_model import prior_matrix
+
+            make_estimator(mission.learning.estimator, mission.m, mission.n, prior=prior_matrix(mission))
+        except (ValueError, ArithmeticError) as error:
+            note = f"estimator {mission.learning.estimator!r} fails at this size ({error}); timed with 'seed'"
+            text = re.sub(r'(?m)^estimator = ".*"', 'estimator = "seed"', text)
+            path.write_text(text)
+            mission = parse_mission(text, str(path))
+        scenario = workdir / "scenario.toml"
+        write_scenario(mission, scenario)
+        figures["cycle"] = asyncio.run(_latency(mission, scenario, args.cycles, args.gap, workdir))
+        figures["cycle"]["estimator"] = mission.learning.estimator
+        figures["cycle"]["mode"] = mission.learning.mode
+        figures["cycle"]["note"] = note
+        if args.replay_s > 0:
+            figures["replay"] = _replay_speed(args.replay_s, workdir)
+            figures["replay_normal_mode"] = _replay_speed(args.replay_s, workdir, "normal")
+    if args.json:
+        print(json.dumps(figures, indent=1))
+        return 0
+    from rich.console import Console
+    from rich.table import Table
+
+    cycle = figures["cycle"]
+    table = Table(title="bench station (a shared 2-core machine: figures are noisy)")
+    table.add_column("measure")
+    table.add_column("value", justify="right")
+    table.add_column("goal", justify="right")
+    table.add_row(f"decision cycle, {cycle['drones']} drones × {cycle['classes']} classes, p50",
+                  f"{cycle['p50_s']:.3f} s", "")
+    table.add_row("decision cycle p95", f"{cycle['p95_s']:.3f} s", "< 1 s")
+    table.add_row("decision cycle max", f"{cycle['max_s']:.3f} s", "")
+    table.add_row("units planned / missions uploaded per cycle",
+                  f"{cycle['mean_units_planned']:.0f} / {cycle['mean_missions_uploaded']:.0f}", "")
+    for key in ("replay", "replay_normal_mode"):
+        if key not in figures:
+            continue
+        replay = figures[key]
+        table.add_row(f"replay speed, {replay['mission']} ({replay['drones']} drones, {replay['mission_s']:.0f} s,"
+                      f" {replay['mode']} mode, {replay['cycles']} cycles)", f"{replay['speed_x']:.0f}× real time",
+                      "≥ 60×")
+        table.add_row("… including fleet start-up and the report",
+                      f"{replay['speed_x_with_startup_and_report']:.0f}×", "")
+    console = Console()
+    console.print(table)
+    console.print(f"cycle estimator: {cycle['estimator']} ({cycle['mode']} mode)" + (f" — {cycle['note']}"
+                                                                                     if cycle["note"] else ""))
+    return 0

@@ -1,0 +1,30 @@
+"""``swarm-alloc bench station`` runs against a real fleet and reports the cycle figures (no speed asserted)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from swarm_alloc import cli
+from swarm_alloc.bench.station import widened_mission_text
+from swarm_alloc.mission_file import find_mission, parse_mission
+
+
+def test_the_widened_mission_is_valid_with_unique_drones() -> None:
+    mission = parse_mission(widened_mission_text(find_mission("survey-10").read_text(), 23), "widened.toml")
+    assert mission.n == 23
+    assert [d.sysid for d in mission.drones] == list(range(1, 24))
+    assert len({(d.home.lat, d.home.lon) for d in mission.drones}) == 23
+
+
+@pytest.mark.timeout(240)
+def test_bench_station_times_cycles_that_upload_missions(capsys: pytest.CaptureFixture[str]) -> None:
+    status = cli.main(["bench", "station", "--drones", "12", "--cycles", "2", "--gap", "4", "--replay-s", "0",
+                       "--json"])
+    assert status == 0
+    figures = json.loads(capsys.readouterr().out)
+    cycle = figures["cycle"]
+    assert cycle["drones"] == 12 and cycle["cycles"] == 2
+    assert 0 < cycle["p50_s"] <= cycle["p95_s"] <= cycle["max_s"]
+    assert cycle["mean_units_planned"] > 0 and cycle["mean_missions_uploaded"] > 0
