@@ -93,3 +93,14 @@ def test_rebuild_rejects_a_wrong_block_shape() -> None:
 def test_empty_problem_is_rejected() -> None:
     with pytest.raises(InvalidProblemError, match="at least one row and column"):
         solve_via_reduced_lpp(np.zeros((0, 0)), [], [])
+
+
+def test_docstring_examples_of_the_solver_modules_hold() -> None:
+    import doctest
+
+    import swarm_alloc.reduced_lpp
+    import swarm_alloc.transport.solver
+
+    for module in (swarm_alloc.transport.solver, swarm_alloc.reduced_lpp):
+        result = doctest.testmod(module, raise_on_error=False, verbose=False)
+        assert result.attempted > 0 and result.failed == 0, module.__name__
