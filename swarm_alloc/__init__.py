@@ -7,13 +7,16 @@ the application layer (the ground-station process, the CLI, persistence, replays
 from swarm_alloc.errors import InputFileError, InvalidProblemError, SwarmAllocError
 from swarm_alloc.mission_file import Mission, WorkUnit, find_mission, load_mission, parse_mission, work_units
 from swarm_alloc.missions import DroneMission, MissionPlan, plan_missions, write_mission_files
+from swarm_alloc.operators_io import CliOperator, Operator, PlanReview, SimOperator
 from swarm_alloc.situation import DemandReading, DroneSnapshot, FleetSnapshot, Situation, SituationBuilder
 from swarm_alloc.smoothing import DemandSmoother, Reading
+from swarm_alloc.store import Store, StoreError
 from swarm_alloc.study import Study, StudyResult, load_study, run_study
 from swarm_alloc.transport import TransportPlan, TransportSolver, solve_transport
 from swarm_alloc.value_model import OperatorTruth, operator_truth, prior_matrix, value_matrix
 
 __all__ = [
+    "CliOperator",
     "DemandReading",
     "DemandSmoother",
     "DroneMission",
@@ -23,10 +26,15 @@ __all__ = [
     "InvalidProblemError",
     "Mission",
     "MissionPlan",
+    "Operator",
     "OperatorTruth",
+    "PlanReview",
     "Reading",
+    "SimOperator",
     "Situation",
     "SituationBuilder",
+    "Store",
+    "StoreError",
     "Study",
     "StudyResult",
     "SwarmAllocError",
@@ -34,8 +42,8 @@ __all__ = [
     "TransportSolver",
     "WorkUnit",
     "find_mission",
-    "load_study",
     "load_mission",
+    "load_study",
     "operator_truth",
     "parse_mission",
     "plan_missions",

@@ -14,7 +14,6 @@ one async method, so the station can wait for a person (``cli``), a model (``sim
 
 from __future__ import annotations
 
-import asyncio
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
@@ -105,6 +104,8 @@ class CliOperator:
         self.ask = ask if ask is not None else input
 
     async def rate(self, review: PlanReview) -> Answer | None:
+        import asyncio
+
         self.console.print(render_review(review))
         while True:
             try:
