@@ -55,6 +55,7 @@ def run_replay(
     progress: bool = True,
     settings: Any | None = None,
     log: Callable[[str], None] | None = None,
+    operator: Any | None = None,
 ) -> ReplayResult:
     """Replay the mission (a path or a built-in name) with ``seed`` into ``out_dir``; see the module docstring."""
     mission = resolve_mission(mission_ref)
@@ -65,7 +66,7 @@ def run_replay(
     for stale in ("station.db", "station.db-wal", "station.db-shm", "session.tlog", "fleet-summary.json"):
         (out_dir / stale).unlink(missing_ok=True)
     started = time.perf_counter()
-    run = asyncio.run(_replay(mission, seed, out_dir, duration, progress, settings, log))
+    run = asyncio.run(_replay(mission, seed, out_dir, duration, progress, settings, log, operator=operator))
     wall = time.perf_counter() - started
     report = build_report(mission, seed, run, wall)
     from swarm_alloc.report import write_report
@@ -96,6 +97,7 @@ async def _replay(
     progress: bool,
     settings: Any | None,
     log: Callable[[str], None] | None,
+    operator: Any | None = None,
 ) -> _Run:
     from link import GroundLink
     from sitl_mock.process import start_fleet
@@ -118,13 +120,16 @@ async def _replay(
                 driver = await _meet_fleet(link, mission)
                 with _progress(progress, total) as advance:
                     station = Station(
-                        mission, link=link, driver=driver, operator=CycleAlignedOperator(model),
+                        mission, link=link, driver=driver, operator=operator or CycleAlignedOperator(model),
                         estimator=session.estimator, store=store, session_id=session.session_id, seed=seed,
                         truth=truth, duration_s=total, settings=settings or replay_settings(mission),
                         on_step=advance, log=log,
                     )
                     loop_started = time.perf_counter()
-                    records = await station.run()
+                    from swarm_alloc.web import serving
+
+                    async with serving(operator, station):  # the browser console, with --operator web
+                        records = await station.run()
                     loop_wall = time.perf_counter() - loop_started
                 mission_files = _export_missions(station, out_dir / "missions")
                 status = fleet.stop()

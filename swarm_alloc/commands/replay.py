@@ -18,6 +18,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="replay only the first S s of mission time")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--operator", choices=("sim", "web"), default="sim",
+                        help="who rates the plans: the mission file's simulated operator, or you in the browser "
+                             "console (its URL is printed; the fleet's virtual time waits for your answers)")
+    from swarm_alloc.web.options import add_arguments as add_web_arguments
+
+    add_web_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -25,7 +31,12 @@ def run(args: argparse.Namespace) -> int:
 
     from swarm_alloc.replay import print_summary, run_replay
 
+    operator = None
+    if args.operator == "web":
+        from swarm_alloc.web.options import web_operator
+
+        operator = web_operator(args, lambda line: print(line, flush=True))
     result = run_replay(args.mission, seed=args.seed, out_dir=Path(args.out), duration=args.duration,
-                        progress=not args.no_progress)
+                        progress=not args.no_progress, operator=operator)
     print_summary(result)
     return 0
