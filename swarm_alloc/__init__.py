@@ -14,6 +14,7 @@ from swarm_alloc.store import Store, StoreError
 from swarm_alloc.study import Study, StudyResult, load_study, run_study
 from swarm_alloc.transport import TransportPlan, TransportSolver, solve_transport
 from swarm_alloc.value_model import OperatorTruth, operator_truth, prior_matrix, value_matrix
+from swarm_alloc.web.operator import PlanEditError, WebOperator
 
 __all__ = [
     "CliOperator",
@@ -28,6 +29,7 @@ __all__ = [
     "MissionPlan",
     "Operator",
     "OperatorTruth",
+    "PlanEditError",
     "PlanReview",
     "Reading",
     "SimOperator",
@@ -40,6 +42,7 @@ __all__ = [
     "SwarmAllocError",
     "TransportPlan",
     "TransportSolver",
+    "WebOperator",
     "WorkUnit",
     "find_mission",
     "load_mission",
