@@ -245,7 +245,8 @@ def _cluster(client: Any, scheduler: str | None, workers: int | None) -> Iterato
             yield remote
         return
     count = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, dashboard_address=None,
+    cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address="127.0.0.1:0",
                            silence_logs=logging.ERROR)
     try:
         with Client(cluster) as local:

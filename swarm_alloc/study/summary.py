@@ -183,12 +183,19 @@ def _coincidence_overlay(plt: Any, study: Study, records: Mapping[str, Mapping[s
         axes.plot(x, mean, color=color, label=f"{config} ({len(curves[config])})", lw=1.6)
         axes.fill_between(x, mean - spread, mean + spread, color=color, alpha=0.12, lw=0)
     axes.axhline(0.95, color="grey", ls=":", lw=1)
+    axes.xaxis.set_major_locator(matplotlib_ticker().MaxNLocator(integer=True))
     axes.set_xlabel("decision cycle")
     axes.set_ylabel("coincidence (held-out)")
     axes.set_ylim(-0.02, 1.02)
     axes.set_title(f"{mission}: coincidence, mean over seeds ± sd")
     axes.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     return figure
+
+
+def matplotlib_ticker() -> Any:
+    import matplotlib.ticker
+
+    return matplotlib.ticker
 
 
 def _coincidence_facets(plt: Any, study: Study, records: Mapping[str, Mapping[str, Any]], mission: str) -> Any:
@@ -209,6 +216,7 @@ def _coincidence_facets(plt: Any, study: Study, records: Mapping[str, Mapping[st
         axes.set_title(config, fontsize=7)
         axes.set_ylim(-0.02, 1.02)
         axes.axhline(0.95, color="grey", ls=":", lw=0.8)
+        axes.xaxis.set_major_locator(matplotlib_ticker().MaxNLocator(integer=True))
     for k in range(len(configs), rows * cols):
         grid[k // cols][k % cols].axis("off")
     figure.tight_layout()
