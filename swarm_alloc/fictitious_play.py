@@ -198,7 +198,7 @@ def solve_fictitious_play(
     unmet = x[m, :n].copy() if problem.dummy_row else np.zeros(n, dtype=np.int64)
     return TransportPlan(
         np.ascontiguousarray(x[:m, :n]),
-        objective,
+        objective + 0.0,  # never −0.0
         np.ascontiguousarray(row_potentials),
         np.ascontiguousarray(col_potentials),
         "fictitious-play",

@@ -167,8 +167,9 @@ def test_empty_dimensions_give_an_empty_plan(m: int, n: int) -> None:
 
 
 def test_empty_lists_are_accepted() -> None:
-    plan = solve_transport(np.zeros((0, 0)), [], [])
-    assert plan.flows.shape == (0, 0)
+    plan = solve_transport([], [], [])
+    assert plan.flows.shape == (0, 0) and plan.objective == 0.0
+    assert str(solve_transport(np.zeros((1, 0)), [3], []).objective) == "0.0"  # not -0.0
 
 
 def test_zero_amounts_give_a_zero_plan_with_a_certificate() -> None:

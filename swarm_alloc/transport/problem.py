@@ -31,6 +31,8 @@ def checked_value(value: ArrayLike, name: str = "value") -> tuple[Floats, float,
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as error:
         raise InvalidProblemError(f"{name}: expected a 2-D array of real numbers ({error})") from None
+    if array.ndim == 1 and array.size == 0:
+        array = array.reshape(0, 0)  # ``[]``: the empty problem
     if array.ndim != 2:
         raise InvalidProblemError(f"{name}: expected a 2-D array, got shape {array.shape}")
     if not array.size:

@@ -163,7 +163,7 @@ def _plan(
         return np.add(a[:m], shift), b[:n].copy()
 
     return TransportPlan(
-        x, -total if maximize else total, None, None, method, unserved, unmet, maximize, potentials=potentials
+        x, (-total if maximize else total) + 0.0, None, None, method, unserved, unmet, maximize, potentials=potentials
     )
 
 
