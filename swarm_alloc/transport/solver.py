@@ -19,7 +19,6 @@ from swarm_alloc.transport.problem import (
 )
 
 Floats = NDArray[np.float64]
-Backend = Callable[[Floats, Floats, Floats], tuple[Floats, float, Floats, Floats]]
 
 #: every method ``solve_transport`` accepts
 METHODS = ("auto", "network-simplex", "highs", "assignment", "fictitious-play")
