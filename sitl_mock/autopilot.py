@@ -6,7 +6,7 @@ to send back. Commands (COMMAND_LONG and COMMAND_INT) are answered with COMMAND_
 | command | behaviour |
 |---|---|
 | COMPONENT_ARM_DISARM (400) | param1 1 arm / 0 disarm (param2 21196 forces a disarm in the air) |
-| NAV_TAKEOFF (22) | param7 altitude: AMSL for PX4, above home for ArduPilot; NaN → 2.5 m above home |
+| NAV_TAKEOFF (22) | param7 altitude: AMSL for PX4, above home for ArduPilot; NaN or lower → 2.5 m above home |
 | NAV_RETURN_TO_LAUNCH (20), NAV_LAND (21), NAV_LOITER_UNLIM (17) | RTL, LAND, HOLD |
 | DO_SET_MODE (176) | param2/param3 custom mode (PX4 main/sub; ArduCopter mode number); also the SET_MODE message |
 | MISSION_START (300) | fly the mission (param1 > first item: from that item) |

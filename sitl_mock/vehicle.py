@@ -164,10 +164,13 @@ class Vehicle:
         """Take off to ``alt_amsl`` (None: the default height above home)."""
         if self.dead or not self.armed:
             return int(mavlink.MAV_RESULT_DENIED)
-        target = self.spec.home_alt + TAKEOFF_ALT_M if alt_amsl is None else alt_amsl
-        if target < self.spec.home_alt + 0.5:
-            return int(mavlink.MAV_RESULT_DENIED)
-        self._takeoff_alt = target
+        minimum = self.spec.home_alt + TAKEOFF_ALT_M
+        target = minimum if alt_amsl is None else alt_amsl
+        if target < minimum:  # as PX4 does: a takeoff below the minimum height goes to the minimum
+            self._pending.append(StatusText(mavlink.MAV_SEVERITY_WARNING,
+                                            f"Takeoff altitude below home+{TAKEOFF_ALT_M:g} m: using it"))
+            target = minimum
+        self._takeoff_alt = max(target, self.alt) if not self.landed else target
         self.mode = Mode.TAKEOFF
         return int(mavlink.MAV_RESULT_ACCEPTED)
 

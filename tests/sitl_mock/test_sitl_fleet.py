@@ -242,3 +242,37 @@ def test_shared_socket_routes_by_target_system(fleet_factory: Callable[..., Any]
     assert running.fleet.autopilots[9].vehicle.armed and not running.fleet.autopilots[4].vehicle.armed
     sources = {m.get_srcSystem() for m in advance(client, 1.0, target=0) if m.get_type() == "HEARTBEAT"}
     assert sources == {4, 9}
+
+
+def test_delay_holds_every_packet_for_the_asked_time() -> None:
+    link = FaultyLink(LinkFaults(delay_ms=50.0), 0, 1, 3)
+    assert link.submit("a", now=1.0) == [] and link.deadline() == pytest.approx(1.05)
+    assert link.due(1.049) == [] and link.due(1.05) == ["a"]
+
+
+def test_lockstep_keepalive_heartbeats_come_on_the_wall_clock_while_time_stands_still(
+        fleet_factory: Callable[..., Any], client_factory: Callable[..., Any]) -> None:
+    config = RunConfig(gcs=None, listen=("127.0.0.1", 0), status_s=0, keepalive_s=0.1)
+    running = fleet_factory(sysids=[1], options=LOCKSTEP, config=config)
+    client = client_factory(running.ports[1])
+    client.hello()
+    got = client.poll(0.8)
+    assert count(got, "HEARTBEAT") >= 3 and count(got, "GLOBAL_POSITION_INT") == 0
+    assert running.fleet.t == 0.0
+
+
+def test_mission_start_flies_from_the_asked_item(fleet_factory: Callable[..., Any],
+                                                 client_factory: Callable[..., Any]) -> None:
+    running = fleet_factory(sysids=[1], options=LOCKSTEP)
+    client = client_factory(running.ports[1])
+    client.send(M.MAVLink_mission_count_message(1, 1, 3, 0))
+    for seq in range(3):
+        client.wait_for("MISSION_REQUEST_INT", lambda m, s=seq: m.seq == s)
+        client.send(M.MAVLink_mission_item_int_message(1, 1, seq, 6, 16, 0, 1, 0, 0, 0, 0, 473977420 + 300 * seq,
+                                                       85455940, 5.0, 0))
+    client.wait_for("MISSION_ACK")
+    assert client.command(1, M.MAV_CMD_MISSION_START, 1).result == M.MAV_RESULT_DENIED  # not armed
+    client.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert client.command(1, M.MAV_CMD_MISSION_START, 1).result == M.MAV_RESULT_ACCEPTED
+    reached = [m.seq for m in advance(client, 10.0) if m.get_type() == "MISSION_ITEM_REACHED"]
+    assert reached == [1, 2]

@@ -194,3 +194,28 @@ async def test_mavsdk_downloads_and_reads_telemetry_from_the_ardupilot_flavor(
         heartbeat = client.wait_for("HEARTBEAT")
         assert heartbeat.autopilot == M.MAV_AUTOPILOT_ARDUPILOTMEGA and heartbeat.type == M.MAV_TYPE_QUADROTOR
     assert fleet.returncode == 0
+
+
+async def test_mavsdk_arms_takes_off_and_returns_and_sees_the_flight_modes(station: Callable[[], Station]) -> None:
+    from mavsdk.asyncio.plugins.telemetry import FlightMode
+
+    gcs = station()
+    with run_fleet(gcs, "--speedup", "4") as fleet:
+        (system,) = await gcs.connect()
+        action, telemetry = ActionAsync(system), TelemetryAsync(system)
+        await action.arm()
+        await action.takeoff()
+
+        async def until(stream: AsyncIterator[Any], predicate: Callable[[Any], bool]) -> Any:
+            async for value in stream:
+                if predicate(value):
+                    return value
+            raise AssertionError("stream ended")
+
+        await asyncio.wait_for(until(telemetry.subscribe_in_air(), bool), 10)
+        await asyncio.wait_for(until(telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD), 10)
+        await action.return_to_launch()
+        await asyncio.wait_for(until(telemetry.subscribe_flight_mode(),
+                                     lambda m: m == FlightMode.RETURN_TO_LAUNCH), 10)
+        await asyncio.wait_for(until(telemetry.subscribe_armed(), lambda armed: not armed), 20)
+    assert fleet.returncode == 0

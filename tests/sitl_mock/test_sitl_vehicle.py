@@ -136,3 +136,12 @@ def test_dead_vehicle_does_not_move() -> None:
     vehicle.kill()
     assert run(vehicle, 1.0) == [] and vehicle.alt == alt
     assert vehicle.arm() == M.MAV_RESULT_FAILED
+
+
+def test_takeoff_below_the_minimum_height_goes_to_the_minimum_as_px4_does() -> None:
+    vehicle = Vehicle(SPEC)
+    vehicle.arm()
+    assert vehicle.takeoff(10.0) == M.MAV_RESULT_ACCEPTED  # 10 m AMSL is below home: a relative height was meant
+    events = run(vehicle, 3.0)
+    assert any(isinstance(e, StatusText) and "below" in e.text for e in events)
+    assert vehicle.mode is Mode.HOLD and abs(vehicle.rel_alt - 2.5) < 0.6
