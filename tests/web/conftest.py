@@ -29,6 +29,8 @@ CHROMIUM_ARGS = [
 ]
 #: the fleet and the station run this many times faster than real time (a 60 s decision period ≈ 3 s)
 SPEEDUP = 20.0
+#: the drone the fleet kills (it stops sending anything) at this mission time, s
+KILLED, KILLED_AT_S = 5, 150.0
 
 
 @dataclass
@@ -114,7 +116,7 @@ def live_console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveConso
     try:
         port = gcs.wait_for(r"listening on udpin:127\.0\.0\.1:(\d+)").group(1)
         fleet = _spawn(["sim", "--scenario", str(folder / "scenario.toml"), "--gcs", f"127.0.0.1:{port}",
-                        "--speedup", str(SPEEDUP)], folder)
+                        "--speedup", str(SPEEDUP), "--kill", f"{KILLED}@{KILLED_AT_S}"], folder)
         found = gcs.wait_for(r"console: (http://127\.0\.0\.1:\d+)/\?token=([\w-]+)")
         yield LiveConsole(found.group(0).split(" ", 1)[1], found.group(1), found.group(2), db, gcs, fleet, folder)
     finally:

@@ -17,10 +17,11 @@ from threading import Thread
 from typing import Any
 
 import pytest
+from playwright.sync_api import expect
 
 from swarm_alloc.station_app import resolve_mission
 
-from .conftest import LiveConsole
+from .conftest import KILLED, LiveConsole
 
 MISSION = resolve_mission("demo")
 SYSIDS = {d.sysid for d in MISSION.drones}
@@ -159,7 +160,7 @@ def test_a_hostile_page_in_the_browser_cannot_pause_the_fleet(live_console: Live
 
 
 def test_page_loads_and_the_map_shows_every_drone(page: Any, tmp_path: Path) -> None:
-    page.wait_for_function(f"document.querySelectorAll('#map g.drone').length === {len(SYSIDS)}", timeout=60_000)
+    expect(page.locator("#map g.drone")).to_have_count(len(SYSIDS), timeout=60_000)
     shown = {int(s) for s in page.eval_on_selector_all("#map g.drone", "els => els.map(e => e.dataset.sysid)")}
     assert shown == SYSIDS
     assert page.locator("#drones tbody tr").count() == len(SYSIDS)
@@ -178,7 +179,7 @@ def test_routes_of_the_current_missions_are_drawn(live_console: LiveConsole, pag
         return [d["sysid"] for d in state(live_console)["drones"] if d["route"]]
 
     flying = wait_until(routed, what="a drone with a mission")
-    page.wait_for_function("document.querySelectorAll('#map polyline.route').length > 0", timeout=30_000)
+    page.wait_for_selector("#map polyline.route", state="attached", timeout=30_000)
     drawn = {int(s) for s in page.eval_on_selector_all("#map polyline.route", "els => els.map(e => e.dataset.sysid)")}
     assert drawn & set(flying)
 
@@ -250,8 +251,8 @@ def test_an_override_is_checked_then_learned_as_a_demonstration(live_console: Li
         if edit is not None:
             break
         page.keyboard.press("s")
-        page.wait_for_function(f"document.querySelector('#review-cycle').textContent !== '{cycle}' || "
-                               "document.querySelector('#review').classList.contains('hidden')", timeout=60_000)
+        wait_until(lambda: (r := state(live_console)["review"]) is None or r["cycle"] != cycle,  # noqa: B023
+                   what=f"the rating of cycle {cycle} to be taken")
     else:
         raise AssertionError("ten plans in a row left nothing to edit")
     page.keyboard.press("e")
@@ -262,7 +263,7 @@ def test_an_override_is_checked_then_learned_as_a_demonstration(live_console: Li
     too_many[0][j] += review["supply"][0] + 1
     _type_plan(page, too_many)
     page.click("#override")
-    page.wait_for_function("document.querySelector('#review-error').textContent.length > 0", timeout=10_000)
+    expect(page.locator("#review-error")).not_to_have_text("", timeout=10_000)
     assert "open (a)" in page.locator("#review-error").inner_text() or "can take" in page.locator(
         "#review-error").inner_text()
     assert not live_console.query("SELECT id FROM events WHERE kind = 'demonstration'")
@@ -285,11 +286,15 @@ def test_pause_holds_the_fleet_and_resume_continues(live_console: LiveConsole, p
     def flying() -> list[int]:
         return [d["sysid"] for d in state(live_console)["drones"] if d["mode"] == "MISSION" and d["route"]]
 
-    if pending_review(page) is not None and not flying():
-        page.keyboard.press("g")  # let the station plan the next cycle and send the drones out
-    wait_until(flying, what="a drone flying a mission")
+    def flying_or_answer() -> list[int]:
+        if page.locator("#review:not(.hidden)").count():
+            page.keyboard.press("g")  # the station plans the next cycle and sends the drones out
+        return flying()
+
+    wait_until(flying_or_answer, what="a drone flying a mission")
     page.click("#pause")
-    now = wait_until(lambda: (s := state(live_console))["paused"] and s, what="the console to pause")
+    now = wait_until(lambda: (s := state(live_console))["paused"] and any(e["kind"] == "paused" for e in s["events"])
+                     and s, what="the console to pause")
     paused_event = [e for e in now["events"] if e["kind"] == "paused"][-1]
     held = [int(s) for s in paused_event["detail"]["commanded"]]
     assert held, paused_event
@@ -302,3 +307,22 @@ def test_pause_holds_the_fleet_and_resume_continues(live_console: LiveConsole, p
     wait_until(lambda: any(d["mode"] == "MISSION" for d in state(live_console)["drones"] if d["sysid"] in held),
                what="a held drone to continue its mission")
     page.wait_for_selector("#event-list li[data-kind='resumed']", timeout=30_000)
+
+
+def test_a_lost_drone_is_shown_on_the_map_and_in_the_events(live_console: LiveConsole, page: Any,
+                                                             tmp_path: Path) -> None:
+    def lost_event() -> bool:
+        if page.locator("#review:not(.hidden)").count():
+            page.keyboard.press("s")  # the station looks at the fleet again once the rating is answered
+        kinds = [(e["kind"], e["sysid"]) for e in state(live_console)["events"]]
+        return ("vehicle_lost", KILLED) in kinds
+
+    wait_until(lost_event, what=f"drone {KILLED} to be reported lost")
+    page.wait_for_selector(f"#map g.drone[data-sysid='{KILLED}'][data-link='lost']", timeout=30_000)
+    page.wait_for_selector("#event-list li[data-kind='vehicle_lost']", timeout=30_000)
+    assert "lost" in page.locator(f"#drones tr[data-sysid='{KILLED}']").inner_text()
+    # the console as the operator sees it after a while: a question pending, ratings, a lost drone
+    pending_review(page)
+    shot = tmp_path / "console-late.png"
+    page.screenshot(path=str(shot))
+    assert shot.stat().st_size > 10_000
