@@ -361,8 +361,9 @@ class GroundLink:
 
         ``skip_unchanged``: when the vehicle reports (MISSION_CURRENT.mission_id) the opaque id it gave the
         last mission we uploaded, and ``items`` mean the same, nothing is sent (``skipped`` in the result).
-        ``verify``: download afterwards and compare item by item (``items_equivalent``); a difference raises
-        ``RemoteProtocolError``. Raises ``MissionRejected``, ``LinkTimeout``, ``TransferCancelled``.
+        ``verify``: download afterwards and compare item by item (``items_equivalent``; item 0 is not compared
+        on ArduPilot, which keeps home there); a difference raises ``RemoteProtocolError``.
+        Raises ``MissionRejected``, ``LinkTimeout``, ``TransferCancelled``.
         """
         state = self._state(sysid)
         items = tuple(items)
@@ -389,7 +390,9 @@ class GroundLink:
             state.items_reached.clear()
         if verify:
             downloaded = await self.download_mission(sysid, mission_type)
-            _check_same(sysid, items, downloaded)
+            # ArduPilot keeps home in item 0 of the mission and returns that instead of what was uploaded
+            home_first = mission_type == 0 and state.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+            _check_same(sysid, items, downloaded, 1 if home_first else 0)
             result = replace(result, verified=True)
         return result
 
@@ -660,11 +663,11 @@ def _same(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
     return len(a) == len(b) and all(items_equivalent(x, y) for x, y in zip(a, b, strict=True))
 
 
-def _check_same(sysid: int, sent: Sequence[MissionItem], received: Sequence[MissionItem]) -> None:
+def _check_same(sysid: int, sent: Sequence[MissionItem], received: Sequence[MissionItem], first: int = 0) -> None:
     if len(sent) != len(received):
         raise RemoteProtocolError(f"downloaded {len(received)} items after uploading {len(sent)}", sysid)
     for index, (x, y) in enumerate(zip(sent, received, strict=True)):
-        if not items_equivalent(x, y):
+        if index >= first and not items_equivalent(x, y):
             raise RemoteProtocolError(f"downloaded item {index} differs from the upload: {y} != {x}", sysid)
 
 

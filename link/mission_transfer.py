@@ -9,7 +9,17 @@ Upload (MISSION_COUNT → MISSION_REQUEST[_INT] n → MISSION_ITEM_INT n → MIS
 
     COUNTING ──request 0──▶ SENDING ──ACK ACCEPTED after the last item──▶ DONE
        │ ▲ NO_SPACE while the autopilot is starting: resend COUNT later     │
-       └─┴─ timeout: resend COUNT (≤ MAX_RETRIES)     timeout: resend the last item (≤ MAX_RETRIES)
+       └─┴─ timeout: resend COUNT (≤ MAX_RETRIES)     timeout: resend the last item (≤ ITEM_RETRIES)
+
+Timeouts: the specification's constants are ``TIMEOUT_S`` (1500 ms), ``ITEM_TIMEOUT_S`` (250 ms) and
+``MAX_RETRIES`` (5). A COMMAND_LONG waits 1500 ms for its ACK, 5 times. Every mission transfer has the same
+patience — it gives up after 5 × 1500 ms without progress — but re-sends more often, which is what makes a
+20 %-lossy link work: the opening packet (COUNT, REQUEST_LIST, CLEAR_ALL) every 500 ms
+(``HANDSHAKE_TIMEOUT_S``, ``HANDSHAKE_RETRIES``), an item or item request after 250 ms of silence
+(``ITEM_TIMEOUT_S``, ``ITEM_RETRIES``).
+Any progress (a new item requested or received) restores the full budget. An upload that meets a default
+timeout of silence mid-transfer re-sends MISSION_COUNT (the vehicle may have dropped it, e.g. on a late
+duplicate of an earlier MISSION_ACK), and so does one that sees the vehicle answer a stale REQUEST_LIST.
 
 Download (MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_REQUEST_INT n → MISSION_ITEM[_INT] n → MISSION_ACK)
 and clear (MISSION_CLEAR_ALL → MISSION_ACK) follow the same pattern. Any state can be cancelled.
@@ -33,10 +43,14 @@ from link.errors import (
 from link.mission import MissionItem, item_from_message, item_to_message, validate_mission
 
 __all__ = [
+    "HANDSHAKE_RETRIES",
+    "HANDSHAKE_TIMEOUT_S",
+    "ITEM_RETRIES",
     "ITEM_TIMEOUT_S",
     "MAX_RETRIES",
     "NO_SPACE_RETRY_S",
     "NO_SPACE_WINDOW_S",
+    "RESTART_AFTER",
     "TIMEOUT_S",
     "CommandTransfer",
     "DownloadResult",
@@ -58,6 +72,18 @@ MAX_RETRIES = 5
 NO_SPACE_WINDOW_S = 15.0
 #: the pause before re-sending COUNT after NO_SPACE, s
 NO_SPACE_RETRY_S = 1.0
+#: re-sends allowed without progress during the item exchange: packets go out every ITEM_TIMEOUT_S, and the
+#: transfer gives up after the same silence as MAX_RETRIES default timeouts (5 × 1.5 s), so that a 20 %-lossy
+#: link (36 % of request/answer pairs lost) still completes long missions
+ITEM_RETRIES = MAX_RETRIES * round(TIMEOUT_S / ITEM_TIMEOUT_S)
+#: re-sends of one item after which an upload restarts with MISSION_COUNT (a vehicle whose transfer state was
+#: reset — e.g. by a late duplicate of an earlier MISSION_ACK — ignores items until it sees a new COUNT)
+RESTART_AFTER = round(TIMEOUT_S / ITEM_TIMEOUT_S)
+#: the opening packet of a transfer (COUNT, REQUEST_LIST, CLEAR_ALL) is re-sent this often while unanswered, s,
+HANDSHAKE_TIMEOUT_S = TIMEOUT_S / 3
+#: … up to this many times: the patience of 1 + MAX_RETRIES default timeouts, with more tries (at 20 % loss each
+#: way, six tries all fail for 0.2 % of transfers; eighteen, for 1e-8)
+HANDSHAKE_RETRIES = (1 + MAX_RETRIES) * 3 - 1
 
 _ACK = mavlink.MAVLINK_MSG_ID_MISSION_ACK
 _REQUEST = mavlink.MAVLINK_MSG_ID_MISSION_REQUEST
@@ -187,9 +213,9 @@ class _Machine:
         self.deadline = None
         return Step(send, None)
 
-    def _retry(self, now: float, timeout: float) -> Step:
-        """Re-send the last packet(s), or give up after MAX_RETRIES."""
-        if self.retries >= MAX_RETRIES:
+    def _retry(self, now: float, timeout: float, budget: int = MAX_RETRIES) -> Step:
+        """Re-send the last packet(s), or give up after ``budget`` re-sends without progress."""
+        if self.retries >= budget:
             return self._fail(LinkTimeout(self.what, self.sysid, self.retries + 1, now - self.started_at))
         self.retries += 1
         self.resent += len(self._last_sent)
@@ -227,8 +253,9 @@ class MissionUpload(_Machine):
 
     Answers MISSION_REQUEST and MISSION_REQUEST_INT alike with MISSION_ITEM_INT; answers duplicated, late and
     reordered requests; ignores MISSION_ACK INVALID_SEQUENCE mid-transfer (ArduPilot sends it for an item it
-    did not expect); re-sends COUNT while the autopilot says NO_SPACE during its first seconds; an ACK
-    ACCEPTED before the last item was requested is a ``RemoteProtocolError``.
+    did not expect) and, before the first request, a late ACK ACCEPTED of an earlier upload; re-sends COUNT
+    while the autopilot says NO_SPACE during its first seconds; an ACK ACCEPTED after some but not all items
+    were requested is a ``RemoteProtocolError``.
     """
 
     def __init__(
@@ -265,19 +292,23 @@ class MissionUpload(_Machine):
             return Step((), self.deadline)
         self.started_at = now
         self.state = State.COUNTING
-        return self._arm(now, TIMEOUT_S, (self._count(),))
+        return self._arm(now, HANDSHAKE_TIMEOUT_S, (self._count(),))
 
     def handle(self, message: Message, now: float) -> Step:
         """Feed one message (any message: what is not ours is ignored)."""
         if self.done or self.state is State.IDLE:
             return Step((), self.deadline)
         msg_id = message._header.msgId
-        if msg_id not in (_REQUEST_INT, _REQUEST, _ACK) or not self.peer.accepts(message):
+        if msg_id not in (_REQUEST_INT, _REQUEST, _ACK, _COUNT) or not self.peer.accepts(message):
             return self._wait()
         if message.mission_type != self.mission_type:
             return self._wait()
         if msg_id == _ACK:
             return self._on_ack(message, now)
+        if msg_id == _COUNT:  # the vehicle answers a late REQUEST_LIST: it left our upload; start it again
+            self.resent += 1
+            timeout = HANDSHAKE_TIMEOUT_S if self.state is State.COUNTING else ITEM_TIMEOUT_S
+            return self._arm(now, timeout, (self._count(),))
         return self._on_request(message.seq, now)
 
     def _on_request(self, seq: int, now: float) -> Step:
@@ -299,6 +330,8 @@ class MissionUpload(_Machine):
     def _on_ack(self, message: Message, now: float) -> Step:
         result = message.type
         if result == _ACCEPTED:
+            if self.state is State.COUNTING and self.items:
+                return self._wait()  # cannot answer a COUNT > 0: a late duplicate of an earlier upload's ACK
             if self._highest_requested == len(self.items) - 1:
                 self.state = State.DONE
                 self.deadline = None
@@ -316,7 +349,7 @@ class MissionUpload(_Machine):
                     f"accepted the mission after {self._highest_requested + 1} of {len(self.items)} items", self.sysid
                 )
             )
-        if result == _INVALID_SEQUENCE and self.state is State.SENDING:
+        if result == _INVALID_SEQUENCE:
             return self._wait()  # ArduPilot: an item it did not ask for (a duplicate); it will re-request
         if result == _NO_SPACE and self.state is State.COUNTING:
             if self._first_no_space is None:
@@ -330,8 +363,14 @@ class MissionUpload(_Machine):
 
     def _timeout(self, now: float) -> Step:
         if self.state is State.COUNTING:
-            return self._retry(now, TIMEOUT_S)
-        return self._retry(now, ITEM_TIMEOUT_S)
+            return self._retry(now, HANDSHAKE_TIMEOUT_S, HANDSHAKE_RETRIES)
+        if self.retries < ITEM_RETRIES and (self.retries + 1) % RESTART_AFTER == 0:
+            self.retries += 1  # silence for a default timeout: the vehicle may have dropped the transfer
+            self.resent += 1
+            last, step = self._last_sent, self._arm(now, ITEM_TIMEOUT_S, (self._count(),))
+            self._last_sent = last  # further silence re-sends the item again, not COUNT
+            return step
+        return self._retry(now, ITEM_TIMEOUT_S, ITEM_RETRIES)
 
 
 class MissionDownload(_Machine):
@@ -363,7 +402,7 @@ class MissionDownload(_Machine):
         request = mavlink.MAVLink_mission_request_list_message(
             self.peer.target_system, self.peer.target_component, self.mission_type
         )
-        return self._arm(now, TIMEOUT_S, (request,))
+        return self._arm(now, HANDSHAKE_TIMEOUT_S, (request,))
 
     def _request(self, seq: int) -> Message:
         return mavlink.MAVLink_mission_request_int_message(
@@ -392,8 +431,8 @@ class MissionDownload(_Machine):
                 return self._arm(now, ITEM_TIMEOUT_S, (self._request(0),))
             return self._wait()
         if msg_id == _ACK:
-            if message.type == _ACCEPTED:
-                return self._wait()
+            if message.type in (_ACCEPTED, _INVALID_SEQUENCE):
+                return self._wait()  # late answers to an earlier upload: we only ask for items that exist
             return self._fail(MissionRejected(message.type, self.sysid, "download", self.mission_type))
         if self.state is not State.RECEIVING or message.seq != len(self._items):
             return self._wait()  # duplicated, late or reordered item
@@ -410,7 +449,9 @@ class MissionDownload(_Machine):
         return Step((self._ack(_ACCEPTED),), None)
 
     def _timeout(self, now: float) -> Step:
-        return self._retry(now, TIMEOUT_S if self.state is State.LISTING else ITEM_TIMEOUT_S)
+        if self.state is State.LISTING:
+            return self._retry(now, HANDSHAKE_TIMEOUT_S, HANDSHAKE_RETRIES)
+        return self._retry(now, ITEM_TIMEOUT_S, ITEM_RETRIES)
 
 
 class MissionClear(_Machine):
@@ -437,7 +478,7 @@ class MissionClear(_Machine):
         clear = mavlink.MAVLink_mission_clear_all_message(
             self.peer.target_system, self.peer.target_component, self.mission_type
         )
-        return self._arm(now, TIMEOUT_S, (clear,))
+        return self._arm(now, HANDSHAKE_TIMEOUT_S, (clear,))
 
     def handle(self, message: Message, now: float) -> Step:
         """Feed one message (any message: what is not ours is ignored)."""
@@ -454,7 +495,7 @@ class MissionClear(_Machine):
         return self._fail(MissionRejected(message.type, self.sysid, "clear", self.mission_type))
 
     def _timeout(self, now: float) -> Step:
-        return self._retry(now, TIMEOUT_S)
+        return self._retry(now, HANDSHAKE_TIMEOUT_S, HANDSHAKE_RETRIES)
 
 
 class CommandTransfer(_Machine):

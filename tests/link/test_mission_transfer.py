@@ -11,9 +11,13 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from link import FakeClock, InvalidMission, LinkError, LinkTimeout, MissionItem, MissionRejected
 from link.errors import CommandRejected, RemoteProtocolError, TransferCancelled
 from link.mission_transfer import (
+    HANDSHAKE_RETRIES,
+    HANDSHAKE_TIMEOUT_S,
+    ITEM_RETRIES,
     ITEM_TIMEOUT_S,
     MAX_RETRIES,
     NO_SPACE_RETRY_S,
+    RESTART_AFTER,
     TIMEOUT_S,
     CommandTransfer,
     MissionClear,
@@ -56,7 +60,7 @@ def test_upload_sends_count_then_each_requested_item_then_finishes_on_ack(vehicl
     machine = MissionUpload(items, **GCS)
     step = machine.start(clock.now())
     assert names(step) == ["MISSION_COUNT"] and step.send[0].count == 3
-    assert step.deadline == pytest.approx(100.0 + TIMEOUT_S)
+    assert step.deadline == pytest.approx(100.0 + HANDSHAKE_TIMEOUT_S)
     sent = []
     for seq in range(3):
         step = machine.handle(v(request(seq)), clock.advance(0.01))
@@ -88,9 +92,10 @@ def test_upload_resends_count_but_gives_up_after_retries(make_waypoints: Any) ->
         clock.set(step.deadline)
         step = machine.poll(clock.now())
         counts += len(step.send)
-    assert counts == 1 + MAX_RETRIES
-    assert isinstance(machine.error, LinkTimeout) and machine.error.attempts == 1 + MAX_RETRIES
-    assert clock.now() == pytest.approx(TIMEOUT_S * (1 + MAX_RETRIES))
+    assert counts == 1 + HANDSHAKE_RETRIES
+    assert isinstance(machine.error, LinkTimeout) and machine.error.attempts == 1 + HANDSHAKE_RETRIES
+    assert clock.now() == pytest.approx(HANDSHAKE_TIMEOUT_S * (1 + HANDSHAKE_RETRIES))
+    assert clock.now() == pytest.approx(TIMEOUT_S * (1 + MAX_RETRIES))  # the specification's patience
 
 
 def test_upload_resends_items_but_gives_up_after_retries(vehicle: Any, make_waypoints: Any) -> None:
@@ -102,16 +107,20 @@ def test_upload_resends_items_but_gives_up_after_retries(vehicle: Any, make_wayp
     while step.deadline is not None:
         clock.set(step.deadline)
         step = machine.poll(clock.now())
-        resent += [m.seq for m in step.send]
-    assert resent == [0] * MAX_RETRIES
+        resent += [m.get_type() for m in step.send]
+    assert len(resent) == ITEM_RETRIES
+    # the last item, and every default timeout of silence a fresh COUNT (the vehicle may have dropped us)
+    assert resent.count("MISSION_COUNT") == ITEM_RETRIES // RESTART_AFTER
+    assert resent[:RESTART_AFTER] == ["MISSION_ITEM_INT"] * (RESTART_AFTER - 1) + ["MISSION_COUNT"]
     assert machine.state is State.FAILED and isinstance(machine.error, LinkTimeout)
+    assert clock.now() == pytest.approx(ITEM_TIMEOUT_S * (1 + ITEM_RETRIES))
 
 
 def test_upload_poll_before_the_deadline_sends_nothing(make_waypoints: Any) -> None:
     clock = FakeClock()
     machine = MissionUpload(make_waypoints(1), **GCS)
     first = machine.start(clock.now())
-    step = machine.poll(clock.advance(TIMEOUT_S / 2))
+    step = machine.poll(clock.advance(HANDSHAKE_TIMEOUT_S / 2))
     assert step.send == () and step.deadline == first.deadline
 
 
@@ -126,6 +135,20 @@ def test_upload_recovers_a_lost_final_ack_by_resending_the_last_item(vehicle: An
     assert [m.seq for m in step.send] == [1]
     machine.handle(v(ack(0)), clock.now())
     assert machine.state is State.DONE and machine.result is not None and machine.result.resent == 1
+
+
+def test_upload_restarts_when_the_vehicle_dropped_it(vehicle: Any, make_waypoints: Any) -> None:
+    v, clock = vehicle(), FakeClock()
+    machine = MissionUpload(make_waypoints(3), **GCS)
+    machine.start(clock.now())
+    machine.handle(v(request(0)), clock.now())
+    # the vehicle answers a late duplicate of our earlier REQUEST_LIST: it is downloading, not receiving
+    step = machine.handle(v(mavlink.MAVLink_mission_count_message(255, 190, 7, 0)), clock.now())
+    assert names(step) == ["MISSION_COUNT"] and step.send[0].count == 3
+    for seq in range(3):
+        machine.handle(v(request(seq)), clock.now())
+    machine.handle(v(ack(0)), clock.now())
+    assert machine.state is State.DONE
 
 
 def test_upload_ack_too_early_is_a_remote_protocol_error(vehicle: Any, make_waypoints: Any) -> None:
@@ -378,7 +401,7 @@ def test_download_re_requests_a_lost_item_but_gives_up_after_retries(vehicle: An
         clock.set(step.deadline)
         step = machine.poll(clock.now())
         requests += [m.seq for m in step.send]
-    assert requests == [1] * MAX_RETRIES and isinstance(machine.error, LinkTimeout)
+    assert requests == [1] * ITEM_RETRIES and isinstance(machine.error, LinkTimeout)
 
 
 def test_download_ignores_duplicated_and_reordered_items(vehicle: Any) -> None:
