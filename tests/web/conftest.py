@@ -31,6 +31,8 @@ CHROMIUM_ARGS = [
 SPEEDUP = 20.0
 #: the drone the fleet kills (it stops sending anything) at this mission time, s
 KILLED, KILLED_AT_S = 5, 150.0
+#: the MAVLink 2 signing key the station and the fleet share (64 hex digits)
+SIGN_KEY = "5a" * 32
 
 
 @dataclass
@@ -94,6 +96,7 @@ class LiveConsole:
     gcs: Process
     fleet: Process
     folder: Path
+    mavlink_port: int
 
     def query(self, sql: str, *params: Any) -> list[tuple[Any, ...]]:
         """Read the station's store (SQLite in WAL mode: a reader never blocks the station)."""
@@ -111,14 +114,17 @@ def live_console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveConso
     write_scenario(mission, folder / "scenario.toml", seed=mission.seed)
     db = folder / "station.db"
     gcs = _spawn(["gcs", "--connect", "udpin:127.0.0.1:0", "--mission", "demo", "--operator", "web",
-                  "--db", str(db), "--speedup", str(SPEEDUP), "--duration", "36000", "--wait", "60"], folder)
+                  "--db", str(db), "--speedup", str(SPEEDUP), "--duration", "36000", "--wait", "60",
+                  "--sign-key", SIGN_KEY], folder)
     fleet: Process | None = None
     try:
         port = gcs.wait_for(r"listening on udpin:127\.0\.0\.1:(\d+)").group(1)
         fleet = _spawn(["sim", "--scenario", str(folder / "scenario.toml"), "--gcs", f"127.0.0.1:{port}",
-                        "--speedup", str(SPEEDUP), "--kill", f"{KILLED}@{KILLED_AT_S}"], folder)
+                        "--speedup", str(SPEEDUP), "--kill", f"{KILLED}@{KILLED_AT_S}", "--sign-key", SIGN_KEY],
+                       folder)
         found = gcs.wait_for(r"console: (http://127\.0\.0\.1:\d+)/\?token=([\w-]+)")
-        yield LiveConsole(found.group(0).split(" ", 1)[1], found.group(1), found.group(2), db, gcs, fleet, folder)
+        yield LiveConsole(found.group(0).split(" ", 1)[1], found.group(1), found.group(2), db, gcs, fleet, folder,
+                          int(port))
     finally:
         gcs.stop()
         if fleet is not None:

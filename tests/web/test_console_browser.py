@@ -7,6 +7,7 @@ test waits for the console's next question where it needs one.
 from __future__ import annotations
 
 import json
+import socket
 import time
 import urllib.error
 import urllib.request
@@ -326,3 +327,30 @@ def test_a_lost_drone_is_shown_on_the_map_and_in_the_events(live_console: LiveCo
     shot = tmp_path / "console-late.png"
     page.screenshot(path=str(shot))
     assert shot.stat().st_size > 10_000
+
+
+def test_signing_rejects_and_malformed_packets_are_reported(live_console: LiveConsole, page: Any) -> None:
+    """The station and the fleet sign their traffic: an unsigned HEARTBEAT sent to the station's port is rejected
+    as a bad signature, a frame with a broken checksum is dropped; the console reports both."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    intruder = mavlink.MAVLink(None, srcSystem=42, srcComponent=1)
+    heartbeat = mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 4, 3).pack(intruder)
+    broken = bytearray(heartbeat)
+    broken[-1] ^= 0xFF
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        for _ in range(3):
+            sock.sendto(heartbeat, ("127.0.0.1", live_console.mavlink_port))
+            sock.sendto(bytes(broken), ("127.0.0.1", live_console.mavlink_port))
+
+    def reported() -> bool:
+        if page.locator("#review:not(.hidden)").count():
+            page.keyboard.press("s")
+        kinds = {e["kind"] for e in state(live_console)["events"]}
+        return {"signing_rejects", "malformed_packets"} <= kinds
+
+    wait_until(reported, what="the rejected packets to be reported")
+    page.wait_for_selector("#event-list li[data-kind='signing_rejects']", timeout=30_000)
+    assert "bad signature" in page.locator("#event-list li[data-kind='signing_rejects']").first.inner_text()
+    assert 42 not in {d["sysid"] for d in state(live_console)["drones"]}
