@@ -7,7 +7,8 @@ it must be refused (or None). The rules:
   ``swarm_console`` cookie the page sets after the first load (``HttpOnly``, ``SameSite=Strict``), or the
   ``X-Console-Token`` header the page's scripts send. Compared in constant time. Missing or wrong → 403.
 - **Host.** The ``Host`` header must name the address the console is bound to (or ``localhost`` on loopback),
-  so a hostile page cannot reach it through DNS rebinding.
+  so a hostile page cannot reach it through DNS rebinding. Bound to every interface (``0.0.0.0``), any Host with
+  the right port is taken, and the ``Origin`` of a state change must then equal that Host.
 - **Cross-site.** A state-changing request (anything but GET/HEAD, and the websocket handshake) must carry the
   token in the ``X-Console-Token`` *header* — a cross-site form or ``fetch`` cannot set it without a CORS
   preflight, which the console never grants — and, when the browser sends them, an ``Origin`` equal to the
@@ -41,7 +42,14 @@ class Guard:
     host: str
     port: int
 
-    def allowed_hosts(self) -> frozenset[str]:
+    @property
+    def wildcard(self) -> bool:
+        """Bound to every interface (0.0.0.0 or ::): any Host may be right, so the token alone decides."""
+        return self.host in ("0.0.0.0", "::", "")
+
+    def allowed_hosts(self, request_host: str = "") -> frozenset[str]:
+        if self.wildcard:
+            return frozenset({request_host.lower()}) if request_host.endswith(f":{self.port}") else frozenset()
         names = {self.host}
         if self.host in ("127.0.0.1", "::1", "localhost"):
             names |= {"127.0.0.1", "localhost", "[::1]"}
@@ -50,7 +58,9 @@ class Guard:
         return frozenset(f"{name}:{self.port}" for name in names)
 
     def origin(self) -> str:
-        return f"http://{self._netloc(self.host)}:{self.port}"
+        """The console's own origin, as printed (127.0.0.1 for a wildcard bind)."""
+        host = "127.0.0.1" if self.wildcard else self.host
+        return f"http://{self._netloc(host)}:{self.port}"
 
     @staticmethod
     def _netloc(host: str) -> str:
@@ -73,13 +83,14 @@ class Guard:
         ``headers`` must be case-insensitive (aiohttp's ``CIMultiDict`` is).
         """
         host = headers.get("Host", "")
-        if host.lower() not in self.allowed_hosts():
+        allowed = self.allowed_hosts(host)
+        if host.lower() not in allowed:
             return f"Host {host!r} is not this console's address"
         header_token = headers.get(HEADER)
         changing = method.upper() not in SAFE_METHODS or websocket
         if changing:
             origin = headers.get("Origin")
-            if origin is not None and origin.lower() not in {f"http://{h}" for h in self.allowed_hosts()}:
+            if origin is not None and origin.lower() not in {f"http://{h}" for h in allowed}:
                 return f"cross-site request from {origin!r}"
             site = headers.get("Sec-Fetch-Site")
             if site is not None and site not in ("same-origin", "none"):

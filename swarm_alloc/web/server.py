@@ -130,7 +130,8 @@ class ConsoleServer:
             else:
                 response = await handler(request)
         if not response.prepared:
-            connect = " ".join(f"ws://{h}" for h in sorted(self.guard.allowed_hosts()) if not h.startswith("["))
+            hosts = self.guard.allowed_hosts(request.headers.get("Host", ""))
+            connect = " ".join(f"ws://{h}" for h in sorted(hosts) if not h.startswith("["))
             response.headers["Content-Security-Policy"] = (
                 f"default-src 'none'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
                 f"connect-src 'self' {connect}; base-uri 'none'; form-action 'none'; frame-ancestors 'none'"

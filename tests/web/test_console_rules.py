@@ -47,6 +47,19 @@ def test_foreign_host_header_is_refused_even_with_the_token() -> None:
     assert refusal(query=TOKEN, Host="localhost:8123") is None
 
 
+def test_a_console_on_every_interface_takes_any_host_but_checks_the_origin_against_it() -> None:
+    guard = Guard(TOKEN, "0.0.0.0", 8123)
+    lan = CIMultiDict({"Host": "192.168.1.20:8123", HEADER: TOKEN})
+    assert guard.refusal("GET", TOKEN, lan, {}) is None
+    assert guard.refusal("POST", None, lan, {}) is None
+    assert guard.refusal("POST", None, CIMultiDict({**lan, "Origin": "http://192.168.1.20:8123"}), {}) is None
+    assert guard.refusal("POST", None, CIMultiDict({**lan, "Origin": "http://evil.example"}), {}) is not None
+    assert guard.refusal("GET", TOKEN, CIMultiDict({"Host": "192.168.1.20:9999"}), {}) is not None
+    assert guard.refusal("GET", None, lan, {}) is None  # the header carries the token
+    assert guard.refusal("GET", None, CIMultiDict({"Host": "192.168.1.20:8123"}), {}) is not None
+    assert guard.origin() == "http://127.0.0.1:8123"
+
+
 def test_state_changes_need_the_header_not_just_the_cookie() -> None:
     assert refusal("POST", cookies={COOKIE: TOKEN}) is not None
     assert refusal("POST", query=TOKEN) is not None
