@@ -1,7 +1,9 @@
 """One simulated autopilot: a vehicle model, its mission stores, its telemetry, and its command handling.
 
 No I/O: :meth:`Autopilot.receive` takes a decoded message addressed to this vehicle and returns the messages
-to send back. Commands (COMMAND_LONG and COMMAND_INT) are answered with COMMAND_ACK:
+to send back: the mission protocol (:mod:`sitl_mock.mission_protocol`), the parameter protocol
+(:mod:`sitl_mock.params`), MISSION_SET_CURRENT, SET_MODE, TIMESYNC, and commands. Commands (COMMAND_LONG and
+COMMAND_INT) are answered with COMMAND_ACK:
 
 | command | behaviour |
 |---|---|
@@ -10,6 +12,7 @@ to send back. Commands (COMMAND_LONG and COMMAND_INT) are answered with COMMAND_
 | NAV_RETURN_TO_LAUNCH (20), NAV_LAND (21), NAV_LOITER_UNLIM (17) | RTL, LAND, HOLD |
 | DO_SET_MODE (176) | param2/param3 custom mode (PX4 main/sub; ArduCopter mode number); also the SET_MODE message |
 | MISSION_START (300) | fly the mission (param1 > first item: from that item) |
+| DO_REPOSITION (192) | fly to param5/param6 (lat/lon deg, NaN: keep) at param7 (m AMSL, NaN: keep) and hold |
 | DO_SET_MISSION_CURRENT (224) | param1 seq (-1: keep), param2 1: reset; also MISSION_SET_CURRENT |
 | SET_MESSAGE_INTERVAL (511), GET_MESSAGE_INTERVAL (510) | stream rates |
 | REQUEST_MESSAGE (512), REQUEST_AUTOPILOT_CAPABILITIES (520) | AUTOPILOT_VERSION, HOME_POSITION, … once |
@@ -26,6 +29,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from sitl_mock.flavors import Flavor
 from sitl_mock.mission_items import FENCE, MISSION, RALLY, MissionItem
 from sitl_mock.mission_protocol import MissionServer
+from sitl_mock.params import ParameterServer
 from sitl_mock.scenario import VehicleSpec
 from sitl_mock.telemetry import LinkStats, TelemetryBuilder, TelemetrySchedule
 from sitl_mock.vehicle import Event, ItemReached, MissionChanged, Mode, StatusText, Vehicle
@@ -36,6 +40,7 @@ ACCEPTED = int(mavlink.MAV_RESULT_ACCEPTED)
 DENIED = int(mavlink.MAV_RESULT_DENIED)
 UNSUPPORTED = int(mavlink.MAV_RESULT_UNSUPPORTED)
 
+_PARAM_MESSAGES = frozenset({"PARAM_REQUEST_LIST", "PARAM_REQUEST_READ", "PARAM_SET"})
 _MISSION_MESSAGES = frozenset({
     "MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM", "MISSION_REQUEST_LIST", "MISSION_REQUEST_INT",
     "MISSION_REQUEST", "MISSION_ACK", "MISSION_CLEAR_ALL",
@@ -60,6 +65,7 @@ class Autopilot:
         self.schedule = TelemetrySchedule(position_rate_hz)
         self.link = LinkStats()
         self.telemetry = TelemetryBuilder(self.vehicle, flavor, self._mission_ids, self._mission_total, self.link)
+        self.params = ParameterServer(self.vehicle, flavor.name)
         self.reached: list[tuple[float, int]] = []
         self.commands = 0
 
@@ -105,6 +111,8 @@ class Autopilot:
             if MISSION in self.server.take_changes():
                 self.vehicle.load_mission(self.server.stores[MISSION])
             return out + self.event_messages(self.vehicle.drain_events(), t)
+        if kind in _PARAM_MESSAGES:
+            return self.params.handle(msg)
         if kind in ("COMMAND_LONG", "COMMAND_INT"):
             self.commands += 1
             return self._command(msg, t)
@@ -158,6 +166,11 @@ class Autopilot:
         if command == mavlink.MAV_CMD_DO_SET_MODE:
             mode = self.flavor.mode_from_command(p[1], p[2])
             return UNSUPPORTED if mode is None else v.set_mode(mode)
+        if command == mavlink.MAV_CMD_DO_REPOSITION:
+            lat, lon, alt_amsl = (None if math.isnan(x) else x for x in xyz)
+            if lat is not None and not (-90 <= lat <= 90 and lon is not None and -180 <= lon <= 180):
+                return DENIED
+            return v.goto(lat, lon, alt_amsl)
         if command == mavlink.MAV_CMD_MISSION_START:
             first = round(p[0])
             return v.start_mission(first if first > self.flavor.first_item else None)

@@ -8,14 +8,15 @@ The ground is flat at the home altitude. Modes:
 - TAKEOFF — climb vertically to the takeoff altitude, then HOLD;
 - MISSION — fly the mission items in order (see :meth:`Vehicle.step`), then HOLD (or stay landed);
 - HOLD — hover where the mode was entered;
-- RTL — climb to at least ``RTL_ALT_M`` above home, fly home, land, disarm;
+- RTL — climb to at least ``rtl_height_m`` (15 m) above home, fly home, land, disarm;
 - LAND — descend where it is, disarm on touchdown.
 
 Mission items: a navigation item is *reached* when the vehicle is within the acceptance radius horizontally
-(param2 of a waypoint if > 0, else the vehicle's) and within ``ALT_TOLERANCE_M`` vertically; a waypoint then
-holds param1 s, a loiter-time item param1 s, a delay item param1 s. Every item — navigation or not — produces
-one :class:`ItemReached` when it is reached or executed. A vehicle on the ground that flies toward a target
-climbs vertically to ``MIN_CRUISE_ALT_M`` first (an implicit takeoff, as PX4 does in a mission).
+(param2 of a waypoint if > 0, else the vehicle's ``acceptance_radius_m``) and within ``ALT_TOLERANCE_M``
+vertically; a waypoint then holds param1 s, a loiter-time item param1 s, a delay item param1 s. Every item —
+navigation or not — produces one :class:`ItemReached` when it is reached or executed. A vehicle on the ground
+that flies toward a target climbs vertically to ``MIN_CRUISE_ALT_M`` first (an implicit takeoff, as PX4 does in a
+mission).
 At ``reserve`` of its capacity an airborne vehicle switches to RTL; at zero energy it lands where it is.
 """
 
@@ -96,6 +97,9 @@ class Vehicle:
         self.mode = Mode.STANDBY
         self.energy_wh = spec.battery_wh
         self.speed = spec.speed
+        self.acceptance_radius_m = spec.acceptance_radius_m
+        self.takeoff_height_m = TAKEOFF_ALT_M
+        self.rtl_height_m = RTL_ALT_M
         self.distance_m = 0.0
         self.airborne_s = 0.0
         self.mission: tuple[MissionItem, ...] = ()
@@ -164,14 +168,25 @@ class Vehicle:
         """Take off to ``alt_amsl`` (None: the default height above home)."""
         if self.dead or not self.armed:
             return int(mavlink.MAV_RESULT_DENIED)
-        minimum = self.spec.home_alt + TAKEOFF_ALT_M
+        minimum = self.spec.home_alt + self.takeoff_height_m
         target = minimum if alt_amsl is None else alt_amsl
         if target < minimum:  # as PX4 does: a takeoff below the minimum height goes to the minimum
             self._pending.append(StatusText(mavlink.MAV_SEVERITY_WARNING,
-                                            f"Takeoff altitude below home+{TAKEOFF_ALT_M:g} m: using it"))
+                                            f"Takeoff altitude below home+{self.takeoff_height_m:g} m: using it"))
             target = minimum
         self._takeoff_alt = max(target, self.alt) if not self.landed else target
         self.mode = Mode.TAKEOFF
+        return int(mavlink.MAV_RESULT_ACCEPTED)
+
+    def goto(self, lat: float | None, lon: float | None, alt_amsl: float | None) -> int:
+        """MAV_CMD_DO_REPOSITION: fly to the point and hold there (None: keep that coordinate)."""
+        if self.dead or not self.armed:
+            return int(mavlink.MAV_RESULT_DENIED)
+        target_alt = self.alt if alt_amsl is None else max(alt_amsl, self.spec.home_alt + MIN_CRUISE_ALT_M)
+        self._hold_point = (self.lat if lat is None else lat, self.lon if lon is None else lon, target_alt)
+        if self.mode is Mode.MISSION:
+            self._pending.append(MissionChanged())
+        self.mode = Mode.HOLD
         return int(mavlink.MAV_RESULT_ACCEPTED)
 
     def set_mode(self, mode: Mode) -> int:
@@ -283,8 +298,8 @@ class Vehicle:
                 self.mode = Mode.HOLD
                 return self._hold_point
             return (self.lat, self.lon, self._takeoff_alt)
-        if mode is Mode.HOLD:
-            return None if self.landed else self._hold_point
+        if mode is Mode.HOLD:  # on the ground with a hold point above it (DO_REPOSITION): it takes off
+            return self._hold_point
         if mode is Mode.LAND:
             return (self.lat, self.lon, home_alt - 1.0)
         if mode is Mode.RTL:
@@ -296,8 +311,8 @@ class Vehicle:
         north, east = local_m(self.lat, self.lon, home_lat, home_lon)
         if self.landed:
             return None
-        if math.hypot(north, east) > self.spec.acceptance_radius_m:
-            return (home_lat, home_lon, max(self.alt, home_alt + RTL_ALT_M))
+        if math.hypot(north, east) > self.acceptance_radius_m:
+            return (home_lat, home_lon, max(self.alt, home_alt + self.rtl_height_m))
         return (home_lat, home_lon, home_alt - 1.0)
 
     def _mission_target(self, dt: float) -> tuple[float, float, float] | None:
@@ -368,7 +383,7 @@ class Vehicle:
                 self._advance(item)
                 return None
             north, east = local_m(self.lat, self.lon, lat, lon)
-            if math.hypot(north, east) > self.spec.acceptance_radius_m:
+            if math.hypot(north, east) > self.acceptance_radius_m:
                 return (lat, lon, self.alt)
             return (lat, lon, self.spec.home_alt - 1.0)
         if cmd == mavlink.MAV_CMD_NAV_TAKEOFF:
@@ -385,7 +400,7 @@ class Vehicle:
         point = self._item_point(item)
         if self._hold_left is None:
             radius = item.param2 if cmd == mavlink.MAV_CMD_NAV_WAYPOINT and item.param2 > 0 else \
-                self.spec.acceptance_radius_m
+                self.acceptance_radius_m
             north, east = local_m(self.lat, self.lon, point[0], point[1])
             if math.hypot(north, east) > radius or abs(self.alt - point[2]) > ALT_TOLERANCE_M:
                 return point
@@ -426,7 +441,7 @@ class Vehicle:
         if self.landed and down <= 0:
             self.vn = self.ve = self.vd = 0.0
             return
-        climb_first = self.rel_alt < MIN_CRUISE_ALT_M - 1e-9 and horizontal > self.spec.acceptance_radius_m
+        climb_first = self.rel_alt < MIN_CRUISE_ALT_M - 1e-9 and horizontal > self.acceptance_radius_m
         if climb_first:
             down = max(down, self.spec.home_alt + MIN_CRUISE_ALT_M - self.alt)
         # horizontal: at most speed·dt, never past the target; not until the vehicle is off the ground

@@ -276,3 +276,39 @@ def test_mission_start_flies_from_the_asked_item(fleet_factory: Callable[..., An
     assert client.command(1, M.MAV_CMD_MISSION_START, 1).result == M.MAV_RESULT_ACCEPTED
     reached = [m.seq for m in advance(client, 10.0) if m.get_type() == "MISSION_ITEM_REACHED"]
     assert reached == [1, 2]
+
+
+def test_parameters_list_read_and_set_and_a_live_one_changes_the_flight(
+        fleet_factory: Callable[..., Any], client_factory: Callable[..., Any]) -> None:
+    running = fleet_factory(sysids=[1], options=LOCKSTEP, flavor="ardupilot")
+    client = client_factory(running.ports[1])
+    client.send(M.MAVLink_param_request_list_message(1, 1))
+    first = client.wait_for("PARAM_VALUE")
+    values = {first.param_id: first.param_value}
+    for _ in range(first.param_count - 1):
+        message = client.wait_for("PARAM_VALUE")
+        values[message.param_id] = message.param_value
+    assert values["SYSID_THISMAV"] == 1 and values["WPNAV_SPEED"] == pytest.approx(800.0)
+    client.send(M.MAVLink_param_set_message(1, 1, b"WPNAV_SPEED", 250.0, M.MAV_PARAM_TYPE_REAL32))
+    assert client.wait_for("PARAM_VALUE", lambda m: m.param_id == "WPNAV_SPEED").param_value == pytest.approx(250.0)
+    client.send(M.MAVLink_param_request_read_message(1, 1, b"WPNAV_SPEED", -1))
+    assert client.wait_for("PARAM_VALUE").param_value == pytest.approx(250.0)
+    assert running.fleet.autopilots[1].vehicle.speed == pytest.approx(2.5)
+
+
+def test_reposition_flies_to_the_point_and_holds(fleet_factory: Callable[..., Any],
+                                                 client_factory: Callable[..., Any]) -> None:
+    running = fleet_factory(sysids=[1], options=LOCKSTEP)
+    client = client_factory(running.ports[1])
+    lat, lon = offset(47.397742, 8.545594, 40.0, 0.0)
+    assert client.command(1, M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, lon, 498.0).result == \
+        M.MAV_RESULT_DENIED  # disarmed
+    client.command(1, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    assert client.command(1, M.MAV_CMD_DO_REPOSITION, -1, 1, 0, math.nan, lat, lon, 498.0).result == \
+        M.MAV_RESULT_ACCEPTED
+    positions = [m for m in advance(client, 15.0) if m.get_type() == "GLOBAL_POSITION_INT"]
+    last = positions[-1]
+    # COMMAND_LONG carries lat/lon as float32: 3.8e-6° (38 in degE7) near 47°
+    assert abs(last.lat - round(lat * 1e7)) <= 38 and abs(last.lon - round(lon * 1e7)) <= 38
+    assert abs(positions[0].lat - round(47.397742 * 1e7)) < 20_000  # it flew there
+    assert last.relative_alt == pytest.approx(10_000, abs=500)

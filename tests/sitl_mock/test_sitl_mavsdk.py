@@ -13,6 +13,7 @@ import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 from mavsdk.asyncio.plugins.action import ActionAsync
 from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
+from mavsdk.asyncio.plugins.param import ParamAsync
 from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
 from mavsdk.plugins.mission_raw import MissionItem, MissionRawError
 from pymavlink.dialects.v20 import common as M
@@ -203,6 +204,9 @@ async def test_mavsdk_arms_takes_off_and_returns_and_sees_the_flight_modes(stati
     with run_fleet(gcs, "--speedup", "4") as fleet:
         (system,) = await gcs.connect()
         action, telemetry = ActionAsync(system), TelemetryAsync(system)
+        param = ParamAsync(system)
+        assert await param.get_param_float("MIS_TAKEOFF_ALT") == pytest.approx(2.5)
+        await param.set_param_float("MIS_TAKEOFF_ALT", 6.0)
         await action.arm()
         await action.takeoff()
 
@@ -214,6 +218,8 @@ async def test_mavsdk_arms_takes_off_and_returns_and_sees_the_flight_modes(stati
 
         await asyncio.wait_for(until(telemetry.subscribe_in_air(), bool), 10)
         await asyncio.wait_for(until(telemetry.subscribe_flight_mode(), lambda m: m == FlightMode.HOLD), 10)
+        position = await asyncio.wait_for(first_valid_position(telemetry), 10)
+        assert position.relative_altitude_m == pytest.approx(6.0, abs=0.6)  # the parameter is live
         await action.return_to_launch()
         await asyncio.wait_for(until(telemetry.subscribe_flight_mode(),
                                      lambda m: m == FlightMode.RETURN_TO_LAUNCH), 10)
