@@ -47,11 +47,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     time_.add_argument("--duration", type=float, default=None, metavar="S", help="stop at this virtual time, s")
     time_.add_argument("--keepalive-s", type=float, default=0.0, metavar="S",
                        help="lockstep: also send a HEARTBEAT every S wall seconds (outside the fault model)")
-    faults = parser.add_argument_group("faults (seeded; link faults apply to both directions)")
+    faults = parser.add_argument_group("faults (seeded per vehicle and direction; --loss etc. set both directions)")
     faults.add_argument("--loss", type=float, default=None, metavar="P", help="datagram loss probability")
     faults.add_argument("--dup", type=float, default=None, metavar="P", help="duplication probability")
     faults.add_argument("--reorder", type=float, default=None, metavar="P", help="reordering probability")
     faults.add_argument("--delay-ms", type=float, default=None, metavar="MS", help="one-way delay, wall ms")
+    faults.add_argument("--uplink", default=None, metavar="K=V,…",
+                        help="ground station → vehicle faults only, e.g. loss=0.1,dup=0,reorder=0,delay_ms=20")
+    faults.add_argument("--downlink", default=None, metavar="K=V,…", help="vehicle → ground station faults only")
     faults.add_argument("--blackout", action="append", default=[], metavar="T0:T1[:SYSIDS]",
                         help="no link in virtual [T0, T1) for the vehicles (e.g. 30:40:1,2); repeatable")
     faults.add_argument("--kill", action="append", default=[], metavar="SYSID@T", help="vehicle dies at T; repeatable")
@@ -176,6 +179,20 @@ def build(args: argparse.Namespace) -> tuple[Any, Any, Any]:
             given["delay_ms"] = _float(str(given["delay_ms"]), "--delay-ms")
         faults = dataclasses.replace(faults, uplink=dataclasses.replace(faults.uplink, **given),
                                      downlink=dataclasses.replace(faults.downlink, **given))
+    for option in ("uplink", "downlink"):
+        text = getattr(args, option)
+        if text is None:
+            continue
+        values: dict[str, float] = {}
+        for part in text.split(","):
+            name, sep, value = part.partition("=")
+            name = name.strip()
+            if not sep or name not in ("loss", "dup", "reorder", "delay_ms"):
+                raise _fail(f"--{option}", "comma-separated loss=P, dup=P, reorder=P, delay_ms=MS", text)
+            values[name] = _float(value, f"--{option}")
+            if name != "delay_ms":
+                _probability(values[name], f"--{option}")
+        faults = dataclasses.replace(faults, **{option: dataclasses.replace(getattr(faults, option), **values)})
     known = {v.sysid for v in scenario.vehicles}
 
     def sysid_of(text: str, option: str) -> int:

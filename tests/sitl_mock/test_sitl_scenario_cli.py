@@ -61,6 +61,20 @@ def test_bad_fields_raise_one_error_naming_the_field(text: str, field: str, expe
     assert str(error.value).startswith(f"x.toml: {field}: expected")
 
 
+def test_per_direction_fault_options_override_the_shared_ones() -> None:
+    import argparse
+
+    from sitl_mock.cli import add_arguments, build
+
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    scenario, _, _ = build(parser.parse_args(["--loss", "0.1", "--downlink", "loss=0.3,delay_ms=20"]))
+    assert (scenario.faults.uplink.loss, scenario.faults.downlink.loss) == (0.1, 0.3)
+    assert (scenario.faults.uplink.delay_ms, scenario.faults.downlink.delay_ms) == (0.0, 20.0)
+    with pytest.raises(ScenarioError, match="--uplink"):
+        build(parser.parse_args(["--uplink", "lost=0.1"]))
+
+
 def test_random_units_are_seeded() -> None:
     a = scenario_from_options(sysids=[1, 2], demand=[3, 2], seed=4)
     assert scenario_from_options(sysids=[1, 2], demand=[3, 2], seed=4) == a
