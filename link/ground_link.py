@@ -111,14 +111,16 @@ class _Driver:
             if not self.future.done():
                 self.future.set_result(None)
             return
-        if step.deadline != self._deadline:
-            self._deadline = step.deadline
+        deadline = step.deadline
+        if deadline is None:
+            self.stop()
+            self._deadline = None
+        elif self._timer is None or self._deadline is None or deadline < self._deadline:
+            # a later deadline keeps the armed timer: it fires early, polls, and re-arms (no churn per packet)
             if self._timer is not None:
                 self._timer.cancel()
-                self._timer = None
-            if step.deadline is not None:
-                delay = max(step.deadline - self.link._clock.now(), 0.001)
-                self._timer = self.loop.call_later(delay, self._on_timer)
+            self._deadline = deadline
+            self._timer = self.loop.call_later(max(deadline - self.link._clock.now(), 0.001), self._on_timer)
 
     def _on_timer(self) -> None:
         self._timer = None
