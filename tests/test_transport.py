@@ -340,3 +340,20 @@ def test_plan_is_read_only_and_pickles_with_its_potentials() -> None:
     np.testing.assert_array_equal(copy.row_potentials, plan.row_potentials)
     check_plan(copy, value, np.ones(2), np.ones(2))
     assert "objective=7.0" in repr(plan)
+
+
+def test_solver_keeps_its_start_across_a_new_value_matrix() -> None:
+    rng = np.random.default_rng(14)
+    value = rng.uniform(0, 10, (15, 20))
+    solver = TransportSolver(value)
+    supply = rng.integers(1, 10, 15).astype(float)
+    demand = rng.integers(1, 10, 20).astype(float)
+    solver.solve(supply, demand)
+    for _ in range(4):
+        value = value + rng.normal(0, 0.5, value.shape)  # the learner's re-estimate
+        solver.set_value(value)
+        plan = solver.solve(supply, demand)
+        check_plan(plan, value, supply, demand)
+        assert plan.objective == pytest.approx(solve_transport(value, supply, demand, method="highs").objective)
+    with pytest.raises(InvalidProblemError, match=r"value: expected shape \(15, 20\), got \(15, 21\)"):
+        solver.set_value(np.zeros((15, 21)))

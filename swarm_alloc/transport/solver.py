@@ -220,21 +220,38 @@ class TransportSolver:
         unserved_value: ArrayLike = 0.0,
         unmet_value: ArrayLike = 0.0,
     ) -> None:
+        self._maximize = maximize
+        self._unserved_value = unserved_value
+        self._unmet_value = unmet_value
+        self._alpha: Floats | None = None
+        self._beta: Floats | None = None
+        self._shift = 0.0
+        self._m, self._n = -1, -1
+        self.set_value(value)
+
+    def set_value(self, value: ArrayLike) -> None:
+        """Change the value matrix (same shape), keeping the potentials as the next solve's start.
+
+        The adaptive loop re-estimates C between situations; the last potentials remain a good start.
+        """
         c = check_value(value)
         m, n = c.shape
+        if self._m >= 0 and (m, n) != (self._m, self._n):
+            raise InvalidProblemError(f"value: expected shape {(self._m, self._n)}, got {(m, n)}")
+        maximize = self._maximize
         # both dummies in one padded matrix so that one shift serves every layout; its corner is never used
         padded = np.zeros((m + 1, n + 1))
         padded[:m, :n] = c
-        padded[:m, n] = check_dummy_value(unserved_value, "unserved_value", m)  # broadcasts a scalar
-        padded[m, :n] = check_dummy_value(unmet_value, "unmet_value", n)
+        padded[:m, n] = check_dummy_value(self._unserved_value, "unserved_value", m)  # broadcasts a scalar
+        padded[m, :n] = check_dummy_value(self._unmet_value, "unmet_value", n)
         padded[m, n] = padded[:m, :n].max(initial=0.0) if maximize else padded[:m, :n].min(initial=0.0)
+        old_shift = self._shift
         self._padded, self._shift = to_nonnegative_cost(padded, maximize)
+        if self._alpha is not None:
+            # potentials live in shifted cost space: alpha + shift is invariant
+            self._alpha = self._alpha + old_shift - self._shift
         self._layouts: dict[tuple[bool, bool], Floats] = {}
-        self._m = m
-        self._n = n
-        self._maximize = maximize
-        self._alpha: Floats | None = None
-        self._beta: Floats | None = None
+        self._m, self._n = m, n
 
     @property
     def shape(self) -> tuple[int, int]:
