@@ -313,11 +313,10 @@ class FleetRunner:
             deadline = fleet.deadline()
             if deadline is not None and now >= deadline:
                 self.send(fleet.poll(now), now)
-            for endpoint in self.endpoints:
-                for link in (endpoint.downlink,):
-                    if (d := link.deadline()) is not None and d <= now:
-                        for datagram in link.due(now):
-                            self._sendto(endpoint, datagram)
+            for endpoint in self.endpoints:  # held (delayed, reordered) packets whose time has come
+                if (d := endpoint.downlink.deadline()) is not None and d <= now:
+                    for datagram in endpoint.downlink.due(now):
+                        self._sendto(endpoint, datagram)
                 if (d := endpoint.uplink.deadline()) is not None and d <= now:
                     for message in endpoint.uplink.due(now):
                         self._dispatch(endpoint, message, now)
@@ -332,8 +331,8 @@ class FleetRunner:
                 wake.append(self._wall0 + (fleet.steps + 1) * fleet.dt / config.speedup)
             elif not fleet.options.lockstep:
                 wake.append(now)
-            if deadline is not None:
-                wake.append(fleet.deadline() or now + MAX_SLEEP_S)
+            if (deadline := fleet.deadline()) is not None:
+                wake.append(deadline)
             for endpoint in self.endpoints:
                 for link in (endpoint.uplink, endpoint.downlink):
                     if (d := link.deadline()) is not None:
