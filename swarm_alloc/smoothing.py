@@ -17,16 +17,16 @@ MISSION_ITEM_REACHED), so the filter need not learn the drops it caused itself. 
 
     y = z − H x,  S = H P Hᵀ + σ_z²,  K = P Hᵀ S⁻¹,  x ← x + K y,  P ← (I − K H) P
 
-Readings are fused one at a time in time order (equivalent to one stacked update for independent noise), each
-after a prediction to its own time. A reading whose innovation exceeds ``gate_sigma``·√S is rejected as an
-outlier (counted) — unless ``gate_reset`` readings in a row are rejected on the same side and agree with
-each other (within ``gate_sigma``·σ_z of their mean), which means the
-demand jumped (a burst of new work, a failed sensor's last value) rather than an outlier: the level is then
-re-initialized from those readings. After each update the level is projected onto ℓ ≥ 0 (open work is never
-negative). A class without readings carries its prediction (``update(None)``). Readings already fused
-— the same (drone, class, time) seen again in the next snapshot — are skipped, so the caller may pass the
-latest telemetry as often as it likes. A class is unknown (level NaN) until its first reading, which
-initializes it. Levels are reported clipped at 0 (open work is never negative).
+Readings are fused in time order, each instant's after a prediction to it; the k readings of a class at one
+instant enter as one reading of their mean with variance σ_z²/k (the same posterior as k sequential updates).
+Each reading is first gated: one whose innovation exceeds ``gate_sigma``·√S is rejected as an outlier
+(counted) — unless ``gate_reset`` readings in a row are rejected on the same side and agree with each other
+(within ``gate_sigma``·σ_z of their mean), which means the demand jumped (a burst of new work, a failed
+sensor's last value) rather than an outlier: the level is then re-initialized from those readings. After each
+update the level is projected onto ℓ ≥ 0 (open work is never negative). A class without readings carries its
+prediction (``update(None)``). Readings already fused — the same (drone, class, time) seen again in the next
+snapshot — are skipped, so the caller may pass the latest telemetry as often as it likes. A class is unknown
+(level NaN) until its first reading, which initializes it. Levels are reported clipped at 0.
 
 Model ``"count"`` (beyond Kalman, for comparison): open work is a whole number, so :class:`CountFilter` keeps
 the posterior over ℓ ∈ {0, 1, 2, …} itself. Prediction shifts it down by the known completions (mass below 0
@@ -38,6 +38,7 @@ counted as rejected when the outlier term explains it better). The level is the 
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -227,7 +228,7 @@ class DemandSmoother:
         """Predict every known class from the present to ``t``, applying the completions ``done``."""
         dt = 0.0 if self._time is None else max(0.0, t - self._time)
         for i, kf in enumerate(self._filters):
-            if self._known[i]:
+            if self._known[i] and (dt > 0 or done[i] != 0):
                 self._predict(kf, dt, float(done[i]))
         self._time = t
 
@@ -248,57 +249,68 @@ class DemandSmoother:
                 continue
             self._last_seen[key] = r.time_s
             fresh.append(r)
-        fresh.sort(key=lambda r: r.time_s)
+        fresh.sort(key=lambda r: (r.time_s, r.class_index, r.sysid))
         pending = list(done) if done is not None else [0.0] * self.n_classes
-        for r in fresh:
-            # fuse each reading at its own time, never before the filters' present
-            t = r.time_s if self._time is None else max(r.time_s, self._time)
-            self._advance(t, pending)
+        read: set[int] = set()
+        for stamp, group in itertools.groupby(fresh, key=lambda r: r.time_s):
+            # fuse the readings of each instant at that time, never before the filters' present
+            self._advance(stamp if self._time is None else max(stamp, self._time), pending)
             pending = [0.0] * self.n_classes
-            self._fuse(r)
+            by_class: dict[int, list[float]] = {}
+            for r in group:
+                by_class.setdefault(r.class_index, []).append(r.value)
+            for i, values in by_class.items():
+                self._fuse(i, values)
+                read.add(i)
         self._advance(time_s if self._time is None else max(time_s, self._time), pending)
         for i, kf in enumerate(self._filters):
-            if self.model != "count" and self._known[i] and not any(r.class_index == i for r in fresh):
+            if self.model != "count" and self._known[i] and i not in read:
                 kf.update(None)  # no reading: the prior carries through
         return self.levels()
 
-    def _fuse(self, reading: Reading) -> None:
-        i = reading.class_index
+    def _fuse(self, i: int, values: list[float]) -> None:
+        """Fuse class i's readings of one instant."""
         kf = self._filters[i]
         if self.model == "count":
-            if self._known[i]:
-                self.rejected += int(kf.update(reading.value))
-            else:
-                kf.initialize([reading.value])
-                self._known[i] = True
-            self.fused += 1
+            for value in values:
+                if self._known[i]:
+                    self.rejected += int(kf.update(value))
+                else:
+                    kf.initialize([value])
+                    self._known[i] = True
+            self.fused += len(values)
             return
-        z = np.array([[reading.value]])
         if not self._known[i]:
-            self._initialize(i, [reading.value])
+            self._initialize(i, values)
             self._known[i] = True
-            self.fused += 1
+            self.fused += len(values)
             return
-        # innovation y = z − H x and its variance S = H P Hᵀ + R, for the gate
-        y = float((z - kf.H @ kf.x)[0, 0])
-        s = float((kf.H @ kf.P @ kf.H.T + kf.R)[0, 0])
-        if self.gate_sigma > 0 and abs(y) > self.gate_sigma * math.sqrt(s):
-            self.rejected += 1
-            pending = self._rejected[i]
-            spread = self.gate_sigma * self.measurement_sigma
-            other_side = bool(pending) and (pending[-1] - float(kf.x[0, 0])) * y < 0
-            if other_side or (pending and abs(reading.value - float(np.mean(pending))) > spread):
-                pending.clear()  # rejected readings that disagree with each other: outliers, not a jump
-            pending.append(reading.value)
-            if self.gate_reset > 0 and len(pending) >= self.gate_reset:
-                self._initialize(i, pending)
-                pending.clear()
-            return
-        self._rejected[i].clear()
-        kf.update(z)
-        # project onto ℓ ≥ 0
-        kf.x[0, 0] = max(0.0, float(kf.x[0, 0]))
-        self.fused += 1
+        accepted: list[float] = []
+        for value in values:
+            # innovation y = z − H x and its variance S = H P Hᵀ + R, for the gate
+            y = value - float(kf.x[0, 0])
+            s = float(kf.P[0, 0]) + self.measurement_sigma**2
+            if self.gate_sigma > 0 and abs(y) > self.gate_sigma * math.sqrt(s):
+                self.rejected += 1
+                pending = self._rejected[i]
+                spread = self.gate_sigma * self.measurement_sigma
+                other_side = bool(pending) and (pending[-1] - float(kf.x[0, 0])) * y < 0
+                if other_side or (pending and abs(value - float(np.mean(pending))) > spread):
+                    pending.clear()  # rejected readings that disagree with each other: outliers, not a jump
+                pending.append(value)
+                if self.gate_reset > 0 and len(pending) >= self.gate_reset:
+                    self._initialize(i, pending)
+                    self.fused += len(pending)
+                    pending.clear()
+                continue
+            self._rejected[i].clear()
+            accepted.append(value)
+        if accepted:
+            # k independent readings z_1..z_k of one instant ≡ one reading of their mean with R = σ_z²/k
+            kf.update(np.array([[float(np.mean(accepted))]]), R=np.array([[self.measurement_sigma**2 / len(accepted)]]))
+            # project onto ℓ ≥ 0
+            kf.x[0, 0] = max(0.0, float(kf.x[0, 0]))
+            self.fused += len(accepted)
 
     def _initialize(self, i: int, values: list[float]) -> None:
         """Start class i's level at the mean of ``values`` with variance σ_init²/k (rate 0, uncertain)."""
