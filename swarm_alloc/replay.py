@@ -114,7 +114,8 @@ async def _replay(
         async with GroundLink("udpin:127.0.0.1:0", tlog=out_dir / "session.tlog") as link:
             fleet_args = [
                 "--scenario", str(scenario_path), "--gcs", f"127.0.0.1:{link.local_port}", "--lockstep",
-                "--seed", str(seed), "--summary", str(summary_path),
+                "--seed", str(seed), "--summary", str(summary_path), "--rate", str(REPLAY_POSITION_HZ),
+                "--status-s", "0",
             ]
             with start_fleet(fleet_args) as fleet:
                 driver = await _meet_fleet(link, mission)
@@ -176,6 +177,8 @@ async def _meet_fleet(link: Any, mission: Any) -> Any:
     return driver
 
 
+#: GLOBAL_POSITION_INT per virtual second in replays: the station looks once a second, more only costs time
+REPLAY_POSITION_HZ = 1.0
 #: how long (virtual s) a replay waits for vehicles whose first HEARTBEAT was lost
 _MEET_S = 5.0
 
