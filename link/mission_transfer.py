@@ -17,9 +17,10 @@ patience — it gives up after 5 × 1500 ms without progress — but re-sends mo
 20 %-lossy link work: the opening packet (COUNT, REQUEST_LIST, CLEAR_ALL) every 500 ms
 (``HANDSHAKE_TIMEOUT_S``, ``HANDSHAKE_RETRIES``), an item or item request after 250 ms of silence
 (``ITEM_TIMEOUT_S``, ``ITEM_RETRIES``).
-Any progress (a new item requested or received) restores the full budget. An upload that meets a default
-timeout of silence mid-transfer re-sends MISSION_COUNT (the vehicle may have dropped it, e.g. on a late
-duplicate of an earlier MISSION_ACK), and so does one that sees the vehicle answer a stale REQUEST_LIST.
+Any sign of progress (a request answered, an item received) restores the full budget. An upload silent for a
+default timeout mid-transfer starts again with MISSION_COUNT (the vehicle may have dropped it, e.g. on a late
+duplicate of an earlier MISSION_ACK), and so does one that sees the vehicle answer a stale REQUEST_LIST; at
+most MAX_RETRIES restarts per upload.
 
 Download (MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_REQUEST_INT n → MISSION_ITEM[_INT] n → MISSION_ACK)
 and clear (MISSION_CLEAR_ALL → MISSION_ACK) follow the same pattern. Any state can be cancelled.
@@ -76,7 +77,7 @@ NO_SPACE_RETRY_S = 1.0
 #: transfer gives up after the same silence as MAX_RETRIES default timeouts (5 × 1.5 s), so that a 20 %-lossy
 #: link (36 % of request/answer pairs lost) still completes long missions
 ITEM_RETRIES = MAX_RETRIES * round(TIMEOUT_S / ITEM_TIMEOUT_S)
-#: re-sends of one item after which an upload restarts with MISSION_COUNT (a vehicle whose transfer state was
+#: silent item timeouts after which an upload restarts with MISSION_COUNT (a vehicle whose transfer state was
 #: reset — e.g. by a late duplicate of an earlier MISSION_ACK — ignores items until it sees a new COUNT)
 RESTART_AFTER = round(TIMEOUT_S / ITEM_TIMEOUT_S)
 #: the opening packet of a transfer (COUNT, REQUEST_LIST, CLEAR_ALL) is re-sent this often while unanswered, s,
@@ -280,6 +281,7 @@ class MissionUpload(_Machine):
         self._highest_requested = -1
         self._duplicates = 0
         self._first_no_space: float | None = None
+        self._restarts = 0
 
     def _count(self) -> Message:
         return mavlink.MAVLink_mission_count_message(
@@ -306,10 +308,16 @@ class MissionUpload(_Machine):
         if msg_id == _ACK:
             return self._on_ack(message, now)
         if msg_id == _COUNT:  # the vehicle answers a late REQUEST_LIST: it left our upload; start it again
-            self.resent += 1
-            timeout = HANDSHAKE_TIMEOUT_S if self.state is State.COUNTING else ITEM_TIMEOUT_S
-            return self._arm(now, timeout, (self._count(),))
+            return self._restart(now)
         return self._on_request(message.seq, now)
+
+    def _restart(self, now: float) -> Step:
+        """Send MISSION_COUNT again and wait for the vehicle to request from item 0."""
+        self._restarts += 1
+        self.state = State.COUNTING
+        self.retries = 0
+        self.resent += 1
+        return self._arm(now, HANDSHAKE_TIMEOUT_S, (self._count(),))
 
     def _on_request(self, seq: int, now: float) -> Step:
         if not 0 <= seq < len(self.items):
@@ -322,9 +330,8 @@ class MissionUpload(_Machine):
             self._duplicates += 1
         else:
             self._requested[seq] = True
-        if seq > self._highest_requested:
-            self._highest_requested = seq
-            self.retries = 0  # progress: a fresh retry budget
+        self._highest_requested = max(self._highest_requested, seq)
+        self.retries = 0  # the vehicle is working on it: a fresh retry budget
         return self._arm(now, ITEM_TIMEOUT_S, (self._messages[seq],))
 
     def _on_ack(self, message: Message, now: float) -> Step:
@@ -364,12 +371,8 @@ class MissionUpload(_Machine):
     def _timeout(self, now: float) -> Step:
         if self.state is State.COUNTING:
             return self._retry(now, HANDSHAKE_TIMEOUT_S, HANDSHAKE_RETRIES)
-        if self.retries < ITEM_RETRIES and (self.retries + 1) % RESTART_AFTER == 0:
-            self.retries += 1  # silence for a default timeout: the vehicle may have dropped the transfer
-            self.resent += 1
-            last, step = self._last_sent, self._arm(now, ITEM_TIMEOUT_S, (self._count(),))
-            self._last_sent = last  # further silence re-sends the item again, not COUNT
-            return step
+        if self.retries + 1 >= RESTART_AFTER and self._restarts < MAX_RETRIES:
+            return self._restart(now)  # silent for a default timeout: the vehicle may have dropped the transfer
         return self._retry(now, ITEM_TIMEOUT_S, ITEM_RETRIES)
 
 

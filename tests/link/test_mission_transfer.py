@@ -108,12 +108,10 @@ def test_upload_resends_items_but_gives_up_after_retries(vehicle: Any, make_wayp
         clock.set(step.deadline)
         step = machine.poll(clock.now())
         resent += [m.get_type() for m in step.send]
-    assert len(resent) == ITEM_RETRIES
-    # the last item, and every default timeout of silence a fresh COUNT (the vehicle may have dropped us)
-    assert resent.count("MISSION_COUNT") == ITEM_RETRIES // RESTART_AFTER
-    assert resent[:RESTART_AFTER] == ["MISSION_ITEM_INT"] * (RESTART_AFTER - 1) + ["MISSION_COUNT"]
+    # the last item for a default timeout, then a fresh COUNT (the vehicle may have dropped us) until given up
+    assert resent == ["MISSION_ITEM_INT"] * (RESTART_AFTER - 1) + ["MISSION_COUNT"] * (1 + HANDSHAKE_RETRIES)
     assert machine.state is State.FAILED and isinstance(machine.error, LinkTimeout)
-    assert clock.now() == pytest.approx(ITEM_TIMEOUT_S * (1 + ITEM_RETRIES))
+    assert clock.now() == pytest.approx(TIMEOUT_S + HANDSHAKE_TIMEOUT_S * (1 + HANDSHAKE_RETRIES))
 
 
 def test_upload_poll_before_the_deadline_sends_nothing(make_waypoints: Any) -> None:
