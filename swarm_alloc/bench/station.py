@@ -64,7 +64,7 @@ def widened_mission_text(base: str, drones: int) -> str:
 async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdir: Path) -> dict[str, Any]:
     from link import GroundLink
     from sitl_mock.process import start_fleet
-    from swarm_alloc.replay import _meet_fleet
+    from swarm_alloc.replay import REPLAY_POSITION_HZ, _meet_fleet
     from swarm_alloc.station import Station, StationSettings
     from swarm_alloc.station_app import CycleAlignedOperator, open_session, simulated_operator
     from swarm_alloc.store import Store
@@ -74,7 +74,7 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
         session = open_session(store, mission, seed=mission.seed, resume=False, config={"bench": True})
         async with GroundLink("udpin:127.0.0.1:0") as link:
             args = ["--scenario", str(scenario), "--gcs", f"127.0.0.1:{link.local_port}", "--lockstep",
-                    "--status-s", "0"]
+                    "--status-s", "0", "--rate", str(REPLAY_POSITION_HZ)]
             with start_fleet(args, timeout=60.0) as fleet:
                 driver = await _meet_fleet(link, mission)
                 station = Station(
@@ -90,9 +90,8 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                 units: list[int] = []
                 uploads: list[int] = []
                 for _ in range(cycles):
-                    for _ in range(max(1, round(gap))):
-                        await driver.advance(gap / max(1, round(gap)))
-                        station._look()
+                    await driver.advance(gap)  # one request: the fleet flies the whole gap
+                    station._look()
                     started = time.perf_counter()
                     record = await station.replan("bench")
                     wall.append(time.perf_counter() - started)
