@@ -1,4 +1,5 @@
-"""GroundLink against the simulated fleet (``python -m sitl_mock`` as a subprocess, written independently).
+"""GroundLink against the simulated fleet (``swarm-alloc sim`` / ``python -m sitl_mock`` as a subprocess; its
+MAVLink side is written independently of link).
 
 The lossy case: 20 % loss each way, with duplication and reordering, both flavors; 100 consecutive uploads
 (10 vehicles × 10 rounds, the vehicles concurrently) all succeed and every download equals its upload.
@@ -7,6 +8,9 @@ The lossy case: 20 % loss each way, with duplication and reordering, both flavor
 from __future__ import annotations
 
 import asyncio
+import subprocess
+import sys
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -17,6 +21,15 @@ import sitl_mock.process as sitl_process
 from link import GroundLink, MissionItem, MissionItemReached, items_equivalent
 
 pytestmark = pytest.mark.timeout(240)
+
+
+def swarm_alloc_sim(args: Sequence[str]) -> sitl_process.FleetProcess:
+    """``swarm-alloc sim ARGS`` as a subprocess, once its ready line is out (sitl_mock's launcher class)."""
+    popen = subprocess.Popen([sys.executable, "-m", "swarm_alloc", "sim", *args], stdin=subprocess.DEVNULL,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1)
+    fleet = sitl_process.FleetProcess(popen, args)
+    fleet.wait_ready(sitl_process.READY_TIMEOUT_S)
+    return fleet
 
 
 def _mission(rng: np.random.Generator, sysid: int) -> list[MissionItem]:
@@ -40,7 +53,7 @@ async def test_100_uploads_over_a_lossy_link_all_succeed_and_download_equal(flav
     async with GroundLink("udpin:127.0.0.1:0", lost_after_s=30) as gl:
         args = ["--drones", str(vehicles), "--gcs", f"127.0.0.1:{gl.local_port}", "--flavor", flavor,
                 "--loss", "0.2", "--dup", "0.05", "--reorder", "0.05", "--seed", "11", "--status-s", "0"]
-        with sitl_process.start_fleet(args):
+        with swarm_alloc_sim(args):
             await asyncio.gather(*(gl.wait_vehicle(s, 30) for s in range(1, vehicles + 1)))
             failures: list[str] = []
             done = 0
@@ -95,7 +108,7 @@ async def test_a_signed_fleet_talks_only_with_the_right_key(wait_until: Any) -> 
     async with GroundLink("udpin:127.0.0.1:0", sign_key=key) as gl, \
             GroundLink("udpin:127.0.0.1:0", sign_key=bytes(32)) as wrong:
         signed = ["--drones", "2", "--sign-key", key.hex(), "--status-s", "0"]
-        with sitl_process.start_fleet([*signed, "--gcs", f"127.0.0.1:{gl.local_port}"]), \
+        with swarm_alloc_sim([*signed, "--gcs", f"127.0.0.1:{gl.local_port}"]), \
                 sitl_process.start_fleet([*signed, "--gcs", f"127.0.0.1:{wrong.local_port}"]):
             await asyncio.gather(gl.wait_vehicle(1, 30), gl.wait_vehicle(2, 30))
             items = [MissionItem.waypoint(i, 47.0, 8.0 + 1e-4 * i, 10, current=int(i == 0)) for i in range(30)]
