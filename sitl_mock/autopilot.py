@@ -47,6 +47,11 @@ _MISSION_MESSAGES = frozenset({
 })
 
 
+def _whole(value: float, default: int = -1) -> int:
+    """A command parameter as an integer; NaN and infinities (which a peer may send) become ``default``."""
+    return round(value) if math.isfinite(value) else default
+
+
 def statustext(severity: int, text: str) -> Any:
     """A STATUSTEXT (text cut to the 50 bytes the message holds)."""
     return mavlink.MAVLink_statustext_message(severity, text.encode("ascii", "replace")[:50], 0, 0)
@@ -151,10 +156,10 @@ class Autopilot:
         if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
             if p[0] >= 0.5:
                 return v.arm()
-            return v.disarm(force=round(p[1]) == FORCE_DISARM)
+            return v.disarm(force=_whole(p[1]) == FORCE_DISARM)
         if command == mavlink.MAV_CMD_NAV_TAKEOFF:
             alt = xyz[2]
-            if math.isnan(alt):
+            if not math.isfinite(alt):
                 return v.takeoff(None)
             return v.takeoff(alt if self.flavor.name == "px4" else v.spec.home_alt + alt)
         if command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
@@ -167,31 +172,31 @@ class Autopilot:
             mode = self.flavor.mode_from_command(p[1], p[2])
             return UNSUPPORTED if mode is None else v.set_mode(mode)
         if command == mavlink.MAV_CMD_DO_REPOSITION:
-            lat, lon, alt_amsl = (None if math.isnan(x) else x for x in xyz)
+            lat, lon, alt_amsl = (x if math.isfinite(x) else None for x in xyz)
             if lat is not None and not (-90 <= lat <= 90 and lon is not None and -180 <= lon <= 180):
                 return DENIED
             return v.goto(lat, lon, alt_amsl)
         if command == mavlink.MAV_CMD_MISSION_START:
-            first = round(p[0])
+            first = _whole(p[0])
             return v.start_mission(first if first > self.flavor.first_item else None)
         if command == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
-            seq = round(p[0])
-            reset = round(p[1]) == 1
+            seq = _whole(p[0])
+            reset = _whole(p[1]) == 1
             if seq == -1:
                 seq = v.current
             if not v.set_current(seq, reset=reset):
                 return DENIED
             return ACCEPTED
         if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            ok = self.schedule.set_interval_us(round(p[0]), p[1], t)
+            ok = math.isfinite(p[1]) and self.schedule.set_interval_us(_whole(p[0]), p[1], t)
             return ACCEPTED if ok else UNSUPPORTED
         if command == mavlink.MAV_CMD_GET_MESSAGE_INTERVAL:
-            msg_id = round(p[0])
+            msg_id = _whole(p[0])
             extra.append(mavlink.MAVLink_message_interval_message(msg_id, self.schedule.interval_us(msg_id)))
             return ACCEPTED
         if command in (mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES):
             msg_id = (mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION
-                      if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else round(p[0]))
+                      if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES else _whole(p[0]))
             if not self.telemetry.can_build(msg_id):
                 return UNSUPPORTED
             extra.append(self.telemetry.build(msg_id, t))

@@ -6,6 +6,7 @@ the first mission item a mission flies (ArduPilot's item 0 is home), the softwar
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -42,6 +43,8 @@ class Flavor:
 
     def mode_from_command(self, param2: float, param3: float) -> Mode | None:
         """The mode asked by MAV_CMD_DO_SET_MODE (param2 custom mode / PX4 main mode, param3 PX4 sub mode)."""
+        if not (math.isfinite(param2) and math.isfinite(param3)):
+            return None
         custom = _px4(int(param2), int(param3)) if self.name == "px4" else int(param2)
         return self.mode_from_custom(custom)
 

@@ -10,7 +10,7 @@ vehicle (``target_system`` = its sysid) or to all (0). The whole fleet steps tog
 as the CPU allows, emitting exactly the telemetry that falls due in it); then each addressed live vehicle answers
 COMMAND_ACK (command 31010, MAV_RESULT_ACCEPTED). Spans accumulate exactly: the fleet stands at
 ``floor(Σ param1 / dt)`` steps. Copies of one request (a broadcast that reaches every vehicle's socket, or a
-duplicated datagram: same sender, packet sequence number, confirmation and param1) advance once.
+duplicated datagram: same sender, packet sequence number, confirmation, param1 and param2) advance once.
 Retransmissions: give ``param2`` = a request id (a positive integer, new for each request; a lossy link needs
 it): a request whose id equals the sender's last executed id is only acknowledged again, and every ACK echoes
 the id in ``result_param2``. Without an id, a request with ``confirmation`` > 0 and the same sender and param1
@@ -101,7 +101,7 @@ class Fleet:
         self.demand_reports = 0
         self.demand_dropouts = 0
         self.blackout_dropped = dict.fromkeys(self.sysids, 0)
-        self._recent_advances: deque[tuple[int, int, int, int, float]] = deque(maxlen=64)
+        self._recent_advances: deque[tuple[int, int, int, int, float, float]] = deque(maxlen=64)
         self._last_advance: tuple[int, int, float] | None = None
         self._last_request_id: dict[tuple[int, int], float] = {}
 
@@ -270,7 +270,7 @@ class Fleet:
         seconds = float(msg.param1)
         if msg.target_system == 0:
             recipients = [s for s in self.sysids if self.alive(s)]
-        key = (src, comp, msg.get_seq(), confirmation, seconds)
+        key = (src, comp, msg.get_seq(), confirmation, seconds, float(msg.param2))
         if key in self._recent_advances:
             return []
         self._recent_advances.append(key)
