@@ -284,11 +284,15 @@ def default_counts(cells: int, instances: int, repeats: int) -> tuple[int, int]:
         return instances or 5, repeats or 5
     if cells <= 100_000:
         return instances or 3, repeats or 3
-    return instances or 2, repeats or 2
+    return instances or 3, repeats or 3
+
+
+#: a solver stops collecting samples at a size once it has spent this long there (it keeps at least one)
+SAMPLE_BUDGET_S = 30.0
 
 
 def projected(previous: dict[str, tuple[int, float]], name: str, cells: int) -> float:
-    """One call's projected time at ``cells`` from the last size measured (super-linear growth assumed)."""
+    """One call's projected time at ``cells`` from the last size's median (growth as cells^1.5 assumed)."""
     if name not in previous:
         return 0.0
     prev_cells, prev_time = previous[name]
@@ -329,17 +333,23 @@ def bench_workload(
                 continue
             active.append((name, factory()))
             times[name], objectives[name] = [], []
+        spent = dict.fromkeys(times, 0.0)
         for value, supply, demand in problems:
-            for _ in range(reps):
+            for rep in range(reps):
                 for name, solve in active:  # interleaved, so that noise spreads over every solver alike
+                    if rep and spent[name] > SAMPLE_BUDGET_S:
+                        continue
                     seconds, (_, objective) = time_call(solve, value, supply, demand)
+                    spent[name] += seconds
                     times[name].append(seconds)
-                    objectives[name].append(objective)
+                    if rep == 0:
+                        objectives[name].append(objective)
         for name, _ in active:
-            rows[name].median_s = statistics.median(times[name])
+            median = statistics.median(times[name])
+            rows[name].median_s = median
             rows[name].samples = len(times[name])
-            previous[name] = (cells, max(times[name]))
-        check_objectives(rows, objectives, reps)
+            previous[name] = (cells, median)
+        check_objectives(rows, objectives)
         if fictitious_play and cells <= 100:
             rows["ours: fictitious-play"] = fictitious_play_row(workload, size, problems)
         fastest_peer = min((r.median_s for r in rows.values() if not r.ours and r.median_s), default=None)
@@ -350,13 +360,13 @@ def bench_workload(
     return results
 
 
-def check_objectives(rows: dict[str, Result], objectives: dict[str, list[float]], reps: int) -> None:
+def check_objectives(rows: dict[str, Result], objectives: dict[str, list[float]]) -> None:
     """Mark each exact solver correct iff it reaches the best objective on every instance (OR-Tools: 1e-6)."""
     import numpy as np
 
     if not objectives:
         return
-    stacked = {name: np.asarray(v)[::reps] for name, v in objectives.items()}
+    stacked = {name: np.asarray(v) for name, v in objectives.items()}
     best = np.max(np.vstack(list(stacked.values())), axis=0)
     for name, values in stacked.items():
         tolerance = 1e-6 if name.startswith("OR-Tools") else 1e-9
@@ -401,12 +411,48 @@ def fictitious_play_row(workload: str, size: str, problems: list[tuple[Any, Any,
     )
 
 
+class Stepper:
+    """One re-solve contestant: ``step(a, b)`` solves the next situation (warm ones keep their state)."""
+
+    def __init__(self, step: Callable[[Any, Any], object]) -> None:
+        self.step = step
+
+
+def resolve_steppers(value: Any, first: tuple[Any, Any]) -> dict[str, tuple[bool, Stepper]]:
+    """The re-solve contestants, warm ones already started on the ``first`` situation."""
+    import ot
+
+    from swarm_alloc.transport import TransportSolver
+
+    solver = TransportSolver(value)
+    solver.solve(*first)
+    cost = value.max() - value
+    _, first_log = ot.emd(*first, cost, numItermax=10**9, log=True)
+    state = {"u": first_log["u"], "v": first_log["v"]}
+
+    def pot_warm(a: Any, b: Any) -> object:
+        flows, log = ot.emd(a, b, cost, numItermax=10**9, log=True, potentials_init=(state["u"], state["v"]))
+        state["u"], state["v"] = log["u"], log["v"]
+        return flows
+
+    cold_ours = ours("auto")
+    steppers = {
+        "ours: TransportSolver (warm)": (True, Stepper(solver.solve)),
+        "ours: solve_transport (cold)": (True, Stepper(lambda a, b: cold_ours(value, a, b))),
+        "POT ot.emd (cold)": (False, Stepper(lambda a, b: pot_emd(value, a, b))),
+        "POT ot.emd (warm potentials_init)": (False, Stepper(pot_warm)),
+    }
+    if value.size <= 100_000:
+        steppers["OR-Tools min-cost flow (cold)"] = (False, Stepper(lambda a, b: ortools_flow(value, a, b)))
+    return steppers
+
+
 def bench_resolve(
     sizes: list[tuple[int, int]], *, resolves: int, repeats: int, max_seconds: float, seed: int
 ) -> list[Result]:
-    """Warm re-solves (ours, and POT from the previous potentials) against cold solves on the same sequence."""
+    """Warm re-solves (ours, and POT from the previous potentials) against cold solves on the same sequence,
+    interleaved situation by situation so that the machine's noise falls on every contestant alike."""
     import numpy as np
-    import ot
 
     from swarm_alloc.transport import TransportSolver, solve_transport
 
@@ -415,55 +461,26 @@ def bench_resolve(
         rng = np.random.default_rng([seed, m, n, 99])
         value, situations = resolve_sequence(rng, m, n, resolves)
         size = f"{m}×{n}"
-        reps = repeats or (3 if m * n <= 100_000 else 1)
-        cost = value.max() - value
-
-        def warm_ours(value: Any = value, situations: Any = situations) -> list[float]:
-            solver = TransportSolver(value)
-            solver.solve(*situations[0])
-            out = []
-            for a, b in situations[1:]:
-                start = time.perf_counter()
-                solver.solve(a, b)
-                out.append(time.perf_counter() - start)
-            return out
-
-        def warm_pot(cost: Any = cost, situations: Any = situations) -> list[float]:
-            _, log = ot.emd(*situations[0], cost, numItermax=10**9, log=True)
-            out = []
-            for a, b in situations[1:]:
-                start = time.perf_counter()
-                _, log = ot.emd(a, b, cost, numItermax=10**9, log=True, potentials_init=(log["u"], log["v"]))
-                out.append(time.perf_counter() - start)
-            return out
-
-        def cold(solve: Solver, situations: Any = situations, value: Any = value) -> list[float]:
-            out = []
-            for a, b in situations[1:]:
-                start = time.perf_counter()
-                solve(value, a, b)
-                out.append(time.perf_counter() - start)
-            return out
-
-        runs: dict[str, tuple[bool, Callable[[], list[float]]]] = {
-            "ours: TransportSolver (warm)": (True, warm_ours),
-            "ours: solve_transport (cold)": (True, lambda: cold(ours("auto"))),
-            "POT ot.emd (cold)": (False, lambda: cold(pot_emd)),
-            "POT ot.emd (warm potentials_init)": (False, warm_pot),
-        }
-        if m * n <= 100_000:
-            runs["OR-Tools min-cost flow (cold)"] = (False, lambda: cold(ortools_flow))
-        samples: dict[str, list[float]] = {name: [] for name in runs}
+        reps = repeats or (3 if m * n <= 100_000 else 2)
+        samples: dict[str, list[float]] = {}
+        kinds: dict[str, bool] = {}
         for _ in range(reps):
-            for name, (_, call) in runs.items():
-                samples[name].extend(call())
-        # objectives of the last situation agree
-        plan = TransportSolver(value).solve(*situations[-1])
+            steppers = resolve_steppers(value, situations[0])
+            for a, b in situations[1:]:
+                for name, (is_ours, stepper) in steppers.items():
+                    start = time.perf_counter()
+                    stepper.step(a, b)
+                    samples.setdefault(name, []).append(time.perf_counter() - start)
+                    kinds[name] = is_ours
+        # the warm solver ends where a cold exact solve of the last situation does
+        solver = TransportSolver(value)
+        for a, b in situations:
+            plan = solver.solve(a, b)
         cold_plan = solve_transport(value, *situations[-1], method="highs" if m * n <= 10_000 else "auto")
         correct = abs(plan.objective - cold_plan.objective) <= 1e-9 * abs(cold_plan.objective)
         rows = [
-            Result("re-solve ±5 %", size, name, is_ours, statistics.median(samples[name]), len(samples[name]))
-            for name, (is_ours, _) in runs.items()
+            Result("re-solve ±5 %", size, name, kinds[name], statistics.median(times), len(times))
+            for name, times in samples.items()
         ]
         rows[0].correct = correct
         cold_pot = rows[2].median_s
