@@ -71,14 +71,15 @@ def test_command_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["bench", "tp", "--sizes", "3x4", "--assignment-sizes", "", "--resolve-sizes", "", "--instances", "1"]
     assert cli.main([*argv, "--repeats", "1", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
-    assert {row["solver"] for row in data} >= {"ours: auto", "POT ot.emd", "OR-Tools min-cost flow"}
+    assert {row["solver"] for row in data["results"]} >= {"ours: auto", "POT ot.emd", "OR-Tools min-cost flow"}
+    assert data["environment"]["versions"]["pot"] and data["environment"]["cpus"] >= 1
 
 
 def test_command_prints_a_table(capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["bench", "tp", "--sizes", "", "--assignment-sizes", "3", "--resolve-sizes", "", "--instances", "1"]
     assert cli.main([*argv, "--repeats", "1"]) == 0
     out = capsys.readouterr().out
-    assert "bench tp — assignment" in out and "scipy linear_sum_assignment" in out
+    assert "bench tp — assignment" in out and "scipy linear_sum_assignment" in out and "load average" in out
 
 
 def test_bad_size_is_one_clear_error(capsys: pytest.CaptureFixture[str]) -> None:

@@ -90,7 +90,28 @@ def parse_sizes(text: str, square: bool = False) -> list[tuple[int, int]]:
     return sizes
 
 
+def environment() -> dict[str, Any]:
+    """What the figures depend on: versions, cores, and the machine's load (1-minute average)."""
+    import os
+    import platform
+    from importlib.metadata import PackageNotFoundError, version
+
+    versions = {}
+    for package in ("numpy", "scipy", "pot", "highspy", "ortools"):
+        try:
+            versions[package] = version(package)
+        except PackageNotFoundError:
+            versions[package] = "not installed"
+    return {
+        "python": platform.python_version(),
+        "cpus": os.cpu_count(),
+        "load_average_1min": os.getloadavg()[0],
+        "versions": versions,
+    }
+
+
 def run(args: argparse.Namespace) -> int:
+    before = environment()
     results = run_benchmarks(
         cold_sizes=parse_sizes(args.sizes),
         assignment_sizes=parse_sizes(args.assignment_sizes, square=True),
@@ -101,10 +122,11 @@ def run(args: argparse.Namespace) -> int:
         max_seconds=args.max_seconds,
         seed=args.seed,
     )
+    before["load_average_1min_after"] = environment()["load_average_1min"]
     if args.json:
-        print(json.dumps([asdict(r) for r in results], indent=2))
+        print(json.dumps({"environment": before, "results": [asdict(r) for r in results]}, indent=2))
     else:
-        print_results(results)
+        print_results(results, before)
     return 0
 
 
@@ -549,7 +571,7 @@ def format_seconds(seconds: float | None) -> str:
     return f"{seconds:.2f} s"
 
 
-def print_results(results: list[Result]) -> None:
+def print_results(results: list[Result], env: dict[str, Any] | None = None) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -579,3 +601,9 @@ def print_results(results: list[Result]) -> None:
             last_size = r.size
         console.print(table)
     console.print("Medians over instances × repeats on a shared machine: noisy; compare ratios within one run.")
+    if env:
+        versions = ", ".join(f"{k} {v}" for k, v in env["versions"].items())
+        console.print(
+            f"Python {env['python']}, {env['cpus']} CPUs, load average {env['load_average_1min']:.1f} before and "
+            f"{env['load_average_1min_after']:.1f} after; {versions}"
+        )
