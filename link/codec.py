@@ -191,3 +191,17 @@ def mode_name(heartbeat: Message) -> str:
 
     name: str = mavutil.mode_string_v10(heartbeat)
     return name
+
+
+def mode_command_params(autopilot: int, vehicle_type: int, name: str) -> tuple[float, float, float] | None:
+    """MAV_CMD_DO_SET_MODE param1–param3 (base mode, custom/main mode, sub mode) for flight mode ``name`` of
+    this autopilot and vehicle type, from pymavlink's mode tables; None if the name is unknown there."""
+    from pymavlink import mavutil
+
+    key = name.upper()
+    if autopilot == mavlink.MAV_AUTOPILOT_PX4:
+        entry = mavutil.px4_map.get(key)
+        return None if entry is None else (float(entry[0]), float(entry[1]), float(entry[2]))
+    mapping = mavutil.mode_mapping_byname(vehicle_type) or {}
+    number = mapping.get(key)
+    return None if number is None else (float(mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(number), 0.0)

@@ -21,10 +21,11 @@ from types import TracebackType
 from typing import BinaryIO, Protocol
 
 from link.clock import Clock, MonotonicClock
-from link.codec import CodecStats, MavCodec, Message, mavlink
+from link.codec import CodecStats, MavCodec, Message, mavlink, mode_command_params
 from link.errors import (
     LinkError,
     LinkTimeout,
+    LocalProtocolError,
     RemoteProtocolError,
     TransferCancelled,
     TransportError,
@@ -469,6 +470,36 @@ class GroundLink:
     async def disarm(self, sysid: int, *, force: bool = False) -> None:
         """MAV_CMD_COMPONENT_ARM_DISARM (disarm)."""
         await self.command(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0)
+
+    async def set_mode(self, sysid: int, mode: str) -> None:
+        """Switch flight mode by name (ArduPilot ``"GUIDED"``, ``"AUTO"``…; PX4 ``"MISSION"``, ``"LOITER"``…)
+        with MAV_CMD_DO_SET_MODE; ``LocalProtocolError`` for a name this vehicle's autopilot does not have."""
+        state = self._state(sysid)
+        params = mode_command_params(state.autopilot, state.vehicle_type, mode)
+        if params is None:
+            raise LocalProtocolError(f"system {sysid} (autopilot {state.autopilot}) has no flight mode {mode!r}")
+        await self.command(sysid, mavlink.MAV_CMD_DO_SET_MODE, *params)
+
+    async def takeoff(self, sysid: int, rel_alt_m: float) -> None:
+        """MAV_CMD_NAV_TAKEOFF to ``rel_alt_m`` above home (yaw unchanged)."""
+        await self.command(sysid, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, rel_alt_m)
+
+    async def return_to_launch(self, sysid: int) -> None:
+        """MAV_CMD_NAV_RETURN_TO_LAUNCH."""
+        await self.command(sysid, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+
+    async def land(self, sysid: int) -> None:
+        """MAV_CMD_NAV_LAND where the vehicle is."""
+        await self.command(sysid, mavlink.MAV_CMD_NAV_LAND, 0, 0, 0, float("nan"), float("nan"), float("nan"), 0)
+
+    async def set_current_item(self, sysid: int, seq: int) -> None:
+        """MAV_CMD_DO_SET_MISSION_CURRENT: make mission item ``seq`` the current one."""
+        await self.command(sysid, mavlink.MAV_CMD_DO_SET_MISSION_CURRENT, seq)
+
+    async def set_message_interval(self, sysid: int, message_id: int, rate_hz: float) -> None:
+        """MAV_CMD_SET_MESSAGE_INTERVAL: stream ``message_id`` at ``rate_hz`` (0: stop it)."""
+        interval_us = -1.0 if rate_hz <= 0 else 1e6 / rate_hz
+        await self.command(sysid, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, message_id, interval_us)
 
     def send(self, message: Message, sysid: int | None = None) -> None:
         """Send any dialect message, to vehicle ``sysid`` or to every peer."""

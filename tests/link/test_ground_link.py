@@ -217,3 +217,30 @@ async def test_tlog_records_all_traffic_readably_by_mavlogdump(mavsdk_vehicle: A
     assert sum("MISSION_COUNT" in line for line in lines) == 1
     assert any("HEARTBEAT" in line and "type : 6," in line for line in lines)  # ours (MAV_TYPE_GCS)
     assert any("HEARTBEAT" in line and "type : 6," not in line for line in lines)  # the vehicle's
+
+
+async def test_liveness_runs_on_the_injected_clock(udp_peer: Any, wait_until: Any) -> None:
+    from link import FakeClock
+
+    clock = FakeClock(50.0)
+    async with GroundLink("udpin:127.0.0.1:0", clock=clock) as gl, udp_peer(gl.local_port, 2) as peer:
+        events = gl.events()
+        peer.heartbeat()
+        await gl.wait_vehicle(2, 5)
+        assert gl.telemetry(2).last_heartbeat == 50.0
+        clock.advance(4.9)
+        gl.check_liveness()
+        assert gl.telemetry(2).connected  # 5 s is the default
+        clock.advance(0.2)
+        await wait_until(lambda: not gl.telemetry(2).connected)  # the link's own 0.1 s tick sees it
+        lost = [e for e in events.pending() if isinstance(e, VehicleLost)]
+        assert len(lost) == 1 and lost[0].silent_s == pytest.approx(5.1) and lost[0].time == pytest.approx(55.1)
+
+
+async def test_the_station_heartbeat_is_1_hz(udp_peer: Any, wait_until: Any) -> None:
+    async with GroundLink("udpin:127.0.0.1:0") as gl, udp_peer(gl.local_port, 2) as peer:
+        peer.heartbeat()
+        await gl.wait_vehicle(2, 5)
+        await asyncio.sleep(2.6)
+        beats = len(peer.of_type("HEARTBEAT"))
+        assert 3 <= beats <= 5  # one at once on discovery, then one a second

@@ -18,7 +18,7 @@ import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 import sitl_mock.process as sitl_process
-from link import GroundLink, MissionItem, MissionItemReached, items_equivalent
+from link import CommandRejected, GroundLink, LocalProtocolError, MissionItem, MissionItemReached, items_equivalent
 
 pytestmark = pytest.mark.timeout(240)
 
@@ -93,11 +93,17 @@ async def test_verify_skip_and_fly_a_mission(flavor: str, wait_until: Any) -> No
             assert again.skipped and again.opaque_id == result.opaque_id
             changed = await gl.upload_mission(1, [*items[:3], MissionItem.waypoint(3, home.lat_deg, home.lon_deg, 12,)])
             assert not changed.skipped and changed.opaque_id != result.opaque_id
+            with pytest.raises(CommandRejected) as refused:
+                await gl.command(1, 42999)  # no such command
+            assert refused.value.result == mavlink.MAV_RESULT_UNSUPPORTED
+            with pytest.raises(LocalProtocolError):
+                await gl.set_mode(1, "WARP_DRIVE")
             if flavor == "ardupilot":  # ArduCopter: GUIDED, arm, take off, then MISSION_START flies AUTO
-                await gl.command(1, mavlink.MAV_CMD_DO_SET_MODE, mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4)
+                await gl.set_mode(1, "GUIDED")  # (sitl_mock models GUIDED as its hold mode)
             await gl.arm(1)
-            await gl.command(1, mavlink.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, float("nan"), 0, 0, 10)
+            await gl.takeoff(1, 10)
             await gl.start_mission(1)
+            await wait_until(lambda: gl.telemetry(1).mode == ("AUTO" if flavor == "ardupilot" else "MISSION"))
             await wait_until(lambda: len(gl.telemetry(1).items_reached) >= 2, timeout=60)
             reached = [e for e in events.pending() if isinstance(e, MissionItemReached)]
             assert reached and reached[0].sysid == 1
