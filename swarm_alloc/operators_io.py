@@ -32,6 +32,8 @@ class PlanReview:
     ``demand`` (n,) is b (units each drone can take), ``flows`` (m, n) the plan X (units of class i for drone
     j), ``effect`` = L(X) = Σ ĉ_ij x_ij under the station's current estimate ``estimate`` (m, n).
     ``done`` (m, n) counts the units actually completed while the plan flew (all zeros if not known).
+    The situation rated is the balanced one the plan serves (Σa = Σb = Σx); ``open_units`` (m,) is the
+    field's open work it was taken from and ``unserved`` (m,) what the plan leaves of that.
     """
 
     cycle: int
@@ -49,6 +51,8 @@ class PlanReview:
     unserved: np.ndarray
     lost: tuple[int, ...] = ()
     notes: tuple[str, ...] = field(default=())
+    #: the field's open work per class (m,) when the plan serves a sub-situation of it (``supply`` ≤ it)
+    open_units: np.ndarray | None = None
 
 
 class Operator(Protocol):
@@ -131,7 +135,8 @@ def render_review(review: PlanReview) -> Any:
     for sysid in review.sysids:
         style = "red" if sysid in review.lost else ""
         table.add_column(f"drone {sysid}", justify="right", style=style)
-    table.add_column("a (open)", justify="right")
+    table.add_column("a (planned)", justify="right")
+    table.add_column("open", justify="right")
     table.add_column("unserved", justify="right")
     for i, name in enumerate(review.class_names):
         cells = []
@@ -139,8 +144,9 @@ def render_review(review: PlanReview) -> Any:
             x = int(review.flows[i, j])
             done = int(review.done[i, j])
             cells.append(f"{x}" + (f" ({done}✓)" if done else "") if x or done else "·")
-        table.add_row(name, *cells, str(int(review.supply[i])), str(int(review.unserved[i])))
-    table.add_row("b (can take)", *(str(int(b)) for b in review.demand), "", "", style="dim")
+        opened = review.supply[i] if review.open_units is None else review.open_units[i]
+        table.add_row(name, *cells, str(int(review.supply[i])), str(int(opened)), str(int(review.unserved[i])))
+    table.add_row("b (planned)", *(str(int(b)) for b in review.demand), "", "", "", style="dim")
     effect = (
         f"effect L(X) = Σ ĉ·x = [bold]{review.effect:.2f}[/bold] under the current estimate;"
         f" {int(review.flows.sum())} units planned, {int(review.done.sum())} done"
@@ -165,4 +171,5 @@ def review_arrays(review: PlanReview) -> dict[str, Any]:
         "done": np.asarray(review.done).tolist(),
         "unserved": np.asarray(review.unserved).tolist(),
         "lost": list(review.lost),
+        "open_units": None if review.open_units is None else np.asarray(review.open_units).tolist(),
     }

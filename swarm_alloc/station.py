@@ -17,6 +17,7 @@ next cycle says which):
     demand         a class's smoothed demand moved more than ``[situation] demand_threshold`` units since
                    the cycle was planned
     idle           every unit of the plan is done while open work remains
+    work           nothing could be planned last time (no work, or no drone able), and now something can
 
 Time: a :class:`TimeDriver` gives the station clock (s) and advances it — :class:`RealTimeDriver` sleeps
 (optionally at a fleet's speedup), :class:`LockstepDriver` makes a ``sitl_mock --lockstep`` fleet step its
@@ -322,9 +323,14 @@ class Station:
 
     async def run(self) -> list[CycleRecord]:
         """Run cycles until the mission's duration (station clock) has passed; returns the cycle records."""
+        start = self.driver.now()
         self._look()
-        while self.driver.now() < min(self.settings.warmup_s, self.duration_s) - 1e-9:
-            await self.driver.advance(self.settings.step_s)  # a first reading of every class before planning
+        # take telemetry in for warmup_s before the first plan (counted from here: building the station may
+        # have taken a while of a real fleet's time), longer while some class has never been read
+        while self.driver.now() < min(self.duration_s, start + self.settings.warmup_s) - 1e-9 or (
+            self._unread_classes() and self.driver.now() < min(self.duration_s, start + 4 * self.settings.warmup_s)
+        ):
+            await self.driver.advance(self.settings.step_s)
             self._look()
             self.on_step(self.driver.now())
         await self._start_cycle("start" if self.cycle_index == 0 else "resume")
@@ -465,7 +471,15 @@ class Station:
         planned = int(self._flows.sum())
         if planned and self._done.sum() and self._all_assigned_done() and self._open_units(now):
             return self._take("idle")
+        if not planned:  # nothing was flyable when planned: plan again as soon as there is
+            situation = self.situations.situation(self._snapshot)
+            if situation.demand.sum() and situation.supply.sum():
+                return self._take("work")
         return None
+
+    def _unread_classes(self) -> bool:
+        """Whether some class has no smoothed level yet (never read by any drone)."""
+        return bool(np.isnan(self.situations.smoother.levels()).any())
 
     def _take(self, trigger: str) -> str:
         self._pending.clear()
@@ -591,7 +605,7 @@ class Station:
             class_names=tuple(c.name for c in self.mission.classes), sysids=tuple(self.sysids),
             supply=self._supply, demand=self._demand, flows=self._flows, effect=record.effect,
             estimate=estimate, done=self._done.copy(), unserved=np.asarray(record.unserved),
-            lost=tuple(record.lost),
+            lost=tuple(record.lost), open_units=np.asarray(record.field_supply, dtype=np.int64),
         )
         if record.units_planned == 0:
             answer: str | None = "skip"  # nothing was planned: there is nothing to rate
