@@ -19,10 +19,8 @@ next cycle says which):
     idle           every unit of the plan is done while open work remains
     work           nothing could be planned last time (no work, or no drone able), and now something can
 
-Time: a :class:`TimeDriver` gives the station clock (s) and advances it — :class:`RealTimeDriver` sleeps
-(optionally at a fleet's speedup), :class:`LockstepDriver` makes a ``sitl_mock --lockstep`` fleet step its
-virtual time (``COMMAND_LONG`` ``MAV_CMD_USER_1`` with ``param1`` = seconds, each vehicle acknowledging), so a
-replay is deterministic and runs as fast as the machine allows.
+Time: a :class:`~swarm_alloc.station_clock.TimeDriver` gives the station clock (s) and advances it — real
+time for ``gcs``, a lockstep fleet's virtual time for replays (:mod:`swarm_alloc.station_clock`).
 """
 
 from __future__ import annotations
@@ -37,91 +35,31 @@ from typing import Any, Protocol
 import numpy as np
 
 from link import LinkError
-from swarm_alloc.errors import SwarmAllocError
+from swarm_alloc.station_clock import (
+    MAV_CMD_ADVANCE,
+    LockstepDriver,
+    LockstepError,
+    RealTimeDriver,
+    StationError,
+    TimeDriver,
+)
 
-#: MAV_CMD_USER_1: the lockstep "advance virtual time by param1 seconds" command agreed with sitl_mock
-MAV_CMD_ADVANCE = 31010
+__all__ = [
+    "MAV_CMD_ADVANCE",
+    "CycleRecord",
+    "DroneTrack",
+    "LockstepDriver",
+    "LockstepError",
+    "RealTimeDriver",
+    "Station",
+    "StationError",
+    "StationSettings",
+    "TimeDriver",
+    "UploadOutcome",
+]
+
 #: MAV_CMD_NAV_RETURN_TO_LAUNCH
 MAV_CMD_RTL = 20
-
-
-class TimeDriver(Protocol):
-    """The station clock: ``now()`` in s, and ``await advance(s)`` to let ``s`` seconds of it pass."""
-
-    def now(self) -> float: ...
-
-    async def advance(self, seconds: float) -> None: ...
-
-
-class RealTimeDriver:
-    """Wall time, as a fleet running ``speedup`` × faster than real time sees it: now = speedup · elapsed."""
-
-    def __init__(self, speedup: float = 1.0, monotonic: Callable[[], float] = time.monotonic) -> None:
-        if not speedup > 0:
-            raise ValueError(f"speedup must be > 0, got {speedup}")
-        self.speedup = speedup
-        self._monotonic = monotonic
-        self._start = monotonic()
-
-    def now(self) -> float:
-        return (self._monotonic() - self._start) * self.speedup
-
-    async def advance(self, seconds: float) -> None:
-        await asyncio.sleep(max(0.0, seconds) / self.speedup)
-
-
-class _Commands(Protocol):
-    async def command(self, sysid: int, command_id: int, *params: float) -> Any: ...
-
-
-class LockstepDriver:
-    """Virtual time of a ``sitl_mock --lockstep`` fleet.
-
-    ``advance(s)`` sends ``MAV_CMD_USER_1`` (param1 = s) to one vehicle, the *clock master*; the whole fleet
-    steps through s virtual seconds (emitting the telemetry due in them) and the master acknowledges. The
-    master is the first of ``sysids`` not in ``avoid`` (vehicles a scripted fault will kill or black out: an
-    advance addressed to a dead vehicle is not carried out) that still answers. Consecutive requests of the
-    same span differ in the last bits of param1 (≪ one physics step over a whole mission), because the fleet
-    takes a request that repeats the previous one's sender and span with ``confirmation`` > 0 for a
-    retransmission of it — which a re-send after a lost first datagram would look like.
-    """
-
-    def __init__(
-        self, link: _Commands, sysids: Sequence[int], *, avoid: Sequence[int] = (), start: float = 0.0
-    ) -> None:
-        preferred = [s for s in sysids if s not in set(avoid)]
-        self.order = preferred + [s for s in sysids if s not in preferred]
-        self.link = link
-        self.failed_masters: list[int] = []
-        self.steps = 0
-        self._now = float(start)
-
-    def now(self) -> float:
-        return self._now
-
-    async def advance(self, seconds: float) -> None:
-        if seconds <= 0:
-            return
-        span = float(seconds) * (1.0 + (1e-12 if self.steps % 2 else 0.0))
-        while self.order:
-            master = self.order[0]
-            try:
-                await self.link.command(master, MAV_CMD_ADVANCE, span)
-            except LinkError:  # a timeout (dead, blacked out) or a refusal (not in lockstep)
-                self.failed_masters.append(self.order.pop(0))
-                continue
-            self.steps += 1
-            self._now += seconds
-            return
-        raise LockstepError(f"no vehicle of the fleet acknowledges lockstep advances (tried {self.failed_masters})")
-
-
-class StationError(SwarmAllocError):
-    """The ground station cannot go on: the link failed, or no vehicle of the mission answers."""
-
-
-class LockstepError(StationError):
-    """The lockstep fleet stopped answering ``advance`` requests."""
 
 
 @dataclass
