@@ -34,11 +34,16 @@ def seed_curves(
 
 
 def mean_curve(curves: Sequence[Sequence[float]]) -> tuple[np.ndarray, np.ndarray]:
-    """Mean and standard deviation per cycle over the curves that reach that cycle (ragged curves)."""
-    length = max((len(c) for c in curves), default=0)
+    """Mean and standard deviation per cycle over the curves that reach that cycle, up to the last cycle that at
+    least half of the curves reach (replays have different numbers of cycles: re-plan triggers add some, and a
+    tail that one seed alone reaches says little)."""
+    if not curves:
+        return np.zeros(0), np.zeros(0)
+    lengths = sorted((len(c) for c in curves), reverse=True)
+    length = lengths[(len(lengths) - 1) // 2]
     grid = np.full((len(curves), length), np.nan)
     for k, curve in enumerate(curves):
-        grid[k, : len(curve)] = curve
+        grid[k, : min(len(curve), length)] = curve[:length]
     with np.errstate(invalid="ignore"):
         counts = np.sum(~np.isnan(grid), axis=0)
         mean = np.where(counts > 0, np.nansum(grid, axis=0) / np.maximum(counts, 1), np.nan)
@@ -60,6 +65,13 @@ def config_rows(
             summaries = [r["report"].get("summary", {}) for r in done]
             curves = seed_curves(study, records, mission.name, config.label)
             mean, _spread = mean_curve(curves)
+            drift = drift_cycle(tasks[0].mission_text) if tasks else None
+            recovered = None
+            if drift is not None and curves and mean.size > drift:
+                from swarm_alloc.bench.learning import rounds_to
+
+                reached = rounds_to(np.where(np.isnan(mean), -np.inf, mean), 0.95, start=drift)
+                recovered = None if reached is None else reached - drift
             rows.append({
                 "mission": mission.name,
                 "config": config.label,
@@ -67,6 +79,8 @@ def config_rows(
                 "finished": len(done),
                 "failed": sum(t.key in failures for t in tasks if t.key not in records),
                 "cycles_to_95": cycles_to([None if math.isnan(v) else float(v) for v in mean]) if curves else None,
+                "drift_at": drift,
+                "cycles_to_recover": recovered,
                 "final_coincidence": _stats([s.get("final_coincidence") for s in summaries]),
                 "final_regret": _stats([s.get("final_regret") for s in summaries]),
                 "cycles": _stats([s.get("cycles") for s in summaries]),
@@ -76,6 +90,14 @@ def config_rows(
                 "wall_s": _stats([r.get("wall_s") for r in done]),
             })
     return rows
+
+
+def drift_cycle(mission_text: str) -> int | None:
+    """The cycle of the mission's first operator drift (``[[operator.drift]] at_cycle``), or None."""
+    import tomllib
+
+    drifts = tomllib.loads(mission_text).get("operator", {}).get("drift", [])
+    return int(drifts[0]["at_cycle"]) if drifts else None
 
 
 def _stats(values: Sequence[Any]) -> tuple[float, float] | None:
@@ -126,14 +148,19 @@ def render_summary(
     ]
     for mission in study.missions:
         parts.append(f"<h2>Mission {esc(mission.name)}</h2>")
+        many = len(study.configurations) > 6
         figure = _coincidence_overlay(plt, study, records, mission.name)
         if figure is not None:
-            parts.append(f"<img alt='coincidence against cycle' src='data:image/png;base64,{_png(figure)}'>")
+            image = f"<img alt='coincidence against cycle' src='data:image/png;base64,{_png(figure)}'>"
+            parts.append(f"<details><summary>all configurations in one plot</summary>{image}</details>" if many
+                         else image)
             plt.close(figure)
         figure = _coincidence_facets(plt, study, records, mission.name)
         if figure is not None:
-            parts.append(f"<details><summary>every seed, per configuration</summary>"
-                         f"<img alt='coincidence per seed' src='data:image/png;base64,{_png(figure)}'></details>")
+            image = f"<img alt='coincidence per seed' src='data:image/png;base64,{_png(figure)}'>"
+            parts.append(f"<p>Coincidence (held-out) against decision cycle: each seed (blue), their mean (black)."
+                         f"</p>{image}" if many else
+                         f"<details><summary>every seed, per configuration</summary>{image}</details>")
             plt.close(figure)
         parts.append(_config_table([r for r in rows if r["mission"] == mission.name]))
         figure = _uploads_plot(plt, [r for r in rows if r["mission"] == mission.name])
@@ -205,7 +232,7 @@ def _coincidence_facets(plt: Any, study: Study, records: Mapping[str, Mapping[st
         return None
     cols = min(4, len(configs))
     rows = math.ceil(len(configs) / cols)
-    figure, grid = plt.subplots(rows, cols, figsize=(3 * cols, 2.2 * rows), sharex=True, sharey=True, squeeze=False)
+    figure, grid = plt.subplots(rows, cols, figsize=(3 * cols, 2.5 * rows), sharex=True, sharey=True, squeeze=False)
     for k, config in enumerate(configs):
         axes = grid[k // cols][k % cols]
         for curve in curves[config]:
@@ -213,7 +240,9 @@ def _coincidence_facets(plt: Any, study: Study, records: Mapping[str, Mapping[st
         if curves[config]:
             mean, _ = mean_curve(curves[config])
             axes.plot(np.arange(1, mean.size + 1), mean, color="black", lw=1.4)
-        axes.set_title(config, fontsize=7)
+        words = config.split(" ")
+        half = (len(words) + 1) // 2
+        axes.set_title(" ".join(words[:half]) + ("\n" + " ".join(words[half:]) if words[half:] else ""), fontsize=7)
         axes.set_ylim(-0.02, 1.02)
         axes.axhline(0.95, color="grey", ls=":", lw=0.8)
         axes.xaxis.set_major_locator(matplotlib_ticker().MaxNLocator(integer=True))
@@ -245,14 +274,21 @@ def _config_table(rows: list[dict[str, Any]]) -> str:
     def ms(value: tuple[float, float] | None, spec: str = ".3f") -> str:
         return "–" if value is None else f"{value[0]:{spec}} ± {value[1]:{spec}}"
 
-    head = ("configuration", "finished / seeds", "failed", "cycles to 95 %", "final coincidence", "final regret",
+    drift = any(r["drift_at"] is not None for r in rows)
+    head = ("configuration", "finished / seeds", "failed", "cycles to 95 %",
+            *(("cycles to recover after the drift",) if drift else ()), "final coincidence", "final regret",
             "cycles", "upload retries", "failed uploads", "lost ratings", "wall s")
     out = ["<table><tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr>"]
     for r in rows:
         reached = "not reached" if r["cycles_to_95"] is None else str(r["cycles_to_95"])
+        recovery = [] if not drift else [
+            "–" if r["drift_at"] is None else
+            f"not reached (drift at {r['drift_at']})" if r["cycles_to_recover"] is None else
+            f"{r['cycles_to_recover']} (drift at {r['drift_at']})"
+        ]
         cells = [
             html.escape(r["config"]), f"{r['finished']} / {r['seeds']}",
-            f"<span class='bad'>{r['failed']}</span>" if r["failed"] else "0", reached,
+            f"<span class='bad'>{r['failed']}</span>" if r["failed"] else "0", reached, *recovery,
             ms(r["final_coincidence"]), ms(r["final_regret"]), ms(r["cycles"], ".1f"), ms(r["upload_retries"], ".1f"),
             ms(r["failed_uploads"], ".1f"), ms(r["ratings_lost"], ".1f"), ms(r["wall_s"], ".1f"),
         ]

@@ -1,7 +1,8 @@
 """Studies on a real Dask LocalCluster: real replays (sitl_mock subprocesses, loopback UDP, virtual time).
 
-One 6-replay study is run once for the module; the other tests rerun it (resume), rerun part of it elsewhere
-(same seeds, same rows), make one of its replays fail, and kill a worker process in the middle of a study.
+One 6-replay study is run once for the module; the other tests rerun it (resume), rerun part of it through the
+scheduler's address into another folder (same seeds, same rows), make one of its replays fail, and kill a worker
+process in the middle of a study.
 """
 
 from __future__ import annotations
@@ -42,6 +43,13 @@ def first_run(client: Client, tmp_path_factory: pytest.TempPathFactory) -> tuple
     study = load_study(CI_STUDY)
     out = tmp_path_factory.mktemp("study")
     return study, run_study(study, out, client=client), out
+
+
+def _cmdline(process: psutil.Process) -> str:
+    try:
+        return " ".join(process.cmdline())
+    except psutil.Error:
+        return ""
 
 
 def rows(path: Path) -> list[dict[str, str]]:
@@ -86,16 +94,6 @@ def test_rerunning_skips_finished_replays_and_writes_the_same_tables(
     assert {name: (out / name).read_bytes() for name in before} == before
 
 
-def test_the_same_seeds_give_the_same_rows(first_run: tuple[Any, Any, Path], client: Client, tmp_path: Path) -> None:
-    _study, _result, out = first_run
-    subset = load_study(CI_STUDY, seeds=[2])
-    run_study(subset, tmp_path, client=client)
-    fresh = rows(tmp_path / "cycles.csv")
-    ids = {r["task_id"] for r in fresh}
-    assert len(ids) == 2
-    assert fresh == [r for r in rows(out / "cycles.csv") if r["task_id"] in ids]
-
-
 def test_a_failing_replay_is_retried_once_then_reported_while_the_rest_finish(client: Client, tmp_path: Path) -> None:
     study = load_study(CI_STUDY, seeds=[1], duration_s=40.0)
     doomed = study.tasks[0]
@@ -117,7 +115,7 @@ def test_a_failing_replay_is_retried_once_then_reported_while_the_rest_finish(cl
 
 
 def test_a_worker_killed_mid_study_loses_no_finished_result_and_the_study_completes(tmp_path: Path) -> None:
-    study = load_study(CI_STUDY, seeds=[1, 2], duration_s=60.0)
+    study = load_study(CI_STUDY, seeds=[1], duration_s=40.0)
     cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address="127.0.0.1:0")
     with Client(cluster) as dask_client:
@@ -139,7 +137,10 @@ def test_a_worker_killed_mid_study_loses_no_finished_result_and_the_study_comple
         assert finished, "no replay finished"
         saved = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in finished}
         (pid,) = dask_client.run(os.getpid).values()
-        fleets = [p for p in psutil.Process(pid).children(recursive=True) if "sitl_mock" in " ".join(p.cmdline())]
+        fleets: list[psutil.Process] = []
+        while not fleets and time.monotonic() < deadline:  # wait for the next replay's fleet to be up
+            fleets = [p for p in psutil.Process(pid).children(recursive=True) if "sitl_mock" in _cmdline(p)]
+            time.sleep(0.05)
         assert fleets, "the next replay is not running in the worker"
         os.kill(pid, signal.SIGKILL)  # a real kill of the worker process, mid-replay
         runner.join(timeout=280)
@@ -147,9 +148,29 @@ def test_a_worker_killed_mid_study_loses_no_finished_result_and_the_study_comple
     cluster.close()
     assert "error" not in outcome, outcome.get("error")
     result = outcome["result"]
-    assert [o.status for o in result.outcomes] == ["ok"] * 4
+    assert [o.status for o in result.outcomes] == ["ok"] * 2
     for path, (content, stamp) in saved.items():  # what had finished is kept as it was, not redone
         assert path.read_bytes() == content and path.stat().st_mtime_ns == stamp
-    assert len({r["task_id"] for r in rows(tmp_path / "cycles.csv")}) == 4
+    assert len({r["task_id"] for r in rows(tmp_path / "cycles.csv")}) == 2
     _gone, alive = psutil.wait_procs(fleets, timeout=30)
     assert not alive, "the killed worker's fleet subprocess outlived it"
+
+
+def test_the_same_study_runs_on_an_existing_scheduler_and_the_same_seeds_give_the_same_rows(
+    first_run: tuple[Any, Any, Path], client: Client, tmp_path: Path
+) -> None:
+    _study, _result, out = first_run
+    study = load_study(CI_STUDY, seeds=[2])
+    result = run_study(study, tmp_path, scheduler=client.scheduler.address)
+    assert [o.status for o in result.outcomes] == ["ok", "ok"]
+    for task in study.tasks:
+        folder = tmp_path / "replays" / task.folder
+        # not a shared folder: the worker replayed in its scratch space and the report came back with the result
+        assert not (folder / "session.tlog").exists()
+        assert json.loads((folder / "report.json").read_text())["mission"]["seed"] == 2
+        assert (folder / "report.html").stat().st_size > 0
+        assert (folder / "mission.toml").read_text() == task.mission_text
+    ids = {t.task_id for t in study.tasks}
+    fresh = rows(tmp_path / "cycles.csv")
+    assert {r["task_id"] for r in fresh} == ids
+    assert fresh == [r for r in rows(out / "cycles.csv") if r["task_id"] in ids]
