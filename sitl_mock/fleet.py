@@ -297,11 +297,11 @@ class Fleet:
         return out + self._through_link(acks(mavlink.MAV_RESULT_ACCEPTED))
 
     def poll(self, wall_now: float) -> list[Out]:
-        """Mission-protocol re-requests and timeouts due at ``wall_now``."""
+        """Mission-protocol re-requests, repeated final ACKs and timeouts due at ``wall_now`` (wall-paced output)."""
         t = self.t
         out: list[Out] = []
         for sysid, autopilot in self.autopilots.items():
-            if autopilot.server.busy and not autopilot.vehicle.dead:
+            if autopilot.server.deadline() is not None and not autopilot.vehicle.dead:
                 out.extend((sysid, m) for m in autopilot.poll(wall_now, t))
         return self._through_link(out)
 

@@ -11,8 +11,10 @@ fence, rally) and runs at most one transfer at a time:
   (ArduPilot flavor: MISSION_ACK MAV_MISSION_INVALID_SEQUENCE first, then carry on; PX4 flavor: an item from
   the future aborts with that error). Silence re-requests the expected item every ``rerequest_s`` (0.2 s: MAVSDK
   needs it on lossy links), ``retries`` times, then gives up with MAV_MISSION_OPERATION_CANCELLED. When the last
-  item arrives again after the final ACK, the ACK is repeated. The final ACK carries ``opaque_id``, a CRC-32 of
-  the stored items (never 0), also reported in MISSION_COUNT on download and MISSION_CURRENT.mission_id.
+  item arrives again after the final ACK, the ACK is repeated; it is also repeated ``FINAL_ACK_REPEATS`` times
+  unasked, ``rerequest_s`` apart, until the ground station sends its next transfer message. The final ACK
+  carries ``opaque_id``, a CRC-32 of the stored items (never 0), also reported in MISSION_COUNT on download and
+  MISSION_CURRENT.mission_id.
 - **download** — MISSION_REQUEST_LIST → MISSION_COUNT → the ground station requests items in any order
   (MISSION_REQUEST_INT → MISSION_ITEM_INT, legacy MISSION_REQUEST → MISSION_ITEM) → its MISSION_ACK ends it.
   The ArduPilot flavor returns item 0 as home and location frames as their non-INT variants (6 → 3),
@@ -60,6 +62,9 @@ RETRIES = 25
 DOWNLOAD_IDLE_S = 5.0
 #: how long the final ACK of an upload is repeated when the last item arrives again, wall s
 FINAL_ACK_MEMORY_S = 5.0
+#: unasked repeats of an upload's final ACK, REREQUEST_S apart (MAVSDK never re-sends the last item, so a lost
+#: final ACK would end its upload in a timeout); cancelled by the next transfer message of that ground station
+FINAL_ACK_REPEATS = 2
 #: default store capacities, items per mission type
 DEFAULT_CAPACITY = {MISSION: 1000, FENCE: 128, RALLY: 32}
 
@@ -102,6 +107,8 @@ class _FinalAck:
     last_seq: int
     opaque_id: int
     until: float
+    next_repeat: float
+    repeats_left: int = FINAL_ACK_REPEATS
 
 
 @dataclass
@@ -162,6 +169,8 @@ class MissionServer:
             times.append(self._upload.last_rx + self.rerequest_s)
         if self._download is not None:
             times.append(self._download.last_rx + DOWNLOAD_IDLE_S)
+        if self._final is not None and self._final.repeats_left > 0:
+            times.append(self._final.next_repeat)
         return min(times) if times else None
 
     def poll(self, now: float) -> list[Any]:
@@ -182,6 +191,11 @@ class MissionServer:
         if download is not None and now >= download.last_rx + DOWNLOAD_IDLE_S:
             self.counters.timeouts += 1
             self._download = None
+        final = self._final
+        if final is not None and final.repeats_left > 0 and now >= final.next_repeat:
+            final.repeats_left -= 1
+            final.next_repeat = now + self.rerequest_s
+            out.append(self._ack(final.partner, mavlink.MAV_MISSION_ACCEPTED, final.mission_type, final.opaque_id))
         return out
 
     def handle(self, msg: Any, now: float) -> list[Any]:
@@ -191,6 +205,9 @@ class MissionServer:
         handler = self._HANDLERS.get(kind)
         if handler is None:
             return []
+        final = self._final
+        if final is not None and final.partner == partner and kind not in ("MISSION_ITEM_INT", "MISSION_ITEM"):
+            final.repeats_left = 0  # the ground station has moved on: it got the ACK
         return handler(self, msg, partner, now)
 
     # ------------------------------------------------------------------------------------------------ helpers
@@ -275,7 +292,8 @@ class MissionServer:
         self.counters.uploads += 1
         opaque = self.ids[mission_type]
         if items:
-            self._final = _FinalAck(partner, mission_type, len(items) - 1, opaque, now + FINAL_ACK_MEMORY_S)
+            self._final = _FinalAck(partner, mission_type, len(items) - 1, opaque, now + FINAL_ACK_MEMORY_S,
+                                    now + self.rerequest_s)
         return [self._ack(partner, mavlink.MAV_MISSION_ACCEPTED, mission_type, opaque)]
 
     # ------------------------------------------------------------------------------------------------ download

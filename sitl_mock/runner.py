@@ -187,14 +187,18 @@ class FleetRunner:
 
     # ------------------------------------------------------------------------------------------------ output
 
-    def send(self, outs: list[tuple[int, Any]], now: float) -> None:
-        """Pack and send the fleet's output (blackouts were applied by the fleet at emission time)."""
+    def send(self, outs: list[tuple[int, Any]], now: float, wall_paced: bool = False) -> None:
+        """Pack and send the fleet's output (blackouts were applied by the fleet at emission time).
+
+        ``wall_paced`` output (mission-protocol re-requests and repeats, timed by the wall clock) and answers to
+        TIMESYNC draw their faults from the periodic stream, so they cannot shift the fate of the rest.
+        """
         for sysid, message in outs:
             endpoint = self.by_sysid[sysid]
             encoder = self.encoders[sysid]
             data = message.pack(encoder)
             encoder.seq = (encoder.seq + 1) % 256
-            periodic = message.get_type() == "TIMESYNC"  # answers to wall-paced requests
+            periodic = wall_paced or message.get_type() == "TIMESYNC"
             for datagram in endpoint.downlink.submit(data, now, periodic):
                 self._sendto(endpoint, datagram)
 
@@ -312,7 +316,7 @@ class FleetRunner:
                 break
             deadline = fleet.deadline()
             if deadline is not None and now >= deadline:
-                self.send(fleet.poll(now), now)
+                self.send(fleet.poll(now), now, wall_paced=True)
             for endpoint in self.endpoints:  # held (delayed, reordered) packets whose time has come
                 if (d := endpoint.downlink.deadline()) is not None and d <= now:
                     for datagram in endpoint.downlink.due(now):

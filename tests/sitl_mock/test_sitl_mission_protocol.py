@@ -94,7 +94,7 @@ def test_upload_rerequests_after_silence_then_gives_up_and_keeps_the_old_mission
     server.handle(wire(M.MAVLink_mission_count_message(1, 1, 3, 0)), 10.0)
     server.handle(wire(item_int(0)), 10.0)
     now, rerequests = 10.0, 0
-    while server.busy:
+    while server.deadline() is not None:
         deadline = server.deadline()
         assert deadline is not None and deadline > now
         now = deadline
@@ -124,6 +124,20 @@ def test_final_ack_is_repeated_when_the_last_item_arrives_again() -> None:
     (again,) = server.handle(wire(item_int(2)), 0.5)
     assert again.get_type() == "MISSION_ACK" and again.type == M.MAV_MISSION_ACCEPTED
     assert len(server.stores[0]) == 3
+
+
+def test_final_ack_is_repeated_twice_unasked_until_the_ground_station_moves_on() -> None:
+    server = MissionServer(1)
+    upload(server, 3)
+    repeats = []
+    now = 0.0
+    while (deadline := server.deadline()) is not None:
+        now = deadline
+        repeats += server.poll(now)
+    assert [(m.get_type(), m.type) for m in repeats] == [("MISSION_ACK", M.MAV_MISSION_ACCEPTED)] * 2
+    upload(server, 3, now=10.0)
+    server.handle(wire(M.MAVLink_mission_request_list_message(1, 1, 0)), 10.1)  # the next transfer: no repeats
+    assert all(m.get_type() != "MISSION_ACK" for m in server.poll(10.5))
 
 
 @pytest.mark.parametrize(("frame", "command", "result"), [
