@@ -325,6 +325,14 @@ class GroundLink:
         """A snapshot of one vehicle; ``UnknownVehicle`` if it was never heard."""
         return self._state(sysid).snapshot()
 
+    def add_peer(self, host: str, port: int) -> None:
+        """Reach out to a vehicle that listens (e.g. a SITL on a known UDP port): it is sent our HEARTBEAT now
+        and every period, and answers to it. Only for ``udpin`` links (the others have their one peer)."""
+        if self._transport is None or self._transport.endpoint.kind != "udpin":
+            raise LocalProtocolError(f"add_peer needs an open udpin link, not {self.url!r}")
+        self._transport.remember((host, port))
+        self._send_heartbeat((host, port))
+
     def events(self) -> EventStream:
         """Subscribe to the event stream (``async for event in link.events(): …``)."""
         stream = EventStream(self, self._event_queue_size)

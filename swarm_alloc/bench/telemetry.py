@@ -19,8 +19,6 @@ import json
 import time
 from typing import Any
 
-from swarm_alloc.bench.upload import DEFAULT_FLEET_CMD, fleet
-
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicles", type=int, default=10, help="vehicles in the fleet, default 10")
@@ -28,14 +26,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--messages", type=int, default=200_000, help="messages per timed run, default 200000")
     parser.add_argument("--reps", type=int, default=5, help="timed runs per contender (best kept), default 5")
     parser.add_argument("--flavor", choices=("px4", "ardupilot"), default="px4", help="sitl_mock flavor")
-    parser.add_argument("--fleet-cmd", default=DEFAULT_FLEET_CMD,
-                        help="command starting the vehicles; {python} {n} {port} {flavor} are filled in")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
 
 
 async def record(args: argparse.Namespace) -> list[tuple[bytes, tuple[str, int]]]:
     """The datagrams the fleet sends to a fresh UDP port in ``args.record_s`` seconds, with their sources."""
     from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+    from sitl_mock.process import start_fleet
 
     loop = asyncio.get_running_loop()
     datagrams: list[tuple[bytes, tuple[str, int]]] = []
@@ -59,12 +57,12 @@ async def record(args: argparse.Namespace) -> list[tuple[bytes, tuple[str, int]]
     transport, _ = await loop.create_datagram_endpoint(Recorder, local_addr=("127.0.0.1", 0))
     try:
         port = transport.get_extra_info("sockname")[1]
-        with fleet(args.fleet_cmd, args.vehicles, port, args.flavor):
+        with start_fleet(["--drones", str(args.vehicles), "--gcs", f"127.0.0.1:{port}", "--flavor", args.flavor,
+                          "--status-s", "0"]):
             end = loop.time() + 30
             while not datagrams and loop.time() < end:
                 await asyncio.sleep(0.05)
-            datagrams.clear()
-            await asyncio.sleep(args.record_s)
+            await asyncio.sleep(args.record_s)  # from the first datagram on: the vehicles' first HEARTBEATs too
     finally:
         transport.close()
     return datagrams
@@ -109,8 +107,10 @@ def _time_dict(datagrams: list[tuple[bytes, tuple[str, int]]], rounds: int) -> f
 def _time_link(datagrams: list[tuple[bytes, tuple[str, int]]], rounds: int) -> tuple[float, int]:
     from link import GroundLink
 
-    gl = GroundLink("udpin:127.0.0.1:0")  # not opened: only its receive path runs
+    gl = GroundLink("udpin:127.0.0.1:0", lost_after_s=1e9)  # not opened: only its receive path runs
     ingest = gl.on_datagram
+    for data, address in datagrams:  # untimed: the vehicles become known, as in a running station
+        ingest(data, address)
     start = time.perf_counter()
     for _ in range(rounds):
         for data, address in datagrams:

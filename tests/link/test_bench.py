@@ -1,0 +1,35 @@
+"""The upload and telemetry benchmarks run end to end (tiny sizes) and report what they promise."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+pytestmark = pytest.mark.timeout(180)
+
+
+def _bench(*args: str) -> dict[str, object]:
+    out = subprocess.run([sys.executable, "-m", "swarm_alloc", "bench", *args, "--json"], capture_output=True,
+                         text=True, timeout=170, check=True).stdout
+    result: dict[str, object] = json.loads(out[out.index("{"):])
+    return result
+
+
+def test_bench_upload_times_all_three_stations_on_every_case() -> None:
+    result = _bench("upload", "--reps", "1", "--vehicles", "2")
+    medians = result["median_s"]
+    assert isinstance(medians, dict) and set(medians) == {"link", "mavsdk", "pymavlink"}
+    for times in medians.values():
+        assert set(times) == {"1x20", "1x200", "2x200"} and all(t > 0 for t in times.values())
+    ratios = result["ratios"]
+    assert isinstance(ratios, dict) and set(ratios) == {"link/mavsdk", "link/pymavlink"}
+
+
+def test_bench_telemetry_compares_the_ingest_path_with_the_raw_parser() -> None:
+    result = _bench("telemetry", "--vehicles", "2", "--record-s", "1.5", "--messages", "3000", "--reps", "1")
+    rates = result["messages_per_s"]
+    assert isinstance(rates, dict) and set(rates) == {"raw parse_buffer", "pymavlink + dict", "link"}
+    assert result["vehicles_in_state"] == 2 and all(r > 0 for r in rates.values())
