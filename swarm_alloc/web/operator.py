@@ -158,6 +158,7 @@ class WebOperator:
         future: asyncio.Future[Answer | None] = asyncio.get_running_loop().create_future()
         self.pending = PendingReview(review, future)
         self._notify()
+        self.say(f"cycle {review.cycle}: waiting for your rating in the console")
         try:
             if self.rating_timeout_s is None:
                 return await future

@@ -301,6 +301,7 @@ function drawEvents() {
 
 function render() {
   if (!layout || !state) return;
+  document.title = (state.review ? `● rate cycle ${state.review.cycle} · ` : "") + `swarm-alloc · ${layout.name}`;
   $("t").textContent = fmt(state.t, 0);
   $("cycle").textContent = state.cycle;
   const pause = $("pause");
