@@ -13,6 +13,7 @@ from __future__ import annotations
 import asyncio
 import collections
 import contextlib
+import logging
 import os
 import time
 from collections.abc import Callable, Sequence
@@ -57,6 +58,8 @@ from link.tlog import TlogWriter
 from link.transports import Address, Transport, open_transport
 
 __all__ = ["EventStream", "GroundLink"]
+
+_log = logging.getLogger("link")
 
 _HEARTBEAT = mavlink.MAVLINK_MSG_ID_HEARTBEAT
 _MISSION_IDS = frozenset(
@@ -259,6 +262,8 @@ class GroundLink:
         )
         self._closed = False
         self.transport_error: Exception | None = None
+        #: messages whose handling raised (logged and skipped; the link goes on)
+        self.handler_errors = 0
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -599,14 +604,24 @@ class GroundLink:
             self._transport.remember(address)
         dispatch = self._dispatch
         for message in messages:
-            dispatch(message, address, now)
+            try:
+                dispatch(message, address, now)
+            except Exception:  # a handler that fails on odd content is logged; the link goes on
+                self._handler_failed(message)
 
     def on_stream(self, data: bytes) -> None:
         """Transport callback: bytes from a stream (TCP, serial)."""
         now = self._clock.now()
         dispatch = self._dispatch
         for message in self._codec.decode_stream(data):
-            dispatch(message, None, now)
+            try:
+                dispatch(message, None, now)
+            except Exception:  # a handler that fails on odd content is logged; the link goes on
+                self._handler_failed(message)
+
+    def _handler_failed(self, message: Message) -> None:
+        self.handler_errors += 1
+        _log.exception("link: handling %s from system %s failed", message.get_type(), message.get_srcSystem())
 
     def on_closed(self, error: Exception | None) -> None:
         """Transport callback: the transport closed (TCP peer gone, serial unplugged)."""
