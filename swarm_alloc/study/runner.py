@@ -116,21 +116,20 @@ def run_study(
     todo = [t for t in study.tasks if t.key not in records]
     failures: dict[str, dict[str, Any]] = {}
     worker_count = 0
-    if todo:
-        shared = shared_folder if shared_folder is not None else scheduler is None or client is not None
-        with _cluster(client, scheduler, workers) as dask_client, _Progress(progress, len(study.tasks)) as bar:
-            worker_count = len(dask_client.scheduler_info().get("workers", {}))
-            bar.skipped(len(outcomes))
-            for outcome in _run_tasks(dask_client, study, todo, out_dir, shared, records, failures, bar):
-                outcomes[outcome.task.key] = outcome
-                if on_outcome is not None:
-                    on_outcome(outcome)
-    _write_failures(out_dir, failures)
-    from swarm_alloc.study.summary import write_summary
-    from swarm_alloc.study.table import write_tables
-
-    tables = write_tables(study, out_dir, records, failures)
-    html = write_summary(study, out_dir, records, failures)
+    try:
+        if todo:
+            shared = shared_folder if shared_folder is not None else scheduler is None or client is not None
+            with _cluster(client, scheduler, workers) as dask_client, _Progress(progress, len(study.tasks)) as bar:
+                worker_count = len(dask_client.scheduler_info().get("workers", {}))
+                bar.skipped(len(outcomes))
+                for outcome in _run_tasks(dask_client, study, todo, out_dir, shared, records, failures, bar):
+                    outcomes[outcome.task.key] = outcome
+                    if on_outcome is not None:
+                        on_outcome(outcome)
+    except KeyboardInterrupt:  # what has finished is on disk: leave the tables of it, then stop
+        _write_outputs(study, out_dir, records, failures)
+        raise
+    tables, html = _write_outputs(study, out_dir, records, failures)
     ordered = [outcomes[t.key] for t in study.tasks if t.key in outcomes]
     return StudyResult(out_dir, ordered, tables, html, time.perf_counter() - started, worker_count,
                        [o for o in ordered if o.status == "failed"])
@@ -214,6 +213,16 @@ def _save_result(out_dir: Path, task: TaskSpec, outcome: dict[str, Any], attempt
     partial.write_text(json.dumps(record, sort_keys=True) + "\n", encoding="utf-8")
     os.replace(partial, path)
     return record
+
+
+def _write_outputs(
+    study: Study, out_dir: Path, records: dict[str, dict[str, Any]], failures: dict[str, dict[str, Any]]
+) -> tuple[dict[str, Path], Path]:
+    from swarm_alloc.study.summary import write_summary
+    from swarm_alloc.study.table import write_tables
+
+    _write_failures(out_dir, failures)
+    return write_tables(study, out_dir, records, failures), write_summary(study, out_dir, records, failures)
 
 
 def _write_failures(out_dir: Path, failures: dict[str, dict[str, Any]]) -> None:
