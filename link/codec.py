@@ -190,7 +190,14 @@ def mode_name(heartbeat: Message) -> str:
     from pymavlink import mavutil
 
     name: str = mavutil.mode_string_v10(heartbeat)
+    if name == "UNKNOWN" and heartbeat.autopilot == mavlink.MAV_AUTOPILOT_PX4:  # modes pymavlink does not name
+        main, sub = (heartbeat.custom_mode >> 16) & 0xFF, (heartbeat.custom_mode >> 24) & 0xFF
+        name = _PX4_EXTRA_MODES.get((main, sub), f"PX4({main},{sub})")
     return name
+
+
+#: PX4 (main, sub) modes missing from pymavlink's table (px4_custom_mode.h)
+_PX4_EXTRA_MODES = {(4, 1): "READY", (4, 9): "PRECLAND", (4, 10): "VTOL_TAKEOFF", (0, 0): "NONE"}
 
 
 def mode_command_params(autopilot: int, vehicle_type: int, name: str) -> tuple[float, float, float] | None:
