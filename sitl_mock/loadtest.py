@@ -24,8 +24,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--drones", type=int, default=100)
     parser.add_argument("--rate", type=float, default=5.0, help="GLOBAL_POSITION_INT rate, Hz")
     parser.add_argument("--seconds", type=float, default=20.0, help="wall seconds to run")
+    parser.add_argument("--in-memory", action="store_true",
+                        help="instead: step the fleet without sockets through 60 virtual s (lockstep speed)")
     parser.add_argument("extra", nargs="*", help="more sitl_mock options (after --)")
     args = parser.parse_args(argv)
+    if args.in_memory:
+        return _in_memory(args.drones, args.rate)
     sink = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sink.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     sink.bind(("127.0.0.1", 0))
@@ -62,6 +66,25 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"= {100 * cpu / wall:.0f} % of one core; sink got {received / wall:.0f} msg/s; exit {status}\n"
         f"last status: {last}\n")
     return 0 if status == 0 else 1
+
+
+def _in_memory(drones: int, rate: float) -> int:
+    """CPU time of 60 virtual seconds of flying vehicles, physics and telemetry built, nothing packed or sent."""
+    from sitl_mock.fleet import Fleet, FleetOptions
+    from sitl_mock.scenario import scenario_from_options
+
+    scenario = scenario_from_options(sysids=list(range(1, drones + 1)), demand=[20, 20])
+    fleet = Fleet(scenario, FleetOptions(lockstep=True, position_rate_hz=rate))
+    fleet.start()
+    for autopilot in fleet.autopilots.values():
+        autopilot.vehicle.arm()
+        autopilot.vehicle.takeoff(autopilot.vehicle.spec.home_alt + 20)
+    start = time.process_time()
+    messages = len(fleet.advance(60.0))
+    cpu = time.process_time() - start
+    sys.stdout.write(f"{drones} vehicles, position {rate:g} Hz: 60 virtual s in {cpu:.2f} CPU s "
+                     f"({60 / cpu:.0f}x real time), {messages} messages built (not packed, not sent)\n")
+    return 0
 
 
 if __name__ == "__main__":
