@@ -247,7 +247,7 @@ class GroundLink:
         self._event_queue_size = event_queue_size
         self._transport: Transport | None = None
         self._states: dict[int, VehicleState] = {}
-        self._addresses: dict[int, dict[Address, float]] = {}
+        self._addresses: dict[int, dict[Address, list[float]]] = {}  # sysid → address → [first, last] heard
         self._identities: dict[int, dict[tuple[int, int], float]] = {}
         self._duplicates_reported: dict[int, frozenset[str]] = {}
         self._locks: dict[int, asyncio.Lock] = {}
@@ -701,8 +701,16 @@ class GroundLink:
         window = self.lost_after_s
         if address is not None:
             seen = self._addresses.setdefault(sysid, {})
-            seen[address] = now
-            names = frozenset(f"{host}:{port}" for (host, port), t in seen.items() if now - t < window)
+            span = seen.setdefault(address, [now, now])
+            span[1] = now
+            for old in [a for a, (_, last) in seen.items() if now - last >= window]:
+                del seen[old]
+            # two senders at once, not a vehicle that came back on a new port: the older address is still heard
+            # after the newest one appeared
+            newest_first = max(first for first, _ in seen.values())
+            names = frozenset(f"{host}:{port}" for (host, port) in seen)
+            if not any(last > newest_first for first, last in seen.values() if first < newest_first):
+                names = frozenset()
         else:
             identities = self._identities.setdefault(sysid, {})
             identities[(message.autopilot, message.type)] = now

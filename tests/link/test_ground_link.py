@@ -146,12 +146,19 @@ async def test_telemetry_view_and_events_from_a_vehicle(udp_peer: Any, wait_unti
 async def test_two_vehicles_with_one_system_id_are_reported(udp_peer: Any, wait_until: Any) -> None:
     async with GroundLink("udpin:127.0.0.1:0") as gl:
         events = gl.events()
-        async with udp_peer(gl.local_port, 5) as a, udp_peer(gl.local_port, 5) as b:
+        async with udp_peer(gl.local_port, 5) as a, udp_peer(gl.local_port, 5) as b, \
+                udp_peer(gl.local_port, 6) as c, udp_peer(gl.local_port, 6) as c_rebooted:
+            c.heartbeat()  # a vehicle that comes back from another port is not a duplicate
+            await gl.wait_vehicle(6, 5)
+            c_rebooted.heartbeat()
+            c_rebooted.heartbeat()
             a.heartbeat()
+            await gl.wait_vehicle(5, 5)
             b.heartbeat()
+            a.heartbeat()  # both keep sending
             await wait_until(lambda: any(isinstance(e, DuplicateSystemId) for e in list(events._queue)))
-            duplicate = next(e for e in events.pending() if isinstance(e, DuplicateSystemId))
-            assert duplicate.sysid == 5 and len(duplicate.addresses) == 2
+            duplicates = [e for e in events.pending() if isinstance(e, DuplicateSystemId)]
+            assert [d.sysid for d in duplicates] == [5] and len(duplicates[0].addresses) == 2
 
 
 async def test_an_upload_to_a_silent_vehicle_can_be_cancelled(udp_peer: Any, make_waypoints: Any,
