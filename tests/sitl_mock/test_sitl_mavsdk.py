@@ -133,6 +133,11 @@ async def test_mavsdk_mission_round_trip_survives_10_percent_loss(station: Calla
             raise AssertionError("three failed round trips at 10 % loss")
         assert failures <= 1, f"{failures} failed round trips"
         assert [fields(i) for i in downloaded] == [fields(i) for i in items]
+        telemetry = TelemetryAsync(system)
+        position = await asyncio.wait_for(first_valid_position(telemetry), 10)
+        assert position.latitude_deg == pytest.approx(HOME_LAT, abs=1e-6)
+        battery = await asyncio.wait_for(first_battery(telemetry), 10)
+        assert battery.remaining_percent == pytest.approx(100.0)
         status = fleet.status_lines
     assert fleet.returncode == 0
     assert status, "no status line"
