@@ -489,8 +489,8 @@ class MissionClear(_Machine):
             return Step((), self.deadline)
         if message._header.msgId != _ACK or not self.peer.accepts(message):
             return self._wait()
-        if message.mission_type != self.mission_type:
-            return self._wait()
+        if self.mission_type != mavlink.MAV_MISSION_TYPE_ALL and message.mission_type != self.mission_type:
+            return self._wait()  # (the ACK of a clear of all types may name any type)
         if message.type == _ACCEPTED:
             self.state = State.DONE
             self.deadline = None

@@ -122,3 +122,25 @@ async def test_a_signed_fleet_talks_only_with_the_right_key(wait_until: Any) -> 
             assert gl.stats().bad_signatures == 0
             await wait_until(lambda: wrong.stats().bad_signatures >= 4)
             assert wrong.vehicles() == {}
+
+
+async def test_fence_and_rally_types_and_clear() -> None:
+    async with GroundLink("udpin:127.0.0.1:0") as gl:
+        with sitl_process.start_fleet(["--drones", "1", "--gcs", f"127.0.0.1:{gl.local_port}", "--status-s", "0"]):
+            await gl.wait_vehicle(1, 30)
+            corners = [(47.39, 8.54), (47.40, 8.54), (47.40, 8.55), (47.39, 8.55)]
+            fence = [MissionItem(i, mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION,
+                                 param1=4, x=round(lat * 1e7), y=round(lon * 1e7), mission_type=1)
+                     for i, (lat, lon) in enumerate(corners)]
+            rally = [MissionItem(0, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mavlink.MAV_CMD_NAV_RALLY_POINT,
+                                 x=473950000, y=85450000, z=30, mission_type=2)]
+            mission = [MissionItem.waypoint(0, 47.395, 8.545, 20, current=1)]
+            await gl.upload_mission(1, fence, mission_type=1, verify=True)
+            await gl.upload_mission(1, rally, mission_type=2, verify=True)
+            await gl.upload_mission(1, mission, verify=True)
+            await gl.clear_mission(1, mission_type=1)
+            assert await gl.download_mission(1, mission_type=1) == []
+            assert len(await gl.download_mission(1, mission_type=2)) == 1  # the others stay
+            assert len(await gl.download_mission(1)) == 1
+            await gl.clear_mission(1, mission_type=255)
+            assert await gl.download_mission(1) == [] and await gl.download_mission(1, mission_type=2) == []
