@@ -36,6 +36,8 @@ STEP_BUDGET_S = 0.05
 MAX_SLEEP_S = 0.2
 #: peers remembered per vehicle
 MAX_PEERS = 8
+#: receive buffer asked for each socket, bytes
+RECEIVE_BUFFER_BYTES = 1 << 20
 #: wall-paced traffic of a ground station (and our answers): its own fault stream, not in the summary's counts
 PERIODIC_TYPES = frozenset({"HEARTBEAT", "TIMESYNC", "SYSTEM_TIME", "PING", "RADIO_STATUS"})
 
@@ -131,6 +133,8 @@ class FleetRunner:
 
     def _socket(self, port: int) -> socket.socket:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        with contextlib.suppress(OSError):  # room for a ground station's bursts (the kernel may cap it)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RECEIVE_BUFFER_BYTES)
         sock.bind((self.config.listen[0] if self.config.listen else self.config.bind_host, port))
         sock.setblocking(False)
         return sock
