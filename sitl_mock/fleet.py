@@ -17,7 +17,9 @@ the id in ``result_param2``. Without an id, a request with ``confirmation`` > 0 
 as the last advance is taken for a retransmission of it. Without lockstep the command is refused
 (MAV_RESULT_DENIED). Mission-protocol messages and all other commands are answered at once in every mode.
 A ground station that needs heartbeats while time stands still can ask for ``--keepalive-s`` (wall-clock
-heartbeats outside the fault model and the summary).
+heartbeats outside the fault model and the summary). A span's telemetry leaves in one burst (about 12 messages
+per vehicle and virtual second at the default rates): a receiver with a small socket buffer loses part of a long
+span, so advance a few seconds at a time or enlarge its SO_RCVBUF.
 
 **Sensed demand**: every ``1 / sensors.rate_hz`` virtual s each live vehicle sends, for each class k it senses,
 NAMED_VALUE_FLOAT ``name = f"demand.{k}"`` (k ≤ 999 fits the 10 characters), ``value`` = the open units of class
