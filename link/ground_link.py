@@ -124,7 +124,7 @@ class _Driver:
             if self._timer is not None:
                 self._timer.cancel()
             self._deadline = deadline
-            self._timer = self.loop.call_later(max(deadline - self.link._clock.now(), 0.001), self._on_timer)
+            self._timer = self.loop.call_later(max(deadline - self.link._clock.now(), 0.005), self._on_timer)
 
     def _on_timer(self) -> None:
         self._timer = None
@@ -303,7 +303,7 @@ class GroundLink:
         for waiters in self._waiters.values():
             for future in waiters:
                 if not future.done():
-                    future.cancel()
+                    future.set_exception(LinkError("the link was closed while waiting for a vehicle"))
         for stream in list(self._streams):
             stream._end()
         if self._transport is not None:
