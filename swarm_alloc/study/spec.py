@@ -10,6 +10,8 @@ A study file (TOML, ``schema = "swarm-alloc/study"``, version 1)::
     seeds = [1, 2, 3]                    # or { first = 1, count = 10 }
     duration_s = 600                     # optional: replay only the first S s of mission time
     retries = 1                          # a failed replay is tried this many more times (default 1)
+    timeout_s = 900                      # optional: a replay still running after this many wall seconds has
+                                         # its fleet stopped, so that it fails (and is retried) instead of hanging
 
     [set]                                # overrides for every replay: mission-file fields, dotted
     "timing.decision_period_s" = 30.0
@@ -46,7 +48,7 @@ import math
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -95,6 +97,7 @@ class TaskSpec:
     seed: int
     duration_s: float | None
     mission_text: str
+    timeout_s: float | None = None
 
     @property
     def folder(self) -> str:
@@ -116,6 +119,7 @@ class Study:
     duration_s: float | None
     retries: int
     tasks: tuple[TaskSpec, ...] = field(default=(), repr=False)
+    timeout_s: float | None = None
 
 
 # ------------------------------------------------------------------------------------------------ reading
@@ -149,8 +153,8 @@ def parse_study(
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as error:
         raise InputFileError(path, "", f"valid TOML ({error})") from None
-    known = ("schema", "version", "name", "description", "missions", "seeds", "duration_s", "retries", "set",
-             "grid", "variants")
+    known = ("schema", "version", "name", "description", "missions", "seeds", "duration_s", "retries", "timeout_s",
+             "set", "grid", "variants")
     for key in data:
         if key not in known:
             raise InputFileError(path, key, "a known key (one of " + ", ".join(known) + ")", key)
@@ -171,13 +175,20 @@ def parse_study(
     retries = data.get("retries", 1)
     if isinstance(retries, bool) or not isinstance(retries, int) or not 0 <= retries <= 10:
         raise InputFileError(path, "retries", "an integer in [0, 10]", retries)
+    timeout = data.get("timeout_s")
+    if timeout is not None and (isinstance(timeout, bool) or not isinstance(timeout, int | float)
+                                or not math.isfinite(timeout) or timeout <= 0):
+        raise InputFileError(path, "timeout_s", "a number > 0 (wall seconds per replay)", timeout)
     fixed = _read_table(path, "set", data.get("set", {}))
     axes = _read_grid(path, data.get("grid", {}))
     variants = _read_variants(path, data.get("variants", []))
     configurations = _configurations(fixed, axes, variants)
     axis_names = tuple(["variant"] if variants else []) + tuple(name for name, _values in axes)
     tasks = _tasks(path, missions, configurations, seed_list, duration, fixed, axes, variants)
-    return Study(path, name, description, missions, seed_list, configurations, axis_names, duration, retries, tasks)
+    if timeout is not None:
+        tasks = tuple(replace(t, timeout_s=float(timeout)) for t in tasks)
+    return Study(path, name, description, missions, seed_list, configurations, axis_names, duration, retries, tasks,
+                 None if timeout is None else float(timeout))
 
 
 def _read_missions(path: str, value: Any, base: Path) -> tuple[MissionSource, ...]:

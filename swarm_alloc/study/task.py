@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import socket
 import tempfile
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -57,6 +58,40 @@ def run_task(spec: TaskSpec, folder: str | None) -> dict[str, Any]:
     return outcome
 
 
+class _Watchdog:
+    """After ``timeout_s`` wall seconds, stop the fleet subprocesses of the replay writing into ``folder`` (this
+    worker's children whose command line names it), so that a stuck replay fails instead of hanging its worker."""
+
+    def __init__(self, timeout_s: float | None, folder: Path) -> None:
+        self.timeout_s = timeout_s
+        self.folder = str(folder)
+        self.fired = False
+        self._done = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def __enter__(self) -> _Watchdog:
+        if self.timeout_s is not None:
+            self._thread = threading.Thread(target=self._watch, name="replay-watchdog", daemon=True)
+            self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._done.set()
+
+    def _watch(self) -> None:
+        if self._done.wait(self.timeout_s):
+            return
+        import psutil  # type: ignore[import-untyped]
+
+        self.fired = True
+        for child in psutil.Process().children(recursive=True):
+            try:
+                if self.folder in " ".join(child.cmdline()):
+                    child.kill()
+            except psutil.Error:
+                continue
+
+
 def _replay(spec: TaskSpec, folder: Path) -> dict[str, Any]:
     from swarm_alloc.replay import run_replay
     from swarm_alloc.report import _clean
@@ -68,7 +103,14 @@ def _replay(spec: TaskSpec, folder: Path) -> dict[str, Any]:
     folder.mkdir(parents=True, exist_ok=True)
     mission_path = folder / "mission.toml"
     mission_path.write_text(spec.mission_text, encoding="utf-8")
-    result = run_replay(str(mission_path), seed=spec.seed, out_dir=folder, duration=spec.duration_s,
-                        progress=False)
+    with _Watchdog(spec.timeout_s, folder) as watchdog:
+        try:
+            result = run_replay(str(mission_path), seed=spec.seed, out_dir=folder, duration=spec.duration_s,
+                                progress=False)
+        except Exception as error:
+            if watchdog.fired:
+                raise TimeoutError(f"the replay was still running after {spec.timeout_s:g} s (timeout_s): its fleet "
+                                   f"was stopped ({type(error).__name__}: {error})") from error
+            raise
     report: dict[str, Any] = _clean(result.report)
     return report

@@ -152,3 +152,12 @@ def test_shipped_studies_load(path: Path) -> None:
     s = load_study(path)
     assert s.tasks
     assert tomllib.loads(path.read_text())["name"] == s.name
+
+
+def test_timeout_is_read_and_does_not_change_what_a_task_is() -> None:
+    plain = study("")
+    timed = study("timeout_s = 600\n")
+    assert timed.timeout_s == 600.0 and all(t.timeout_s == 600.0 for t in timed.tasks)
+    assert [t.key for t in plain.tasks] == [t.key for t in timed.tasks]  # finished results stay valid
+    with pytest.raises(InputFileError, match="timeout_s"):
+        study("timeout_s = 0\n")
