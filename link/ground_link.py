@@ -686,8 +686,8 @@ class GroundLink:
         previous_mode, mode, previous_armed = state.heartbeat(message, now)
         if not state.connected:
             state.connected = True
-            reconnected = bool(previous_mode)
-            self._emit(VehicleFound(sysid, now, component, message.autopilot, message.type, address, reconnected))
+            self._emit(VehicleFound(sysid, now, component, message.autopilot, message.type, address, state.seen))
+            state.seen = True
             self._send_heartbeat(address)
             for future in self._waiters.pop(sysid, []):
                 if not future.done():

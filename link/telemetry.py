@@ -79,6 +79,7 @@ class VehicleState:
         self.autopilot = mavlink.MAV_AUTOPILOT_INVALID
         self.vehicle_type = 0
         self.connected = False
+        self.seen = False  # connected at least once before
         self.last_heartbeat = now
         self.base_mode = 0
         self.custom_mode = -1

@@ -138,8 +138,10 @@ async def test_telemetry_view_and_events_from_a_vehicle(udp_peer: Any, wait_unti
             await wait_until(lambda: not gl.telemetry(3).connected, timeout=3)
             peer.heartbeat()
             await wait_until(lambda: gl.telemetry(3).connected)
-        kinds = [type(e) for e in events.pending()]
+        seen = events.pending()
+        kinds = [type(e) for e in seen]
         assert kinds.count(VehicleFound) == 2 and kinds.count(VehicleLost) == 1
+        assert [e.reconnected for e in seen if isinstance(e, VehicleFound)] == [False, True]
         assert kinds.count(MissionItemReached) == 1 and StatusText in kinds
 
 
