@@ -8,13 +8,15 @@ fake clock. Replies are filtered by source (the vehicle's system and component) 
 Upload (MISSION_COUNT → MISSION_REQUEST[_INT] n → MISSION_ITEM_INT n → MISSION_ACK)::
 
     COUNTING ──request 0──▶ SENDING ──ACK ACCEPTED after the last item──▶ DONE
-       │ ▲ NO_SPACE while the autopilot is starting: resend COUNT later     │
-       └─┴─ timeout: resend COUNT (≤ MAX_RETRIES)     timeout: resend the last item (≤ ITEM_RETRIES)
+     │  ▲ ▲                   │  │
+     │  │ └── 1.5 s silent ───┘  └── 250 ms silent: resend the last item
+     │  └── NO_SPACE while the autopilot is starting: resend COUNT after 1 s
+     └── 500 ms unanswered: resend COUNT          (any state: retries spent → FAILED; cancel → CANCELLED)
 
 Timeouts: the specification's constants are ``TIMEOUT_S`` (1500 ms), ``ITEM_TIMEOUT_S`` (250 ms) and
-``MAX_RETRIES`` (5). A COMMAND_LONG waits 1500 ms for its ACK, 5 times. Every mission transfer has the same
-patience — it gives up after 5 × 1500 ms without progress — but re-sends more often, which is what makes a
-20 %-lossy link work: the opening packet (COUNT, REQUEST_LIST, CLEAR_ALL) every 500 ms
+``MAX_RETRIES`` (5). A COMMAND_LONG waits 1500 ms for its ACK, 5 times. A mission transfer is as patient —
+it gives up after 7.5–9 s without progress, as 5 retries of 1500 ms would — but re-sends more often, which is
+what makes a 20 %-lossy link work: the opening packet (COUNT, REQUEST_LIST, CLEAR_ALL) every 500 ms
 (``HANDSHAKE_TIMEOUT_S``, ``HANDSHAKE_RETRIES``), an item or item request after 250 ms of silence
 (``ITEM_TIMEOUT_S``, ``ITEM_RETRIES``).
 Any sign of progress (a request answered, an item received) restores the full budget. An upload silent for a
