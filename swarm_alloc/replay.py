@@ -251,7 +251,8 @@ def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str,
     answers = [r.rating for r in run.records]
     last = run.records[-1] if run.records else None
     units = run.summary.get("units", [])
-    lost = sorted({e["sysid"] for e in station.events if e["kind"] == "vehicle_lost"})
+    lost = sorted(sysid for sysid, track in station.tracks.items() if track.lost)
+    lost_episodes = sum(e["kind"] == "vehicle_lost" for e in station.events)
     summary = {
         "cycles": len(run.records),
         "ratings_good": answers.count("good"),
@@ -269,6 +270,7 @@ def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str,
         "upload_retries": sum(r.retries for r in run.records),
         "failed_uploads": sum(r.failed_uploads for r in run.records),
         "lost_drones": lost,
+        "lost_episodes": lost_episodes,
         "demand_rmse_raw": _rmse(raw, truth),
         "demand_rmse_smoothed": _rmse(smoothed, truth),
         "triggers": {k: sum(r.trigger == k for r in run.records) for k in sorted({r.trigger for r in run.records})},
@@ -347,7 +349,8 @@ def print_summary(result: ReplayResult) -> None:
         ("work units done (fleet) / total", f"{summary['units_done_fleet']} / {summary['units_total']}"),
         ("uploads (retries, failed)",
          f"{summary['uploads']} ({summary['upload_retries']}, {summary['failed_uploads']})"),
-        ("drones lost", ", ".join(map(str, summary["lost_drones"])) or "none"),
+        ("drones lost at the end (episodes)",
+         f"{', '.join(map(str, summary['lost_drones'])) or 'none'} ({summary.get('lost_episodes', 0)})"),
         ("demand RMSE raw → smoothed",
          f"{fmt(summary['demand_rmse_raw'], '.2f')} → {fmt(summary['demand_rmse_smoothed'], '.2f')} units"),
         ("mission time / wall time", f"{summary['mission_time_s']:.0f} s / {timing['wall_s']:.1f} s"
