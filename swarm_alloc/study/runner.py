@@ -4,8 +4,9 @@ Layout of ``DIR``::
 
     study.toml            the study file as run (for the record)
     replays/<task_id>/    per replay: result.json (written last: the task is finished), mission.toml (the mission
-                          with the configuration applied), report.json, report.html and — when the workers share
-                          DIR (a LocalCluster) — session.tlog, station.db, scenario.toml, the drones' missions
+                          with the configuration applied), report.json, report.html and — with ``keep = "all"``
+                          when the workers share DIR (a LocalCluster), or for a failed replay — session.tlog,
+                          station.db, scenario.toml, fleet-summary.json, the drones' missions
     failures.json         the tasks that failed in the last run, with their errors (and tracebacks)
     cycles.csv, replays.csv, timing.csv    the tables (:mod:`swarm_alloc.study.table`)
     summary.html          plots and tables (:mod:`swarm_alloc.study.summary`)
@@ -190,13 +191,9 @@ def _save_result(out_dir: Path, task: TaskSpec, outcome: dict[str, Any], attempt
     folder = out_dir / "replays" / task.folder
     folder.mkdir(parents=True, exist_ok=True)
     if not shared:
-        from swarm_alloc.report import write_report
-
         (folder / "mission.toml").write_text(task.mission_text, encoding="utf-8")
-        full = dict(outcome.get("full_report") or {})
-        full.pop("format", None)
-        if full:
-            write_report(folder, full)
+        for name, text in (outcome.get("files") or {}).items():
+            (folder / Path(name).name).write_text(text, encoding="utf-8")
     record = {
         "format": RESULT_FORMAT,
         "key": task.key,

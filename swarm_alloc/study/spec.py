@@ -12,6 +12,8 @@ A study file (TOML, ``schema = "swarm-alloc/study"``, version 1)::
     retries = 1                          # a failed replay is tried this many more times (default 1)
     timeout_s = 900                      # optional: a replay still running after this many wall seconds has
                                          # its fleet stopped, so that it fails (and is retried) instead of hanging
+    keep = "reports"                     # what a finished replay leaves: "reports" (mission.toml, report.json,
+                                         # report.html) or "all" (also session.tlog, station.db, fleet files)
 
     [set]                                # overrides for every replay: mission-file fields, dotted
     "timing.decision_period_s" = 30.0
@@ -59,6 +61,8 @@ from swarm_alloc.study.overrides import OverrideError, apply_overrides, flatten
 SCHEMA = "swarm-alloc/study"
 #: the study-file schema version this module reads
 SCHEMA_VERSION = 1
+#: what a finished replay leaves in its folder (see ``keep`` in the module docstring)
+KEEP = ("reports", "all")
 #: bumped when what a task computes changes, so that finished results of an older kind are not reused
 TASK_FORMAT = 1
 
@@ -98,6 +102,7 @@ class TaskSpec:
     duration_s: float | None
     mission_text: str
     timeout_s: float | None = None
+    keep: str = "reports"
 
     @property
     def folder(self) -> str:
@@ -120,6 +125,7 @@ class Study:
     retries: int
     tasks: tuple[TaskSpec, ...] = field(default=(), repr=False)
     timeout_s: float | None = None
+    keep: str = "reports"
 
 
 # ------------------------------------------------------------------------------------------------ reading
@@ -154,7 +160,7 @@ def parse_study(
     except tomllib.TOMLDecodeError as error:
         raise InputFileError(path, "", f"valid TOML ({error})") from None
     known = ("schema", "version", "name", "description", "missions", "seeds", "duration_s", "retries", "timeout_s",
-             "set", "grid", "variants")
+             "keep", "set", "grid", "variants")
     for key in data:
         if key not in known:
             raise InputFileError(path, key, "a known key (one of " + ", ".join(known) + ")", key)
@@ -179,16 +185,18 @@ def parse_study(
     if timeout is not None and (isinstance(timeout, bool) or not isinstance(timeout, int | float)
                                 or not math.isfinite(timeout) or timeout <= 0):
         raise InputFileError(path, "timeout_s", "a number > 0 (wall seconds per replay)", timeout)
+    keep = data.get("keep", "reports")
+    if keep not in KEEP:
+        raise InputFileError(path, "keep", "one of " + ", ".join(f'"{k}"' for k in KEEP), keep)
     fixed = _read_table(path, "set", data.get("set", {}))
     axes = _read_grid(path, data.get("grid", {}))
     variants = _read_variants(path, data.get("variants", []))
     configurations = _configurations(fixed, axes, variants)
     axis_names = tuple(["variant"] if variants else []) + tuple(name for name, _values in axes)
     tasks = _tasks(path, missions, configurations, seed_list, duration, fixed, axes, variants)
-    if timeout is not None:
-        tasks = tuple(replace(t, timeout_s=float(timeout)) for t in tasks)
+    tasks = tuple(replace(t, timeout_s=None if timeout is None else float(timeout), keep=keep) for t in tasks)
     return Study(path, name, description, missions, seed_list, configurations, axis_names, duration, retries, tasks,
-                 None if timeout is None else float(timeout))
+                 None if timeout is None else float(timeout), keep)
 
 
 def _read_missions(path: str, value: Any, base: Path) -> tuple[MissionSource, ...]:

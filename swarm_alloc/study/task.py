@@ -21,29 +21,36 @@ from swarm_alloc.study.spec import TaskSpec
 
 #: the report sections a task sends back in every case (the demand series and the map stay in report.json)
 COMPACT_SECTIONS = ("mission", "summary", "cycles", "events", "timing")
+#: the files of a replay a remote worker sends back (as text)
+SHIPPED_FILES = ("report.json", "report.html")
+#: what stays of a finished replay's folder unless the study keeps everything (``keep = "all"``)
+KEPT_FILES = ("mission.toml", *SHIPPED_FILES, "result.json")
 
 
 def run_task(spec: TaskSpec, folder: str | None) -> dict[str, Any]:
     """Replay ``spec`` and return its outcome (a plain dict, cheap to ship).
 
-    With ``folder`` (a path the worker shares with the client) the replay writes all its files there —
-    ``mission.toml``, ``report.json``/``.html``, ``session.tlog``, ``station.db``, the drones' missions — and
-    the outcome carries the compact report; without, the replay runs in a scratch folder that is removed and the
-    outcome also carries the full report (``"full_report"``) for the client to write.
+    With ``folder`` (a path the worker shares with the client) the replay writes its files there — ``mission.toml``,
+    ``report.json``/``.html`` and, with ``spec.keep == "all"`` (or when it fails), ``session.tlog``, ``station.db``,
+    the fleet's scenario and summary, the drones' missions — and the outcome carries the compact report. Without,
+    the replay runs in a scratch folder that is removed, and the outcome also carries the texts of
+    ``report.json`` and ``report.html`` (``"files"``) for the client to write.
 
     Never raises for a failed replay: the outcome is ``{"ok": False, "error": "Type: message", "traceback": …}``
     so that the client decides about retries; ``ok``, ``key``, ``worker`` and ``wall_s`` are always there.
     """
     started = time.perf_counter()
     worker = f"{socket.gethostname()}:{os.getpid()}"
+    files: dict[str, str] | None = None
     try:
         if folder is not None:
             report = _replay(spec, Path(folder))
-            full = None
+            if spec.keep != "all":
+                _prune(Path(folder))
         else:
             with tempfile.TemporaryDirectory(prefix="swarm-alloc-task-") as scratch:
                 report = _replay(spec, Path(scratch))
-            full = report
+                files = {name: (Path(scratch) / name).read_text(encoding="utf-8") for name in SHIPPED_FILES}
     except Exception as error:
         return {
             "ok": False, "key": spec.key, "worker": worker, "wall_s": time.perf_counter() - started,
@@ -53,9 +60,22 @@ def run_task(spec: TaskSpec, folder: str | None) -> dict[str, Any]:
         "ok": True, "key": spec.key, "worker": worker, "wall_s": time.perf_counter() - started,
         "report": {k: report[k] for k in COMPACT_SECTIONS if k in report},
     }
-    if full is not None:
-        outcome["full_report"] = full
+    if files is not None:
+        outcome["files"] = files
     return outcome
+
+
+def _prune(folder: Path) -> None:
+    """Remove what a finished replay wrote beyond its reports (tlog, database, fleet files, drone missions)."""
+    import shutil
+
+    for path in folder.iterdir():
+        if path.name in KEPT_FILES:
+            continue
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
 
 
 class _Watchdog:

@@ -70,7 +70,9 @@ def test_a_small_study_runs_every_replay_into_one_table(first_run: tuple[Any, An
         assert {r["learning.estimator"] for r in mine} == {report["mission"]["estimator"]}
         assert {r["seed"] for r in mine} == {str(task.seed)}
         assert [float(r["coincidence"]) for r in mine] == [c["coincidence"] for c in report["cycles"]]
-        assert (out / "replays" / task.folder / "session.tlog").stat().st_size > 0
+        # keep = "reports" (the default): the tlog, the database and the fleet's files are gone once it finished
+        assert {p.name for p in (out / "replays" / task.folder).iterdir()} == {
+            "mission.toml", "report.json", "report.html", "result.json"}
     assert set(CYCLE_COLUMNS) <= set(table[0])
     replays = rows(out / "replays.csv")
     assert [r["status"] for r in replays] == ["ok"] * 6
@@ -115,7 +117,11 @@ def test_a_failing_replay_is_retried_once_then_reported_while_the_rest_finish(cl
 
 
 def test_a_worker_killed_mid_study_loses_no_finished_result_and_the_study_completes(tmp_path: Path) -> None:
-    study = load_study(CI_STUDY, seeds=[1], duration_s=40.0)
+    keep_all = tmp_path / "keep-all.toml"
+    keep_all.write_text(CI_STUDY.read_text().replace("retries = 1\n", 'retries = 1\nkeep = "all"\n'))
+    study = load_study(keep_all, seeds=[1], duration_s=40.0)
+    assert study.keep == "all"
+    out = tmp_path / "out"
     cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address="127.0.0.1:0")
     with Client(cluster) as dask_client:
@@ -123,7 +129,7 @@ def test_a_worker_killed_mid_study_loses_no_finished_result_and_the_study_comple
 
         def run() -> None:
             try:
-                outcome["result"] = run_study(study, tmp_path, client=dask_client)
+                outcome["result"] = run_study(study, out, client=dask_client)
             except BaseException as error:  # surfaced below
                 outcome["error"] = error
 
@@ -132,7 +138,7 @@ def test_a_worker_killed_mid_study_loses_no_finished_result_and_the_study_comple
         deadline = time.monotonic() + 240
         finished: list[Path] = []
         while not finished and time.monotonic() < deadline and runner.is_alive():
-            finished = list(tmp_path.glob("replays/*/result.json"))
+            finished = list(out.glob("replays/*/result.json"))
             time.sleep(0.1)
         assert finished, "no replay finished"
         saved = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in finished}
@@ -151,7 +157,8 @@ def test_a_worker_killed_mid_study_loses_no_finished_result_and_the_study_comple
     assert [o.status for o in result.outcomes] == ["ok"] * 2
     for path, (content, stamp) in saved.items():  # what had finished is kept as it was, not redone
         assert path.read_bytes() == content and path.stat().st_mtime_ns == stamp
-    assert len({r["task_id"] for r in rows(tmp_path / "cycles.csv")}) == 2
+    assert len({r["task_id"] for r in rows(out / "cycles.csv")}) == 2
+    assert all((out / "replays" / t.folder / "session.tlog").stat().st_size > 0 for t in study.tasks)  # keep = "all"
     _gone, alive = psutil.wait_procs(fleets, timeout=30)
     assert not alive, "the killed worker's fleet subprocess outlived it"
 
