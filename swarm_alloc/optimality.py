@@ -226,26 +226,28 @@ class CertificateStack:
         self.components: Ints = np.array([c.components for c in certificates], dtype=np.int64)
         rows: list[Floats] = []
         signs: list[Floats] = []
-        seg_plan: list[int] = []
-        seg_group: list[int] = []
-        seg_len: list[int] = []
+        seg_plan: list[Ints] = []
+        seg_group: list[Ints] = []
+        seg_len: list[Ints] = []
         for s, cert in enumerate(certificates):
-            for g in np.unique(cert.group[cert.group >= 0]):
-                cells = np.flatnonzero(cert.group == g)
-                rows.append(cert.reduced_costs[cells])
-                signs.append(np.ones(cells.size))
-                extra = cells[cert.equality[cells]]
-                if extra.size:
-                    rows.append(cert.reduced_costs[extra])
-                    signs.append(-np.ones(extra.size))
-                seg_plan.append(s)
-                seg_group.append(int(g))
-                seg_len.append(cells.size + extra.size)
+            # constraint rows grouped by shift-graph arc; a cycle-closing support cell also needs r ≥ 0 (sign −1)
+            cells = np.flatnonzero(cert.group >= 0)
+            extra = np.flatnonzero(cert.equality & (cert.group >= 0))
+            groups = np.concatenate([cert.group[cells], cert.group[extra]])
+            order = np.argsort(groups, kind="stable")
+            all_cells = np.concatenate([cells, extra])[order]
+            rows.append(cert.reduced_costs[all_cells])
+            signs.append(np.concatenate([np.ones(cells.size), -np.ones(extra.size)])[order])
+            unique, counts = np.unique(groups[order], return_counts=True)
+            seg_plan.append(np.full(unique.size, s, dtype=np.int64))
+            seg_group.append(unique.astype(np.int64))
+            seg_len.append(counts.astype(np.int64))
         self._rows: Floats = np.ascontiguousarray(np.concatenate(rows))
         self._signs: Floats = np.concatenate(signs)
-        self._starts: Ints = np.concatenate([[0], np.cumsum(seg_len)[:-1]]).astype(np.int64)
-        self._seg_plan = np.array(seg_plan, dtype=np.int64)
-        self._seg_group = np.array(seg_group, dtype=np.int64)
+        lengths = np.concatenate(seg_len)
+        self._starts: Ints = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
+        self._seg_plan: Ints = np.concatenate(seg_plan)
+        self._seg_group: Ints = np.concatenate(seg_group)
 
     def optimal(self, directions: ArrayLike, tolerance: float = 0.0) -> Bools:
         """(S, K) bool: plan s is optimal (within ``tolerance``) for direction k; ``directions`` (K, d) or (d,).

@@ -5,8 +5,9 @@
     angle       = angle (degrees) between the reduced vectors of Ĉ and C*
 
 :meth:`HeldOut.scores` solves the DTP with Ĉ on every situation (exact).  :meth:`HeldOut.coincidence_of` is the
-fast form for learning curves: it tests whether each X* is optimal for the estimate's direction in one batched
-certificate test — the same number whenever Ĉ's optimal plan is unique (a tie of Ĉ counts as coincidence there).
+fast form for learning curves: it tests whether each X* is the *unique* optimum for the estimate's direction in one
+batched certificate test — the same number whenever Ĉ's optimal plan is unique; a tie of Ĉ counts as a miss
+there (the exact form then depends on how the solver breaks the tie).
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ Ints = NDArray[np.int64]
 
 #: the number of held-out situations of the benchmark protocol
 HELD_OUT = 300
+#: the margin (unit-direction units) by which X* must beat every other plan to count in the fast coincidence
+STRICT = 1e-7
 
 
 @dataclass(frozen=True)
@@ -70,7 +73,9 @@ class HeldOut:
         norm = float(np.linalg.norm(c))
         if norm == 0.0:
             return 0.0
-        return float(self._stack.optimal(c / norm)[:, 0].mean())
+        # strictly optimal (a unique optimum): a tie of the estimate counts as a miss, as the solver may break it
+        # either way
+        return float(self._stack.optimal(c / norm, -STRICT)[:, 0].mean())
 
     def scores(self, estimate: ArrayLike) -> Scores:
         """Exact scores of the (m, n) estimate Ĉ: the DTP solved with Ĉ on every situation."""

@@ -181,11 +181,15 @@ def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
+PARTS = ("grid", "drift", "uncertain")
+
+
 def build_cases(
     quick: bool,
     seeds: int | None,
     rounds: int | None = None,
     sizes: tuple[tuple[int, int], ...] | None = None,
+    parts: tuple[str, ...] = PARTS,
 ) -> list[Case]:
     """The grid, the drift case and the uncertainty cases (smaller with ``quick``)."""
     n_seeds = seeds or (4 if quick else 10)
@@ -193,19 +197,27 @@ def build_cases(
     sizes = sizes or (SIZES[:2] if quick else SIZES)
     errors = ERRORS[1:] if quick else ERRORS
     priors: tuple[float | None, ...] = (None,) if quick else (None, 0.3, 1.0)
-    cases = [
-        Case(e, m, n, mode, s, rounds, error=err, prior=p)
-        for e, (m, n), err, p, mode, s in itertools.product(
-            ESTIMATOR_NAMES, sizes, errors, priors, ("normal", "experiment"), range(n_seeds)
-        )
-    ]
+    cases = (
+        []
+        if "grid" not in parts
+        else [
+            Case(e, m, n, mode, s, rounds, error=err, prior=p)
+            for e, (m, n), err, p, mode, s in itertools.product(
+                ESTIMATOR_NAMES, sizes, errors, priors, ("normal", "experiment"), range(n_seeds)
+            )
+        ]
+    )
     drift_at = min(50 if quick else 100, rounds // 2)
     small = [s for s in sizes if s[0] * s[1] <= 12] or [min(sizes, key=lambda s: s[0] * s[1])]
     drift_sizes = small[-1:] if quick else small
-    cases += [
-        Case(e, m, n, mode, s, rounds, error=0.1, drift_at=drift_at, label="drift")
-        for e, (m, n), mode, s in itertools.product(ESTIMATOR_NAMES, drift_sizes, ("experiment",), range(n_seeds))
-    ]
+    cases += (
+        []
+        if "drift" not in parts
+        else [
+            Case(e, m, n, mode, s, rounds, error=0.1, drift_at=drift_at, label="drift")
+            for e, (m, n), mode, s in itertools.product(ESTIMATOR_NAMES, drift_sizes, ("experiment",), range(n_seeds))
+        ]
+    )
     u_seeds = 2 if quick else n_seeds
     u_rounds = min(60, rounds) if quick else rounds
     um, un = small[-1]
@@ -216,7 +228,7 @@ def build_cases(
         {"label": "perception σ1", "perception_noise": 1.0},
         {"label": "unit loss 2%", "unit_loss": 0.02},
     ]
-    for spec, e, s in itertools.product(uncertain, ESTIMATOR_NAMES, range(u_seeds)):
+    for spec, e, s in itertools.product(uncertain if "uncertain" in parts else [], ESTIMATOR_NAMES, range(u_seeds)):
         cases.append(Case(e, um, un, "experiment", s, u_rounds, **{"error": 0.1, **spec}))
     return cases
 
@@ -338,6 +350,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, help="seeds per configuration (default 10, quick 4)")
     parser.add_argument("--rounds", type=int, help="rounds per run (default 250, quick 100)")
     parser.add_argument("--sizes", help="comma-separated m×n sizes, e.g. 2x3,3x4 (default 2x3,3x4,5x10)")
+    parser.add_argument("--parts", default=",".join(PARTS), help=f"which parts to run (default {','.join(PARTS)})")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
     parser.add_argument("--png", default="learning.png", help="where to write the learning-curve figure")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -352,7 +365,12 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidProblemError("--seeds: expected at least 1")
     if args.rounds is not None and args.rounds < 2:
         raise InvalidProblemError("--rounds: expected at least 2")
-    cases = build_cases(args.quick, args.seeds, args.rounds, parse_sizes(args.sizes))
+    parts = tuple(p.strip() for p in args.parts.split(","))
+    if not parts or any(p not in PARTS for p in parts):
+        raise InvalidProblemError(
+            f"--parts: expected a comma-separated subset of {','.join(PARTS)}, got {args.parts!r}"
+        )
+    cases = build_cases(args.quick, args.seeds, args.rounds, parse_sizes(args.sizes), parts)
     # the slow cases first, so that the workers finish together
     cases.sort(key=lambda c: -(c.m * c.n * c.rounds * (3 if c.mode == "experiment" else 1)))
     results: list[dict[str, Any]] = []

@@ -48,24 +48,40 @@ from swarm_alloc.estimators.base import (
     rng_from_state,
     rng_state,
 )
-from swarm_alloc.estimators.directions import DirectionPrior
+from swarm_alloc.estimators.cone_fit import fit_cones
+from swarm_alloc.estimators.directions import (
+    DirectionPrior,
+    vmf_concentration,
+    vmf_log_normalizer,
+    vmf_sample,
+)
 from swarm_alloc.optimality import (
     CertificateStack,
     PlanCertificate,
     matrix_from_reduced,
+    plan_normals,
     reduced_dimension,
     reduced_vector,
 )
 
 #: the grid of error rates learned over (both types), unless a rate is given
-ERROR_GRID = (0.01, 0.03, 0.06, 0.1, 0.15, 0.22, 0.3)
+ERROR_GRID = (0.01, 0.03, 0.06, 0.1, 0.15, 0.2)
 #: the prior weight of an error rate ε on the grid: ∝ (1 − ε)^9, a Beta(1, 10) kernel (operators are mostly right)
 ERROR_PRIOR_POWER = 9.0
 #: the grid of tolerances learned over with ``tolerance="learn"`` (unit-direction units per unit of work)
 TOLERANCE_GRID = (0.0, 0.01, 0.03, 0.08)
 
 #: the share of Metropolis–Hastings proposals drawn independently from the prior
-INDEPENDENT_SHARE = 0.2
+INDEPENDENT_SHARE = 0.15
+#: the share of proposals drawn from a vMF around a direction inside the cones of the good plans (:meth:`_guide`):
+#: in high dimension those cones are too narrow for prior draws or a random walk to find
+GUIDED_SHARE = 0.3
+#: the typical angle (degrees) of the guided proposal around its centre
+GUIDED_ANGLE = 10.0
+#: a good rating on plans this improbable under the posterior triggers a rejuvenation at once
+SURPRISE = 0.05
+#: how many of the most recent good plans centre the guided proposals
+GUIDE_PLANS = 80
 #: particles (an equally weighted resample) on which :meth:`BayesEstimator.choose` scores candidate plans
 CHOOSE_PARTICLES = 500
 
@@ -86,15 +102,16 @@ class BayesEstimator:
         m, n: task classes × drones (both ≥ 2).
         prior: an (m, n) a-priori matrix C0, or None (uniform prior over directions).
         seed: seeds every random choice.
-        particles: K (default grows with d = (m − 1)(n − 1), at most 1500).
+        particles: K (default 300 + 120·d for d = (m − 1)(n − 1) ≤ 12, else 600: in high dimension the cone fit
+            carries the estimate and the particles mainly the uncertainty).
         type_one, type_two: the operator's error rates if known; None learns them on :data:`ERROR_GRID`.
         tolerance: the indifference band τ if known, or ``"learn"`` (on :data:`TOLERANCE_GRID`).
         half_life: ratings after which an old rating counts half (default max(100, 30·d)); ``inf`` never forgets.
         change_threshold: the CUSUM level that declares a change of preferences (nats); ``inf`` disables it.
         prior_angle: how far (degrees) the prior's direction is typically off the truth.
         prior_trust: the vMF share of the prior mixture (the rest is uniform).
-        samples_per_candidate: posterior samples whose plans are candidates in :meth:`choose`.
-        move_steps: Metropolis–Hastings steps per rejuvenation.
+        samples_per_candidate: posterior samples whose plans are candidates in :meth:`choose` (12, or 4 if d > 12).
+        move_steps: Metropolis–Hastings steps per rejuvenation (3, or 2 if d > 12).
     """
 
     name = "bayes"
@@ -114,8 +131,8 @@ class BayesEstimator:
         change_threshold: float = 8.0,
         prior_angle: float = 60.0,
         prior_trust: float = 0.8,
-        samples_per_candidate: int = 12,
-        move_steps: int = 3,
+        samples_per_candidate: int | None = None,
+        move_steps: int | None = None,
     ) -> None:
         if m < 2 or n < 2:
             raise InvalidProblemError(f"shape: expected m, n ≥ 2, got ({m}, {n})")
@@ -123,7 +140,7 @@ class BayesEstimator:
         self.d = d = reduced_dimension(m, n)
         self.seed = int(seed)
         self.options: dict[str, Any] = {
-            "particles": int(particles) if particles is not None else int(min(1500, 300 + 120 * d)),
+            "particles": int(particles) if particles is not None else (300 + 120 * d if d <= 12 else 600),
             "type_one": type_one,
             "type_two": type_two,
             "tolerance": tolerance,
@@ -131,8 +148,10 @@ class BayesEstimator:
             "change_threshold": float(change_threshold),
             "prior_angle": float(prior_angle),
             "prior_trust": float(prior_trust),
-            "samples_per_candidate": int(samples_per_candidate),
-            "move_steps": int(move_steps),
+            "samples_per_candidate": int(samples_per_candidate)
+            if samples_per_candidate is not None
+            else (12 if d <= 12 else 4),
+            "move_steps": int(move_steps) if move_steps is not None else (3 if d <= 12 else 2),
         }
         self._check_options()
         self._base: Floats | None = None
@@ -146,6 +165,8 @@ class BayesEstimator:
             mean = r0 if np.linalg.norm(r0) > 0 else None
         self._setup_grids()
         self._prior = DirectionPrior(d, mean, self.options["prior_angle"], self.options["prior_trust"])
+        self._guide_kappa = vmf_concentration(d, GUIDED_ANGLE)
+        self._guide_log_norm = vmf_log_normalizer(d, self._guide_kappa)
         self._rng = np.random.default_rng(self.seed)
         k = self.options["particles"]
         self._particles: Floats = self._prior.sample(self._rng, k)
@@ -158,6 +179,7 @@ class BayesEstimator:
         self._good: list[bool] = []
         self._times: list[int] = []
         self._stack: CertificateStack | None = None
+        self._guide_cache: tuple[tuple[int, int, int], Floats | None] | None = None
         self.observations = 0
         self._cusum = 0.0
         self._window_start = 0
@@ -237,7 +259,7 @@ class BayesEstimator:
         """Posterior mean of τ."""
         return float(self._hyper_posterior().sum(axis=1) @ self._taus)
 
-    def direction(self) -> Floats:
+    def posterior_mean(self) -> Floats:
         """The normalized posterior mean of the particles (unit length)."""
         mean = self._weights() @ self._particles
         norm = float(np.linalg.norm(mean))
@@ -245,6 +267,23 @@ class BayesEstimator:
             out: Floats = self._particles[int(np.argmax(self._weights()))]
             return out
         return mean / norm
+
+    def direction(self) -> Floats:
+        """The point estimate (unit length): the posterior mean, or the cone fit if that explains the ratings better.
+
+        Both are scored by the forgetting-weighted share of remembered ratings they explain (acceptable ⇔ good);
+        in high dimension the particles cannot find the narrow intersection of the good plans' cones from a few
+        ratings, and the cone fit (:meth:`_guide`) wins; with bad ratings to learn from, the posterior mean does.
+        """
+        mean = self.posterior_mean()
+        guide = self._guide()
+        stack = self._history_stack()
+        if guide is None or stack is None:
+            return mean
+        ok = stack.optimal(np.stack([mean, guide]))  # (S, 2)
+        weight = self._lambda ** (self.observations - 1 - np.array(self._times, dtype=np.float64))
+        explained = weight @ (ok == np.array(self._good)[:, None])
+        return guide if explained[1] > explained[0] else mean
 
     def matrix(self) -> Floats:
         """A representative of :meth:`direction` (the prior's first row, column and units when there is one)."""
@@ -315,8 +354,32 @@ class BayesEstimator:
             self._restart(self._window_start)
             return
         self._forget_faded()
-        if self.effective_sample_size() < 0.5 * self._particles.shape[0]:
+        p_ok = float(w @ (ok @ hyper.sum(axis=1)))
+        if self.effective_sample_size() < 0.5 * self._particles.shape[0] or (good and p_ok < SURPRISE):
             self._rejuvenate(self.options["move_steps"])
+
+    def _guide(self) -> Floats | None:
+        """The centre of the guided proposals: a direction inside (nearly) all cones of the recent good plans.
+
+        The soft-margin LP of :mod:`~swarm_alloc.estimators.cone_fit` over the last :data:`GUIDE_PLANS` good
+        plans, scaled along eq. (14)'s direction of them; eq. (14)'s direction itself if the LP fails; None
+        without any good plan.
+        """
+        good_times = [t for t, good in zip(self._times, self._good, strict=True) if good][-GUIDE_PLANS:]
+        key = (len(good_times), good_times[0] if good_times else -1, good_times[-1] if good_times else -1)
+        if self._guide_cache is not None and self._guide_cache[0] == key:
+            return self._guide_cache[1]
+        goods = [x for x, good in zip(self._plans, self._good, strict=True) if good][-GUIDE_PLANS:]
+        guide: Floats | None = None
+        if goods:
+            total = np.sum([plan_normals(x).sum(axis=0) for x in goods], axis=0)
+            norm = float(np.linalg.norm(total))
+            if norm > 0.0:
+                reference = total / norm
+                fitted = fit_cones(goods, reference)
+                guide = reference if fitted is None else fitted
+        self._guide_cache = (key, guide)
+        return guide
 
     def _forget_faded(self) -> None:
         """Drop remembered ratings whose weight has faded below 10⁻³ (their counts are negligible)."""
@@ -357,26 +420,40 @@ class BayesEstimator:
         counts = self._counts[index]
         logml = self._log_ml(counts)
         logp = self._prior.log_density(particles)
+        guide = self._guide()
+        centred = particles - particles.mean(axis=0)
+        cov = centred.T @ centred / max(1, k - 1) + 1e-6 * np.eye(self.d)
+        chol = np.linalg.cholesky(cov)
         for _ in range(steps):
-            cov = np.cov(particles, rowvar=False) + 1e-6 * np.eye(self.d)
-            chol = np.linalg.cholesky(cov)
             proposal = particles + self._step * (self._rng.normal(size=particles.shape) @ chol.T)
             proposal /= np.linalg.norm(proposal, axis=1, keepdims=True)
-            # a share of independent proposals from the prior lets particles leave a wrong mode
-            independent: NDArray[np.bool_] = np.asarray(self._rng.uniform(size=k) < INDEPENDENT_SHARE)
+            # independent proposals — from the prior, or guided by eq. (14)'s direction of the good plans — let
+            # particles leave a wrong mode and find narrow cones; each kernel keeps the posterior invariant
+            u = self._rng.uniform(size=k)
+            independent: NDArray[np.bool_] = np.asarray(u < INDEPENDENT_SHARE)
+            guided: NDArray[np.bool_] = np.asarray((u >= INDEPENDENT_SHARE) & (u < INDEPENDENT_SHARE + GUIDED_SHARE))
+            if guide is None:
+                guided[:] = False
             proposal[independent] = self._prior.sample(self._rng, int(independent.sum()))
+            if guide is not None and guided.any():
+                proposal[guided] = vmf_sample(self._rng, guide, self._guide_kappa, int(guided.sum()))
             p_counts = self._history_counts(proposal)
             p_logml = self._log_ml(p_counts)
             p_logp = self._prior.log_density(proposal)
-            # random walk: α = π(c')/π(c); independent prior proposal: α = L(c')/L(c) (the prior cancels)
+            # random walk: α = π(c')/π(c); prior proposal: α = L(c')/L(c); guided: α = π(c') q(c) / (π(c) q(c'))
             log_alpha = (p_logml + p_logp) - (logml + logp)
             log_alpha[independent] = (p_logml - logml)[independent]
+            if guide is not None and guided.any():
+                q_new = self._guide_log_norm + self._guide_kappa * (proposal[guided] @ guide)
+                q_old = self._guide_log_norm + self._guide_kappa * (particles[guided] @ guide)
+                log_alpha[guided] += q_old - q_new
             accept = np.log(self._rng.uniform(size=k)) < log_alpha
             particles[accept] = proposal[accept]
             counts[accept] = p_counts[accept]
             logml[accept] = p_logml[accept]
             logp[accept] = p_logp[accept]
-            rate = float(accept[~independent].mean()) if (~independent).any() else 0.25
+            walk = ~(independent | guided)
+            rate = float(accept[walk].mean()) if walk.any() else 0.25
             # keep the acceptance near a quarter
             self._step *= 1.25 if rate > 0.35 else 0.75 if rate < 0.15 else 1.0
             self._step = float(np.clip(self._step, 0.02, 3.0))
@@ -391,7 +468,9 @@ class BayesEstimator:
         """The posterior mean and ``count`` distinct posterior samples, (≤ count + 1, d)."""
         w = self._weights()
         picks = self._rng.choice(w.size, size=count, p=w) if count else np.zeros(0, dtype=np.int64)
-        rows = [self.direction(), *self._particles[np.unique(picks)]]
+        guide = self._guide()
+        extra = [] if guide is None else [guide]
+        rows = [self.posterior_mean(), *extra, *self._particles[np.unique(picks)]]
         return np.array(rows)
 
     def choose(self, candidates: Sequence[Situation]) -> tuple[int, Ints]:
