@@ -54,14 +54,16 @@ class PausableDriver:
 
 @dataclass
 class PauseResult:
-    """What one pause or resume did: per drone, the command that took, or the error of the last one tried."""
+    """What one pause or resume did: per drone, the command that took, the error of the last one tried, or why
+    it was left alone (lost, no mission of this station, not armed)."""
 
     paused: bool
     commanded: dict[int, str] = field(default_factory=dict)
     failed: dict[int, str] = field(default_factory=dict)
+    skipped: dict[int, str] = field(default_factory=dict)
 
     def as_json(self) -> dict[str, Any]:
-        return {"paused": self.paused, "commanded": self.commanded, "failed": self.failed}
+        return {"paused": self.paused, "commanded": self.commanded, "failed": self.failed, "skipped": self.skipped}
 
 
 class FleetPause:
@@ -80,12 +82,28 @@ class FleetPause:
         if self.paused:
             return PauseResult(True)
         self.driver.pause()
-        flying = [t.sysid for t in self.station.tracks.values() if not t.lost and t.armed and t.seq_units]
         result = PauseResult(True)
+        flying = []
+        for track in self.station.tracks.values():
+            if track.lost:
+                result.skipped[track.sysid] = "lost"
+            elif not track.seq_units:
+                result.skipped[track.sysid] = "no mission of this station"
+            elif not self._armed(track.sysid):
+                result.skipped[track.sysid] = "not armed"
+            else:
+                flying.append(track.sysid)
         await asyncio.gather(*(self._send(s, result, (MAV_CMD_DO_PAUSE_CONTINUE, 0.0),
                                           (MAV_CMD_NAV_LOITER_UNLIM,)) for s in flying))
         self._held = [s for s in flying if s in result.commanded]
         return result
+
+    def _armed(self, sysid: int) -> bool:
+        """Armed as the link sees it now (the station's own view is as old as its last look at the fleet)."""
+        try:
+            return bool(self.station.link.telemetry(sysid).armed)
+        except KeyError:
+            return False
 
     async def resume(self) -> PauseResult:
         if not self.paused:

@@ -285,7 +285,8 @@ def test_an_override_is_checked_then_learned_as_a_demonstration(live_console: Li
 
 def test_pause_holds_the_fleet_and_resume_continues(live_console: LiveConsole, page: Any) -> None:
     def flying() -> list[int]:
-        return [d["sysid"] for d in state(live_console)["drones"] if d["mode"] == "MISSION" and d["route"]]
+        return [d["sysid"] for d in state(live_console)["drones"]
+                if d["mode"] == "MISSION" and d["armed"] and d["route"] and d["link"] == "ok"]
 
     def flying_or_answer() -> list[int]:
         if page.locator("#review:not(.hidden)").count():
