@@ -152,3 +152,32 @@ def test_listen_address_parsing() -> None:
     for bad in ("127.0.0.1", ":80", "host:port", "127.0.0.1:70000"):
         with pytest.raises(InputFileError, match="--web-listen"):
             parse_listen(bad)
+
+
+async def test_the_first_answer_for_the_asked_cycle_counts() -> None:
+    from swarm_alloc.errors import InvalidProblemError
+    from swarm_alloc.web import NoPendingReview, WebOperator
+
+    operator = WebOperator()
+    asked = asyncio.ensure_future(operator.rate(SHOWN))
+    await asyncio.sleep(0)
+    assert operator.pending is not None and operator.pending.cycle == SHOWN.cycle
+    with pytest.raises(NoPendingReview, match="cycle 4"):
+        operator.answer(4, "good")
+    with pytest.raises(InvalidProblemError, match="good, bad or skip"):
+        operator.answer(SHOWN.cycle, "maybe")
+    operator.answer(SHOWN.cycle, "bad")
+    with pytest.raises(NoPendingReview):
+        operator.answer(SHOWN.cycle, "good")  # a second console's late click
+    assert await asyncio.wait_for(asked, 5.0) == "bad"
+    assert operator.pending is None
+
+
+async def test_a_rating_not_given_in_time_is_lost() -> None:
+    from swarm_alloc.web import WebOperator
+
+    said: list[str] = []
+    operator = WebOperator(rating_timeout_s=0.05, say=said.append)
+    assert await asyncio.wait_for(operator.rate(SHOWN), 5.0) is None
+    assert operator.pending is None
+    assert said == [f"cycle {SHOWN.cycle}: waiting for your rating in the console"]
