@@ -26,6 +26,8 @@ from typing import Any
 
 CASES: tuple[tuple[int, int], ...] = ((1, 20), (1, 200), (10, 200))  # (vehicles, items)
 CLIENTS = ("link", "mavsdk", "pymavlink")
+#: an upload that takes longer than this fails the benchmark instead of hanging it, s
+UPLOAD_TIMEOUT_S = 120.0
 #: system id of the plain pymavlink station (ours is 255, MAVSDK's ground station 245)
 PLAIN_SYSID = 250
 
@@ -265,7 +267,7 @@ async def _cases(station: Station, sysids: list[int], cases: tuple[tuple[int, in
         missions = {s: waypoint_rows(items, s) for s in sysids[:vehicles]}
         for _ in range(reps):
             start = time.perf_counter()
-            await station.upload(missions)
+            await asyncio.wait_for(station.upload(missions), UPLOAD_TIMEOUT_S)
             raw.setdefault(f"{vehicles}x{items}", []).append(time.perf_counter() - start)
 
 
