@@ -4,10 +4,17 @@ The core (transportation problem, inverse TP estimators, smoothing, situations, 
 the application layer (the ground-station process, the CLI, persistence, replays) composes it with ``link``.
 """
 
+from swarm_alloc.adaptive import AdaptiveLoop, RoundRecord
+from swarm_alloc.audit import Audit, AuditVerdict, audit_power
 from swarm_alloc.errors import InputFileError, InvalidProblemError, SwarmAllocError
+from swarm_alloc.estimators import BayesEstimator, Estimator, SeedEstimator, make_estimator
+from swarm_alloc.estimators import restore as restore_estimator
 from swarm_alloc.mission_file import Mission, WorkUnit, find_mission, load_mission, parse_mission, work_units
 from swarm_alloc.missions import DroneMission, MissionPlan, plan_missions, write_mission_files
+from swarm_alloc.operator import Drift, SimulatedOperator
 from swarm_alloc.operators_io import CliOperator, Operator, PlanReview, SimOperator
+from swarm_alloc.optimality import CertificateStack, PlanCertificate, is_optimal, reduced_vector
+from swarm_alloc.scores import HeldOut, Scores
 from swarm_alloc.situation import DemandReading, DroneSnapshot, FleetSnapshot, Situation, SituationBuilder
 from swarm_alloc.smoothing import DemandSmoother, Reading
 from swarm_alloc.store import Store, StoreError
@@ -17,22 +24,35 @@ from swarm_alloc.value_model import OperatorTruth, operator_truth, prior_matrix,
 from swarm_alloc.web.operator import PlanEditError, WebOperator
 
 __all__ = [
+    "AdaptiveLoop",
+    "Audit",
+    "AuditVerdict",
+    "BayesEstimator",
+    "CertificateStack",
     "CliOperator",
     "DemandReading",
     "DemandSmoother",
+    "Drift",
     "DroneMission",
     "DroneSnapshot",
+    "Estimator",
     "FleetSnapshot",
+    "HeldOut",
     "InputFileError",
     "InvalidProblemError",
     "Mission",
     "MissionPlan",
     "Operator",
     "OperatorTruth",
+    "PlanCertificate",
     "PlanEditError",
     "PlanReview",
     "Reading",
+    "RoundRecord",
+    "Scores",
+    "SeedEstimator",
     "SimOperator",
+    "SimulatedOperator",
     "Situation",
     "SituationBuilder",
     "Store",
@@ -44,13 +64,18 @@ __all__ = [
     "TransportSolver",
     "WebOperator",
     "WorkUnit",
+    "audit_power",
     "find_mission",
+    "is_optimal",
     "load_mission",
     "load_study",
+    "make_estimator",
     "operator_truth",
     "parse_mission",
     "plan_missions",
     "prior_matrix",
+    "reduced_vector",
+    "restore_estimator",
     "run_study",
     "solve_transport",
     "value_matrix",

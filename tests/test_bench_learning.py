@@ -44,7 +44,20 @@ def test_the_grid_follows_the_protocol() -> None:
 
 def test_command_prints_json_and_writes_the_figure(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     png = tmp_path / "learning.png"
-    args = ["bench", "learning", "--seeds", "1", "--rounds", "8", "--sizes", "2x3", "--jobs", "1"]
+    args = [
+        "bench",
+        "learning",
+        "--seeds",
+        "1",
+        "--rounds",
+        "8",
+        "--sizes",
+        "2x3",
+        "--jobs",
+        "1",
+        "--parts",
+        "grid,uncertain",
+    ]
     assert main([*args, "--json", "--png", str(png)]) == 0
     out = json.loads(capsys.readouterr().out)
     estimators = {r["estimator"] for r in out["rows"]}

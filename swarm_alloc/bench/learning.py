@@ -181,7 +181,7 @@ def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-PARTS = ("grid", "drift", "uncertain")
+PARTS = ("grid", "drift", "uncertain", "speed")
 
 
 def build_cases(
@@ -327,6 +327,32 @@ def plot_curves(rows: list[dict[str, Any]], path: str) -> None:
     plt.close(fig)
 
 
+def choose_observe_seconds(m: int = 5, n: int = 10, rounds: int = 30, candidates: int = 30) -> dict[str, float]:
+    """Wall time of one ``choose`` over ``candidates`` situations plus one ``observe``, for the posterior learner."""
+    import time
+
+    from swarm_alloc.estimators import make_estimator
+    from swarm_alloc.operator import SimulatedOperator
+    from swarm_alloc.protocol_sampling import situations, true_matrix
+
+    rng = np.random.default_rng(0)
+    operator = SimulatedOperator(true_matrix(rng, m, n), error=0.1, seed=0)
+    estimator = make_estimator("bayes", m, n, seed=0)
+    times = []
+    for t in range(rounds):
+        offered = situations(rng, m, n, candidates)
+        start = time.perf_counter()
+        k, plan = estimator.choose(offered)
+        a, b = offered[k]
+        rating = operator.rate(a, b, plan)
+        estimator.observe(a, b, plan, bool(rating))
+        times.append(time.perf_counter() - start)
+        if t % 3 == 0:
+            # the operator's own plan now and then: good ratings make the learner resample, move and fit cones
+            estimator.observe(a, b, operator.best_plan(a, b), True)
+    return {"median": float(np.median(times)), "p90": float(np.percentile(times, 90)), "max": float(np.max(times))}
+
+
 def parse_sizes(text: str | None) -> tuple[tuple[int, int], ...] | None:
     """``"2x3,3x4"`` → ((2, 3), (3, 4)); None stays None."""
     from swarm_alloc.errors import InvalidProblemError
@@ -400,15 +426,21 @@ def run(args: argparse.Namespace) -> int:
     from swarm_alloc.audit import audit_power
 
     audit = audit_power(3, 4, trials=100 if args.quick else 300, seed=0)
+    speed = choose_observe_seconds() if "speed" in parts else None
     if args.png:
         plot_curves(rows, args.png)
     if args.json:
-        print(json.dumps({"rows": rows, "audit_3x4": audit}, allow_nan=False))
+        print(json.dumps({"rows": rows, "audit_3x4": audit, "speed_5x10": speed}, allow_nan=False))
     else:
         print(format_table(rows))
         print("\nsupervisor's audit at 3×4 (share flagged within k ratings; honest = type I/II 0.1):")
         for kind, shares in audit.items():
             print(f"  {kind:9s} " + "  ".join(f"k={k}: {100 * v:5.1f} %" for k, v in shares.items()))
+        if speed is not None:
+            print(
+                f"\nbayes at 5×10, choose over 30 candidates + observe: median {speed['median']:.3f} s, "
+                f"p90 {speed['p90']:.3f} s, max {speed['max']:.3f} s (wall time, load-dependent)"
+            )
         if args.png:
             print(f"\nfigure: {args.png}")
     return 0 if all(math.isfinite(sum(r["curve"])) for r in rows) else 1
