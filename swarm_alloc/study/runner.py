@@ -244,7 +244,7 @@ def _cluster(client: Any, scheduler: str | None, workers: int | None) -> Iterato
     Client, LocalCluster = dist.Client, dist.LocalCluster
     if scheduler is not None:
         try:
-            remote = Client(scheduler, timeout=10)
+            remote = Client(scheduler, timeout=30)
         except (OSError, TimeoutError) as error:
             raise StudyError(f"--scheduler {scheduler}: no Dask scheduler answered ({error})") from None
         with remote:

@@ -211,7 +211,7 @@ def _coincidence_overlay(plt: Any, study: Study, records: Mapping[str, Mapping[s
         axes.fill_between(x, mean - spread, mean + spread, color=color, alpha=0.12, lw=0)
     axes.axhline(0.95, color="grey", ls=":", lw=1)
     axes.xaxis.set_major_locator(matplotlib_ticker().MaxNLocator(integer=True))
-    axes.set_xlabel("decision cycle")
+    axes.set_xlabel("decision cycle (1 = the first)")
     axes.set_ylabel("coincidence (held-out)")
     axes.set_ylim(-0.02, 1.02)
     axes.set_title(f"{mission}: coincidence, mean over seeds ± sd")
