@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from swarm_alloc.errors import SwarmAllocError
+
 #: metres per degree of latitude (mean, WGS-84)
 M_PER_DEG_LAT = 111_132.0
 #: how many recent points of each drone's flown track the map draws
@@ -94,6 +96,24 @@ def estimator_summary(estimator: Any) -> dict[str, Any]:
     return out
 
 
+def earlier_ratings(station: Any) -> list[dict[str, Any]]:
+    """The ratings stored by the sessions ``station``'s session resumed (oldest first; none for a fresh one)."""
+    store = station.store
+    try:
+        sessions = [s for s in store.lineage(station.session_id) if s != station.session_id]
+    except (AttributeError, LookupError, SwarmAllocError):
+        return []
+    if not sessions:
+        return []
+    cycles = {plan.id: plan.cycle for plan in store.plans(sessions)}
+    return [
+        {"cycle": cycles.get(r.plan_id), "t": round(float(r.t), 2), "answer": r.answer,
+         "effect": round(float(r.effect), 3), "units_planned": int(np.asarray(r.flows).sum()), "units_done": None,
+         "earlier_session": r.session_id}
+        for r in store.ratings(sessions)
+    ]
+
+
 class ConsoleView:
     """Builds the live snapshot of one station (see the module docstring).
 
@@ -114,6 +134,7 @@ class ConsoleView:
         self._bad_signatures = 0
         self._bad_packets = 0
         self._directions: list[tuple[int, np.ndarray]] = []
+        self._earlier = earlier_ratings(station)
 
     def add_event(self, t: float, kind: str, sysid: int | None, detail: dict[str, Any]) -> None:
         self.events.append({"t": round(float(t), 2), "kind": kind, "sysid": sysid, "detail": detail})
@@ -223,7 +244,8 @@ class ConsoleView:
         }
 
     def ratings(self) -> list[dict[str, Any]]:
-        out = []
+        """The ratings of the sessions this one resumed (from the store), then this session's."""
+        out = list(self._earlier[-EVENTS_KEPT:])
         for record in self.station.records[-EVENTS_KEPT:]:
             out.append({
                 "cycle": record.cycle,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -181,3 +182,26 @@ async def test_a_rating_not_given_in_time_is_lost() -> None:
     assert await asyncio.wait_for(operator.rate(SHOWN), 5.0) is None
     assert operator.pending is None
     assert said == [f"cycle {SHOWN.cycle}: waiting for your rating in the console"]
+
+
+def test_a_resumed_session_shows_the_ratings_of_the_sessions_before_it(tmp_path: Path) -> None:
+    from types import SimpleNamespace
+
+    from swarm_alloc.store import Store
+    from swarm_alloc.web.view import earlier_ratings
+
+    with Store.open(tmp_path / "s.db") as store:
+        session = dict(mission="demo", mission_sha256="0" * 64, estimator="bayes", m=2, n=3, seed=1, config={},
+                       initial_state=None)
+        first = store.start_session(resumed_from=None, **session)
+        flows = np.array([[1, 0, 1], [0, 1, 0]])
+        plan = store.record_plan(first, cycle=4, t=10.0, trigger="period", mode="normal", supply=[2, 1],
+                                 demand=[1, 1, 1], flows=flows, objective=3.0, estimate=np.ones((2, 3)),
+                                 sysids=[1, 2, 3])
+        store.record_rating(first, plan, t=12.0, answer="good", supply=[2, 1], demand=[1, 1, 1], flows=flows,
+                            effect=3.0, operator="web", estimator="bayes", estimator_state=None)
+        second = store.start_session(resumed_from=first, **session)
+        assert earlier_ratings(SimpleNamespace(store=store, session_id=first)) == []
+        shown = earlier_ratings(SimpleNamespace(store=store, session_id=second))
+    assert shown == [{"cycle": 4, "t": 12.0, "answer": "good", "effect": 3.0, "units_planned": 3, "units_done": None,
+                      "earlier_session": first}]

@@ -262,7 +262,8 @@ function drawRatings() {
   const rated = state.ratings.filter((r) => r.answer === "good" || r.answer === "bad");
   const list = $("rating-list");
   list.replaceChildren(...state.ratings.slice().reverse().map((r) => el("li", { class: r.answer, "data-cycle": r.cycle },
-    `cycle ${r.cycle}: ${r.answer} · t = ${fmt(r.t, 0)} s · effect ${fmt(r.effect, 2)} · ${r.units_done}/${r.units_planned} done`)));
+    `cycle ${r.cycle}: ${r.answer} · t = ${fmt(r.t, 0)} s · effect ${fmt(r.effect, 2)} · `
+    + (r.earlier_session ? `${r.units_planned} planned (session ${r.earlier_session})` : `${r.units_done}/${r.units_planned} done`))));
   // agreement: the share of good among the last (up to) 10 good/bad ratings, after each rating
   const svg = $("agreement");
   svg.replaceChildren(el("svg:line", { class: "axis", x1: 0, y1: 40, x2: 300, y2: 40 }));
