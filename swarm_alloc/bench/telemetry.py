@@ -8,7 +8,8 @@ then replayed in-process, the same bytes for each contender, until ``--messages`
 * ``link`` — our ingest path: ``GroundLink.on_datagram`` (codec, dispatch, liveness, events, vehicle state).
 
 Sockets are left out on purpose (every contender would pay the same system calls), so this measures the work
-per message. Rates are the best of ``--reps`` runs; the machine is shared, so figures are noisy.
+per message. Rates are messages per second of this process's CPU time (``time.process_time``: other processes
+on the shared machine do not count against it), the best of ``--reps`` runs taken in turn; still noisy.
 """
 
 from __future__ import annotations
@@ -23,8 +24,8 @@ from typing import Any
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicles", type=int, default=10, help="vehicles in the fleet, default 10")
     parser.add_argument("--record-s", type=float, default=3.0, help="seconds of fleet traffic to record, default 3")
-    parser.add_argument("--messages", type=int, default=200_000, help="messages per timed run, default 200000")
-    parser.add_argument("--reps", type=int, default=5, help="timed runs per contender (best kept), default 5")
+    parser.add_argument("--messages", type=int, default=100_000, help="messages per timed run, default 100000")
+    parser.add_argument("--reps", type=int, default=9, help="timed runs per contender (best kept), default 9")
     parser.add_argument("--flavor", choices=("px4", "ardupilot"), default="px4", help="sitl_mock flavor")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
 
@@ -82,11 +83,11 @@ def _time_raw(datagrams: list[tuple[bytes, tuple[str, int]]], rounds: int) -> fl
     parser = mavlink.MAVLink(None)
     parser.robust_parsing = True
     parse = parser.parse_buffer
-    start = time.perf_counter()
+    start = time.process_time()
     for _ in range(rounds):
         for data, _address in datagrams:
             parse(data)
-    return time.perf_counter() - start
+    return time.process_time() - start
 
 
 def _time_dict(datagrams: list[tuple[bytes, tuple[str, int]]], rounds: int) -> float:
@@ -96,12 +97,12 @@ def _time_dict(datagrams: list[tuple[bytes, tuple[str, int]]], rounds: int) -> f
     parser.robust_parsing = True
     parse = parser.parse_buffer
     latest: dict[tuple[int, str], Any] = {}
-    start = time.perf_counter()
+    start = time.process_time()
     for _ in range(rounds):
         for data, _address in datagrams:
             for message in parse(data) or ():
                 latest[(message.get_srcSystem(), message.get_type())] = message
-    return time.perf_counter() - start
+    return time.process_time() - start
 
 
 def _time_link(datagrams: list[tuple[bytes, tuple[str, int]]], rounds: int) -> tuple[float, int]:
@@ -111,11 +112,11 @@ def _time_link(datagrams: list[tuple[bytes, tuple[str, int]]], rounds: int) -> t
     ingest = gl.on_datagram
     for data, address in datagrams:  # untimed: the vehicles become known, as in a running station
         ingest(data, address)
-    start = time.perf_counter()
+    start = time.process_time()
     for _ in range(rounds):
         for data, address in datagrams:
             ingest(data, address)
-    elapsed = time.perf_counter() - start
+    elapsed = time.process_time() - start
     return elapsed, len(gl.vehicles())
 
 
@@ -157,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     table = Table(title=f"telemetry ingest, {result['messages_per_run']} messages from {result['vehicles_in_state']} "
-                        f"vehicles, best of {args.reps} (shared machine: noisy)")
+                        f"vehicles, best of {args.reps}, per CPU second (shared machine: noisy)")
     table.add_column("contender")
     table.add_column("messages/s", justify="right")
     table.add_column("of raw", justify="right")
