@@ -306,8 +306,11 @@ def test_pause_holds_the_fleet_and_resume_continues(live_console: LiveConsole, p
     assert page.locator("#pause").inner_text() == "Resume fleet"
     page.keyboard.press("p")
     wait_until(lambda: not state(live_console)["paused"], what="the console to resume")
+    resumed = wait_until(lambda: [e for e in state(live_console)["events"] if e["kind"] == "resumed"],
+                         what="the resume to be reported")[-1]
+    assert resumed["detail"]["commanded"], resumed
     wait_until(lambda: any(d["mode"] == "MISSION" for d in state(live_console)["drones"] if d["sysid"] in held),
-               what="a held drone to continue its mission")
+               what=f"a held drone to continue its mission (resume: {resumed})")
     page.wait_for_selector("#event-list li[data-kind='resumed']", timeout=30_000)
 
 

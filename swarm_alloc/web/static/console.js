@@ -255,7 +255,20 @@ function drawEstimator() {
     const last = e.moves[e.moves.length - 1];
     lines.push(`last rating moved the estimate by ${fmt(last.moved_deg, 2)}°`);
   }
-  $("estimator-body").replaceChildren(...lines.map((l) => el("div", {}, l)));
+  const nodes = lines.map((l) => el("div", {}, l));
+  if (e.matrix) { // the current estimate Ĉ (its direction is what the ratings teach)
+    const table = el("table", { class: "estimate" });
+    const head = el("tr");
+    head.append(el("th", {}, "Ĉ"), ...layout.drones.map((d) => el("th", {}, `${d.sysid}`)));
+    table.append(head);
+    e.matrix.forEach((row, i) => {
+      const tr = el("tr");
+      tr.append(el("td", {}, layout.classes[i].name), ...row.map((v) => el("td", {}, fmt(v, 2))));
+      table.append(tr);
+    });
+    nodes.push(table);
+  }
+  $("estimator-body").replaceChildren(...nodes);
 }
 
 function drawRatings() {
@@ -267,7 +280,8 @@ function drawRatings() {
   // agreement: the share of good among the last (up to) 10 good/bad ratings, after each rating
   const svg = $("agreement");
   svg.replaceChildren(el("svg:line", { class: "axis", x1: 0, y1: 40, x2: 300, y2: 40 }));
-  svg.append(el("svg:text", { x: 2, y: 10 }, "100%"), el("svg:text", { x: 2, y: 78 }, "0%"));
+  svg.append(el("svg:text", { x: 298, y: 10, "text-anchor": "end" }, "100%"),
+             el("svg:text", { x: 298, y: 78, "text-anchor": "end" }, "0%"));
   if (!rated.length) { $("agreement-caption").textContent = "no ratings yet"; return; }
   const points = rated.map((_, k) => {
     const window = rated.slice(Math.max(0, k - 9), k + 1);
@@ -275,7 +289,7 @@ function drawRatings() {
   });
   const step = points.length > 1 ? 280 / (points.length - 1) : 0;
   svg.append(el("svg:polyline", { class: "line",
-    points: points.map((p, k) => `${10 + k * step},${74 - 68 * p}`).join(" ") }));
+    points: points.map((p, k) => `${10 + k * step * 0.9},${74 - 68 * p}`).join(" ") }));
   const good = rated.filter((r) => r.answer === "good").length;
   $("agreement-caption").textContent = `agreement (share rated good, last 10): ${Math.round(100 * points[points.length - 1])}%`
     + ` · ${good} good / ${rated.length - good} bad in all`;
