@@ -139,13 +139,15 @@ async def _replay(
 
 
 def replay_settings(mission: Any) -> Any:
-    """The station's settings for a replay: 1 s lockstep steps; 5 s when the link drops or delays packets,
-    since each lost advance request or acknowledgement costs the link's 1.5 s command timeout in wall time."""
+    """The station's settings for a replay: 1 s lockstep steps; 2 s when the link drops or delays packets,
+    since each lost advance request or acknowledgement costs the link's 1.5 s command timeout in wall time
+    (longer steps burst more telemetry than the station's socket buffers hold, and lose the acknowledgement
+    that way instead)."""
     from swarm_alloc.station import StationSettings
 
     faults = mission.faults
     lossy = faults.loss > 0 or faults.duplicate > 0 or faults.reorder > 0 or faults.delay_ms > 0
-    return StationSettings(step_s=5.0, min_cycle_s=10.0) if lossy else StationSettings()
+    return StationSettings(step_s=2.0, min_cycle_s=10.0) if lossy else StationSettings()
 
 
 async def _meet_fleet(link: Any, mission: Any) -> Any:
