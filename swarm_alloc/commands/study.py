@@ -82,5 +82,12 @@ def run(args: argparse.Namespace) -> int:
                   + (f" on {result.workers} worker(s)" if result.workers else ""))
     for failure in result.failures:
         console.print(f"[red]failed[/red] {failure.task.task_id} after {failure.attempts} attempt(s): {failure.error}")
+    from swarm_alloc.study.summary import code_versions
+
+    codes = code_versions(load_finished(out, study))
+    if len(codes) > 1:
+        console.print(f"[yellow]warning[/yellow]: the finished replays come from {len(codes)} versions of the code "
+                      f"({', '.join(f'{c}: {n}' for c, n in codes.items())}; timing.csv says which): delete the "
+                      "folders of the stale ones under DIR/replays to recompute them")
     console.print(f"table: {result.tables['cycles']}  ·  summary: {result.summary_html}")
     return 1 if result.failures else 0

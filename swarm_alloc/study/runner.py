@@ -201,6 +201,7 @@ def _save_result(out_dir: Path, task: TaskSpec, outcome: dict[str, Any], attempt
                  "config_index": task.config_index, "params": dict(task.params), "seed": task.seed,
                  "duration_s": task.duration_s},
         "attempts": attempts,
+        "code": outcome.get("code"),
         "worker": outcome.get("worker"),
         "wall_s": outcome.get("wall_s"),
         "report": outcome["report"],

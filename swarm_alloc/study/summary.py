@@ -92,6 +92,15 @@ def config_rows(
     return rows
 
 
+def code_versions(records: Mapping[str, Mapping[str, Any]]) -> dict[str, int]:
+    """How many finished replays each code digest computed (most first; "unknown" for results without one)."""
+    counts: dict[str, int] = {}
+    for record in records.values():
+        code = str(record.get("code") or "unknown")
+        counts[code] = counts.get(code, 0) + 1
+    return dict(sorted(counts.items(), key=lambda item: -item[1]))
+
+
 def drift_cycle(mission_text: str) -> int | None:
     """The cycle of the mission's first operator drift (``[[operator.drift]] at_cycle``), or None."""
     import tomllib
@@ -146,6 +155,11 @@ def render_summary(
         f"{'' if study.duration_s is None else f'; each replay the first {study.duration_s:g} s of its mission'}."
         f" Seeds: {esc(_seed_text(study.seeds))}.</p>",
     ]
+    codes = code_versions(records)
+    if len(codes) > 1:
+        listing = ", ".join(f"{code} ({count})" for code, count in codes.items())
+        parts.append(f"<p class='bad'>The finished replays were computed by {len(codes)} versions of the code "
+                     f"({esc(listing)}; see timing.csv): delete the folders of the stale ones to recompute them.</p>")
     for mission in study.missions:
         parts.append(f"<h2>Mission {esc(mission.name)}</h2>")
         many = len(study.configurations) > 6

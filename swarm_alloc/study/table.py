@@ -6,7 +6,8 @@
 ``replays.csv``  one row per task of the study: its status (``ok`` / ``failed``), the error of a failed one,
                  and the replay's summary (cycles, ratings, final coincidence / regret / angle, work done,
                  uploads, retries, lost drones, cycles until its coincidence stays ≥ 0.95)
-``timing.csv``   one row per task: attempts, worker, wall seconds, speed over real time
+``timing.csv``   one row per task: attempts, the code digest that ran it, worker, wall seconds, speed over real
+                 time
 
 The first two are a function of the study file and the seeds alone: the same seeds give byte-identical files.
 Wall-clock figures live only in ``timing.csv``. Rows are in the study's task order (mission, configuration,
@@ -36,7 +37,7 @@ REPLAY_COLUMNS = (
     "uploads", "upload_retries", "failed_uploads", "lost_drones", "demand_rmse_raw", "demand_rmse_smoothed",
     "mission_time_s",
 )
-TIMING_COLUMNS = ("task_id", "status", "attempts", "worker", "wall_s", "replay_wall_s", "speed_x")
+TIMING_COLUMNS = ("task_id", "status", "attempts", "code", "worker", "wall_s", "replay_wall_s", "speed_x")
 
 
 def task_columns(study: Study) -> list[str]:
@@ -103,10 +104,10 @@ def timing_row(task: TaskSpec, record: Mapping[str, Any] | None, failure: Mappin
     source = record if record is not None else failure
     status = "ok" if record is not None else "failed" if failure is not None else "not run"
     if source is None:
-        return [task.task_id, status, None, None, None, None, None]
+        return [task.task_id, status, None, None, None, None, None, None]
     timing = (record or {}).get("report", {}).get("timing", {})
-    return [task.task_id, status, source.get("attempts"), source.get("worker"), source.get("wall_s"),
-            timing.get("wall_s"), timing.get("speed_x")]
+    return [task.task_id, status, source.get("attempts"), source.get("code"), source.get("worker"),
+            source.get("wall_s"), timing.get("wall_s"), timing.get("speed_x")]
 
 
 def write_tables(

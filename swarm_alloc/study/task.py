@@ -58,11 +58,26 @@ def run_task(spec: TaskSpec, folder: str | None) -> dict[str, Any]:
         }
     outcome: dict[str, Any] = {
         "ok": True, "key": spec.key, "worker": worker, "wall_s": time.perf_counter() - started,
-        "report": {k: report[k] for k in COMPACT_SECTIONS if k in report},
+        "report": {k: report[k] for k in COMPACT_SECTIONS if k in report}, "code": code_digest(),
     }
     if files is not None:
         outcome["files"] = files
     return outcome
+
+
+def code_digest() -> str:
+    """A digest (12 hex digits) of the source of ``swarm_alloc``, ``link`` and ``sitl_mock`` as this process has
+    them: the code a replay ran, so that finished results of other code are visible (``replays.csv``, summary)."""
+    import hashlib
+    import importlib
+
+    digest = hashlib.sha256()
+    for name in ("swarm_alloc", "link", "sitl_mock"):
+        root = Path(str(importlib.import_module(name).__file__)).parent
+        for path in sorted(root.rglob("*.py")):
+            digest.update(str(path.relative_to(root.parent)).encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()[:12]
 
 
 def _prune(folder: Path) -> None:

@@ -22,7 +22,8 @@ def record(task: Any, curve: list[float | None], retries: int = 0) -> dict[str, 
     cycles = [{"cycle": k, "coincidence": c, "retries": 0, "uploads": [], "supply": [1], "demand": [1]}
               for k, c in enumerate(curve)]
     summary = {"cycles": len(curve), "final_coincidence": curve[-1], "upload_retries": retries, "failed_uploads": 0}
-    return {"key": task.key, "wall_s": 1.0, "attempts": 1, "report": {"cycles": cycles, "summary": summary}}
+    return {"key": task.key, "wall_s": 1.0, "attempts": 1, "code": "current",
+            "report": {"cycles": cycles, "summary": summary}}
 
 
 def test_mean_curve_stops_where_fewer_than_half_the_seeds_reach() -> None:
@@ -64,3 +65,6 @@ def test_rows_tables_and_page_from_made_up_results(tmp_path: Path) -> None:
     assert len(read_csv(paths["cycles"])) == 40 * 3
     page = render_summary(study, records, failures)
     assert "StationError: no vehicle answered" in page and "4 (drift at 20)" in page
+    assert "versions of the code" not in page
+    records[seed_tasks[0].key]["code"] = "older"
+    assert "computed by 2 versions of the code" in render_summary(study, records, failures)
