@@ -102,14 +102,17 @@ def _demand(plt: Any, report: dict[str, Any]) -> Any:
     for i, name in enumerate(names):
         color = colors[i % len(colors)]
         if raw:
-            axis.scatter(t, _none_to_nan([row[i] for row in raw]), s=6, color=color, alpha=0.35)
+            axis.scatter(t, _none_to_nan([row[i] for row in raw]), s=3, color=color, alpha=0.25, zorder=1)
         if smoothed:
-            axis.plot(t, _none_to_nan([row[i] for row in smoothed]), color=color, label=f"{name} smoothed")
+            axis.plot(t, _none_to_nan([row[i] for row in smoothed]), color=color, lw=1.0, zorder=2,
+                      label=f"{name} smoothed")
         if truth:
-            axis.plot(t, _none_to_nan([row[i] for row in truth]), color=color, ls=":", label=f"{name} truth")
+            axis.plot(t, _none_to_nan([row[i] for row in truth]), color="black", lw=1.1, ls="--", zorder=3,
+                      drawstyle="steps-post", alpha=0.8)
+            axis.plot([], [], color=color, lw=1.1, ls="--", label=f"{name} truth (black)")
     axis.set_xlabel("mission time (s)")
     axis.set_ylabel("open work units")
-    axis.set_title("sensed demand: raw readings (dots), Kalman-smoothed (line), truth (dotted)")
+    axis.set_title("sensed demand: raw readings (dots), Kalman-smoothed (line), truth (black dashed)")
     axis.legend(fontsize=7, ncol=2)
     return figure
 
