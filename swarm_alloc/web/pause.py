@@ -55,7 +55,7 @@ class PausableDriver:
 @dataclass
 class PauseResult:
     """What one pause or resume did: per drone, the command that took, the error of the last one tried, or why
-    it was left alone (lost, no mission of this station, not armed)."""
+    it was left alone (lost, no mission of this station, not airborne)."""
 
     paused: bool
     commanded: dict[int, str] = field(default_factory=dict)
@@ -89,8 +89,8 @@ class FleetPause:
                 result.skipped[track.sysid] = "lost"
             elif not track.seq_units:
                 result.skipped[track.sysid] = "no mission of this station"
-            elif not self._armed(track.sysid):
-                result.skipped[track.sysid] = "not armed"
+            elif not self._airborne(track.sysid):
+                result.skipped[track.sysid] = "not airborne"
             else:
                 flying.append(track.sysid)
         await asyncio.gather(*(self._send(s, result, (MAV_CMD_DO_PAUSE_CONTINUE, 0.0),
@@ -98,18 +98,26 @@ class FleetPause:
         self._held = [s for s in flying if s in result.commanded]
         return result
 
-    def _armed(self, sysid: int) -> bool:
-        """Armed as the link sees it now (the station's own view is as old as its last look at the fleet)."""
+    def _airborne(self, sysid: int) -> bool:
+        """Armed and above the ground as the link sees it now (the station's own view is as old as its last look
+        at the fleet); a drone still on the ground is not held (it may disarm, and the next plan starts it)."""
+        from swarm_alloc.missions import AIRBORNE_ALT_M
+
         try:
-            return bool(self.station.link.telemetry(sysid).armed)
+            view = self.station.link.telemetry(sysid)
         except KeyError:
             return False
+        return bool(view.armed) and (view.rel_alt_m or 0.0) > AIRBORNE_ALT_M
 
     async def resume(self) -> PauseResult:
         if not self.paused:
             return PauseResult(False)
         result = PauseResult(False)
         held, self._held = self._held, []
+        for sysid in list(held):
+            if not self._airborne(sysid):
+                held.remove(sysid)
+                result.skipped[sysid] = "landed or disarmed while paused (the next plan starts it again)"
         await asyncio.gather(*(self._send(s, result, (MAV_CMD_DO_PAUSE_CONTINUE, 1.0),
                                           (MAV_CMD_MISSION_START, 0.0, 0.0)) for s in held))
         self.driver.resume()

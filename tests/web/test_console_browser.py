@@ -7,6 +7,7 @@ test waits for the console's next question where it needs one.
 from __future__ import annotations
 
 import json
+import math
 import socket
 import time
 import urllib.error
@@ -286,7 +287,7 @@ def test_an_override_is_checked_then_learned_as_a_demonstration(live_console: Li
 def test_pause_holds_the_fleet_and_resume_continues(live_console: LiveConsole, page: Any) -> None:
     def flying() -> list[int]:
         return [d["sysid"] for d in state(live_console)["drones"]
-                if d["mode"] == "MISSION" and d["armed"] and d["route"] and d["link"] == "ok"]
+                if d["mode"] == "MISSION" and d["armed"] and d["route"] and d["link"] == "ok" and (d["alt"] or 0) > 5]
 
     def flying_or_answer() -> list[int]:
         if page.locator("#review:not(.hidden)").count():
@@ -303,14 +304,24 @@ def test_pause_holds_the_fleet_and_resume_continues(live_console: LiveConsole, p
     assert "NAV_LOITER_UNLIM" in "".join(paused_event["detail"]["commanded"].values())  # sitl_mock's fall-back
     wait_until(lambda: all(d["mode"] != "MISSION" for d in state(live_console)["drones"] if d["sysid"] in held),
                what="the held drones to leave MISSION mode")
+
+    def positions() -> dict[int, tuple[float, float]]:
+        return {d["sysid"]: (d["east"], d["north"]) for d in state(live_console)["drones"] if d["sysid"] in held}
+
+    def moved(before: dict[int, tuple[float, float]], after: dict[int, tuple[float, float]]) -> float:
+        return max(math.dist(before[s], after[s]) for s in held)
+
+    time.sleep(0.5)
+    before = positions()
+    time.sleep(1.0)  # 20 s of mission time: a drone still flying would have gone ~200 m
+    assert moved(before, positions()) < 5.0, "a held drone kept flying"
     assert page.locator("#pause").inner_text() == "Resume fleet"
     page.keyboard.press("p")
     wait_until(lambda: not state(live_console)["paused"], what="the console to resume")
     resumed = wait_until(lambda: [e for e in state(live_console)["events"] if e["kind"] == "resumed"],
                          what="the resume to be reported")[-1]
-    assert resumed["detail"]["commanded"], resumed
-    wait_until(lambda: any(d["mode"] == "MISSION" for d in state(live_console)["drones"] if d["sysid"] in held),
-               what=f"a held drone to continue its mission (resume: {resumed})")
+    assert resumed["detail"]["commanded"] and not resumed["detail"]["failed"], resumed
+    wait_until(lambda: moved(before, positions()) > 20.0, what=f"a held drone to fly on (resume: {resumed})")
     page.wait_for_selector("#event-list li[data-kind='resumed']", timeout=30_000)
 
 
