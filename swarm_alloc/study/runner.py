@@ -111,6 +111,21 @@ def run_study(
     if out_dir.exists() and not out_dir.is_dir():
         raise InputFileError(str(out_dir), "", "a folder for the study's results (it is a file)")
     (out_dir / "replays").mkdir(parents=True, exist_ok=True)
+    with _folder_lock(out_dir):
+        return _run_locked(study, out_dir, started, scheduler, workers, client, shared_folder, progress, on_outcome)
+
+
+def _run_locked(
+    study: Study,
+    out_dir: Path,
+    started: float,
+    scheduler: str | None,
+    workers: int | None,
+    client: Any,
+    shared_folder: bool | None,
+    progress: bool,
+    on_outcome: Callable[[TaskOutcome], None] | None,
+) -> StudyResult:
     _save_study_file(study, out_dir)
     records = load_finished(out_dir, study)
     outcomes = {t.key: TaskOutcome(t, "skipped") for t in study.tasks if t.key in records}
@@ -233,6 +248,35 @@ def _save_study_file(study: Study, out_dir: Path) -> None:
     source = Path(study.path)
     if source.is_file():
         (out_dir / "study.toml").write_text(source.read_text(encoding="utf-8"), encoding="utf-8")
+
+
+@contextmanager
+def _folder_lock(out_dir: Path) -> Iterator[None]:
+    """One study run per folder at a time: ``DIR/.lock`` holds the running process's id (a stale one is taken)."""
+    import psutil  # type: ignore[import-untyped]
+
+    lock = out_dir / ".lock"
+    for _attempt in range(2):
+        try:
+            descriptor = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            try:
+                holder = int(lock.read_text().strip() or 0)
+            except (OSError, ValueError):
+                holder = 0
+            if holder and holder != os.getpid() and psutil.pid_exists(holder):
+                raise StudyError(f"{out_dir}: another study run (process {holder}) writes into this folder") from None
+            lock.unlink(missing_ok=True)
+            continue
+        with os.fdopen(descriptor, "w") as stream:
+            stream.write(f"{os.getpid()}\n")
+        break
+    else:
+        raise StudyError(f"{out_dir}: could not take the folder's lock ({lock})")
+    try:
+        yield
+    finally:
+        lock.unlink(missing_ok=True)
 
 
 @contextmanager
