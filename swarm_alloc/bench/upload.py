@@ -43,6 +43,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--topology", choices=("gcs", "listen"), default="gcs",
                         help="gcs: each station gets the fleet sending to its one UDP port (the usual setup); "
                              "listen: one fleet listens and all stations reach out to every vehicle")
+    parser.add_argument("--max-s", type=float, default=900.0,
+                        help="give up (printing where every thread is) after this long, s; default 900")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
 
 
@@ -320,7 +322,14 @@ async def _main(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    result = asyncio.run(_main(args))
+    import faulthandler
+
+    # a peer stuck in a blocking call cannot be cancelled: past --max-s, print every thread's stack and exit
+    faulthandler.dump_traceback_later(args.max_s, exit=True)
+    try:
+        result = asyncio.run(_main(args))
+    finally:
+        faulthandler.cancel_dump_traceback_later()
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
