@@ -290,7 +290,7 @@ def _cluster(client: Any, scheduler: str | None, workers: int | None) -> Iterato
     if scheduler is not None:
         try:
             remote = Client(scheduler, timeout=30)
-        except (OSError, TimeoutError) as error:
+        except (OSError, TimeoutError, ValueError) as error:
             raise StudyError(f"--scheduler {scheduler}: no Dask scheduler answered ({error})") from None
         with remote:
             yield remote
