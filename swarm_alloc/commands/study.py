@@ -11,6 +11,7 @@ and rerunning the same command skips the replays already finished. Exit status 1
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -84,10 +85,35 @@ def run(args: argparse.Namespace) -> int:
         console.print(f"[red]failed[/red] {failure.task.task_id} after {failure.attempts} attempt(s): {failure.error}")
     from swarm_alloc.study.summary import code_versions
 
-    codes = code_versions(load_finished(out, study))
+    finished_now = load_finished(out, study)
+    _print_table(console, study, finished_now, {f.task.key: {"error": f.error} for f in result.failures})
+    codes = code_versions(finished_now)
     if len(codes) > 1:
         console.print(f"[yellow]warning[/yellow]: the finished replays come from {len(codes)} versions of the code "
                       f"({', '.join(f'{c}: {n}' for c, n in codes.items())}; timing.csv says which): delete the "
                       "folders of the stale ones under DIR/replays to recompute them")
     console.print(f"table: {result.tables['cycles']}  ·  summary: {result.summary_html}")
     return 1 if result.failures else 0
+
+
+def _print_table(console: Any, study: Any, records: dict[str, Any], failures: dict[str, Any]) -> None:
+    """Per mission and configuration: finished / seeds, final coincidence, cycles to 95 %, upload retries."""
+    from rich.table import Table
+
+    from swarm_alloc.study.summary import config_rows
+
+    def ms(value: tuple[float, float] | None, spec: str) -> str:
+        return "–" if value is None else f"{value[0]:{spec}} ± {value[1]:{spec}}"
+
+    several = len(study.missions) > 1
+    table = Table(title=f"study “{study.name}”")
+    for column in (*(("mission",) if several else ()), "configuration", "finished", "failed", "final coincidence",
+                   "cycles to 95 %", "upload retries"):
+        table.add_column(column, justify="left" if column in ("mission", "configuration") else "right")
+    for row in config_rows(study, records, failures):
+        table.add_row(*((row["mission"],) if several else ()), row["config"], f"{row['finished']}/{row['seeds']}",
+                      str(row["failed"]),
+                      ms(row["final_coincidence"], ".3f"),
+                      "not reached" if row["cycles_to_95"] is None else str(row["cycles_to_95"]),
+                      ms(row["upload_retries"], ".1f"))
+    console.print(table)
