@@ -631,7 +631,7 @@ class Station:
                     track.reached_taken = 0
                     track.arrived = set()
                 flying_it = skipped and view is not None and view.armed and not _mission_over(view, len(items))
-                if not flying_it:
+                if not flying_it and not self._paused():
                     if view is not None and not view.armed:
                         await self.link.arm(track.sysid)
                     await self.link.start_mission(track.sysid)
@@ -642,10 +642,17 @@ class Station:
         return UploadOutcome(track.sysid, len(items), False, self.settings.upload_attempts,
                              time.perf_counter() - started, error, resent)
 
+    def _paused(self) -> bool:
+        """Whether the station's clock is paused (the web console holds the fleet): then a cycle that is being
+        planned uploads its missions but starts none and sends no drone home — the resume starts them."""
+        return bool(getattr(self.driver, "paused", False))
+
     async def _send_home(self, track: DroneTrack) -> None:
         """A drone with no work this cycle: return to launch (best effort; its old work is re-planned)."""
         track.seq_units = {}
         track.arrived = set()
+        if self._paused():
+            return
         try:
             await self.link.command(track.sysid, MAV_CMD_RTL)
         except LinkError as failure:
