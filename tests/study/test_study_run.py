@@ -181,3 +181,15 @@ def test_the_same_study_runs_on_an_existing_scheduler_and_the_same_seeds_give_th
     fresh = rows(tmp_path / "cycles.csv")
     assert {r["task_id"] for r in fresh} == ids
     assert fresh == [r for r in rows(out / "cycles.csv") if r["task_id"] in ids]
+
+
+def test_the_command_on_a_finished_study_skips_everything_and_prints_its_table(
+    first_run: tuple[Any, Any, Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    from swarm_alloc.cli import main
+
+    _study, _result, out = first_run
+    assert main(["study", str(CI_STUDY), "--out", str(out), "--no-progress"]) == 0
+    err = capsys.readouterr().err
+    assert "0 replay(s) run, 6 skipped" in err
+    assert "study “ci-small”" in err and err.count("3/3") == 2  # the table: both configurations, 3 of 3 seeds
