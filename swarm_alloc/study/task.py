@@ -66,8 +66,9 @@ def run_task(spec: TaskSpec, folder: str | None) -> dict[str, Any]:
 
 
 def code_digest() -> str:
-    """A digest (12 hex digits) of the source of ``swarm_alloc``, ``link`` and ``sitl_mock`` as this process has
-    them: the code a replay ran, so that finished results of other code are visible (``replays.csv``, summary)."""
+    """A digest (12 hex digits) of the source files of ``swarm_alloc``, ``link`` and ``sitl_mock`` where this
+    process found them, read when the task runs (the fleet subprocess loads them then; the worker's own modules
+    were loaded when it started), so that finished results of other code show (``timing.csv``, summary)."""
     import hashlib
     import importlib
 
