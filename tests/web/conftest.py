@@ -29,8 +29,9 @@ CHROMIUM_ARGS = [
 ]
 #: the fleet and the station run this many times faster than real time (a 60 s decision period ≈ 3 s)
 SPEEDUP = 20.0
-#: the drone the fleet kills (it stops sending anything) at this mission time, s
-KILLED, KILLED_AT_S = 5, 150.0
+#: the drone the fleet kills (it stops sending anything) at this mission time, s: early, so that the station
+#: knows it lost before it has to plan around it (uploads to a dead drone cost the link's timeouts)
+KILLED, KILLED_AT_S = 5, 30.0
 #: the MAVLink 2 signing key the station and the fleet share (64 hex digits)
 SIGN_KEY = "5a" * 32
 
@@ -110,10 +111,17 @@ def live_console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveConso
     from swarm_alloc.station_app import resolve_mission
 
     folder = tmp_path_factory.mktemp("console")
-    mission = resolve_mission("demo")
+    # the demo mission in normal mode: the station plans with its estimate (no experiment search), so the next
+    # question comes a few seconds after an answer even on a busy machine
+    demo = resolve_mission("demo")
+    text = Path(demo.path).read_text()
+    assert 'mode = "experiment"' in text
+    mission_path = folder / "demo-normal.toml"
+    mission_path.write_text(text.replace('mode = "experiment"', 'mode = "normal"'))
+    mission = resolve_mission(str(mission_path))
     write_scenario(mission, folder / "scenario.toml", seed=mission.seed)
     db = folder / "station.db"
-    gcs = _spawn(["gcs", "--connect", "udpin:127.0.0.1:0", "--mission", "demo", "--operator", "web",
+    gcs = _spawn(["gcs", "--connect", "udpin:127.0.0.1:0", "--mission", str(mission_path), "--operator", "web",
                   "--db", str(db), "--speedup", str(SPEEDUP), "--duration", "36000", "--wait", "60",
                   "--sign-key", SIGN_KEY], folder)
     fleet: Process | None = None
