@@ -111,6 +111,12 @@ def environment() -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
+    from importlib.util import find_spec
+
+    from swarm_alloc.errors import SwarmAllocError
+
+    if find_spec("ortools") is None:
+        raise SwarmAllocError("bench tp needs the OR-Tools peer: pip install 'swarm-alloc[bench]'")
     before = environment()
     results = run_benchmarks(
         cold_sizes=parse_sizes(args.sizes),
