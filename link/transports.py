@@ -15,6 +15,7 @@ datagrams with their source address, stream bytes as they come.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import socket
 from dataclasses import dataclass
@@ -25,6 +26,9 @@ from link.errors import TransportError
 __all__ = ["Address", "Endpoint", "Receiver", "Transport", "open_transport", "parse_url"]
 
 Address = tuple[str, int]
+
+#: receive buffer asked for each UDP socket, bytes (the kernel may cap it at net.core.rmem_max)
+UDP_RECEIVE_BUFFER_BYTES = 4 << 20
 
 
 class Receiver(Protocol):
@@ -152,6 +156,10 @@ class _UdpTransport(Transport):
                 )
         except OSError as error:
             raise TransportError(f"{endpoint.kind}:{endpoint.host}:{endpoint.port}", str(error)) from error
+        sock = transport.get_extra_info("socket")
+        if sock is not None:  # a swarm's telemetry comes in bursts: more room than the default of about 200 KB
+            with contextlib.suppress(OSError):
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)
         self._transport = transport
         self.local_port = int(transport.get_extra_info("sockname")[1])
 

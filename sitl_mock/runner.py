@@ -25,7 +25,7 @@ from typing import Any, TextIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.fleet import Fleet
+from sitl_mock.fleet import MAV_CMD_ADVANCE, Fleet
 from sitl_mock.link_faults import STREAM_DOWNLINK, STREAM_UPLINK, FaultyLink
 
 #: seconds between 2015-01-01 and 1970-01-01 (the signing timestamp epoch)
@@ -42,6 +42,13 @@ RECEIVE_BUFFER_BYTES = 1 << 20
 PERIODIC_TYPES = frozenset({"HEARTBEAT", "TIMESYNC", "SYSTEM_TIME", "PING", "RADIO_STATUS"})
 
 Address = tuple[str, int]
+
+
+def is_clock_control(message: Any) -> bool:
+    """A lockstep advance or its ACK: simulation control, not radio traffic, so outside the random link faults
+    (loss, duplication, reordering, delay). Blackouts and dead vehicles still silence it."""
+    kind = message.get_type()
+    return kind in ("COMMAND_LONG", "COMMAND_INT", "COMMAND_ACK") and message.command == MAV_CMD_ADVANCE
 
 
 @dataclass(frozen=True)
@@ -202,6 +209,9 @@ class FleetRunner:
             encoder = self.encoders[sysid]
             data = message.pack(encoder)
             encoder.seq = (encoder.seq + 1) % 256
+            if is_clock_control(message):
+                self._sendto(endpoint, data)
+                continue
             periodic = wall_paced or message.get_type() == "TIMESYNC"
             for datagram in endpoint.downlink.submit(data, now, periodic):
                 self._sendto(endpoint, datagram)
@@ -237,6 +247,9 @@ class FleetRunner:
                 endpoint.uplink.counters.blackout += 1
                 continue
             for message in self._parse(endpoint, data):
+                if is_clock_control(message):
+                    self._dispatch(endpoint, message, now)
+                    continue
                 periodic = message.get_type() in PERIODIC_TYPES
                 for passed in endpoint.uplink.submit(message, now, periodic):
                     self._dispatch(endpoint, passed, now)
