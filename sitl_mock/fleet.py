@@ -20,8 +20,8 @@ A ground station that needs heartbeats while time stands still can ask for ``--k
 heartbeats outside the fault model and the summary). A span's telemetry leaves in one burst (about 12 messages
 per vehicle and virtual second at the default rates): a receiver with a small socket buffer loses part of a long
 span, so advance a few seconds at a time or enlarge its SO_RCVBUF.
-The advance and its ACK are simulation control, not radio: the random link faults (loss, duplication,
-reordering, delay) never touch them; blackouts and dead vehicles still do.
+The advance and its ACK are simulation control, not radio: never lost, duplicated or reordered, and never
+ahead of a packet the link still holds (delay); blackouts and dead vehicles still silence them.
 
 **Sensed demand**: every ``1 / sensors.rate_hz`` virtual s each live vehicle sends, for each class k it senses,
 NAMED_VALUE_FLOAT ``name = f"demand.{k}"`` (k ≤ 999 fits the 10 characters), ``value`` = the open units of class

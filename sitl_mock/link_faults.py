@@ -72,6 +72,16 @@ class FaultyLink:
             heapq.heappush(self._queue, (now + delay, self._order, packet))
         return self.due(now)
 
+    def submit_in_order(self, packet: Any, now: float) -> list[Any]:
+        """Pass a packet that must not be lost (simulation control): no loss or duplicate, and released no earlier
+        than any packet already held, so it never overtakes what was sent before it."""
+        if not self._queue:
+            return [packet]
+        self._order += 1
+        release = max(item[0] for item in self._queue)
+        heapq.heappush(self._queue, (release, self._order, packet))
+        return self.due(now)
+
     def due(self, now: float) -> list[Any]:
         """The held packets whose release time has come, in release order."""
         out = []

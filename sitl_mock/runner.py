@@ -45,8 +45,9 @@ Address = tuple[str, int]
 
 
 def is_clock_control(message: Any) -> bool:
-    """A lockstep advance or its ACK: simulation control, not radio traffic, so outside the random link faults
-    (loss, duplication, reordering, delay). Blackouts and dead vehicles still silence it."""
+    """A lockstep advance or its ACK: simulation control, not radio traffic, so never lost, duplicated or
+    reordered; it waits only for what the link still holds (it never overtakes a delayed packet).
+    Blackouts and dead vehicles still silence it."""
     kind = message.get_type()
     return kind in ("COMMAND_LONG", "COMMAND_INT", "COMMAND_ACK") and message.command == MAV_CMD_ADVANCE
 
@@ -210,10 +211,11 @@ class FleetRunner:
             data = message.pack(encoder)
             encoder.seq = (encoder.seq + 1) % 256
             if is_clock_control(message):
-                self._sendto(endpoint, data)
-                continue
-            periodic = wall_paced or message.get_type() == "TIMESYNC"
-            for datagram in endpoint.downlink.submit(data, now, periodic):
+                passed = endpoint.downlink.submit_in_order(data, now)
+            else:
+                periodic = wall_paced or message.get_type() == "TIMESYNC"
+                passed = endpoint.downlink.submit(data, now, periodic)
+            for datagram in passed:
                 self._sendto(endpoint, datagram)
 
     def _sendto(self, endpoint: Endpoint, datagram: bytes) -> None:
@@ -248,10 +250,10 @@ class FleetRunner:
                 continue
             for message in self._parse(endpoint, data):
                 if is_clock_control(message):
-                    self._dispatch(endpoint, message, now)
-                    continue
-                periodic = message.get_type() in PERIODIC_TYPES
-                for passed in endpoint.uplink.submit(message, now, periodic):
+                    through = endpoint.uplink.submit_in_order(message, now)
+                else:
+                    through = endpoint.uplink.submit(message, now, message.get_type() in PERIODIC_TYPES)
+                for passed in through:
                     self._dispatch(endpoint, passed, now)
 
     def _parse(self, endpoint: Endpoint, datagram: bytes) -> list[Any]:
