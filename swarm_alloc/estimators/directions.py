@@ -33,15 +33,40 @@ def vmf_log_normalizer(d: int, kappa: float) -> float:
     if kappa < 1e-9:
         return -log_sphere_area(d)
     nu = 0.5 * d - 1.0
-    # log I_nu(κ) = log ive(nu, κ) + κ
-    return nu * math.log(kappa) - 0.5 * d * math.log(2.0 * math.pi) - (math.log(float(ive(nu, kappa))) + kappa)
+    return nu * math.log(kappa) - 0.5 * d * math.log(2.0 * math.pi) - log_bessel_i(nu, kappa)
+
+
+def log_bessel_i(nu: float, x: float) -> float:
+    """log I_ν(x) for x > 0: from the scaled Bessel function, or — where that underflows (high order, small x:
+    the high-dimensional priors) — from the uniform asymptotic (Debye) expansion, exact to O(1/ν)."""
+    scaled = float(ive(nu, x))
+    if scaled > 0.0 and math.isfinite(scaled):
+        # log I_ν(x) = log ive(ν, x) + x
+        return math.log(scaled) + x
+    z = x / nu
+    root = math.sqrt(1.0 + z * z)
+    # log I_ν(νz) ≈ −½ log(2πν) + ν (√(1+z²) + log(z / (1 + √(1+z²)))) − ¼ log(1+z²)
+    return -0.5 * math.log(2.0 * math.pi * nu) + nu * (root + math.log(z / (1.0 + root))) - 0.5 * math.log(root)
+
+
+#: terms of the Bessel-ratio continued fraction, used only where the scaled Bessel functions underflow
+CONTINUED_FRACTION_TERMS = 400
 
 
 def vmf_mean_cosine(d: int, kappa: float) -> float:
     """E[μ·x] = I_{d/2}(κ) / I_{d/2−1}(κ)."""
     if kappa < 1e-9:
         return 0.0
-    return float(ive(0.5 * d, kappa) / ive(0.5 * d - 1.0, kappa))
+    upper, lower = float(ive(0.5 * d, kappa)), float(ive(0.5 * d - 1.0, kappa))
+    if lower > 0.0 and math.isfinite(upper) and math.isfinite(lower):
+        return upper / lower
+    # both underflow (high order, small κ, where the fraction converges fast):
+    # I_{ν+1}/I_ν = 1 / (2(ν+1)/κ + 1 / (2(ν+2)/κ + …)), ν = d/2 − 1, evaluated from the tail
+    nu = 0.5 * d - 1.0
+    ratio = 0.0
+    for k in range(CONTINUED_FRACTION_TERMS, 0, -1):
+        ratio = 1.0 / (2.0 * (nu + k) / kappa + ratio)
+    return ratio
 
 
 def vmf_concentration(d: int, angle_deg: float) -> float:
