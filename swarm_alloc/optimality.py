@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.reduced_lpp import reduced_matrix
 
 Floats = NDArray[np.float64]
 Ints = NDArray[np.int64]
@@ -42,7 +43,7 @@ def reduced_vector(value: ArrayLike) -> Floats:
     c = np.asarray(value, dtype=np.float64)
     if c.ndim != 2 or c.shape[0] < 2 or c.shape[1] < 2:
         raise InvalidProblemError(f"value: expected an (m, n) matrix with m, n ≥ 2, got shape {c.shape}")
-    return np.ascontiguousarray((c[1:, 1:] - c[1:, :1] - c[:1, 1:] + c[0, 0]).ravel())
+    return np.ascontiguousarray(reduced_matrix(c).ravel())
 
 
 def reduced_batch(values: ArrayLike) -> Floats:
