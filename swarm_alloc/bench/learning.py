@@ -7,7 +7,7 @@ units).  Per cell: rounds to 95 % (the first round after which the seed-mean coi
 coincidence and regret at rounds 25/100/250 on 300 held-out situations, recovery after the drift.  Runs are
 paired: a seed fixes C*, the prior, the held-out set and the operator for every estimator and mode.  ``--png``
 draws angle and coincidence against the round per estimator (the seed paper's Fig. 2).  Last, the supervisor's
-audit (:func:`swarm_alloc.audit.audit_power`): how often honest, careless and corrupt operators are flagged.
+audit (:func:`swarm_alloc.learning.audit.audit_power`): how often honest, careless and corrupt operators are flagged.
 """
 
 from __future__ import annotations
@@ -79,11 +79,11 @@ def estimator_options(name: str, m: int, n: int) -> dict[str, Any]:
 
 def run_case(case: Case) -> dict[str, Any]:
     """Run one case; the learning curves (fast coincidence and angle per round) and the exact checkpoints."""
-    from swarm_alloc.adaptive import AdaptiveLoop
-    from swarm_alloc.estimators import make_estimator
-    from swarm_alloc.operator import Drift, SimulatedOperator
-    from swarm_alloc.protocol_sampling import prior_matrix, true_matrix
-    from swarm_alloc.scores import held_out_situations
+    from swarm_alloc.learning.adaptive_loop import AdaptiveLoop
+    from swarm_alloc.learning.estimators import make_estimator
+    from swarm_alloc.learning.protocol import prior_matrix, true_matrix
+    from swarm_alloc.learning.scores import held_out_situations
+    from swarm_alloc.learning.simulated_operator import Drift, SimulatedOperator
 
     rng = np.random.default_rng([case.seed, case.m, case.n])
     true = true_matrix(rng, case.m, case.n)
@@ -331,9 +331,9 @@ def choose_observe_seconds(m: int = 5, n: int = 10, rounds: int = 30, candidates
     """Wall time of one ``choose`` over ``candidates`` situations plus one ``observe``, for the posterior learner."""
     import time
 
-    from swarm_alloc.estimators import make_estimator
-    from swarm_alloc.operator import SimulatedOperator
-    from swarm_alloc.protocol_sampling import situations, true_matrix
+    from swarm_alloc.learning.estimators import make_estimator
+    from swarm_alloc.learning.protocol import situations, true_matrix
+    from swarm_alloc.learning.simulated_operator import SimulatedOperator
 
     rng = np.random.default_rng(0)
     operator = SimulatedOperator(true_matrix(rng, m, n), error=0.1, seed=0)
@@ -423,7 +423,7 @@ def run(args: argparse.Namespace) -> int:
             r["estimator"],
         )
     )
-    from swarm_alloc.audit import audit_power
+    from swarm_alloc.learning.audit import audit_power
 
     audit = audit_power(3, 4, trials=100 if args.quick else 300, seed=0)
     speed = choose_observe_seconds() if "speed" in parts else None

@@ -5,7 +5,7 @@ Poisson process at about the arrival rate, so open work wanders), and every dron
 readings once per sensing period. At each decision instant it compares:
 
 - **raw**: per class, the mean of each sensing drone's latest reading (what a station without a filter sees);
-- **smoothed**: :class:`~swarm_alloc.smoothing.DemandSmoother` (the mission's Kalman model) fed every reading
+- **smoothed**: :class:`~swarm_alloc.planning.smoothing.DemandSmoother` (the mission's Kalman model) fed every reading
   as it arrives, with the completions as its control input (``stream``), or only the latest readings at
   decision instants (``snapshot``: a station that polls telemetry once per cycle);
 - **count**: the same stream through the ``"count"`` model (a posterior over whole units), for comparison.
@@ -27,8 +27,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm_alloc.mission_file import Mission, find_mission, load_mission, work_units
-from swarm_alloc.smoothing import DemandSmoother, Reading, raw_levels
+from swarm_alloc.mission.model import Mission, find_mission, load_mission, work_units
+from swarm_alloc.planning.smoothing import DemandSmoother, Reading, raw_levels
 
 #: the estimates compared, in report order
 ESTIMATES = ("raw", "snapshot", "stream", "count")
@@ -128,7 +128,7 @@ def plan_regret(
 ) -> float:
     """Mean over cycles of (L(X*) − L(X̂)) / L(X*): plans from the rounded ``estimate`` (k, m) against the
     plans from the true demand, with drone capacities ``capacity`` (n,) and the true matrix ``value``."""
-    from swarm_alloc.transport import solve_transport
+    from swarm_alloc.tp import solve_transport
 
     regrets = []
     for true_row, est_row in zip(truth, estimate, strict=True):
@@ -150,7 +150,7 @@ def fleet_capacity(mission: Mission) -> NDArray[np.int64]:
 
 def compare(mission: Mission, seeds: list[int], *, model: str | None = None) -> dict[str, Any]:
     """RMSE and regret of each estimate over the seeded runs (same runs for every estimate)."""
-    from swarm_alloc.value_model import operator_truth
+    from swarm_alloc.learning.value_model import operator_truth
 
     value = operator_truth(mission).matrix
     capacity = fleet_capacity(mission)

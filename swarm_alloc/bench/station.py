@@ -64,10 +64,10 @@ def widened_mission_text(base: str, drones: int) -> str:
 async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdir: Path) -> dict[str, Any]:
     from link import GroundLink
     from sitl_mock.process import start_fleet
-    from swarm_alloc.replay import REPLAY_POSITION_HZ, _meet_fleet
-    from swarm_alloc.station import Station, StationSettings
-    from swarm_alloc.station_app import CycleAlignedOperator, open_session, simulated_operator
-    from swarm_alloc.store import Store
+    from swarm_alloc.station.replay import REPLAY_POSITION_HZ, _meet_fleet
+    from swarm_alloc.station.session import CycleAlignedOperator, open_session, simulated_operator
+    from swarm_alloc.station.shell import Station, StationSettings
+    from swarm_alloc.station.store import Store
 
     model, _truth = simulated_operator(mission, mission.seed)
     with Store.open(workdir / "bench.db") as store:
@@ -110,8 +110,8 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
 def _replay_speed(seconds: float, workdir: Path, mode: str | None = None) -> dict[str, Any]:
     """Replay ``survey-10`` (in ``mode`` if given: the shipped file runs the experiment mode, whose estimator
     ``choose`` is the dearest step of a cycle) and time it."""
-    from swarm_alloc.mission_file import find_mission
-    from swarm_alloc.replay import run_replay
+    from swarm_alloc.mission.model import find_mission
+    from swarm_alloc.station.replay import run_replay
 
     source = find_mission("survey-10")
     if mode is not None:
@@ -131,8 +131,8 @@ def _replay_speed(seconds: float, workdir: Path, mode: str | None = None) -> dic
 
 
 def run(args: argparse.Namespace) -> int:
-    from swarm_alloc.mission_file import find_mission, parse_mission
-    from swarm_alloc.scenario_export import write_scenario
+    from swarm_alloc.mission.model import find_mission, parse_mission
+    from swarm_alloc.mission.scenario_export import write_scenario
 
     figures: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="bench-station-") as tmp:
@@ -143,8 +143,8 @@ def run(args: argparse.Namespace) -> int:
         mission = parse_mission(text, str(path))
         note = None
         try:
-            from swarm_alloc.estimators import make_estimator
-            from swarm_alloc.value_model import prior_matrix
+            from swarm_alloc.learning.estimators import make_estimator
+            from swarm_alloc.learning.value_model import prior_matrix
 
             make_estimator(mission.learning.estimator, mission.m, mission.n, prior=prior_matrix(mission))
         except (ValueError, ArithmeticError) as error:

@@ -35,8 +35,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def _warm() -> None:
-    import swarm_alloc.replay
-    import swarm_alloc.report
+    import swarm_alloc.station.replay
+    import swarm_alloc.station.report
     import swarm_alloc.study.task  # noqa: F401
 
 

@@ -195,7 +195,7 @@ Solver = Callable[[Any, Any, Any], tuple[Any, float]]  # (value, a, b) -> (flows
 
 
 def ours(method: str, potentials: bool = False) -> Solver:
-    from swarm_alloc.transport import solve_transport
+    from swarm_alloc.tp import solve_transport
 
     def solve(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
         plan = solve_transport(value, supply, demand, method=method)
@@ -236,7 +236,7 @@ def ortools_flow(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
 def highs_lp(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
     import numpy as np
 
-    from swarm_alloc.transport.highs import solve_lp
+    from swarm_alloc.tp.highs import solve_lp
 
     flows, _, _, _ = solve_lp(np.ascontiguousarray(-value), supply, demand)
     return flows, float((flows * value).sum())
@@ -406,9 +406,9 @@ def check_objectives(rows: dict[str, Result], objectives: dict[str, list[float]]
 def fictitious_play_row(workload: str, size: str, problems: list[tuple[Any, Any, Any]]) -> Result:
     import numpy as np
 
-    from swarm_alloc.fictitious_play import play_reduced_lpp
-    from swarm_alloc.reduced_lpp import reduce_problem
-    from swarm_alloc.transport import solve_transport
+    from swarm_alloc.tp import solve_transport
+    from swarm_alloc.tp.fictitious_play import play_reduced_lpp
+    from swarm_alloc.tp.reduced_lpp import reduce_problem
 
     seconds, gaps, shortfalls, infeasible, iterations = [], [], [], [], []
     for value, supply, demand in problems[:5]:
@@ -450,7 +450,7 @@ def resolve_steppers(value: Any, first: tuple[Any, Any]) -> dict[str, tuple[bool
     """The re-solve contestants, warm ones already started on the ``first`` situation."""
     import ot
 
-    from swarm_alloc.transport import TransportSolver
+    from swarm_alloc.tp import TransportSolver
 
     solver = TransportSolver(value)
     solver.solve(*first)
@@ -482,7 +482,7 @@ def bench_resolve(
     interleaved situation by situation so that the machine's noise falls on every contestant alike."""
     import numpy as np
 
-    from swarm_alloc.transport import TransportSolver, solve_transport
+    from swarm_alloc.tp import TransportSolver, solve_transport
 
     results: list[Result] = []
     for m, n in sizes:

@@ -15,7 +15,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from swarm_alloc.replay import print_summary, run_replay
+    from swarm_alloc.station.replay import print_summary, run_replay
 
     result = run_replay("demo", seed=args.seed, out_dir=Path(args.out), progress=not args.no_progress)
     print_summary(result)

@@ -40,6 +40,6 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from swarm_alloc.station_app import run_gcs
+    from swarm_alloc.station.session import run_gcs
 
     return run_gcs(args)

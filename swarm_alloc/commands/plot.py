@@ -84,8 +84,8 @@ def draw_rof(supply: list[int], demand: list[int], value: np.ndarray | None, out
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from swarm_alloc.optimality import plan_normals
-    from swarm_alloc.reduced_lpp import reduce_problem
+    from swarm_alloc.tp.optimality import plan_normals
+    from swarm_alloc.tp.reduced_lpp import reduce_problem
 
     if sum(supply) != sum(demand):
         raise InvalidProblemError(f"--supply, --demand: expected equal totals, got {sum(supply)} and {sum(demand)}")
@@ -124,7 +124,7 @@ def draw_rof(supply: list[int], demand: list[int], value: np.ndarray | None, out
     ax.plot(inside[:, 0], inside[:, 1], "k.", ms=4)
     drawn: dict[str, Any] = {"vertices": vertices.tolist(), "constraints": names}
     if value is not None:
-        from swarm_alloc.transport import solve_transport
+        from swarm_alloc.tp import solve_transport
 
         plan = solve_transport(value, supply, demand).flows
         best = plan[1, 1:].astype(np.float64)

@@ -29,7 +29,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from swarm_alloc.replay import print_summary, run_replay
+    from swarm_alloc.station.replay import print_summary, run_replay
 
     operator = None
     if args.operator == "web":

@@ -28,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 from swarm_alloc.errors import InputFileError, InvalidProblemError
 
 if TYPE_CHECKING:
-    from swarm_alloc.transport import TransportPlan
+    from swarm_alloc.tp import TransportPlan
 
 SCHEMA = "swarm-alloc/tp"
 KEYS = (
@@ -78,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
             for k, x in enumerate(amounts):
                 if x > 1:
                     raise InputFileError(problem.path, f"{key}[{k}]", "0 or 1 for method 'assignment'", x)
-    from swarm_alloc.transport import solve_transport
+    from swarm_alloc.tp import solve_transport
 
     try:
         plan = solve_transport(

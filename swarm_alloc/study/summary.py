@@ -135,7 +135,7 @@ def render_summary(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from swarm_alloc.report import _png
+    from swarm_alloc.station.report import _png
 
     rows = config_rows(study, records, failures)
     failed = [t for t in study.tasks if t.key in failures and t.key not in records]

@@ -2,7 +2,7 @@
 
 The task carries the mission's text (with the configuration applied), so a worker on another machine needs
 nothing but this package installed. The replay starts its own ``sitl_mock`` subprocess on its own loopback
-ports and runs in the fleet's virtual time (:func:`swarm_alloc.replay.run_replay`), so tasks in one worker
+ports and runs in the fleet's virtual time (:func:`swarm_alloc.station.replay.run_replay`), so tasks in one worker
 process or in many never share a port, a clock or a random stream.
 """
 
@@ -129,8 +129,8 @@ class _Watchdog:
 
 
 def _replay(spec: TaskSpec, folder: Path) -> dict[str, Any]:
-    from swarm_alloc.replay import run_replay
-    from swarm_alloc.report import _clean
+    from swarm_alloc.station.replay import run_replay
+    from swarm_alloc.station.report import _clean
 
     if folder.exists() and not folder.is_dir():
         from swarm_alloc.errors import InputFileError

@@ -17,7 +17,7 @@ from contextlib import asynccontextmanager
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from swarm_alloc.web.operator import NoPendingReview, PlanEditError, WebOperator, check_override
+    from swarm_alloc.web.console_operator import NoPendingReview, PlanEditError, WebOperator, check_override
 
 __all__ = ["NoPendingReview", "PlanEditError", "WebOperator", "check_override", "serving"]
 
@@ -35,7 +35,7 @@ def __getattr__(name: str) -> Any:
 @asynccontextmanager
 async def serving(operator: Any, station: Any) -> AsyncIterator[None]:
     """Around ``station.run()``: serve the console if ``operator`` is a :class:`WebOperator`, else do nothing."""
-    from swarm_alloc.web.operator import WebOperator
+    from swarm_alloc.web.console_operator import WebOperator
 
     if not isinstance(operator, WebOperator):
         yield

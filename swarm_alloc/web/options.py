@@ -30,7 +30,7 @@ def parse_listen(text: str) -> tuple[str, int]:
 
 def web_operator(args: argparse.Namespace, say: Callable[[str], None]) -> Any:
     """The ``web`` operator the options ask for."""
-    from swarm_alloc.web.operator import WebOperator
+    from swarm_alloc.web.console_operator import WebOperator
 
     host, port = parse_listen(getattr(args, "web_listen", "127.0.0.1:0"))
     timeout = getattr(args, "web_rating_timeout", None)

@@ -101,7 +101,7 @@ class FleetPause:
     def _airborne(self, sysid: int) -> bool:
         """Armed and above the ground as the link sees it now (the station's own view is as old as its last look
         at the fleet); a drone still on the ground is not held (it may disarm, and the next plan starts it)."""
-        from swarm_alloc.missions import AIRBORNE_ALT_M
+        from swarm_alloc.planning.routes import AIRBORNE_ALT_M
 
         try:
             view = self.station.link.telemetry(sysid)

@@ -28,7 +28,7 @@ from typing import Any
 from aiohttp import WSMsgType, web
 
 from swarm_alloc.errors import InvalidProblemError
-from swarm_alloc.web.operator import NoPendingReview
+from swarm_alloc.web.console_operator import NoPendingReview
 from swarm_alloc.web.pause import FleetPause, PausableDriver
 from swarm_alloc.web.security import COOKIE, Guard
 from swarm_alloc.web.view import ConsoleView, mission_layout

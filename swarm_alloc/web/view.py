@@ -117,7 +117,7 @@ def earlier_ratings(station: Any) -> list[dict[str, Any]]:
 class ConsoleView:
     """Builds the live snapshot of one station (see the module docstring).
 
-    ``station``: a running :class:`~swarm_alloc.station.Station`; ``link``: its link (live telemetry and codec
+    ``station``: a running :class:`~swarm_alloc.station.shell.Station`; ``link``: its link (live telemetry and codec
     counters); ``link_clock``: the link's clock (s; its ``last_heartbeat`` times are on it). :meth:`add_event`
     takes the events the console itself adds (pause, override, …).
     """

@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 
-from swarm_alloc.store import Store
+from swarm_alloc.station.store import Store
 
 
 def main() -> None:

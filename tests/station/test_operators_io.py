@@ -8,7 +8,7 @@ from collections.abc import Iterator
 import numpy as np
 from rich.console import Console
 
-from swarm_alloc.operators_io import CliOperator, PlanReview, SimOperator
+from swarm_alloc.station.operators import CliOperator, PlanReview, SimOperator
 
 
 def _review() -> PlanReview:

@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from swarm_alloc.mission_file import find_mission
-from swarm_alloc.replay import run_replay
-from swarm_alloc.report import without_timing
+from swarm_alloc.mission.model import find_mission
+from swarm_alloc.station.replay import run_replay
+from swarm_alloc.station.report import without_timing
 
 pytestmark = pytest.mark.timeout(240)
 

@@ -6,7 +6,7 @@ import json
 import math
 from pathlib import Path
 
-from swarm_alloc.report import REPORT_FORMAT, without_timing, write_report
+from swarm_alloc.station.report import REPORT_FORMAT, without_timing, write_report
 
 
 def _report() -> dict[str, object]:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from link import LinkTimeout
-from swarm_alloc.station_clock import MAV_CMD_ADVANCE, LockstepDriver, LockstepError, RealTimeDriver
+from swarm_alloc.station.clock import MAV_CMD_ADVANCE, LockstepDriver, LockstepError, RealTimeDriver
 
 
 def test_real_time_runs_at_the_fleets_speedup() -> None:

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm_alloc.store import SCHEMA_VERSION, Store, StoreError
+from swarm_alloc.station.store import SCHEMA_VERSION, Store, StoreError
 
 RATER = Path(__file__).with_name("rater_process.py")
 

@@ -107,8 +107,8 @@ class LiveConsole:
 
 @pytest.fixture(scope="module")
 def live_console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveConsole]:
-    from swarm_alloc.scenario_export import write_scenario
-    from swarm_alloc.station_app import resolve_mission
+    from swarm_alloc.mission.scenario_export import write_scenario
+    from swarm_alloc.station.session import resolve_mission
 
     folder = tmp_path_factory.mktemp("console")
     # the demo mission in normal mode: the station plans with its estimate (no experiment search), so the next

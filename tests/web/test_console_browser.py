@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 from playwright.sync_api import expect
 
-from swarm_alloc.station_app import resolve_mission
+from swarm_alloc.station.session import resolve_mission
 
 from .conftest import KILLED, LiveConsole
 

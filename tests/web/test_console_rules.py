@@ -10,7 +10,7 @@ import pytest
 from multidict import CIMultiDict
 
 from swarm_alloc.errors import InputFileError
-from swarm_alloc.operators_io import PlanReview
+from swarm_alloc.station.operators import PlanReview
 from swarm_alloc.web import PlanEditError, check_override
 from swarm_alloc.web.options import parse_listen
 from swarm_alloc.web.pause import PausableDriver
@@ -187,7 +187,7 @@ async def test_a_rating_not_given_in_time_is_lost() -> None:
 def test_a_resumed_session_shows_the_ratings_of_the_sessions_before_it(tmp_path: Path) -> None:
     from types import SimpleNamespace
 
-    from swarm_alloc.store import Store
+    from swarm_alloc.station.store import Store
     from swarm_alloc.web.view import earlier_ratings
 
     with Store.open(tmp_path / "s.db") as store:

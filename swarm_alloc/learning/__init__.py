@@ -1,0 +1,13 @@
+"""Learning the operator: the inverse TP and everything that measures it (pure core: no I/O).
+
+    estimators/          the inverse-TP learners behind one protocol (``make_estimator``): the seed's eq. (14)
+                         and the posterior learner
+    simulated_operator   an operator with a hidden matrix C* who rates plans (errors, tolerance, drift)
+    value_model          the a-priori matrix C0 from the mission's geometry and energy model
+    protocol             DESIGN §5's benchmark situations, truths and priors
+    scores               held-out coincidence, regret and angle
+    audit                the supervisor's check of an operator's ratings
+    adaptive_loop        the benchmark's rounds, driving the same decision core as the station
+
+Imports: ``tp`` and ``mission``; never ``planning``'s I/O shell, ``station``, ``link`` or ``sitl_mock``.
+"""

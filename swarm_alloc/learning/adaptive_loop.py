@@ -1,0 +1,243 @@
+"""The adaptive loop of the ATP: situation → plan → the operator's rating → the estimator, round after round.
+
+One round (:meth:`AdaptiveLoop.step`)::
+
+    normal mode       a situation arrives; the plan is the DTP's with the current estimate Ĉ
+    experiment mode   ``candidates`` situations are offered; the estimator's ``choose`` picks one and its plan
+    perception        the station plans on the *perceived* situation (true ± ``perception_noise``)
+    execution         the executed plan is the shown plan fitted to the true situation (the drones keep to the
+                      plan's cells as far as the real work allows), minus units lost with probability ``unit_loss``
+    rating            the operator rates the executed plan on the true situation; None = lost on the way
+    learning          the estimator observes (perceived situation, shown plan, rating) — it cannot know better
+
+Lost ratings.  A lost rating leaves the estimate as it was: the record says how many rounds the model has gone
+without a rating (``rounds_since_rating``) and flags it ``stale`` past ``stale_after`` rounds; in experiment mode
+the unanswered experiment is shown again in the next round (at most ``max_repeats`` times), because it was
+chosen as the most informative one and nothing was learned from it.
+
+Scores (fast coincidence and angle, :mod:`swarm_alloc.learning.scores`) are taken on held-out situations every
+``score_every`` rounds and exactly (DTP solved, regret too) at the ``exact_at`` rounds; when the operator's
+preferences drift the held-out optimum is recomputed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.learning.estimators.base import Estimator
+from swarm_alloc.learning.protocol import perturb_situation, situation
+from swarm_alloc.learning.scores import HeldOut, Scores
+from swarm_alloc.learning.simulated_operator import SimulatedOperator
+from swarm_alloc.tp import solve_transport
+from swarm_alloc.tp.optimality import angle_between
+
+Floats = NDArray[np.float64]
+Ints = NDArray[np.int64]
+Situation = tuple[Ints, Ints]
+#: draws one situation from a Generator
+SituationSource = Callable[[np.random.Generator], Situation]
+
+MODES = ("normal", "experiment")
+
+
+@dataclass(frozen=True)
+class RoundRecord:
+    """What happened in one round.
+
+    ``supply``/``demand`` are the true situation, ``perceived`` what the station saw; ``plan`` the plan shown,
+    ``executed`` what was done; ``rating`` the operator's answer (None: lost); ``estimate`` the unit reduced
+    direction after the round; ``coincidence``/``angle`` the fast held-out scores (None when not scored this
+    round); ``exact`` the exact scores at the ``exact_at`` rounds.
+    """
+
+    round: int
+    mode: str
+    supply: Ints
+    demand: Ints
+    perceived: Situation
+    plan: Ints
+    executed: Ints
+    rating: bool | None
+    repeated: bool
+    rounds_since_rating: int
+    stale: bool
+    estimate: Floats
+    coincidence: float | None
+    angle: float | None
+    exact: Scores | None
+
+
+def protocol_source(m: int, n: int) -> SituationSource:
+    """The benchmark protocol's situations (DESIGN §5) as a source."""
+
+    def draw(rng: np.random.Generator) -> Situation:
+        return situation(rng, m, n)
+
+    return draw
+
+
+def fit_to_situation(plan: Ints, supply: Ints, demand: Ints) -> Ints:
+    """The plan as the drones can fly it in the true situation: a vertex keeping as many planned units as possible.
+
+    The DTP with value = the planned flows (plus a tiny preference for larger planned cells) on the true totals.
+    """
+    if np.array_equal(plan.sum(axis=1), supply) and np.array_equal(plan.sum(axis=0), demand):
+        return plan
+    value = plan.astype(np.float64) + 1e-3 * (plan > 0)
+    return solve_transport(value, supply, demand).flows
+
+
+class AdaptiveLoop:
+    """The loop of the module docstring.
+
+    Args:
+        estimator: the inverse-TP learner (:func:`~swarm_alloc.learning.estimators.make_estimator`).
+        operator: rates plans against its hidden matrix.
+        source: draws situations (default: the benchmark protocol's for the estimator's shape).
+        mode: ``"normal"`` or ``"experiment"``.
+        candidates: situations offered to ``choose`` per experiment round.
+        held_out: held-out situations for the scores (None: no scores).
+        score_every: fast scores every this many rounds (1: every round).
+        exact_at: rounds (1-based counts of completed rounds) at which exact scores are taken.
+        perception_noise: std of the perception error of each a_i, b_j (units; 0: perfect sensing).
+        unit_loss: probability that each planned unit is not done.
+        stale_after: rounds without a rating after which the model is flagged stale.
+        max_repeats: how often an unanswered experiment is shown again.
+        seed: seeds the situations, perception and execution.
+    """
+
+    def __init__(
+        self,
+        estimator: Estimator,
+        operator: SimulatedOperator,
+        *,
+        source: SituationSource | None = None,
+        mode: str = "experiment",
+        candidates: int = 30,
+        held_out: Sequence[Situation] | None = None,
+        score_every: int = 1,
+        exact_at: Sequence[int] = (),
+        perception_noise: float = 0.0,
+        unit_loss: float = 0.0,
+        stale_after: int = 5,
+        max_repeats: int = 3,
+        seed: int = 0,
+    ) -> None:
+        if mode not in MODES:
+            raise InvalidProblemError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+        if candidates < 1 or score_every < 1:
+            raise InvalidProblemError("candidates and score_every: expected at least 1")
+        if operator.shape != (estimator.m, estimator.n):
+            raise InvalidProblemError(
+                f"operator: expected a ({estimator.m}, {estimator.n}) matrix, got {operator.shape}"
+            )
+        if not 0.0 <= unit_loss < 1.0 or perception_noise < 0.0:
+            raise InvalidProblemError("unit_loss: expected [0, 1); perception_noise: expected ≥ 0")
+        self.estimator = estimator
+        self.operator = operator
+        self.source = source or protocol_source(estimator.m, estimator.n)
+        self.mode = mode
+        self.candidates = candidates
+        self.score_every = score_every
+        self.exact_at = frozenset(int(r) for r in exact_at)
+        self.perception_noise = perception_noise
+        self.unit_loss = unit_loss
+        self.stale_after = stale_after
+        self.max_repeats = max_repeats
+        self._rng = np.random.default_rng([seed, 0xADA])
+        self._cases = list(held_out) if held_out is not None else None
+        self._held: HeldOut | None = None
+        self._pending: tuple[Situation, Situation, Ints, int] | None = None
+        self.rounds = 0
+        self.rounds_since_rating = 0
+        self.records: list[RoundRecord] = []
+
+    def _held_out(self) -> HeldOut | None:
+        if self._cases is None:
+            return None
+        true = self.operator.true_matrix
+        if self._held is None or not np.array_equal(self._held.true, true):
+            self._held = HeldOut(true, self._cases)
+        return self._held
+
+    def _perceive(self, true: Situation) -> Situation:
+        if self.perception_noise == 0.0:
+            return true
+        return perturb_situation(self._rng, true[0], true[1], self.perception_noise)
+
+    def _next_plan(self) -> tuple[Situation, Situation, Ints, int]:
+        """(true situation, perceived situation, plan to show, how often it was shown unanswered before)."""
+        if self._pending is not None:
+            pending = self._pending
+            self._pending = None
+            return pending
+        if self.mode == "normal":
+            true = self.source(self._rng)
+            seen = self._perceive(true)
+            return true, seen, solve_transport(self.estimator.matrix(), *seen).flows, 0
+        trues = [self.source(self._rng) for _ in range(self.candidates)]
+        seens = [self._perceive(t) for t in trues]
+        k, plan = self.estimator.choose(seens)
+        return trues[k], seens[k], np.asarray(plan, dtype=np.int64), 0
+
+    def _execute(self, plan: Ints, true: Situation) -> Ints:
+        executed = fit_to_situation(plan, *true)
+        if self.unit_loss > 0.0:
+            executed = executed - self._rng.binomial(executed, self.unit_loss)
+        return executed
+
+    def step(self) -> RoundRecord:
+        """Run one round and return its record."""
+        true, seen, plan, repeats = self._next_plan()
+        executed = self._execute(plan, true)
+        rating = self.operator.rate(true[0], true[1], executed)
+        self.rounds += 1
+        if rating is None:
+            self.rounds_since_rating += 1
+            if self.mode == "experiment" and repeats < self.max_repeats:
+                self._pending = (true, seen, plan, repeats + 1)
+        else:
+            self.rounds_since_rating = 0
+            self.estimator.observe(seen[0], seen[1], plan, rating)
+        direction = self.estimator.direction()
+        held = self._held_out()
+        coincidence = angle = None
+        exact = None
+        if held is not None and (self.rounds % self.score_every == 0 or self.rounds in self.exact_at):
+            coincidence = held.coincidence_of(direction)
+            angle = angle_between(direction, self.operator.true_matrix)
+        if held is not None and self.rounds in self.exact_at:
+            exact = held.scores(self.estimator.matrix())
+        record = RoundRecord(
+            round=self.rounds,
+            mode=self.mode,
+            supply=true[0],
+            demand=true[1],
+            perceived=seen,
+            plan=plan,
+            executed=executed,
+            rating=rating,
+            repeated=repeats > 0,
+            rounds_since_rating=self.rounds_since_rating,
+            stale=self.rounds_since_rating >= self.stale_after,
+            estimate=direction,
+            coincidence=coincidence,
+            angle=angle,
+            exact=exact,
+        )
+        self.records.append(record)
+        return record
+
+    def run(self, rounds: int, progress: Callable[[int], None] | None = None) -> list[RoundRecord]:
+        """Run ``rounds`` rounds; ``progress(k)`` is called after each.  Returns this run's records."""
+        start = len(self.records)
+        for _ in range(rounds):
+            self.step()
+            if progress is not None:
+                progress(1)
+        return self.records[start:]

@@ -1,0 +1,100 @@
+"""The estimator protocol of the inverse TP, and helpers every estimator shares."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarm_alloc.errors import InvalidProblemError
+
+Floats = NDArray[np.float64]
+Ints = NDArray[np.int64]
+Situation = tuple[ArrayLike, ArrayLike]
+
+
+@runtime_checkable
+class Estimator(Protocol):
+    """An inverse-TP learner of the operator's game matrix C (m task classes × n drones).
+
+    C is identifiable only as the direction of its reduced vector c̃ (DESIGN §2): :meth:`matrix` returns one
+    representative, :meth:`direction` the unit reduced vector.
+    """
+
+    name: str
+    m: int
+    n: int
+
+    def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
+        """Take one rating of one shown plan: ``supply`` (m,), ``demand`` (n,), ``plan`` (m, n) integer flows."""
+        ...
+
+    def matrix(self) -> Floats:
+        """The current estimate of C, (m, n) (any representative)."""
+        ...
+
+    def direction(self) -> Floats:
+        """The current estimate as a unit reduced vector, ((m − 1)(n − 1),)."""
+        ...
+
+    def choose(self, candidates: Sequence[Situation]) -> tuple[int, Ints]:
+        """Experiment mode: which candidate situation to show, and an (m, n) plan feasible for it to show."""
+        ...
+
+    def state(self) -> dict[str, Any]:
+        """Everything the estimator knows, JSON-serializable; :func:`~swarm_alloc.learning.estimators.restore`
+        inverts it."""
+        ...
+
+
+def check_situation(m: int, n: int, supply: ArrayLike, demand: ArrayLike) -> tuple[Ints, Ints]:
+    """Supply (m,) and demand (n,) as int64, checked."""
+    a = np.asarray(supply)
+    b = np.asarray(demand)
+    if a.shape != (m,):
+        raise InvalidProblemError(f"supply: expected shape ({m},), got {a.shape}")
+    if b.shape != (n,):
+        raise InvalidProblemError(f"demand: expected shape ({n},), got {b.shape}")
+    for name, v in (("supply", a), ("demand", b)):
+        if not np.all(np.isfinite(v)) or (v < 0).any() or not np.array_equal(v, np.rint(v)):
+            k = int(np.argmax(~np.isfinite(v) | (v < 0) | (v != np.rint(v))))
+            raise InvalidProblemError(f"{name}[{k}]: expected a non-negative integer, got {v[k]!r}")
+    return a.astype(np.int64), b.astype(np.int64)
+
+
+def check_plan(m: int, n: int, plan: ArrayLike) -> Ints:
+    """An (m, n) plan as int64, checked for shape and non-negative integral flows."""
+    x = np.asarray(plan)
+    if x.shape != (m, n):
+        raise InvalidProblemError(f"plan: expected shape ({m}, {n}), got {x.shape}")
+    if not np.all(np.isfinite(x)) or (x < 0).any() or not np.array_equal(x, np.rint(x)):
+        raise InvalidProblemError("plan: expected non-negative integer flows")
+    return x.astype(np.int64)
+
+
+def check_candidates(m: int, n: int, candidates: Sequence[Situation]) -> list[tuple[Ints, Ints]]:
+    """Candidate situations, checked; at least one."""
+    if len(candidates) == 0:
+        raise InvalidProblemError("candidates: expected at least one (supply, demand) pair")
+    return [check_situation(m, n, a, b) for a, b in candidates]
+
+
+def dtp_plan(value: Floats, supply: Ints, demand: Ints) -> Ints:
+    """The DTP plan (m, n) of ``value`` for one situation (the shared solver)."""
+    from swarm_alloc.tp import solve_transport
+
+    return solve_transport(value, supply, demand).flows
+
+
+def rng_state(rng: np.random.Generator) -> dict[str, Any]:
+    """A JSON-serializable copy of a Generator's bit-generator state."""
+    return dict(rng.bit_generator.state)
+
+
+def rng_from_state(state: dict[str, Any]) -> np.random.Generator:
+    """The Generator :func:`rng_state` described, in exactly that state."""
+    bit = getattr(np.random, state["bit_generator"])()
+    bit.state = state
+    return np.random.Generator(bit)

@@ -1,0 +1,553 @@
+"""A Bayesian inverse-TP learner: a posterior over directions of c̃ from good *and* bad ratings.
+
+Model.  The operator has a hidden unit direction c (of the reduced vector, DESIGN §2).  A shown plan X is
+*acceptable* for c when X is optimal for c within an indifference band τ (potentials with u_i + v_j ≥ c_ij − τ,
+τ in units of a unit-length direction per unit of work; τ = 0: exactly optimal).  The rating is then flipped by
+the operator's errors::
+
+    P(good | acceptable) = 1 − ε_II      (type II: a good plan rated bad)
+    P(good | not acceptable) = ε_I       (type I: a bad plan rated good)
+
+Inference.  Sequential Monte Carlo: K particles c_k on the sphere, prior uniform or a vMF mixture around the
+prior's direction.  Per particle and per τ level the (forgetting-weighted) counts of the four outcomes
+(acceptable/not × good/bad) are kept, so the likelihood of every (ε_I, ε_II) on a grid — and of every τ level —
+is a dot product: the error rates and the tolerance are learned by exact marginalization over the grid, or fixed
+when given.  When the effective sample size falls below K/2 the particles are resampled and moved by
+Metropolis–Hastings steps (a random walk on the sphere shaped by the particles' covariance) whose acceptance
+re-tests every remembered plan for the proposals in one batch (:class:`~swarm_alloc.tp.optimality.CertificateStack`).
+
+Drift.  Old ratings fade with a half-life (``half_life`` ratings), and a CUSUM of log(P_fresh(q) / P_post(q)) —
+how much better a fresh draw from the prior predicts each rating than the posterior — detects a change of
+preferences: past ``change_threshold`` the ratings before the CUSUM's last zero are dropped and the posterior is
+rebuilt from the prior and the recent ratings.
+
+Experiment mode.  For every candidate situation, the plans of the posterior mean and of a few posterior samples
+are candidate plans; the one shown maximizes the expected information of its rating (the mutual information of the
+binary rating and c, with the learned error rates).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import logsumexp
+
+from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.learning.estimators.base import (
+    Floats,
+    Ints,
+    Situation,
+    check_candidates,
+    check_plan,
+    check_situation,
+    dtp_plan,
+    rng_from_state,
+    rng_state,
+)
+from swarm_alloc.learning.estimators.cone_fit import fit_cones
+from swarm_alloc.learning.estimators.directions import (
+    DirectionPrior,
+    vmf_concentration,
+    vmf_log_normalizer,
+    vmf_sample,
+)
+from swarm_alloc.tp.optimality import (
+    CertificateStack,
+    PlanCertificate,
+    matrix_from_reduced,
+    plan_normals,
+    reduced_dimension,
+    reduced_vector,
+)
+
+#: the grid of error rates learned over (both types), unless a rate is given
+ERROR_GRID = (0.01, 0.03, 0.06, 0.1, 0.15, 0.2)
+#: the prior weight of an error rate ε on the grid: ∝ (1 − ε)^9, a Beta(1, 10) kernel (operators are mostly right)
+ERROR_PRIOR_POWER = 9.0
+#: the grid of tolerances learned over with ``tolerance="learn"`` (unit-direction units per unit of work)
+TOLERANCE_GRID = (0.0, 0.01, 0.03, 0.08)
+
+#: the share of Metropolis–Hastings proposals drawn independently from the prior
+INDEPENDENT_SHARE = 0.15
+#: the share of proposals drawn from a vMF around a direction inside the cones of the good plans (:meth:`_guide`):
+#: in high dimension those cones are too narrow for prior draws or a random walk to find
+GUIDED_SHARE = 0.3
+#: the typical angle (degrees) of the guided proposal around its centre
+GUIDED_ANGLE = 10.0
+#: a good rating on plans this improbable under the posterior triggers a rejuvenation at once
+SURPRISE = 0.05
+#: how many of the most recent good plans centre the guided proposals
+GUIDE_PLANS = 80
+#: particles (an equally weighted resample) on which :meth:`BayesEstimator.choose` scores candidate plans
+CHOOSE_PARTICLES = 500
+
+# the four outcome counts kept per particle and tolerance level
+_OK_GOOD, _OK_BAD, _NO_GOOD, _NO_BAD = 0, 1, 2, 3
+
+
+def _entropy(p: Floats | float) -> Floats:
+    q = np.clip(np.asarray(p, dtype=np.float64), 1e-12, 1.0 - 1e-12)
+    out: Floats = -(q * np.log2(q) + (1.0 - q) * np.log2(1.0 - q))
+    return out
+
+
+class BayesEstimator:
+    """The posterior learner (module docstring).
+
+    Args:
+        m, n: task classes × drones (both ≥ 2).
+        prior: an (m, n) a-priori matrix C0, or None (uniform prior over directions).
+        seed: seeds every random choice.
+        particles: K (default 300 + 120·d for d = (m − 1)(n − 1) ≤ 12, else 600: in high dimension the cone fit
+            carries the estimate and the particles mainly the uncertainty).
+        type_one, type_two: the operator's error rates if known; None learns them on :data:`ERROR_GRID`.
+        tolerance: the indifference band τ if known, or ``"learn"`` (on :data:`TOLERANCE_GRID`).
+        half_life: ratings after which an old rating counts half (default max(100, 30·d)); ``inf`` never forgets.
+        change_threshold: the CUSUM level that declares a change of preferences (nats); ``inf`` disables it.
+        prior_angle: how far (degrees) the prior's direction is typically off the truth.
+        prior_trust: the vMF share of the prior mixture (the rest is uniform).
+        samples_per_candidate: posterior samples whose plans are candidates in :meth:`choose` (12, or 4 if d > 12).
+        move_steps: Metropolis–Hastings steps per rejuvenation (3, or 2 if d > 12).
+    """
+
+    name = "bayes"
+
+    def __init__(
+        self,
+        m: int,
+        n: int,
+        *,
+        prior: ArrayLike | None = None,
+        seed: int = 0,
+        particles: int | None = None,
+        type_one: float | None = None,
+        type_two: float | None = None,
+        tolerance: float | str = 0.0,
+        half_life: float | None = None,
+        change_threshold: float = 8.0,
+        prior_angle: float = 60.0,
+        prior_trust: float = 0.8,
+        samples_per_candidate: int | None = None,
+        move_steps: int | None = None,
+    ) -> None:
+        if m < 2 or n < 2:
+            raise InvalidProblemError(f"shape: expected m, n ≥ 2, got ({m}, {n})")
+        self.m, self.n = m, n
+        self.d = d = reduced_dimension(m, n)
+        self.seed = int(seed)
+        self.options: dict[str, Any] = {
+            "particles": int(particles) if particles is not None else (300 + 120 * d if d <= 12 else 600),
+            "type_one": type_one,
+            "type_two": type_two,
+            "tolerance": tolerance,
+            "half_life": float(half_life) if half_life is not None else float(max(100, 30 * d)),
+            "change_threshold": float(change_threshold),
+            "prior_angle": float(prior_angle),
+            "prior_trust": float(prior_trust),
+            "samples_per_candidate": int(samples_per_candidate)
+            if samples_per_candidate is not None
+            else (12 if d <= 12 else 4),
+            "move_steps": int(move_steps) if move_steps is not None else (3 if d <= 12 else 2),
+        }
+        self._check_options()
+        self._base: Floats | None = None
+        mean = None
+        if prior is not None:
+            c0 = np.asarray(prior, dtype=np.float64)
+            if c0.shape != (m, n) or not np.all(np.isfinite(c0)):
+                raise InvalidProblemError(f"prior: expected a finite ({m}, {n}) matrix, got shape {c0.shape}")
+            self._base = c0
+            r0 = reduced_vector(c0)
+            mean = r0 if np.linalg.norm(r0) > 0 else None
+        self._setup_grids()
+        self._prior = DirectionPrior(d, mean, self.options["prior_angle"], self.options["prior_trust"])
+        self._guide_kappa = vmf_concentration(d, GUIDED_ANGLE)
+        self._guide_log_norm = vmf_log_normalizer(d, self._guide_kappa)
+        self._rng = np.random.default_rng(self.seed)
+        k = self.options["particles"]
+        self._particles: Floats = self._prior.sample(self._rng, k)
+        self._counts: Floats = np.zeros((k, self._taus.size, 4))
+        self._logml_ref: Floats = np.zeros(k)
+        self._fresh: Floats = self._prior.sample(self._rng, 400)
+        self._step = 0.5
+        # remembered ratings: plans, ratings, and the rating index t at which each arrived
+        self._plans: list[Ints] = []
+        self._good: list[bool] = []
+        self._times: list[int] = []
+        self._stack: CertificateStack | None = None
+        self._guide_cache: tuple[tuple[int, int, int], Floats | None] | None = None
+        self.observations = 0
+        self._cusum = 0.0
+        self._window_start = 0
+        self.changes: list[int] = []
+        self.moves = 0
+
+    # -- set-up --------------------------------------------------------------------------------------------------
+
+    def _check_options(self) -> None:
+        o = self.options
+        if o["particles"] < 10:
+            raise InvalidProblemError(f"particles: expected at least 10, got {o['particles']}")
+        for key in ("type_one", "type_two"):
+            v = o[key]
+            if v is not None and not 0.0 < float(v) < 0.5:
+                raise InvalidProblemError(f"{key}: expected an error rate in (0, 0.5) or None, got {v!r}")
+        tol = o["tolerance"]
+        if tol != "learn" and not (isinstance(tol, int | float) and float(tol) >= 0.0):
+            raise InvalidProblemError(f"tolerance: expected a number ≥ 0 or 'learn', got {tol!r}")
+        if not o["half_life"] > 0:
+            raise InvalidProblemError(f"half_life: expected a positive number of ratings, got {o['half_life']!r}")
+        if not 0.0 < o["prior_trust"] < 1.0:
+            raise InvalidProblemError(f"prior_trust: expected a share in (0, 1), got {o['prior_trust']!r}")
+        if o["samples_per_candidate"] < 0 or o["move_steps"] < 1:
+            raise InvalidProblemError("samples_per_candidate ≥ 0 and move_steps ≥ 1 expected")
+
+    def _setup_grids(self) -> None:
+        o = self.options
+        e1 = np.array([o["type_one"]] if o["type_one"] is not None else ERROR_GRID, dtype=np.float64)
+        e2 = np.array([o["type_two"]] if o["type_two"] is not None else ERROR_GRID, dtype=np.float64)
+        g1, g2 = np.meshgrid(e1, e2, indexing="ij")
+        self._e1: Floats = g1.ravel()
+        self._e2: Floats = g2.ravel()
+        log_prior = ERROR_PRIOR_POWER * (np.log1p(-self._e1) + np.log1p(-self._e2))
+        # log P(outcome | ε) per grid point h, outcomes in the order of the counts: (4, H)
+        self._logp_outcome: Floats = np.log(np.stack([1.0 - self._e2, self._e2, self._e1, 1.0 - self._e1]))
+        tol = o["tolerance"]
+        self._taus: Floats = np.array(TOLERANCE_GRID if tol == "learn" else [float(tol)], dtype=np.float64)
+        self._log_hyper_prior: Floats = (log_prior - logsumexp(log_prior))[None, :] - math.log(self._taus.size)
+        self._lambda = 0.5 ** (1.0 / o["half_life"]) if math.isfinite(o["half_life"]) else 1.0
+
+    # -- the posterior -------------------------------------------------------------------------------------------
+
+    def _log_joint(self, counts: Floats) -> Floats:
+        """log P(ratings, τ_l, ε_h | c_k) up to a constant, (K, L, H) from counts (K, L, 4)."""
+        out: Floats = counts @ self._logp_outcome + self._log_hyper_prior
+        return out
+
+    def _log_ml(self, counts: Floats) -> Floats:
+        """log marginal likelihood of the ratings per particle, (K,)."""
+        joint = self._log_joint(counts)
+        out: Floats = logsumexp(joint.reshape(joint.shape[0], -1), axis=1)
+        return out
+
+    def _weights(self) -> Floats:
+        """Normalized importance weights of the particles, (K,)."""
+        logw = self._log_ml(self._counts) - self._logml_ref
+        w = np.exp(logw - logw.max())
+        out: Floats = w / w.sum()
+        return out
+
+    def _hyper_posterior(self) -> Floats:
+        """P(τ_l, ε_h | ratings), (L, H)."""
+        joint = self._log_joint(self._counts)
+        logw = np.log(self._weights() + 1e-300) - self._log_ml(self._counts)
+        total = logsumexp(joint + logw[:, None, None], axis=0)
+        p = np.exp(total - total.max())
+        out: Floats = p / p.sum()
+        return out
+
+    def error_rates(self) -> tuple[float, float]:
+        """Posterior means of (ε_I, ε_II)."""
+        h = self._hyper_posterior().sum(axis=0)
+        return float(h @ self._e1), float(h @ self._e2)
+
+    def tolerance(self) -> float:
+        """Posterior mean of τ."""
+        return float(self._hyper_posterior().sum(axis=1) @ self._taus)
+
+    def posterior_mean(self) -> Floats:
+        """The normalized posterior mean of the particles (unit length)."""
+        mean = self._weights() @ self._particles
+        norm = float(np.linalg.norm(mean))
+        if norm == 0.0:
+            out: Floats = self._particles[int(np.argmax(self._weights()))]
+            return out
+        return mean / norm
+
+    def direction(self) -> Floats:
+        """The point estimate (unit length): the posterior mean, or the cone fit if that explains the ratings better.
+
+        Both are scored by the forgetting-weighted share of remembered ratings they explain (acceptable ⇔ good);
+        in high dimension the particles cannot find the narrow intersection of the good plans' cones from a few
+        ratings, and the cone fit (:meth:`_guide`) wins; with bad ratings to learn from, the posterior mean does.
+        """
+        mean = self.posterior_mean()
+        guide = self._guide()
+        stack = self._history_stack()
+        if guide is None or stack is None:
+            return mean
+        ok = stack.optimal(np.stack([mean, guide]))  # (S, 2)
+        weight = self._lambda ** (self.observations - 1 - np.array(self._times, dtype=np.float64))
+        explained = weight @ (ok == np.array(self._good)[:, None])
+        return guide if explained[1] > explained[0] else mean
+
+    def matrix(self) -> Floats:
+        """A representative of :meth:`direction` (the prior's first row, column and units when there is one)."""
+        return matrix_from_reduced(self.direction(), self.m, self.n, self._base)
+
+    def effective_sample_size(self) -> float:
+        """1 / Σ w_k², in particles."""
+        w = self._weights()
+        return float(1.0 / (w @ w))
+
+    # -- observing -----------------------------------------------------------------------------------------------
+
+    def _acceptable(self, stack: CertificateStack, directions: Floats) -> Floats:
+        """(L, S, K) bool as float: plan s acceptable for direction k at tolerance τ_l."""
+        return np.stack([stack.optimal(directions, float(tau)) for tau in self._taus]).astype(np.float64)
+
+    def _history_stack(self) -> CertificateStack | None:
+        if self._stack is None and self._plans:
+            self._stack = CertificateStack([PlanCertificate.of(x) for x in self._plans])
+        return self._stack
+
+    def _history_counts(self, directions: Floats) -> Floats:
+        """The outcome counts (K, L, 4) of the remembered ratings for the given directions."""
+        counts = np.zeros((directions.shape[0], self._taus.size, 4))
+        stack = self._history_stack()
+        if stack is None:
+            return counts
+        ages = self.observations - 1 - np.array(self._times, dtype=np.float64)
+        weight = self._lambda**ages
+        good = np.array(self._good, dtype=np.float64)
+        ok = self._acceptable(stack, directions)  # (L, S, K)
+        counts[:, :, _OK_GOOD] = np.einsum("lsk,s->kl", ok, weight * good)
+        counts[:, :, _OK_BAD] = np.einsum("lsk,s->kl", ok, weight * (1.0 - good))
+        counts[:, :, _NO_GOOD] = float(weight @ good) - counts[:, :, _OK_GOOD]
+        counts[:, :, _NO_BAD] = float(weight @ (1.0 - good)) - counts[:, :, _OK_BAD]
+        return counts
+
+    def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
+        """Condition on one rating (module docstring), then detect a change and rejuvenate if needed."""
+        check_situation(self.m, self.n, supply, demand)
+        x = check_plan(self.m, self.n, plan)
+        good = bool(good)
+        stack = CertificateStack([PlanCertificate.of(x)])
+        ok = self._acceptable(stack, self._particles)[:, 0, :].T  # (K, L)
+        fresh_ok = self._acceptable(stack, self._fresh)[:, 0, :].T
+        # forgetting: every count fades by λ per rating
+        self._counts *= self._lambda
+        w = self._weights()
+        logml_before = self._log_ml(self._counts)
+        hyper = self._hyper_posterior()
+        self._counts[:, :, _OK_GOOD if good else _OK_BAD] += ok
+        self._counts[:, :, _NO_GOOD if good else _NO_BAD] += 1.0 - ok
+        # predictive probability of this rating under the posterior and under a fresh draw from the prior
+        p_post = float(w @ np.exp(self._log_ml(self._counts) - logml_before))
+        e1, e2 = float(hyper.sum(axis=0) @ self._e1), float(hyper.sum(axis=0) @ self._e2)
+        p_ok_fresh = float(fresh_ok.mean(axis=0) @ hyper.sum(axis=1))
+        p_good_fresh = p_ok_fresh * (1.0 - e2) + (1.0 - p_ok_fresh) * e1
+        p_fresh = p_good_fresh if good else 1.0 - p_good_fresh
+        self._plans.append(x)
+        self._good.append(good)
+        self._times.append(self.observations)
+        self._stack = None
+        self.observations += 1
+        self._cusum = max(0.0, self._cusum + math.log(max(p_fresh, 1e-300)) - math.log(max(p_post, 1e-300)))
+        if self._cusum == 0.0:
+            self._window_start = self.observations
+        if self._cusum > self.options["change_threshold"]:
+            self._restart(self._window_start)
+            return
+        self._forget_faded()
+        p_ok = float(w @ (ok @ hyper.sum(axis=1)))
+        if self.effective_sample_size() < 0.5 * self._particles.shape[0] or (good and p_ok < SURPRISE):
+            self._rejuvenate(self.options["move_steps"])
+
+    def _guide(self) -> Floats | None:
+        """The centre of the guided proposals: a direction inside (nearly) all cones of the recent good plans.
+
+        The soft-margin LP of :mod:`~swarm_alloc.learning.estimators.cone_fit` over the last :data:`GUIDE_PLANS` good
+        plans, scaled along eq. (14)'s direction of them; eq. (14)'s direction itself if the LP fails; None
+        without any good plan.
+        """
+        good_times = [t for t, good in zip(self._times, self._good, strict=True) if good][-GUIDE_PLANS:]
+        key = (len(good_times), good_times[0] if good_times else -1, good_times[-1] if good_times else -1)
+        if self._guide_cache is not None and self._guide_cache[0] == key:
+            return self._guide_cache[1]
+        goods = [x for x, good in zip(self._plans, self._good, strict=True) if good][-GUIDE_PLANS:]
+        guide: Floats | None = None
+        if goods:
+            total = np.sum([plan_normals(x).sum(axis=0) for x in goods], axis=0)
+            norm = float(np.linalg.norm(total))
+            if norm > 0.0:
+                reference = total / norm
+                fitted = fit_cones(goods, reference)
+                guide = reference if fitted is None else fitted
+        self._guide_cache = (key, guide)
+        return guide
+
+    def _forget_faded(self) -> None:
+        """Drop remembered ratings whose weight has faded below 10⁻³ (their counts are negligible)."""
+        if self._lambda >= 1.0 or not self._times:
+            return
+        oldest = self.observations - 1 - math.log(1e-3) / math.log(self._lambda)
+        keep = [i for i, t in enumerate(self._times) if t >= oldest]
+        if len(keep) < len(self._times):
+            self._plans = [self._plans[i] for i in keep]
+            self._good = [self._good[i] for i in keep]
+            self._times = [self._times[i] for i in keep]
+            self._stack = None
+
+    def _restart(self, since: int) -> None:
+        """A change of preferences: forget the ratings before ``since``, rebuild the posterior from the prior."""
+        self.changes.append(self.observations)
+        keep = [i for i, t in enumerate(self._times) if t >= since]
+        self._plans = [self._plans[i] for i in keep]
+        self._good = [self._good[i] for i in keep]
+        self._times = [self._times[i] for i in keep]
+        self._stack = None
+        k = self._particles.shape[0]
+        self._particles = self._prior.sample(self._rng, k)
+        self._counts = self._history_counts(self._particles)
+        # particles drawn from the prior: the importance weight is the marginal likelihood itself
+        self._logml_ref = np.zeros(k)
+        self._cusum = 0.0
+        self._window_start = self.observations
+        self._rejuvenate(2 * self.options["move_steps"])
+
+    def _rejuvenate(self, steps: int) -> None:
+        """Systematic resampling, then Metropolis–Hastings moves targeting the current posterior."""
+        k = self._particles.shape[0]
+        w = self._weights()
+        positions = (self._rng.uniform() + np.arange(k)) / k
+        index = np.minimum(np.searchsorted(np.cumsum(w), positions), k - 1)
+        particles = self._particles[index]
+        counts = self._counts[index]
+        logml = self._log_ml(counts)
+        logp = self._prior.log_density(particles)
+        guide = self._guide()
+        centred = particles - particles.mean(axis=0)
+        cov = centred.T @ centred / max(1, k - 1) + 1e-6 * np.eye(self.d)
+        chol = np.linalg.cholesky(cov)
+        for _ in range(steps):
+            proposal = particles + self._step * (self._rng.normal(size=particles.shape) @ chol.T)
+            proposal /= np.linalg.norm(proposal, axis=1, keepdims=True)
+            # independent proposals — from the prior, or guided by eq. (14)'s direction of the good plans — let
+            # particles leave a wrong mode and find narrow cones; each kernel keeps the posterior invariant
+            u = self._rng.uniform(size=k)
+            independent: NDArray[np.bool_] = np.asarray(u < INDEPENDENT_SHARE)
+            guided: NDArray[np.bool_] = np.asarray((u >= INDEPENDENT_SHARE) & (u < INDEPENDENT_SHARE + GUIDED_SHARE))
+            if guide is None:
+                guided[:] = False
+            proposal[independent] = self._prior.sample(self._rng, int(independent.sum()))
+            if guide is not None and guided.any():
+                proposal[guided] = vmf_sample(self._rng, guide, self._guide_kappa, int(guided.sum()))
+            p_counts = self._history_counts(proposal)
+            p_logml = self._log_ml(p_counts)
+            p_logp = self._prior.log_density(proposal)
+            # random walk: α = π(c')/π(c); prior proposal: α = L(c')/L(c); guided: α = π(c') q(c) / (π(c) q(c'))
+            log_alpha = (p_logml + p_logp) - (logml + logp)
+            log_alpha[independent] = (p_logml - logml)[independent]
+            if guide is not None and guided.any():
+                q_new = self._guide_log_norm + self._guide_kappa * (proposal[guided] @ guide)
+                q_old = self._guide_log_norm + self._guide_kappa * (particles[guided] @ guide)
+                log_alpha[guided] += q_old - q_new
+            accept = np.log(self._rng.uniform(size=k)) < log_alpha
+            particles[accept] = proposal[accept]
+            counts[accept] = p_counts[accept]
+            logml[accept] = p_logml[accept]
+            logp[accept] = p_logp[accept]
+            walk = ~(independent | guided)
+            rate = float(accept[walk].mean()) if walk.any() else 0.25
+            # keep the acceptance near a quarter
+            self._step *= 1.25 if rate > 0.35 else 0.75 if rate < 0.15 else 1.0
+            self._step = float(np.clip(self._step, 0.02, 3.0))
+        self._particles = particles
+        self._counts = counts
+        self._logml_ref = logml
+        self.moves += 1
+
+    # -- experiment mode -----------------------------------------------------------------------------------------
+
+    def _sample_directions(self, count: int) -> Floats:
+        """The posterior mean and ``count`` distinct posterior samples, (≤ count + 1, d)."""
+        w = self._weights()
+        picks = self._rng.choice(w.size, size=count, p=w) if count else np.zeros(0, dtype=np.int64)
+        guide = self._guide()
+        extra = [] if guide is None else [guide]
+        rows = [self.posterior_mean(), *extra, *self._particles[np.unique(picks)]]
+        return np.array(rows)
+
+    def choose(self, candidates: Sequence[Situation]) -> tuple[int, Ints]:
+        """The candidate situation and plan whose rating is expected to be most informative."""
+        checked = check_candidates(self.m, self.n, candidates)
+        directions = self._sample_directions(self.options["samples_per_candidate"])
+        plans: list[Ints] = []
+        owner: list[int] = []
+        for k, (a, b) in enumerate(checked):
+            seen: set[bytes] = set()
+            for c in directions:
+                x = dtp_plan(matrix_from_reduced(c, self.m, self.n, self._base), a, b)
+                key = x.tobytes()
+                if key not in seen:
+                    seen.add(key)
+                    plans.append(x)
+                    owner.append(k)
+        hyper = self._hyper_posterior()
+        tau_weight = hyper.sum(axis=1)
+        # P(acceptable) per candidate plan, on an equally weighted resample of at most CHOOSE_PARTICLES particles
+        w = self._weights()
+        size = min(CHOOSE_PARTICLES, w.size)
+        index = np.minimum(np.searchsorted(np.cumsum(w), (self._rng.uniform() + np.arange(size)) / size), w.size - 1)
+        ok = self._acceptable(CertificateStack(plans), self._particles[index])  # (L, S, size)
+        p_ok = np.einsum("lsk,l->s", ok, tau_weight) / size
+        e1, e2 = float(hyper.sum(axis=0) @ self._e1), float(hyper.sum(axis=0) @ self._e2)
+        p_good = p_ok * (1.0 - e2) + (1.0 - p_ok) * e1
+        # mutual information of the rating and c: H(q) − E_c H(q | c)
+        gain = _entropy(p_good) - (p_ok * _entropy(e2) + (1.0 - p_ok) * _entropy(e1))
+        best = int(np.argmax(gain))
+        return owner[best], plans[best]
+
+    # -- persistence ---------------------------------------------------------------------------------------------
+
+    def state(self) -> dict[str, Any]:
+        """JSON-serializable state; :meth:`from_state` restores it exactly (the same future outputs)."""
+        return {
+            "name": self.name,
+            "version": 1,
+            "m": self.m,
+            "n": self.n,
+            "seed": self.seed,
+            "options": dict(self.options),
+            "base": None if self._base is None else self._base.tolist(),
+            "particles": self._particles.tolist(),
+            "counts": self._counts.tolist(),
+            "logml_ref": self._logml_ref.tolist(),
+            "fresh": self._fresh.tolist(),
+            "step": self._step,
+            "plans": [x.tolist() for x in self._plans],
+            "good": list(self._good),
+            "times": list(self._times),
+            "observations": self.observations,
+            "cusum": self._cusum,
+            "window_start": self._window_start,
+            "changes": list(self.changes),
+            "moves": self.moves,
+            "rng": rng_state(self._rng),
+        }
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> BayesEstimator:
+        """The estimator :meth:`state` described."""
+        options = dict(state["options"])
+        est = cls(int(state["m"]), int(state["n"]), prior=state["base"], seed=int(state["seed"]), **options)
+        est._particles = np.array(state["particles"], dtype=np.float64)
+        est._counts = np.array(state["counts"], dtype=np.float64).reshape(est._particles.shape[0], -1, 4)
+        est._logml_ref = np.array(state["logml_ref"], dtype=np.float64)
+        est._fresh = np.array(state["fresh"], dtype=np.float64)
+        est._step = float(state["step"])
+        est._plans = [np.array(x, dtype=np.int64) for x in state["plans"]]
+        est._good = [bool(g) for g in state["good"]]
+        est._times = [int(t) for t in state["times"]]
+        est.observations = int(state["observations"])
+        est._cusum = float(state["cusum"])
+        est._window_start = int(state["window_start"])
+        est.changes = [int(c) for c in state["changes"]]
+        est.moves = int(state["moves"])
+        est._rng = rng_from_state(state["rng"])
+        return est

@@ -1,0 +1,476 @@
+"""Plan → per-drone waypoint missions, validated, and their export as QGC WPL 110 and QGC ``.plan`` files.
+
+From a TP plan X (rows task classes, columns drones: x_ij units of class i for drone j) and the open work units
+the station knows of:
+
+1. **Pick units** (:func:`assign_units`): per class, all (drone, unit) pairs with x_ij > 0 sorted by distance
+   from the drone's position, taken greedily — each drone gets its x_ij nearest free units, the nearest pairs
+   first. Units the plan asks for but that do not exist are reported as ``shortfall``; units of a class the
+   drone cannot serve (a balanced TP may force some) are not flown and are reported as ``incapable``.
+2. **Order them** (:func:`order_route`): a path from the drone's position through its units to its home (the
+   mission ends with return to launch): nearest neighbour, then 2-opt until no reversal shortens it.
+3. **Check energy**: with the energy the drone may spend (``available_wh``, from the situation), units are
+   dropped — each time the one whose removal saves the most — until the route fits; dropped units are reported.
+4. **Items** (:func:`mission_items`), in MISSION_ITEM_INT form (lat/lon × 1e7 ints):
+
+   ====  ===========================  ==========================================================
+   seq   command                      what
+   ====  ===========================  ==========================================================
+   0     NAV_WAYPOINT, frame GLOBAL   home (ArduPilot only: its seq 0 is home, overwritten by it)
+   ·     NAV_TAKEOFF                  climb to the first unit's altitude (omitted when airborne)
+   ·     NAV_WAYPOINT                 one per unit: param1 = hold s, param2 = acceptance radius m,
+                                      frame GLOBAL_RELATIVE_ALT_INT, z = the class's altitude
+   last  NAV_RETURN_TO_LAUNCH         frame MISSION
+   ====  ===========================  ==========================================================
+
+   The first item has ``current`` = 1; yaw (param4) is NaN (keep heading), as QGroundControl writes it.
+
+Duration of a route: the legs at ``speed_mps``, the climb (unless airborne) and the final descent at
+``climb_mps``, and the holds; its energy: ``wh_per_m`` · (legs + climb + descent) + ``wh_per_hover_s`` ·
+duration (hover power is drawn all the time airborne, as ``sitl_mock`` flies it).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.mission.model import Drone, GeoPoint, Mission, WorkUnit
+
+# MAVLink constants (common.xml), written out so that the core does not import pymavlink
+MAV_FRAME_GLOBAL = 0
+MAV_FRAME_MISSION = 2
+MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
+MAV_FRAME_GLOBAL_INT = 5
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+MAV_CMD_NAV_WAYPOINT = 16
+MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
+MAV_CMD_NAV_TAKEOFF = 22
+MAV_MISSION_TYPE_MISSION = 0
+#: INT frames → the float frames files and legacy messages use
+FLOAT_FRAME = {MAV_FRAME_GLOBAL_INT: MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: MAV_FRAME_GLOBAL_RELATIVE_ALT}
+#: the frames and commands this module writes (and :func:`validate_items` accepts)
+FRAMES = frozenset({MAV_FRAME_GLOBAL, MAV_FRAME_MISSION, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_INT,
+                    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
+COMMANDS = frozenset({MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF})
+#: a drone this high above home (m) is airborne: its mission gets no takeoff
+AIRBORNE_ALT_M = 1.0
+#: QGroundControl's MAV_AUTOPILOT numbers in ``.plan`` files, and MAV_TYPE_QUADROTOR
+QGC_FIRMWARE = {"px4": 12, "ardupilot": 3}
+MAV_TYPE_QUADROTOR = 2
+
+
+@dataclass(frozen=True)
+class MissionItem:
+    """One mission item with exactly the fields of MISSION_ITEM_INT (so ``link.MissionItem(**asdict(item))``
+    builds the wire form): x, y = latitude, longitude × 1e7 (ints) in global frames; z in m."""
+
+    seq: int
+    frame: int
+    command: int
+    current: int
+    autocontinue: int
+    param1: float
+    param2: float
+    param3: float
+    param4: float
+    x: int
+    y: int
+    z: float
+    mission_type: int = MAV_MISSION_TYPE_MISSION
+
+    @property
+    def lat(self) -> float:
+        return self.x / 1e7
+
+    @property
+    def lon(self) -> float:
+        return self.y / 1e7
+
+
+@dataclass(frozen=True)
+class DroneMission:
+    """The mission of one drone: its items, the units in flying order, which item seq visits which unit
+    (``seq_units``: seq → unit uid), and the route's length (m), energy (Wh) and duration (s)."""
+
+    sysid: int
+    flavor: str
+    home: GeoPoint
+    start: GeoPoint
+    items: tuple[MissionItem, ...]
+    units: tuple[WorkUnit, ...]
+    seq_units: Mapping[int, int]
+    length_m: float
+    energy_wh: float
+    duration_s: float
+    dropped: tuple[WorkUnit, ...] = ()
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    """Every drone's mission (drones given no units have none), and what could not be flown:
+    ``shortfall`` (m,) units the plan asked for that no open unit could fill, ``dropped`` units left out for
+    energy, ``incapable`` (m,) units the plan gave to drones that cannot serve their class (not flown)."""
+
+    missions: tuple[DroneMission, ...]
+    shortfall: tuple[int, ...]
+    dropped: tuple[WorkUnit, ...] = field(default=())
+    incapable: tuple[int, ...] = field(default=())
+
+    def by_sysid(self) -> dict[int, DroneMission]:
+        return {m.sysid: m for m in self.missions}
+
+
+# --------------------------------------------------------------------------------------------- routing
+
+
+def assign_units(
+    flows: np.ndarray,
+    open_units: Sequence[WorkUnit],
+    positions: Sequence[GeoPoint],
+    *,
+    taken: Collection[int] = (),
+) -> tuple[list[list[WorkUnit]], list[int]]:
+    """Concrete units for each drone: per class i, drone j gets ``flows[i, j]`` of the open units of class i,
+    the nearest (drone, unit) pairs first. Returns (units per drone, shortfall per class)."""
+    m, n = flows.shape
+    if len(positions) != n:
+        raise InvalidProblemError(f"positions: expected {n} (one per drone), got {len(positions)}")
+    chosen: list[list[WorkUnit]] = [[] for _ in range(n)]
+    shortfall = [0] * m
+    for i in range(m):
+        quota = {j: int(flows[i, j]) for j in range(n) if flows[i, j] > 0}
+        if not quota:
+            continue
+        free = [u for u in open_units if u.class_index == i and u.uid not in taken]
+        pairs = sorted(
+            (positions[j].distance_to(u.position), j, u.uid, k) for j in quota for k, u in enumerate(free)
+        )
+        used: set[int] = set()
+        for _distance, j, uid, k in pairs:
+            if quota[j] > 0 and uid not in used:
+                chosen[j].append(free[k])
+                used.add(uid)
+                quota[j] -= 1
+        shortfall[i] = sum(quota.values())
+    return chosen, shortfall
+
+
+def order_route(start: GeoPoint, units: Sequence[WorkUnit], end: GeoPoint) -> list[WorkUnit]:
+    """The order to visit ``units`` on a path from ``start`` to ``end``: nearest neighbour, then 2-opt."""
+    if len(units) <= 1:
+        return list(units)
+    points = [start, *(u.position for u in units), end]
+    count = len(points)
+    dist = np.array([[p.distance_to(q) for q in points] for p in points])
+    # nearest neighbour from the start (node 0); the end is node count − 1
+    order = [0]
+    left = set(range(1, count - 1))
+    while left:
+        here = order[-1]
+        nearest = min(left, key=lambda k: (dist[here, k], k))
+        order.append(nearest)
+        left.remove(nearest)
+    order.append(count - 1)
+    # 2-opt: reverse order[a..b] while that shortens the path (the endpoints stay)
+    improved = True
+    while improved:
+        improved = False
+        for a in range(1, count - 2):
+            for b in range(a + 1, count - 1):
+                before = dist[order[a - 1], order[a]] + dist[order[b], order[b + 1]]
+                after = dist[order[a - 1], order[b]] + dist[order[a], order[b + 1]]
+                if after < before - 1e-9:
+                    order[a : b + 1] = reversed(order[a : b + 1])
+                    improved = True
+    return [units[k - 1] for k in order[1:-1]]
+
+
+def route_cost(
+    drone: Drone, start: GeoPoint, units: Sequence[WorkUnit], *, airborne: bool, start_alt_m: float | None = None
+) -> tuple[float, float, float]:
+    """(length m, energy Wh, duration s) of flying ``units`` in order from ``start`` back to the drone's home
+    and landing; an ``airborne`` drone starts at ``start_alt_m`` above home (default: already at the first
+    unit's altitude) instead of climbing from the ground."""
+    points = [start, *(u.position for u in units), drone.home]
+    length = sum(points[k].distance_to(points[k + 1]) for k in range(len(points) - 1))
+    if not units:
+        return length, 0.0, 0.0
+    climb = 0.0 if airborne else units[0].altitude_m
+    level = units[0].altitude_m if start_alt_m is None else start_alt_m
+    vertical = climb + units[-1].altitude_m + (abs(units[0].altitude_m - level) if airborne else 0.0)
+    vertical += sum(abs(a.altitude_m - b.altitude_m) for a, b in itertools.pairwise(units))
+    hold = sum(u.hold_s for u in units)
+    duration = length / drone.speed_mps + vertical / drone.climb_mps + hold
+    energy = drone.wh_per_m * (length + vertical) + drone.wh_per_hover_s * duration
+    return length, energy, duration
+
+
+def fit_energy(
+    drone: Drone, start: GeoPoint, units: list[WorkUnit], available_wh: float, *, airborne: bool
+) -> tuple[list[WorkUnit], list[WorkUnit]]:
+    """Drop units — each time the one whose removal saves the most energy — until the route fits in
+    ``available_wh``. Returns (kept in order, dropped)."""
+    kept = list(units)
+    dropped: list[WorkUnit] = []
+    while kept and route_cost(drone, start, kept, airborne=airborne)[1] > available_wh:
+        best = min(
+            range(len(kept)),
+            key=lambda k: (route_cost(drone, start, kept[:k] + kept[k + 1 :], airborne=airborne)[1], k),
+        )
+        dropped.append(kept.pop(best))
+        kept = order_route(start, kept, drone.home)
+    return kept, dropped
+
+
+# --------------------------------------------------------------------------------------------- items
+
+
+def _item(seq: int, frame: int, command: int, point: GeoPoint | None, z: float, **params: float) -> MissionItem:
+    return MissionItem(
+        seq=seq,
+        frame=frame,
+        command=command,
+        current=1 if seq == 0 else 0,
+        autocontinue=1,
+        param1=params.get("param1", 0.0),
+        param2=params.get("param2", 0.0),
+        param3=params.get("param3", 0.0),
+        param4=params.get("param4", 0.0),
+        x=0 if point is None else round(point.lat * 1e7),
+        y=0 if point is None else round(point.lon * 1e7),
+        z=z,
+    )
+
+
+def mission_items(
+    drone: Drone, start: GeoPoint, units: Sequence[WorkUnit], *, airborne: bool = False
+) -> tuple[tuple[MissionItem, ...], dict[int, int]]:
+    """The items of a drone's mission over ``units`` in order (see the module docstring), and seq → unit uid."""
+    items: list[MissionItem] = []
+    if drone.flavor == "ardupilot":
+        items.append(_item(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, drone.home, drone.home.alt))
+    if not airborne and units:
+        items.append(
+            _item(len(items), MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV_CMD_NAV_TAKEOFF, start, units[0].altitude_m,
+                  param4=math.nan)
+        )
+    seq_units: dict[int, int] = {}
+    for unit in units:
+        seq = len(items)
+        items.append(
+            _item(seq, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV_CMD_NAV_WAYPOINT, unit.position, unit.altitude_m,
+                  param1=unit.hold_s, param2=unit.acceptance_m, param4=math.nan)
+        )
+        seq_units[seq] = unit.uid
+    items.append(_item(len(items), MAV_FRAME_MISSION, MAV_CMD_NAV_RETURN_TO_LAUNCH, None, 0.0))
+    return tuple(items), seq_units
+
+
+def validate_items(items: Sequence[MissionItem]) -> None:
+    """Raise InvalidProblemError unless ``items`` are a well-formed mission of this module's kind: seq 0, 1, …
+    in order; exactly one ``current``; known frames and commands; latitudes/longitudes in range for positions;
+    finite or NaN floats with non-negative hold and acceptance; it ends with return to launch."""
+    if not items:
+        raise InvalidProblemError("items: expected at least one mission item")
+    currents = 0
+    for index, item in enumerate(items):
+        where = f"items[{index}]"
+        if item.seq != index:
+            raise InvalidProblemError(f"{where}.seq: expected {index} (contiguous from 0), got {item.seq}")
+        if item.frame not in FRAMES:
+            raise InvalidProblemError(f"{where}.frame: expected one of {sorted(FRAMES)}, got {item.frame}")
+        if item.command not in COMMANDS:
+            raise InvalidProblemError(f"{where}.command: expected one of {sorted(COMMANDS)}, got {item.command}")
+        if item.current not in (0, 1) or item.autocontinue not in (0, 1):
+            raise InvalidProblemError(f"{where}: expected current and autocontinue in {{0, 1}}")
+        if item.command != MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            if not -900_000_000 <= item.x <= 900_000_000 or not -1_800_000_000 <= item.y <= 1_800_000_000:
+                got = f"{item.x}, {item.y}"
+                raise InvalidProblemError(f"{where}: expected latitude/longitude × 1e7 in range, got {got}")
+            if item.x == 0 and item.y == 0:
+                raise InvalidProblemError(f"{where}: expected a position, got 0°, 0°")
+        for name in ("param1", "param2", "param3", "param4", "z"):
+            if math.isinf(getattr(item, name)):
+                raise InvalidProblemError(f"{where}.{name}: expected a finite number or NaN")
+        if item.command == MAV_CMD_NAV_WAYPOINT and (item.param1 < 0 or item.param2 < 0):
+            raise InvalidProblemError(f"{where}: expected hold (param1) and acceptance (param2) >= 0")
+        currents += item.current
+    if currents != 1:
+        raise InvalidProblemError(f"items: expected exactly one item with current=1, got {currents}")
+    if items[-1].command != MAV_CMD_NAV_RETURN_TO_LAUNCH:
+        raise InvalidProblemError("items: expected the last item to return to launch")
+
+
+# --------------------------------------------------------------------------------------------- the plan
+
+
+def plan_missions(
+    mission: Mission,
+    flows: np.ndarray,
+    open_units: Sequence[WorkUnit],
+    *,
+    positions: Sequence[GeoPoint] | None = None,
+    airborne: Sequence[bool] | None = None,
+    available_wh: Sequence[float] | None = None,
+    taken: Collection[int] = (),
+) -> MissionPlan:
+    """Per-drone missions for the plan ``flows`` (m, n) over the ``open_units`` (those in ``taken`` — e.g. in
+    flight on busy drones — are skipped). ``positions`` (n,) where each drone is (default: home),
+    ``airborne`` (n,) whether it flies already (no takeoff), ``available_wh`` (n,) the energy each may
+    spend (default: no energy check)."""
+    plan = np.asarray(flows)
+    if plan.shape != (mission.m, mission.n):
+        raise InvalidProblemError(f"flows: expected shape ({mission.m}, {mission.n}), got {plan.shape}")
+    if not np.issubdtype(plan.dtype, np.integer) and not np.all(plan == np.rint(plan)):
+        raise InvalidProblemError("flows: expected whole units")
+    if np.any(plan < 0):
+        raise InvalidProblemError("flows: expected non-negative units")
+    where = list(positions) if positions is not None else [d.home for d in mission.drones]
+    flying = list(airborne) if airborne is not None else [False] * mission.n
+    for name, values in (("airborne", flying), ("available_wh", available_wh)):
+        if values is not None and len(values) != mission.n:
+            raise InvalidProblemError(f"{name}: expected {mission.n} values (one per drone), got {len(values)}")
+    capable = np.array([[i in d.capabilities for d in mission.drones] for i in range(mission.m)], dtype=bool)
+    flyable = np.where(capable, plan, 0).astype(np.int64)
+    incapable = tuple(int(v) for v in np.where(capable, 0, plan).sum(axis=1))
+    chosen, shortfall = assign_units(flyable, open_units, where, taken=taken)
+    missions: list[DroneMission] = []
+    all_dropped: list[WorkUnit] = []
+    for j, drone in enumerate(mission.drones):
+        if not chosen[j]:
+            continue
+        start = where[j]
+        route = order_route(start, chosen[j], drone.home)
+        dropped: list[WorkUnit] = []
+        if available_wh is not None:
+            route, dropped = fit_energy(drone, start, route, float(available_wh[j]), airborne=flying[j])
+        all_dropped += dropped
+        if not route:
+            continue
+        items, seq_units = mission_items(drone, start, route, airborne=flying[j])
+        validate_items(items)
+        length, energy, duration = route_cost(drone, start, route, airborne=flying[j])
+        missions.append(
+            DroneMission(
+                sysid=drone.sysid,
+                flavor=drone.flavor,
+                home=drone.home,
+                start=start,
+                items=items,
+                units=tuple(route),
+                seq_units=seq_units,
+                length_m=length,
+                energy_wh=energy,
+                duration_s=duration,
+                dropped=tuple(dropped),
+            )
+        )
+    return MissionPlan(tuple(missions), tuple(shortfall), tuple(all_dropped), incapable)
+
+
+# --------------------------------------------------------------------------------------------- export
+
+
+def _number(value: float) -> str:
+    return "nan" if math.isnan(value) else f"{value:.8g}"
+
+
+def _home_item(home: GeoPoint) -> MissionItem:
+    return _item(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, home, home.alt)
+
+
+def to_qgc_wpl(mission: DroneMission) -> str:
+    """The mission as a QGC WPL 110 text file (tab-separated; the format QGroundControl, MAVProxy and
+    pymavlink's ``mavwp`` read). Line 0 is always home, as those tools expect: a PX4 mission, which has no
+    home item, gets one prepended. Coordinates are written in degrees with the float variant of INT frames."""
+    items = list(mission.items)
+    if mission.flavor != "ardupilot":
+        items = [_home_item(mission.home), *(_renumber(item, item.seq + 1) for item in items)]
+    lines = ["QGC WPL 110"]
+    for item in items:
+        frame = FLOAT_FRAME.get(item.frame, item.frame)
+        fields = [
+            str(item.seq),
+            str(1 if item.seq == 0 else 0),
+            str(frame),
+            str(item.command),
+            *(_number(p) for p in (item.param1, item.param2, item.param3, item.param4)),
+            f"{item.x / 1e7:.7f}",
+            f"{item.y / 1e7:.7f}",
+            f"{item.z:.6f}",
+            str(item.autocontinue),
+        ]
+        lines.append("\t".join(fields))
+    return "\n".join(lines) + "\n"
+
+
+def _renumber(item: MissionItem, seq: int) -> MissionItem:
+    return MissionItem(**{**item.__dict__, "seq": seq, "current": 0})
+
+
+def to_qgc_plan(mission: DroneMission, *, cruise_speed: float | None = None) -> dict[str, Any]:
+    """The mission as a QGroundControl ``.plan`` document (JSON-ready dict, format version 1, mission
+    version 2). The home item is not an item there but ``plannedHomePosition``; NaN parameters are null."""
+    items = [item for item in mission.items if not (mission.flavor == "ardupilot" and item.seq == 0)]
+    plan_items = []
+    for k, item in enumerate(items):
+        frame = FLOAT_FRAME.get(item.frame, item.frame)
+        positional = item.command != MAV_CMD_NAV_RETURN_TO_LAUNCH
+        params = [item.param1, item.param2, item.param3, item.param4,
+                  item.x / 1e7 if positional else 0.0, item.y / 1e7 if positional else 0.0, item.z]
+        entry: dict[str, Any] = {
+            "autoContinue": bool(item.autocontinue),
+            "command": item.command,
+            "doJumpId": k + 1,
+            "frame": frame,
+            "params": [None if math.isnan(p) else p for p in params],
+            "type": "SimpleItem",
+        }
+        if positional:
+            entry.update({"AMSLAltAboveTerrain": None, "Altitude": item.z, "AltitudeMode": 1})
+        plan_items.append(entry)
+    speed = cruise_speed if cruise_speed is not None else 10.0
+    return {
+        "fileType": "Plan",
+        "geoFence": {"circles": [], "polygons": [], "version": 2},
+        "groundStation": "swarm-alloc",
+        "mission": {
+            "cruiseSpeed": speed,
+            "firmwareType": QGC_FIRMWARE.get(mission.flavor, 0),
+            "globalPlanAltitudeMode": 1,
+            "hoverSpeed": speed,
+            "items": plan_items,
+            "plannedHomePosition": [mission.home.lat, mission.home.lon, mission.home.alt],
+            "vehicleType": MAV_TYPE_QUADROTOR,
+            "version": 2,
+        },
+        "rallyPoints": {"points": [], "version": 2},
+        "version": 1,
+    }
+
+
+def write_mission_files(mission: Mission, plan: MissionPlan, folder: str | Path, *, prefix: str = "") -> list[Path]:
+    """Write each drone's mission as ``<prefix>drone-<sysid>.waypoints`` (QGC WPL 110) and ``.plan`` into
+    ``folder`` (created if needed); return the paths written."""
+    out = Path(folder)
+    out.mkdir(parents=True, exist_ok=True)
+    speeds = {d.sysid: d.speed_mps for d in mission.drones}
+    written = []
+    for drone_mission in plan.missions:
+        stem = f"{prefix}drone-{drone_mission.sysid}"
+        wpl = out / f"{stem}.waypoints"
+        wpl.write_text(to_qgc_wpl(drone_mission), encoding="utf-8")
+        qgc = out / f"{stem}.plan"
+        document = to_qgc_plan(drone_mission, cruise_speed=speeds.get(drone_mission.sysid))
+        qgc.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
+        written += [wpl, qgc]
+    return written

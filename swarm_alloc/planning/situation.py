@@ -1,0 +1,310 @@
+"""The situation requiring a decision, {a, b}, from the fleet's telemetry.
+
+The station fills a :class:`FleetSnapshot` from its telemetry view (one :class:`DroneSnapshot` per drone of
+the mission) and a :class:`SituationBuilder` turns it into a :class:`Situation`:
+
+    a_i = max(0, round(ℓ_i) − committed_i)                      (whole units of class i to plan)
+
+with ℓ_i the Kalman-smoothed open work of class i (:mod:`swarm_alloc.planning.smoothing`; 0 while never read) and
+committed_i the units of class i already in flight on busy drones (not yet done, so still sensed as open);
+
+    b_j = 0                                      if drone j is lost, busy, has no battery reading, or its
+                                                 battery is below ``low_battery_pct``
+    b_j = min(K_max, ⌊W_j / Ē_j⌋, Σ_{i ∈ cap_j} a_i)   otherwise, where
+    W_j = battery_wh_j · (remaining_j − reserve_pct_j) / 100          (Wh it may spend; ≤ 0 → b_j = 0)
+    Ē_j = Σ_{i ∈ cap_j} a_i E_ij / Σ_{i ∈ cap_j} a_i  (E_ij of :mod:`swarm_alloc.learning.value_model` from the drone's
+          current position; the plain mean over cap_j when none of its classes has work)
+
+K_max is ``max_units_per_drone`` (no cap when 0) and cap_j the classes drone j can serve. A drone is capped
+at the work it could do at all, so that a balanced TP does not push it into classes it cannot serve.
+Each b_j comes with its reason (``"ok"``, ``"lost"``, ``"busy"``, ``"low battery"``, ``"no battery data"``,
+``"reserve"``, ``"no work it can do"``).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.learning.value_model import sortie_units, unit_energy_wh
+from swarm_alloc.mission.model import GeoPoint, Mission
+from swarm_alloc.planning.smoothing import DemandSmoother, Reading, raw_levels
+
+#: the NAMED_VALUE_FLOAT name of sensed demand: ``demand.<k>``, k the 0-based class index (≤ 10 characters)
+DEMAND_NAME = re.compile(r"^demand\.(\d{1,3})$")
+
+
+def demand_name(class_index: int) -> str:
+    """The NAMED_VALUE_FLOAT name a vehicle uses for class ``class_index``'s demand."""
+    return f"demand.{class_index}"
+
+
+def parse_demand_name(name: str) -> int | None:
+    """The class index of a ``demand.<k>`` name, or None for any other name."""
+    match = DEMAND_NAME.match(name.rstrip("\x00"))
+    return int(match.group(1)) if match else None
+
+
+@dataclass(frozen=True)
+class DemandReading:
+    """The latest ``demand.<k>`` reading of one drone: class k, the value (open units) and when it arrived
+    (s, the station's clock)."""
+
+    class_index: int
+    value: float
+    time_s: float
+
+
+@dataclass(frozen=True)
+class DroneSnapshot:
+    """What the station knows of one drone now.
+
+    ``lat``/``lon`` in degrees, ``alt`` in m above home (NaN if no position yet); ``battery_pct`` remaining
+    0–100 (NaN if unknown); ``lost`` — no heartbeat for the liveness timeout; ``busy`` — flying a mission
+    the station will not replace this cycle; ``demand`` — its latest demand readings.
+    """
+
+    sysid: int
+    lat: float
+    lon: float
+    alt: float
+    battery_pct: float
+    lost: bool = False
+    busy: bool = False
+    demand: tuple[DemandReading, ...] = ()
+
+    @classmethod
+    def from_named_values(
+        cls,
+        sysid: int,
+        lat: float,
+        lon: float,
+        alt: float,
+        battery_pct: float,
+        named_values: Mapping[str, tuple[float, float]],
+        *,
+        lost: bool = False,
+        busy: bool = False,
+    ) -> DroneSnapshot:
+        """Build a snapshot from a telemetry view's named values ``{name: (value, arrival time s)}``; names
+        that are not ``demand.<k>`` are ignored."""
+        readings = []
+        for name, (value, time_s) in named_values.items():
+            k = parse_demand_name(name)
+            if k is not None:
+                readings.append(DemandReading(k, float(value), float(time_s)))
+        readings.sort(key=lambda r: r.class_index)
+        return cls(sysid, lat, lon, alt, battery_pct, lost, busy, tuple(readings))
+
+
+@dataclass(frozen=True)
+class FleetSnapshot:
+    """Every drone's snapshot at station time ``time_s`` (s)."""
+
+    time_s: float
+    drones: tuple[DroneSnapshot, ...]
+
+
+@dataclass(frozen=True)
+class Situation:
+    """A situation requiring a decision, at ``time_s``.
+
+    ``supply`` a (m,) int64 and ``demand`` b (n,) int64 are the TP's row and column sums. ``smoothed`` (m,)
+    are the filtered levels (units, NaN if a class was never read), ``sigma`` (m,) their standard deviations,
+    ``raw`` (m,) the mean of the latest readings (NaN if none), ``committed`` (m,) units in flight,
+    ``available_wh`` (n,) W_j, ``unit_energy_wh`` (n,) Ē_j and ``reasons`` (n,) why each b_j is what it is.
+    """
+
+    time_s: float
+    supply: NDArray[np.int64]
+    demand: NDArray[np.int64]
+    smoothed: NDArray[np.float64]
+    sigma: NDArray[np.float64]
+    raw: NDArray[np.float64]
+    committed: NDArray[np.int64]
+    available_wh: NDArray[np.float64]
+    unit_energy_wh: NDArray[np.float64]
+    reasons: tuple[str, ...]
+    sysids: tuple[int, ...]
+
+    @property
+    def total_supply(self) -> int:
+        return int(self.supply.sum())
+
+    @property
+    def total_demand(self) -> int:
+        return int(self.demand.sum())
+
+
+def drone_capacity(
+    mission: Mission,
+    j: int,
+    snapshot: DroneSnapshot,
+    supply: NDArray[np.int64],
+) -> tuple[int, float, float, str]:
+    """b_j, W_j (Wh), Ē_j (Wh per unit) and the reason, by the module's formula."""
+    drone = mission.drones[j]
+    if snapshot.lost:
+        return 0, 0.0, math.nan, "lost"
+    if snapshot.busy:
+        return 0, 0.0, math.nan, "busy"
+    if not math.isfinite(snapshot.battery_pct):
+        return 0, 0.0, math.nan, "no battery data"
+    if snapshot.battery_pct < mission.situation.low_battery_pct:
+        return 0, 0.0, math.nan, "low battery"
+    available = drone.battery_wh * (snapshot.battery_pct - drone.reserve_pct) / 100.0
+    if available <= 0:
+        return 0, available, math.nan, "reserve"
+    position = drone.home
+    if math.isfinite(snapshot.lat) and math.isfinite(snapshot.lon):
+        position = GeoPoint(snapshot.lat, snapshot.lon, drone.home.alt)
+    k = sortie_units(mission)
+    energies = np.array([unit_energy_wh(drone, mission.classes[i], position, k) for i in drone.capabilities])
+    work = np.array([supply[i] for i in drone.capabilities], dtype=np.float64)
+    mean_energy = float(np.average(energies, weights=work) if work.sum() > 0 else energies.mean())
+    doable = int(work.sum())
+    units = math.floor(available / mean_energy) if mean_energy > 0 else doable
+    cap = mission.situation.max_units_per_drone
+    if cap > 0:
+        units = min(units, cap)
+    if doable == 0:
+        return 0, available, mean_energy, "no work it can do"
+    return max(0, min(units, doable)), available, mean_energy, "ok"
+
+
+class SituationBuilder:
+    """Turns fleet snapshots into situations for one mission, smoothing demand across calls.
+
+    Call :meth:`observe` as often as telemetry allows (every new reading improves the filter; the same
+    reading seen twice is fused once), and :meth:`situation` when a decision is due. ``done`` (m,) passed to
+    either is the work completed since the previous call (units per class, from MISSION_ITEM_REACHED).
+    """
+
+    def __init__(self, mission: Mission, smoother: DemandSmoother | None = None) -> None:
+        self.mission = mission
+        spec = mission.smoothing
+        self.smoother = smoother or DemandSmoother(
+            mission.m,
+            model=spec.model,
+            measurement_sigma=max(mission.sensing.noise_sigma, 1e-6),
+            process_sigma=spec.process_sigma,
+            gate_sigma=spec.gate_sigma,
+        )
+        if self.smoother.n_classes != mission.m:
+            raise InvalidProblemError(
+                f"smoother: expected {mission.m} classes (the mission's), got {self.smoother.n_classes}"
+            )
+        self._sysids = tuple(d.sysid for d in mission.drones)
+
+    def _readings(self, snapshot: FleetSnapshot) -> list[Reading]:
+        readings = []
+        for drone in snapshot.drones:
+            if drone.sysid not in self._sysids:
+                raise InvalidProblemError(f"snapshot: system id {drone.sysid} is not in the mission's fleet")
+            for r in drone.demand:
+                if 0 <= r.class_index < self.mission.m:
+                    readings.append(Reading(drone.sysid, r.class_index, r.value, r.time_s))
+        return readings
+
+    def observe(self, snapshot: FleetSnapshot, *, done: Sequence[float] | None = None) -> NDArray[np.float64]:
+        """Fuse the snapshot's new readings; return the smoothed levels (m,)."""
+        return self.smoother.step(snapshot.time_s, self._readings(snapshot), done=done)
+
+    def situation(
+        self,
+        snapshot: FleetSnapshot,
+        *,
+        done: Sequence[float] | None = None,
+        committed: Sequence[int] | None = None,
+    ) -> Situation:
+        """The situation {a, b} now (see the module docstring); fuses the snapshot's readings first."""
+        m = self.mission.m
+        readings = self._readings(snapshot)
+        levels = self.smoother.step(snapshot.time_s, readings, done=done)
+        in_flight = np.zeros(m, dtype=np.int64) if committed is None else np.asarray(committed, dtype=np.int64)
+        if in_flight.shape != (m,) or np.any(in_flight < 0):
+            raise InvalidProblemError(f"committed: expected {m} non-negative integers, got {list(in_flight)}")
+        supply = np.maximum(0, np.rint(np.nan_to_num(levels, nan=0.0)).astype(np.int64) - in_flight)
+        by_sysid = {d.sysid: d for d in snapshot.drones}
+        capacities, available, energies, reasons = [], [], [], []
+        for j, drone in enumerate(self.mission.drones):
+            seen = by_sysid.get(drone.sysid)
+            if seen is None:
+                b, w, e, why = 0, 0.0, math.nan, "lost"
+            else:
+                b, w, e, why = drone_capacity(self.mission, j, seen, supply)
+            capacities.append(b)
+            available.append(w)
+            energies.append(e)
+            reasons.append(why)
+        return Situation(
+            time_s=snapshot.time_s,
+            supply=supply,
+            demand=np.array(capacities, dtype=np.int64),
+            smoothed=levels,
+            sigma=self.smoother.sigmas(),
+            raw=raw_levels(readings, m),
+            committed=in_flight,
+            available_wh=np.array(available, dtype=np.float64),
+            unit_energy_wh=np.array(energies, dtype=np.float64),
+            reasons=tuple(reasons),
+            sysids=self._sysids,
+        )
+
+
+def replan_reasons(
+    mission: Mission,
+    previous: FleetSnapshot | None,
+    current: FleetSnapshot,
+    planned_levels: NDArray[np.float64] | None,
+    levels: NDArray[np.float64],
+    done_since: Sequence[float] | None = None,
+) -> tuple[str, ...]:
+    """Why a new decision cycle should start now, besides the period (empty if none):
+
+    - ``"lost <sysid>"`` — a drone lost since ``previous``;
+    - ``"battery <sysid>"`` — a drone's battery crossed ``low_battery_pct`` downwards since ``previous``;
+    - ``"demand <class>"`` — smoothed demand of a class moved more than ``demand_threshold`` units from the
+      ``planned_levels`` the last plan was made with, beyond what the fleet's own work explains:
+      |ℓ_i + done_i − planned_i| > threshold, with ``done_since`` (m,) the units of class i completed since
+      that plan (the plan's own progress is no surprise and is no reason to re-plan).
+    """
+    reasons: list[str] = []
+    before = {d.sysid: d for d in previous.drones} if previous else {}
+    limit = mission.situation.low_battery_pct
+    for drone in current.drones:
+        old = before.get(drone.sysid)
+        if old is None:
+            continue
+        if drone.lost and not old.lost:
+            reasons.append(f"lost {drone.sysid}")
+        if old.battery_pct >= limit > drone.battery_pct:
+            reasons.append(f"battery {drone.sysid}")
+    if planned_levels is not None:
+        done = np.zeros(len(levels)) if done_since is None else np.asarray(done_since, dtype=np.float64)
+        moved = np.abs(np.nan_to_num(levels) + done - np.nan_to_num(planned_levels))
+        for i in np.flatnonzero(moved > mission.situation.demand_threshold):
+            reasons.append(f"demand {mission.classes[int(i)].name}")
+    return tuple(reasons)
+
+
+def snapshot_of_homes(mission: Mission, time_s: float = 0.0, battery_pct: float = 100.0) -> FleetSnapshot:
+    """Every drone at home with ``battery_pct`` and no readings — the situation before telemetry arrives,
+    and a convenient start for tests and benchmarks."""
+    return FleetSnapshot(
+        time_s,
+        tuple(DroneSnapshot(d.sysid, d.home.lat, d.home.lon, 0.0, battery_pct) for d in mission.drones),
+    )
+
+
+def readings_of(snapshot: FleetSnapshot) -> Iterable[tuple[int, DemandReading]]:
+    """Every (sysid, reading) of a snapshot."""
+    for drone in snapshot.drones:
+        for reading in drone.demand:
+            yield drone.sysid, reading

@@ -1,0 +1,78 @@
+"""The network simplex of POT (``ot.emd``'s C++ core), called directly: the fastest exact TP solver measured here.
+
+``ot.emd`` itself spends ~60 µs of Python around a ~3 µs solve of a 3×4 problem, so the compiled entry point
+``emd_c`` is called with the problem already balanced and checked.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from ot.lp.emd_wrap import emd_c
+
+from swarm_alloc.errors import SwarmAllocError
+from swarm_alloc.tp.potentials import repair_null_potentials
+
+Floats = NDArray[np.float64]
+
+#: emd_c's result codes
+_RESULTS = {0: "infeasible", 1: "optimal", 2: "unbounded", 3: "iteration limit reached"}
+
+
+class SolverFailure(SwarmAllocError):
+    """An exact solver did not reach an optimal solution (a bug or a limit, never the user's input)."""
+
+
+def max_iterations(m: int, n: int) -> int:
+    """A pivot limit far above what a dense m×n problem needs (POT's default of 100 000 is hit at ≈300×300)."""
+    return max(100_000, 50 * (m + n) * max(m, n))
+
+
+def emd(
+    cost: Floats,
+    supply: Floats,
+    demand: Floats,
+    alpha_init: Floats | None = None,
+    beta_init: Floats | None = None,
+    live: bool = False,
+) -> tuple[Floats, float, Floats, Floats]:
+    """Solve the balanced ``min Σ cost·x`` TP; returns (flows float64 (m, n), cost, alpha (m,), beta (n,)).
+
+    ``cost`` must be C-contiguous float64; ``alpha_init``/``beta_init`` warm-start the simplex from previous
+    potentials.  The potentials are feasible everywhere (those of zero-weight nodes are repaired).  ``live``
+    says the caller knows every supply and demand is positive.
+    """
+    m, n = cost.shape
+    if live or (supply.all() and demand.all()):
+        return _emd(cost, supply, demand, alpha_init, beta_init)
+    # the C++ core reports zero-weight nodes infeasible: solve on the live rows and columns only
+    rows = np.flatnonzero(supply)
+    cols = np.flatnonzero(demand)
+    sub_flows, total, sub_alpha, sub_beta = _emd(
+        np.ascontiguousarray(cost[np.ix_(rows, cols)]),
+        supply[rows],
+        demand[cols],
+        None if alpha_init is None else alpha_init[rows],
+        None if beta_init is None else beta_init[cols],
+    )
+    flows = np.zeros((m, n))
+    flows[np.ix_(rows, cols)] = sub_flows
+    alpha = np.zeros(m)
+    beta = np.zeros(n)
+    alpha[rows] = sub_alpha
+    beta[cols] = sub_beta
+    alpha, beta = repair_null_potentials(cost, supply, demand, alpha, beta)
+    return flows, total, alpha, beta
+
+
+def _emd(
+    cost: Floats, supply: Floats, demand: Floats, alpha_init: Floats | None, beta_init: Floats | None
+) -> tuple[Floats, float, Floats, Floats]:
+    m, n = cost.shape
+    result: Any = emd_c(supply, demand, cost, max_iterations(m, n), 1, alpha_init, beta_init)
+    flows, total, alpha, beta, code = result
+    if code != 1:
+        raise SolverFailure(f"network simplex stopped: {_RESULTS.get(code, code)} on a {m}×{n} problem")
+    return flows, float(total), alpha, beta
