@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm_alloc.mission.model import Mission, find_mission, load_mission, work_units
+from swarm_alloc.mission import Mission, find_mission, load_mission, work_units
 from swarm_alloc.planning.smoothing import DemandSmoother, Reading, raw_levels
 
 #: the estimates compared, in report order

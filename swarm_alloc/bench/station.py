@@ -110,7 +110,7 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
 def _replay_speed(seconds: float, workdir: Path, mode: str | None = None) -> dict[str, Any]:
     """Replay ``survey-10`` (in ``mode`` if given: the shipped file runs the experiment mode, whose estimator
     ``choose`` is the dearest step of a cycle) and time it."""
-    from swarm_alloc.mission.model import find_mission
+    from swarm_alloc.mission import find_mission
     from swarm_alloc.station.replay import run_replay
 
     source = find_mission("survey-10")
@@ -131,7 +131,7 @@ def _replay_speed(seconds: float, workdir: Path, mode: str | None = None) -> dic
 
 
 def run(args: argparse.Namespace) -> int:
-    from swarm_alloc.mission.model import find_mission, parse_mission
+    from swarm_alloc.mission import find_mission, parse_mission
     from swarm_alloc.mission.scenario_export import write_scenario
 
     figures: dict[str, Any] = {}

@@ -24,7 +24,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from swarm_alloc.mission.model import Drone, GeoPoint, Mission, TaskClass, TruthSpec, ValueModelSpec
+from swarm_alloc.mission import Drone, GeoPoint, Mission, TaskClass, TruthSpec, ValueModelSpec
 
 
 def sortie_units(mission: Mission) -> int:

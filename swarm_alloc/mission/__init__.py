@@ -5,3 +5,33 @@
 
 Imports nothing of the rest of ``swarm_alloc`` but ``errors``.
 """
+
+from swarm_alloc.mission.model import (
+    Drone,
+    GeoPoint,
+    Mission,
+    TaskClass,
+    TruthSpec,
+    ValueModelSpec,
+    WorkUnit,
+    builtin_mission_names,
+    find_mission,
+    load_mission,
+    parse_mission,
+    work_units,
+)
+
+__all__ = [
+    "Drone",
+    "GeoPoint",
+    "Mission",
+    "TaskClass",
+    "TruthSpec",
+    "ValueModelSpec",
+    "WorkUnit",
+    "builtin_mission_names",
+    "find_mission",
+    "load_mission",
+    "parse_mission",
+    "work_units",
+]

@@ -43,7 +43,7 @@ from sitl_mock.scenario import (
 )
 from sitl_mock.scenario import WorkUnit as ScenarioUnit
 from swarm_alloc.errors import InputFileError
-from swarm_alloc.mission.model import Mission, WorkUnit, work_units
+from swarm_alloc.mission import Mission, WorkUnit, work_units
 
 #: the physics step of exported scenarios, virtual s (sitl_mock steps by exactly this)
 DEFAULT_DT = 0.1

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from swarm_alloc.errors import InvalidProblemError
-from swarm_alloc.mission.model import Drone, GeoPoint, Mission, WorkUnit
+from swarm_alloc.mission import Drone, GeoPoint, Mission, WorkUnit
 
 # MAVLink constants (common.xml), written out so that the core does not import pymavlink
 MAV_FRAME_GLOBAL = 0

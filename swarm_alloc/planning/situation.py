@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.value_model import sortie_units, unit_energy_wh
-from swarm_alloc.mission.model import GeoPoint, Mission
+from swarm_alloc.mission import GeoPoint, Mission
 from swarm_alloc.planning.smoothing import DemandSmoother, Reading, raw_levels
 
 #: the NAMED_VALUE_FLOAT name of sensed demand: ``demand.<k>``, k the 0-based class index (≤ 10 characters)

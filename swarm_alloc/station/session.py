@@ -114,7 +114,7 @@ class CycleAlignedOperator:
 
 def resolve_mission(name_or_path: str) -> Any:
     """Load a mission file by path, or a built-in mission by name (``demo``, ``survey-10``, …)."""
-    from swarm_alloc.mission.model import find_mission, load_mission
+    from swarm_alloc.mission import find_mission, load_mission
 
     return load_mission(find_mission(name_or_path))
 

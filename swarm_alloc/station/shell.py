@@ -216,7 +216,7 @@ class Station:
         log: Callable[[str], None] | None = None,
         on_step: Callable[[float], None] | None = None,
     ) -> None:
-        from swarm_alloc.mission.model import work_units
+        from swarm_alloc.mission import work_units
         from swarm_alloc.planning.situation import SituationBuilder, snapshot_of_homes
 
         self.mission = mission
@@ -669,7 +669,7 @@ class Station:
         from dataclasses import asdict
 
         from link import MissionItem
-        from swarm_alloc.mission.model import GeoPoint
+        from swarm_alloc.mission import GeoPoint
         from swarm_alloc.planning.routes import AIRBORNE_ALT_M, plan_missions
 
         positions, airborne = [], []

@@ -200,7 +200,7 @@ def parse_study(
 
 
 def _read_missions(path: str, value: Any, base: Path) -> tuple[MissionSource, ...]:
-    from swarm_alloc.mission.model import find_mission
+    from swarm_alloc.mission import find_mission
 
     if not isinstance(value, list) or not value:
         raise InputFileError(path, "missions", "a non-empty array of mission names or paths", value)
@@ -383,7 +383,7 @@ def _where(
 
 
 def _mission_text(path: str, mission: MissionSource, config: Configuration, where: dict[str, str], tomli_w: Any) -> str:
-    from swarm_alloc.mission.model import parse_mission
+    from swarm_alloc.mission import parse_mission
 
     def blame(field_name: str) -> str:
         for override in sorted(config.overrides, key=len, reverse=True):

@@ -12,7 +12,7 @@ from swarm_alloc.learning.value_model import (
     unit_energy_wh,
     value_matrix,
 )
-from swarm_alloc.mission.model import parse_mission
+from swarm_alloc.mission import parse_mission
 
 BASE = """
 schema = "swarm-alloc/mission"

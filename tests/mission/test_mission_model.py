@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from swarm_alloc.errors import InputFileError
-from swarm_alloc.mission.model import (
+from swarm_alloc.mission import (
     GeoPoint,
     builtin_mission_names,
     find_mission,

@@ -10,7 +10,7 @@ import pytest
 
 from swarm_alloc import cli
 from swarm_alloc.bench.smoothing import compare, plan_regret, realized_value, simulate_demand
-from swarm_alloc.mission.model import find_mission, load_mission
+from swarm_alloc.mission import find_mission, load_mission
 
 
 def short_demo(duration_s: float = 600.0):  # type: ignore[no-untyped-def]

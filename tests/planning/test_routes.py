@@ -14,7 +14,7 @@ from pymavlink import mavwp
 
 import link
 from swarm_alloc.errors import InvalidProblemError
-from swarm_alloc.mission.model import GeoPoint, WorkUnit, find_mission, load_mission, parse_mission, work_units
+from swarm_alloc.mission import GeoPoint, WorkUnit, find_mission, load_mission, parse_mission, work_units
 from swarm_alloc.planning.routes import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,

@@ -9,7 +9,7 @@ import pytest
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.value_model import unit_energy_wh
-from swarm_alloc.mission.model import parse_mission
+from swarm_alloc.mission import parse_mission
 from swarm_alloc.planning.situation import (
     DemandReading,
     DroneSnapshot,

@@ -8,7 +8,7 @@ import pytest
 
 from swarm_alloc import cli
 from swarm_alloc.bench.station import widened_mission_text
-from swarm_alloc.mission.model import find_mission, parse_mission
+from swarm_alloc.mission import find_mission, parse_mission
 
 
 def test_the_widened_mission_is_valid_with_unique_drones() -> None:

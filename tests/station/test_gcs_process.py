@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from sitl_mock.process import start_fleet
-from swarm_alloc.mission.model import find_mission, load_mission
+from swarm_alloc.mission import find_mission, load_mission
 from swarm_alloc.mission.scenario_export import write_scenario
 
 pytestmark = pytest.mark.timeout(240)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from swarm_alloc.mission.model import find_mission
+from swarm_alloc.mission import find_mission
 from swarm_alloc.station.replay import run_replay
 from swarm_alloc.station.report import without_timing
 

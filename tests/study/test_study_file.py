@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from swarm_alloc.errors import InputFileError
-from swarm_alloc.mission.model import parse_mission
+from swarm_alloc.mission import parse_mission
 from swarm_alloc.study import load_study, parse_study
 from swarm_alloc.study.overrides import OverrideError, apply_overrides, split_path
 
