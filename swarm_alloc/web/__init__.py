@@ -26,9 +26,9 @@ _LAZY = {"NoPendingReview", "PlanEditError", "WebOperator", "check_override"}
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        from swarm_alloc.web import operator
+        from swarm_alloc.web import console_operator
 
-        return getattr(operator, name)
+        return getattr(console_operator, name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
