@@ -64,8 +64,9 @@ def widened_mission_text(base: str, drones: int) -> str:
 async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdir: Path) -> dict[str, Any]:
     from link import GroundLink
     from sitl_mock.process import start_fleet
+    from swarm_alloc.station.operators import SimOperator
     from swarm_alloc.station.replay import REPLAY_POSITION_HZ, _meet_fleet
-    from swarm_alloc.station.session import CycleAlignedOperator, open_session, simulated_operator
+    from swarm_alloc.station.session import open_session, simulated_operator
     from swarm_alloc.station.shell import Station, StationSettings
     from swarm_alloc.station.store import Store
 
@@ -78,7 +79,7 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
             with start_fleet(args, timeout=60.0) as fleet:
                 driver = await _meet_fleet(link, mission)
                 station = Station(
-                    mission, link=link, driver=driver, operator=CycleAlignedOperator(model),
+                    mission, link=link, driver=driver, operator=SimOperator(model),
                     estimator=session.estimator, store=store, session_id=session.session_id, seed=mission.seed,
                     truth=None, duration_s=1e9, settings=StationSettings(held_out=0),
                 )

@@ -1,88 +1,59 @@
-"""The operator interface of the ground station, and its ``sim`` and ``cli`` operators.
+"""Who answers the station's questions: the operator interface, and its ``sim`` and ``cli`` operators.
 
-An operator is shown a :class:`PlanReview` — the situation {a, b}, the plan X, its effect L(X) — and answers
-``"good"``, ``"bad"`` or ``"skip"``, or ``None`` when the answer never arrived (a lost rating). The interface is
-one async method, so the station can wait for a person (``cli``), a model (``sim``) or, later, a browser
-(``web``) in the same way::
-
-    class Operator(Protocol):
-        name: str
-        async def rate(self, review: PlanReview) -> Answer | None: ...
-
-``Answer`` is ``Literal["good", "bad", "skip"]``. Only good and bad reach the estimator; skip is stored.
+An operator is shown a :class:`~swarm_alloc.planning.decision.PlanReview` — the situation {a, b}, the plan X, its
+effect L(X) — and answers an :data:`~swarm_alloc.planning.decision.Answer`: ``"good"``, ``"bad"``, ``"skip"``, or
+``"lost"`` when the answer never arrived. The interface is one async method, so the station can ask a person
+(``cli``, the browser console ``web``) or a model (``sim``) in the same way. Only good and bad reach the
+estimator; every answer is stored.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
-#: what an operator may answer
-Answer = Literal["good", "bad", "skip"]
+from swarm_alloc.planning.decision import Answer, PlanReview
 
-
-@dataclass(frozen=True)
-class PlanReview:
-    """What the operator is shown about one plan.
-
-    Shapes: m task classes (rows), n drones (columns). ``supply`` (m,) is a (open work units per class),
-    ``demand`` (n,) is b (units each drone can take), ``flows`` (m, n) the plan X (units of class i for drone
-    j), ``effect`` = L(X) = Σ ĉ_ij x_ij under the station's current estimate ``estimate`` (m, n).
-    ``done`` (m, n) counts the units actually completed while the plan flew (all zeros if not known).
-    The situation rated is the balanced one the plan serves (Σa = Σb = Σx); ``open_units`` (m,) is the
-    field's open work it was taken from and ``unserved`` (m,) what the plan leaves of that.
-    """
-
-    cycle: int
-    t: float
-    trigger: str
-    mode: str
-    class_names: tuple[str, ...]
-    sysids: tuple[int, ...]
-    supply: np.ndarray
-    demand: np.ndarray
-    flows: np.ndarray
-    effect: float
-    estimate: np.ndarray
-    done: np.ndarray
-    unserved: np.ndarray
-    lost: tuple[int, ...] = ()
-    notes: tuple[str, ...] = field(default=())
-    #: the field's open work per class (m,) when the plan serves a sub-situation of it (``supply`` ≤ it)
-    open_units: np.ndarray | None = None
+__all__ = ["Answer", "CliOperator", "Operator", "PlanReview", "SimOperator", "render_review", "review_arrays"]
 
 
 class Operator(Protocol):
-    """Rates plans: ``await rate(review)`` → ``"good"`` / ``"bad"`` / ``"skip"``, or None if the answer was lost."""
+    """Answers the station's questions: ``await rate(review)`` → an :data:`Answer`. ``interactive``: a person,
+    who answers while the station keeps flying; otherwise the answer comes at once."""
 
     name: str
+    interactive: bool
 
-    async def rate(self, review: PlanReview) -> Answer | None: ...
+    async def rate(self, review: PlanReview) -> Answer: ...
 
 
 class _RatesPlans(Protocol):
+    round: int
+
     def rate(self, supply: np.ndarray, demand: np.ndarray, plan: np.ndarray) -> bool | None: ...
 
 
 class SimOperator:
-    """The mission file's simulated operator behind the async interface.
+    """The mission file's simulated operator behind the async interface, its round kept equal to the station's
+    cycle number (so that the operator's preference drifts happen at the cycles the mission file names).
 
-    Wraps anything with ``rate(supply, demand, plan) -> bool | None`` (``swarm_alloc.SimulatedOperator``):
-    True → good, False → bad, None → the rating was lost on the way.
+    Wraps anything with ``round`` and ``rate(supply, demand, plan) -> bool | None``
+    (``swarm_alloc.SimulatedOperator``): True → good, False → bad, None → lost on the way.
     """
 
     name = "sim"
+    interactive = False
 
     def __init__(self, model: _RatesPlans) -> None:
         self.model = model
 
-    async def rate(self, review: PlanReview) -> Answer | None:
+    async def rate(self, review: PlanReview) -> Answer:
+        self.model.round = review.cycle
         verdict = self.model.rate(review.supply, review.demand, review.flows)
         if verdict is None:
-            return None
+            return "lost"
         return "good" if verdict else "bad"
 
 
@@ -98,6 +69,7 @@ class CliOperator:
     """
 
     name = "cli"
+    interactive = True
 
     def __init__(self, console: Any | None = None, ask: Callable[[str], str] | None = None) -> None:
         if console is None:
@@ -107,7 +79,7 @@ class CliOperator:
         self.console = console
         self.ask = ask if ask is not None else input
 
-    async def rate(self, review: PlanReview) -> Answer | None:
+    async def rate(self, review: PlanReview) -> Answer:
         import asyncio
 
         self.console.print(render_review(review))

@@ -30,7 +30,8 @@ from typing import Any
 import numpy as np
 
 from swarm_alloc.errors import InputFileError
-from swarm_alloc.station.session import CycleAlignedOperator, open_session, resolve_mission, simulated_operator
+from swarm_alloc.station.operators import SimOperator
+from swarm_alloc.station.session import open_session, resolve_mission, simulated_operator
 from swarm_alloc.station.store import Store
 
 
@@ -121,7 +122,7 @@ async def _replay(
                 driver = await _meet_fleet(link, mission)
                 with _progress(progress, total) as advance:
                     station = Station(
-                        mission, link=link, driver=driver, operator=operator or CycleAlignedOperator(model),
+                        mission, link=link, driver=driver, operator=operator or SimOperator(model),
                         estimator=session.estimator, store=store, session_id=session.session_id, seed=seed,
                         truth=truth, duration_s=total, settings=settings or replay_settings(mission),
                         on_step=advance, log=log,

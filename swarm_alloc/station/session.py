@@ -96,22 +96,6 @@ def simulated_operator(mission: Any, seed: int) -> Any:
     return operator, truth
 
 
-class CycleAlignedOperator:
-    """The sim operator behind the async interface, its round kept equal to the station's cycle number."""
-
-    name = "sim"
-
-    def __init__(self, model: Any) -> None:
-        self.model = model
-
-    async def rate(self, review: Any) -> str | None:
-        self.model.round = review.cycle
-        verdict = self.model.rate(review.supply, review.demand, review.flows)
-        if verdict is None:
-            return None
-        return "good" if verdict else "bad"
-
-
 def resolve_mission(name_or_path: str) -> Any:
     """Load a mission file by path, or a built-in mission by name (``demo``, ``survey-10``, …)."""
     from swarm_alloc.mission import find_mission, load_mission
@@ -154,14 +138,14 @@ def _say(line: str) -> None:
 
 async def _gcs(args: argparse.Namespace, mission: Any, seed: int, sign_key: bytes | None, store: Store) -> int:
     from link import GroundLink
-    from swarm_alloc.station.operators import CliOperator
+    from swarm_alloc.station.operators import CliOperator, SimOperator
     from swarm_alloc.station.shell import RealTimeDriver, Station
 
     truth = None
     operator: Any
     if args.operator == "sim":
         model, truth = simulated_operator(mission, seed)
-        operator = CycleAlignedOperator(model)
+        operator = SimOperator(model)
     elif args.operator == "web":
         from swarm_alloc.web.options import web_operator
 

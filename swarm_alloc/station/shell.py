@@ -1,26 +1,23 @@
-"""The ground station's decision cycle, composed of the core and the link.
+"""The ground station: an async shell around the decision core.
 
-One cycle::
+Every step (``StationSettings.step_s`` of station clock)::
 
-    snapshot (telemetry of every drone) → situation {a, b} → DTP with the current estimate Ĉ (normal mode)
-    or the estimator's experiment (experiment mode) → per-drone missions → concurrent uploads → mission start
-    → progress from MISSION_ITEM_REACHED (units done) → effect L(X) → the operator's rating
-    → estimator update → persisted (rating + estimator state in one transaction) → next cycle
+    look        the link's telemetry → per-drone state, units done, demand readings fused by the smoother
+                (:mod:`swarm_alloc.station.tracking`)
+    trigger     the core's one rule (:class:`~swarm_alloc.planning.decision.TriggerRule`) says whether a new
+                cycle starts: vehicle_lost, period, battery, demand, idle, work
+    new cycle   the running cycle ends: its review is put to the operator; the situation {a, b} is built
+                (:mod:`swarm_alloc.planning.situation`); the core decides the plan; per-drone missions are
+                uploaded concurrently and started (:mod:`swarm_alloc.station.flight`); plan and uploads stored
 
-A cycle ends, and the next one is planned at once, when any of these fires (``CycleRecord.trigger`` of the
-next cycle says which):
+Answers.  A simulated operator answers at once, so its answer is learned before the next plan (replays stay
+deterministic). A person (``cli``, ``web``) answers when they do: questions are asked one at a time in cycle
+order while the station keeps stepping — telemetry, triggers, lost drones, batteries — and a late answer is
+learned for the cycle it was asked about. A rating is acknowledged only once it is committed to the store with
+the estimator's state.
 
-    period         the decision period of the mission file has passed since the cycle started
-    vehicle_lost   a drone sent no HEARTBEAT for ``lost_after_s`` (station clock); its unfinished work is
-                   re-planned in the same step (well within 5 s of the detection)
-    battery        a drone's battery fell below ``[situation] low_battery_pct`` (it gets no more work)
-    demand         a class's smoothed demand moved more than ``[situation] demand_threshold`` units since
-                   the cycle was planned
-    idle           every unit of the plan is done while open work remains
-    work           nothing could be planned last time (no work, or no drone able), and now something can
-
-Time: a :class:`~swarm_alloc.station.clock.TimeDriver` gives the station clock (s) and advances it — real
-time for ``gcs``, a lockstep fleet's virtual time for replays (:mod:`swarm_alloc.station.clock`).
+Time: a :class:`~swarm_alloc.station.clock.TimeDriver` gives the station clock (s) and advances it — real time
+for ``gcs``, a lockstep fleet's virtual time for replays. :meth:`Station.snapshot` is what the console reads.
 """
 
 from __future__ import annotations
@@ -34,7 +31,19 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from link import LinkError
+from swarm_alloc.learning.scores import HeldOut, held_out_situations
+from swarm_alloc.mission import Mission, WorkUnit, work_units
+from swarm_alloc.planning.decision import (
+    Answer,
+    Decision,
+    DecisionCore,
+    FleetState,
+    PlanReview,
+    TriggerRule,
+    TriggerSettings,
+)
+from swarm_alloc.planning.routes import DroneMission, MissionPlan
+from swarm_alloc.planning.situation import SituationBuilder, snapshot_of_homes
 from swarm_alloc.station.clock import (
     MAV_CMD_ADVANCE,
     LockstepDriver,
@@ -43,6 +52,11 @@ from swarm_alloc.station.clock import (
     StationError,
     TimeDriver,
 )
+from swarm_alloc.station.flight import FleetLink, Flight, UploadOutcome, build_missions
+from swarm_alloc.station.operators import Operator
+from swarm_alloc.station.tracking import DroneTrack, FleetTracker
+from swarm_alloc.tp import solve_transport
+from swarm_alloc.tp.optimality import angle_between
 
 __all__ = [
     "MAV_CMD_ADVANCE",
@@ -54,28 +68,10 @@ __all__ = [
     "Station",
     "StationError",
     "StationSettings",
+    "StationSnapshot",
     "TimeDriver",
     "UploadOutcome",
 ]
-
-#: MAV_CMD_NAV_RETURN_TO_LAUNCH
-MAV_CMD_RTL = 20
-
-
-@dataclass
-class UploadOutcome:
-    """One drone's mission upload and start: ``attempts`` whole uploads tried, ``resent`` packets the link
-    re-sent inside them, ``skipped`` when the vehicle already had this very mission; ``error`` the last link
-    error's text when it failed; ``seconds`` wall time."""
-
-    sysid: int
-    items: int
-    ok: bool
-    attempts: int
-    seconds: float
-    error: str | None = None
-    resent: int = 0
-    skipped: bool = False
 
 
 @dataclass
@@ -114,60 +110,7 @@ class CycleRecord:
     field_demand: list[int] = field(default_factory=list)
 
     def as_json(self) -> dict[str, Any]:
-        return {k: v for k, v in self.__dict__.items()}
-
-
-def _mission_over(view: Any, count: int) -> bool:
-    """Whether the vehicle has reached the last item of its ``count``-item mission (or reports none)."""
-    seq = view.mission_seq
-    last = view.last_item_reached
-    return seq is None or seq >= count - 1 or (last is not None and last >= count - 1)
-
-
-def mean_or_nan(values: Sequence[float]) -> float:
-    return float(np.mean(values)) if values else math.nan
-
-
-# ------------------------------------------------------------------------------------------------ the fleet view
-
-
-@dataclass
-class DroneTrack:
-    """What the station keeps per drone between steps (column ``index`` of every matrix)."""
-
-    sysid: int
-    index: int
-    lost: bool = False
-    lost_at: float | None = None
-    last_heartbeat_link: float | None = None
-    last_heartbeat_t: float = 0.0
-    low_battery: bool = False
-    armed: bool = False
-    battery_pct: float | None = None
-    position: tuple[float, float, float] | None = None
-    #: seq → work-unit uid of the mission now on the vehicle
-    seq_units: dict[int, int] = field(default_factory=dict)
-    #: how many entries of the link's ``items_reached`` have been taken (reset on upload)
-    reached_taken: int = 0
-    #: the seqs of the current mission the vehicle has arrived at
-    arrived: set[int] = field(default_factory=set)
-    #: per demand name: (time_boot_ms of the last reading taken, station time it was first seen)
-    reading_stamp: dict[str, tuple[int, float]] = field(default_factory=dict)
-    route: list[tuple[float, float]] = field(default_factory=list)
-
-
-class _Link(Protocol):
-    """The part of ``link.GroundLink`` the station uses."""
-
-    async def command(self, sysid: int, command_id: int, *params: float) -> Any: ...
-
-    async def upload_mission(self, sysid: int, items: Sequence[Any], mission_type: int = 0) -> Any: ...
-
-    async def start_mission(self, sysid: int) -> Any: ...
-
-    async def arm(self, sysid: int) -> Any: ...
-
-    def telemetry(self, sysid: int) -> Any: ...
+        return dict(self.__dict__)
 
 
 @dataclass
@@ -188,37 +131,75 @@ class StationSettings:
     upload_attempts: int = 2
 
 
+class Truth(Protocol):
+    """The simulated operator's true matrices: ``at_cycle(k)`` (m, n) is the one in force at cycle k."""
+
+    def at_cycle(self, cycle: int) -> Any: ...
+
+
+@dataclass
+class _Cycle:
+    """A cycle the station planned: the core's decision, its report record, its plan's row in the store and the
+    units (m, n) done while it flew."""
+
+    decision: Decision
+    record: CycleRecord
+    plan_id: int
+    done: np.ndarray
+
+
+@dataclass(frozen=True)
+class StationSnapshot:
+    """What the console reads, published by :meth:`Station.snapshot` (live objects: read, never change).
+
+    ``t`` station clock (s); ``cycle`` the running cycle's number (the next one's between cycles); ``current``
+    the running cycle's record and ``current_done`` (m, n) its units done so far; ``series``: (t, raw (m,),
+    smoothed (m,)) per look; ``last_missions``: each drone's latest mission; ``pending``: cycles whose answer
+    is awaited.
+    """
+
+    t: float
+    cycle: int
+    current: CycleRecord | None
+    current_done: np.ndarray | None
+    records: Sequence[CycleRecord]
+    events: Sequence[dict[str, Any]]
+    tracks: dict[int, DroneTrack]
+    units: dict[int, WorkUnit]
+    done_by: dict[int, int]
+    series: Sequence[tuple[float, list[float | None], list[float]]]
+    last_missions: dict[int, DroneMission]
+    pending: tuple[int, ...]
+
+
 class Station:
     """The decision cycle over one fleet. Build it with its parts, then ``await run()``.
 
     ``mission``: the validated mission file (rows = its classes, columns = its drones); ``link``: a
     ``link.GroundLink`` (or anything with its methods); ``driver``: the station clock; ``operator``: who rates;
     ``estimator``: a ``make_estimator`` estimator; ``store`` and ``session_id``: where everything is persisted;
-    ``truth``: the simulated operator's true matrices (an ``OperatorTruth``) when known, for the scores;
-    ``log``: one line per notable thing (the CLI prints it; library code does not print).
+    ``truth``: the simulated operator's true matrices when known, for the scores; ``log``: one line per notable
+    thing (the CLI prints it; library code does not print); ``on_step``: called with the station time per step.
     """
 
     def __init__(
         self,
-        mission: Any,
+        mission: Mission,
         *,
-        link: _Link,
+        link: FleetLink,
         driver: TimeDriver,
-        operator: Any,
+        operator: Operator,
         estimator: Any,
         store: Any,
         session_id: int,
         seed: int,
-        truth: Any | None = None,
+        truth: Truth | None = None,
         first_cycle: int = 0,
         duration_s: float | None = None,
         settings: StationSettings | None = None,
         log: Callable[[str], None] | None = None,
         on_step: Callable[[float], None] | None = None,
     ) -> None:
-        from swarm_alloc.mission import work_units
-        from swarm_alloc.planning.situation import SituationBuilder, snapshot_of_homes
-
         self.mission = mission
         self.link = link
         self.driver = driver
@@ -234,226 +215,188 @@ class Station:
         self.on_step = on_step or (lambda _t: None)
         self.m, self.n = mission.m, mission.n
         self.sysids = [d.sysid for d in mission.drones]
-        self.tracks = {d.sysid: DroneTrack(d.sysid, j) for j, d in enumerate(mission.drones)}
+        self.core = DecisionCore(
+            estimator, mode=mission.learning.mode, candidates=max(1, int(mission.learning.candidates)),
+            rng=np.random.default_rng([seed, 6]), first_cycle=first_cycle,
+        )
+        self.rule = TriggerRule(TriggerSettings(
+            decision_period_s=mission.timing.decision_period_s, min_cycle_s=self.settings.min_cycle_s,
+            demand_threshold=mission.situation.demand_threshold,
+        ))
         self.units = {u.uid: u for u in work_units(mission, seed)}
-        self.done_by: dict[int, int] = {}
+        self.events: list[dict[str, Any]] = []
+        self.fleet = FleetTracker(
+            mission, self.units, lost_after_s=self.settings.lost_after_s, event=self._event, log=self.log
+        )
+        self.tracks = self.fleet.tracks
+        self.flight = Flight(
+            link, attempts=self.settings.upload_attempts, paused=self._paused, event=self._event,
+            now=driver.now,
+        )
         self.situations = SituationBuilder(mission)
         self._snapshot = snapshot_of_homes(mission)
-        self.cycle_index = first_cycle
+        self._available_wh: Any = None
         self.records: list[CycleRecord] = []
         self.series: list[tuple[float, list[float | None], list[float]]] = []
-        self.events: list[dict[str, Any]] = []
-        self.rng = np.random.default_rng([seed, 6])
-        self._held_out_cache: dict[bytes, Any] = {}
-        self._current: CycleRecord | None = None
-        self._pending: set[str] = set()
-        self._last_situation: Any = None
-        self.last_plan: Any = None
-        self.last_missions: dict[int, Any] = {}
-        self._plan_id = 0
-        self._baseline: np.ndarray = np.zeros(self.m)
-        self._done = np.zeros((self.m, self.n), dtype=np.int64)
-        self._flows = np.zeros((self.m, self.n), dtype=np.int64)
-        self._supply = np.zeros(self.m, dtype=np.int64)
-        self._demand = np.zeros(self.n, dtype=np.int64)
+        self._held_out_cache: dict[bytes, HeldOut] = {}
+        self._current: _Cycle | None = None
+        self.last_plan: MissionPlan | None = None
+        self.last_missions: dict[int, DroneMission] = {}
+        self._questions: asyncio.Queue[tuple[_Cycle, PlanReview]] = asyncio.Queue()
+        self._asking: asyncio.Task[None] | None = None
+        self._pending: list[int] = []
+
+    @property
+    def done_by(self) -> dict[int, int]:
+        """Work-unit uid → the sysid of the drone that did it."""
+        return self.fleet.done_by
 
     # -- the loop ----------------------------------------------------------------------------------------
 
     async def run(self) -> list[CycleRecord]:
-        """Run cycles until the mission's duration (station clock) has passed; returns the cycle records."""
-        start = self.driver.now()
-        self._look()
-        # take telemetry in for warmup_s before the first plan (counted from here: building the station may
-        # have taken a while of a real fleet's time), longer while some class has never been read
-        while self.driver.now() < min(self.duration_s, start + self.settings.warmup_s) - 1e-9 or (
-            self._unread_classes() and self.driver.now() < min(self.duration_s, start + 4 * self.settings.warmup_s)
-        ):
-            await self.driver.advance(self.settings.step_s)
-            self._look()
-            self.on_step(self.driver.now())
-        await self._start_cycle("start" if self.cycle_index == 0 else "resume")
-        while self.driver.now() < self.duration_s - 1e-9:
-            step = min(self.settings.step_s, self.duration_s - self.driver.now())
-            await self.driver.advance(step)
-            triggers = self._look()
-            self.on_step(self.driver.now())
-            trigger = self._trigger(triggers)
-            if trigger is not None and self.driver.now() < self.duration_s - 1e-9:
-                await self._finish_cycle()
-                await self._start_cycle(trigger)
-        await self._finish_cycle()
+        """Run cycles until the mission's duration (station clock) has passed, then wait for the answers still
+        pending; returns the cycle records."""
+        try:
+            await self._warm_up()
+            await self._start_cycle("start" if self.core.next_cycle == 0 else "resume")
+            while self.driver.now() < self.duration_s - 1e-9:
+                await self.driver.advance(min(self.settings.step_s, self.duration_s - self.driver.now()))
+                trigger = self._step()
+                if trigger is not None and self.driver.now() < self.duration_s - 1e-9:
+                    await self._finish_cycle()
+                    await self._start_cycle(trigger)
+            await self._finish_cycle()
+            await self._answers_in()
+        finally:
+            if self._asking is not None and not self._asking.done():
+                self._asking.cancel()
         return self.records
 
     async def replan(self, trigger: str) -> CycleRecord:
-        """End the running cycle (the operator rates it) and plan a new one now; returns the new cycle's record
-        (its uploads acknowledged and missions started). For callers that drive the station themselves."""
+        """End the running cycle (its review is put to the operator) and plan a new one now; returns the new
+        cycle's record (its uploads acknowledged and missions started). For callers that drive the station
+        themselves."""
         self._look()
         await self._finish_cycle()
         await self._start_cycle(trigger)
         if self._current is None:  # pragma: no cover - _start_cycle always sets it
             raise StationError("no cycle was planned")
-        return self._current
+        return self._current.record
+
+    def snapshot(self) -> StationSnapshot:
+        """What the console shows now (see :class:`StationSnapshot`)."""
+        current = self._current
+        return StationSnapshot(
+            t=float(self.driver.now()), cycle=self.core.next_cycle if current is None else current.record.cycle,
+            current=None if current is None else current.record,
+            current_done=None if current is None else current.done, records=self.records, events=self.events,
+            tracks=self.tracks, units=self.units, done_by=self.fleet.done_by, series=self.series,
+            last_missions=self.last_missions, pending=tuple(self._pending),
+        )
+
+    async def _warm_up(self) -> None:
+        """Take telemetry in for ``warmup_s`` before the first plan (counted from now: building the station may
+        have taken a while of a real fleet's time), longer while some class has never been read."""
+        start = self.driver.now()
+        self._look()
+        end = min(self.duration_s, start + self.settings.warmup_s)
+        patience = min(self.duration_s, start + 4 * self.settings.warmup_s)
+        while self.driver.now() < end - 1e-9 or (self._unread_classes() and self.driver.now() < patience):
+            await self.driver.advance(self.settings.step_s)
+            self._look()
+            self.on_step(self.driver.now())
+
+    def _step(self) -> str | None:
+        """One look at the fleet and the trigger rule's verdict."""
+        if self._asking is not None and self._asking.done() and not self._asking.cancelled():
+            self._asking.result()  # an operator that failed ends the run with its error
+        fired = self._look()
+        self.on_step(self.driver.now())
+        current = self._current
+        done = np.zeros((self.m, self.n), np.int64) if current is None else current.done
+        state = FleetState(
+            t=self.driver.now(), events=fired, levels=self._levels(), done_since=done.sum(axis=1),
+            plan_done=self.fleet.plan_done(), open_work=bool(self.fleet.open_units(self.driver.now())),
+            flyable=self._flyable,
+        )
+        return self.rule.check(state)
 
     # -- looking at the fleet ----------------------------------------------------------------------------
 
-    def _telemetry(self, sysid: int) -> Any | None:
-        try:
-            return self.link.telemetry(sysid)
-        except KeyError:
-            return None
-
-    def _look(self) -> set[str]:
-        """Take in what the fleet reported since the last look; returns the triggers that fire at once."""
-        from swarm_alloc.planning.situation import DemandReading, DroneSnapshot, FleetSnapshot, parse_demand_name
-
+    def _look(self) -> frozenset[str]:
+        """Take in what the fleet reported since the last look; returns the trigger events that fired."""
         now = self.driver.now()
-        fired: set[str] = set()
-        done_now = np.zeros(self.m)
-        drones: list[DroneSnapshot] = []
-        for sysid, track in self.tracks.items():
-            view = self._telemetry(sysid)
-            if view is not None and view.last_heartbeat != track.last_heartbeat_link:
-                track.last_heartbeat_link = view.last_heartbeat
-                track.last_heartbeat_t = now
-                if track.lost:
-                    track.lost = False
-                    self._event(now, "vehicle_found", sysid, {})
-            elif not track.lost and now - track.last_heartbeat_t > self.settings.lost_after_s:
-                self._mark_lost(track, now)
-                fired.add("vehicle_lost")
-            if view is None:
-                drones.append(DroneSnapshot(sysid, math.nan, math.nan, math.nan, math.nan, lost=track.lost))
-                continue
-            track.armed = view.armed
-            if view.lat_deg is not None and view.lon_deg is not None:
-                track.position = (view.lat_deg, view.lon_deg, view.rel_alt_m or 0.0)
-                point = (round(view.lat_deg, 7), round(view.lon_deg, 7))
-                if not track.route or track.route[-1] != point:
-                    track.route.append(point)
-            if view.battery_remaining_pct is not None:
-                track.battery_pct = view.battery_remaining_pct
-                low = view.battery_remaining_pct < self.mission.situation.low_battery_pct
-                if low and not track.low_battery:
-                    self._event(now, "battery_low", sysid, {"pct": view.battery_remaining_pct})
-                    fired.add("battery")
-                track.low_battery = low
-            reached = view.items_reached
-            if len(reached) < track.reached_taken:  # the link cleared it on a new upload
-                track.reached_taken = 0
-            track.arrived.update(reached[track.reached_taken:])
-            track.reached_taken = len(reached)
-            # MISSION_ITEM_REACHED comes on arrival; a unit is done once its hold is over, i.e. once the
-            # vehicle has gone on to a later item
-            passed = max([view.mission_seq or 0, *track.arrived]) if track.arrived else -1
-            for seq in sorted(track.arrived):
-                uid = track.seq_units.get(seq)
-                if uid is None or uid in self.done_by or not (seq < passed):
-                    continue
-                self.done_by[uid] = sysid
-                unit_class = self.units[uid].class_index
-                self._done[unit_class, track.index] += 1
-                done_now[unit_class] += 1
-            readings = []
-            if not track.lost:
-                for name, value in view.named_values.items():
-                    k = parse_demand_name(name)
-                    if k is None or not 0 <= k < self.m or not math.isfinite(value.value):
-                        continue
-                    stamp = track.reading_stamp.get(name)
-                    if stamp is None or stamp[0] != value.time_boot_ms:
-                        stamp = (value.time_boot_ms, now)  # first seen now: its time on the station clock
-                        track.reading_stamp[name] = stamp
-                        readings.append(DemandReading(k, float(value.value), now))
-            lat, lon, alt = track.position if track.position is not None else (math.nan, math.nan, math.nan)
-            battery = track.battery_pct if track.battery_pct is not None else math.nan
-            drones.append(DroneSnapshot(sysid, lat, lon, alt, battery, lost=track.lost, demand=tuple(readings)))
-        self._snapshot = FleetSnapshot(now, tuple(drones))
-        smoothed = self.situations.observe(self._snapshot, done=done_now.tolist())
-        raw = [
-            mean_or_nan([r.value for d in drones for r in d.demand if r.class_index == i]) for i in range(self.m)
-        ]
+        look = self.fleet.look(self.flight.telemetry, now)
+        if self._current is not None:
+            self._current.done += look.done
+        self._snapshot = look.snapshot
+        smoothed = self.situations.observe(look.snapshot, done=look.done.sum(axis=1).astype(float).tolist())
+        raw = []
+        for i in range(self.m):
+            values = [r.value for d in look.snapshot.drones for r in d.demand if r.class_index == i]
+            raw.append(float(np.mean(values)) if values else math.nan)
         self.series.append((now, [None if math.isnan(v) else v for v in raw], [float(v) for v in smoothed]))
-        return fired
+        return look.fired
 
-    def _mark_lost(self, track: DroneTrack, now: float) -> None:
-        track.lost = True
-        track.lost_at = now
-        self._event(now, "vehicle_lost", track.sysid, {"silent_s": round(now - track.last_heartbeat_t, 3)})
-        self.log(f"t={now:7.1f} s  drone {track.sysid} lost (no heartbeat for {now - track.last_heartbeat_t:.1f} s)")
+    def _levels(self) -> np.ndarray:
+        """The smoothed open work per class (m,) at the last look (zeros before any)."""
+        return np.asarray(self.series[-1][2]) if self.series else np.zeros(self.m)
 
-    def _event(self, t: float, kind: str, sysid: int | None, detail: dict[str, Any]) -> None:
-        self.events.append({"t": t, "kind": kind, "sysid": sysid, "detail": detail})
-        self.store.record_event(self.session_id, t, kind, sysid, detail)
-
-    def _open_units(self, now: float) -> list[Any]:
-        return [u for u in self.units.values() if u.appear_s <= now + 1e-9 and u.uid not in self.done_by]
-
-    def _trigger(self, fired: set[str]) -> str | None:
-        current = self._current
-        if current is None:
-            return "start"
-        now = self.driver.now()
-        age = now - current.t_start
-        self._pending |= fired
-        if "vehicle_lost" in self._pending:
-            return self._take("vehicle_lost")
-        if age >= self.mission.timing.decision_period_s - 1e-9:
-            return self._take("period")
-        if age < self.settings.min_cycle_s - 1e-9:
-            return None
-        if "battery" in self._pending:
-            return self._take("battery")
-        smoothed = np.asarray(self.series[-1][2]) if self.series else self._baseline
-        if np.max(np.abs(smoothed - self._baseline), initial=0.0) > self.mission.situation.demand_threshold:
-            return self._take("demand")
-        planned = int(self._flows.sum())
-        if planned and self._done.sum() and self._all_assigned_done() and self._open_units(now):
-            return self._take("idle")
-        if not planned:  # nothing was flyable when planned: plan again as soon as there is
-            situation = self.situations.situation(self._snapshot)
-            if situation.demand.sum() and situation.supply.sum():
-                return self._take("work")
-        return None
+    def _flyable(self) -> bool:
+        situation = self.situations.situation(self._snapshot)
+        return bool(situation.demand.sum() and situation.supply.sum())
 
     def _unread_classes(self) -> bool:
         """Whether some class has no smoothed level yet (never read by any drone)."""
         return bool(np.isnan(self.situations.smoother.levels()).any())
 
-    def _take(self, trigger: str) -> str:
-        self._pending.clear()
-        return trigger
+    def _event(self, t: float, kind: str, sysid: int | None, detail: dict[str, Any]) -> None:
+        self.events.append({"t": t, "kind": kind, "sysid": sysid, "detail": detail})
+        self.store.record_event(self.session_id, t, kind, sysid, detail)
 
-    def _all_assigned_done(self) -> bool:
-        return all(uid in self.done_by for t in self.tracks.values() for uid in t.seq_units.values())
+    def _paused(self) -> bool:
+        """Whether the station's clock is paused (the web console holds the fleet)."""
+        return bool(getattr(self.driver, "paused", False))
 
     # -- one cycle ---------------------------------------------------------------------------------------
 
     async def _start_cycle(self, trigger: str) -> None:
         wall = time.perf_counter()
         now = self.driver.now()
-        supply, demand = self._situation(now)
-        mode = self.mission.learning.mode
-        estimate = np.asarray(self.estimator.matrix(), dtype=float)
-        flows, shown_supply, shown_demand = self._plan(estimate, supply, demand, mode)
-        objective = float((estimate * flows).sum())
-        unserved = (supply - flows.sum(axis=1)).astype(np.int64)
-        field_supply, field_demand = supply, demand
-        supply, demand = shown_supply, shown_demand
-        lost = [t.sysid for t in self.tracks.values() if t.lost]
+        situation = self.situations.situation(self._snapshot)
+        self._available_wh = situation.available_wh
+        decision = self.core.decide(
+            situation.supply.astype(np.int64), situation.demand.astype(np.int64), t=now, trigger=trigger
+        )
         record = CycleRecord(
-            cycle=self.cycle_index, t_start=now, trigger=trigger, mode=mode, supply=supply.tolist(),
-            demand=demand.tolist(), flows=flows.tolist(), objective=objective, unserved=unserved.tolist(),
-            lost=lost, units_planned=int(flows.sum()), field_supply=field_supply.tolist(),
-            field_demand=field_demand.tolist(),
+            cycle=decision.cycle, t_start=now, trigger=trigger, mode=decision.mode,
+            supply=decision.supply.tolist(), demand=decision.demand.tolist(), flows=decision.flows.tolist(),
+            objective=decision.objective, unserved=decision.unserved.tolist(),
+            lost=[t.sysid for t in self.tracks.values() if t.lost], units_planned=decision.units,
+            field_supply=decision.field_supply.tolist(), field_demand=decision.field_demand.tolist(),
         )
-        self._plan_id = self.store.record_plan(
-            self.session_id, cycle=self.cycle_index, t=now, trigger=trigger, mode=mode, supply=supply,
-            demand=demand, flows=flows, objective=objective, estimate=estimate, sysids=self.sysids,
+        plan_id = self.store.record_plan(
+            self.session_id, cycle=decision.cycle, t=now, trigger=trigger, mode=decision.mode,
+            supply=decision.supply, demand=decision.demand, flows=decision.flows, objective=decision.objective,
+            estimate=decision.estimate, sysids=self.sysids,
         )
-        outcomes = await self._fly(flows, now)
-        self.store.record_uploads(
-            self._plan_id, [(o.sysid, o.items, o.ok, o.attempts, o.seconds, o.error) for o in outcomes]
+        plan = build_missions(
+            self.mission, decision.flows, self.tracks, self.fleet.open_units(now), self._available_wh
         )
+        self.last_plan = plan
+        self.last_missions.update({m.sysid: m for m in plan.missions})
+        outcomes = await self.flight.fly(plan, self.tracks)
+        self._record_uploads(record, plan_id, outcomes, now)
+        record.replan_wall_s = time.perf_counter() - wall
+        self._current = _Cycle(decision, record, plan_id, np.zeros((self.m, self.n), dtype=np.int64))
+        self.rule.planned(now, self._levels(), decision.units)
+        self.log(
+            f"t={now:7.1f} s  cycle {decision.cycle:3d} ({trigger}): a={record.supply} b={record.demand}"
+            f" → {decision.units} units planned, {sum(o.ok for o in outcomes)}/{len(outcomes)} uploads ok"
+        )
+
+    def _record_uploads(self, record: CycleRecord, plan_id: int, outcomes: list[UploadOutcome], now: float) -> None:
+        self.store.record_uploads(plan_id, [(o.sysid, o.items, o.ok, o.attempts, o.seconds, o.error) for o in outcomes])
         record.uploads = [
             {"sysid": o.sysid, "items": o.items, "ok": o.ok, "attempts": o.attempts, "resent": o.resent,
              "skipped": o.skipped, "error": o.error}
@@ -464,126 +407,89 @@ class Station:
             if not o.ok:
                 self._event(now, "upload_failed", o.sysid, {"error": o.error, "attempts": o.attempts})
         record.failed_uploads = sum(not o.ok for o in outcomes)
-        record.replan_wall_s = time.perf_counter() - wall
-        self._current = record
-        self._supply, self._demand, self._flows = supply, demand, flows
-        self._done = np.zeros((self.m, self.n), dtype=np.int64)
-        self._baseline = np.asarray(self.series[-1][2]) if self.series else np.zeros(self.m)
-        self.log(
-            f"t={now:7.1f} s  cycle {self.cycle_index:3d} ({trigger}): a={supply.tolist()} b={demand.tolist()}"
-            f" → {int(flows.sum())} units planned, {sum(o.ok for o in outcomes)}/{len(outcomes)} uploads ok"
-        )
-
-    def _plan(
-        self, estimate: np.ndarray, supply: np.ndarray, demand: np.ndarray, mode: str
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(X, a', b'): the plan and the balanced situation it is shown and rated on.
-
-        The field's {a, b} is rarely balanced. The DTP under Ĉ (its dummy row/column worth 0) decides how much
-        of each class is served and by whom; what ratings can teach is the *direction* of Ĉ (DESIGN §2), which
-        decides the latter only. So the situation shown to the operator and fed to the estimator is the
-        balanced one the plan serves: a' = X·1 (units of each class planned), b' = Xᵀ·1 (units per drone).
-        Normal mode: X = DTP(Ĉ; a, b). Experiment mode: the estimator chooses among balanced sub-situations
-        of {a, b} (:meth:`_candidates`) the one, and the plan for it, whose rating it expects to teach most.
-        """
-        from swarm_alloc.tp import solve_transport
-
-        zero = np.zeros((self.m, self.n), dtype=np.int64)
-        if supply.sum() == 0 or demand.sum() == 0:
-            return zero, np.zeros(self.m, dtype=np.int64), np.zeros(self.n, dtype=np.int64)
-        flows = np.asarray(solve_transport(estimate, supply, demand).flows, dtype=np.int64)
-        served_a, served_b = flows.sum(axis=1), flows.sum(axis=0)
-        if mode == "experiment" and served_a.sum() > 0:
-            candidates = self._candidates(supply, demand, served_a, served_b)
-            index, plan = self.estimator.choose(candidates)
-            chosen = np.asarray(plan, dtype=np.int64)
-            shown_a, shown_b = candidates[index]
-            if (
-                chosen.shape == (self.m, self.n)
-                and (chosen.sum(axis=1) == shown_a).all()
-                and (chosen.sum(axis=0) == shown_b).all()
-            ):
-                return chosen, shown_a, shown_b
-        return flows, served_a, served_b
-
-    def _candidates(
-        self, supply: np.ndarray, demand: np.ndarray, served_a: np.ndarray, served_b: np.ndarray
-    ) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Experiment mode: balanced situations the fleet could fly now — the one the DTP serves, and variants
-        that serve the same number of units T spread differently over the classes (a' ≤ a drawn without
-        replacement from the open units) and over the drones (b' ≤ b likewise), or fewer units."""
-        count = max(1, int(self.mission.learning.candidates))
-        total = int(served_a.sum())
-        found = [(served_a.copy(), served_b.copy())]
-        for k in range(count - 1):
-            units = total if k % 3 else max(1, total - int(self.rng.integers(0, max(1, total // 3) + 1)))
-            a = self.rng.multivariate_hypergeometric(supply.astype(np.int64), units).astype(np.int64)
-            b = self.rng.multivariate_hypergeometric(demand.astype(np.int64), units).astype(np.int64)
-            found.append((a, b))
-        return found
 
     async def _finish_cycle(self) -> None:
-        """Show the cycle's plan and effect to the operator, learn from the answer, persist both."""
-        record = self._current
-        if record is None:
+        """End the running cycle: score it, and put its review to the operator (answered now by a simulated
+        operator, later by a person)."""
+        cycle = self._current
+        if cycle is None:
             return
         self._current = None
         now = self.driver.now()
+        record = cycle.record
         record.t_end = now
-        record.done = self._done.tolist()
-        record.units_done = int(self._done.sum())
-        estimate = np.asarray(self.estimator.matrix(), dtype=float)
-        record.effect = float((estimate * self._flows).sum())
-        if self.truth is not None:
-            self._score(record, estimate)
-        from swarm_alloc.station.operators import PlanReview
-
-        review = PlanReview(
-            cycle=record.cycle, t=now, trigger=record.trigger, mode=record.mode,
-            class_names=tuple(c.name for c in self.mission.classes), sysids=tuple(self.sysids),
-            supply=self._supply, demand=self._demand, flows=self._flows, effect=record.effect,
-            estimate=estimate, done=self._done.copy(), unserved=np.asarray(record.unserved),
-            lost=tuple(record.lost), open_units=np.asarray(record.field_supply, dtype=np.int64),
+        record.done = cycle.done.tolist()
+        record.units_done = int(cycle.done.sum())
+        review = self.core.review(
+            cycle.decision, t=now, done=cycle.done, class_names=[c.name for c in self.mission.classes],
+            sysids=self.sysids, lost=record.lost,
         )
+        record.effect = review.effect
+        if self.truth is not None:
+            self._score(record, review.estimate, cycle.decision)
+        self.records.append(record)
         if record.units_planned == 0:
-            answer: str | None = "skip"  # nothing was planned: there is nothing to rate
+            self._answered(cycle, "skip")  # nothing was planned: there is nothing to rate
+        elif not self.operator.interactive:
+            self._answered(cycle, await self.operator.rate(review))
         else:
-            answer = await self.operator.rate(review)
-        stored = "lost" if answer is None else answer
-        if answer in ("good", "bad"):
-            self.estimator.observe(self._supply, self._demand, self._flows, answer == "good")
-        record.rating = stored
+            self._pending.append(record.cycle)
+            self._questions.put_nowait((cycle, review))
+            if self._asking is None:
+                self._asking = asyncio.create_task(self._ask(), name="station questions")
+
+    async def _ask(self) -> None:
+        """Put the questions to a person one at a time, in cycle order, while the station goes on."""
+        while True:
+            cycle, review = await self._questions.get()
+            try:
+                self._answered(cycle, await self.operator.rate(review))
+            finally:
+                self._questions.task_done()
+
+    async def _answers_in(self) -> None:
+        """Wait for the answers still pending (the mission is over, nothing else to do)."""
+        if self._asking is None:
+            return
+        waiting = asyncio.ensure_future(self._questions.join())
+        await asyncio.wait({waiting, self._asking}, return_when=asyncio.FIRST_COMPLETED)
+        if self._asking.done():
+            waiting.cancel()
+            self._asking.result()
+
+    def _answered(self, cycle: _Cycle, answer: Answer) -> None:
+        """Learn the answer about ``cycle`` and commit it with the estimator's state; then it is acknowledged."""
+        now = self.driver.now()
+        decision, record = cycle.decision, cycle.record
+        self.core.learn(decision, answer)
+        record.rating = answer
         record.rating_id = self.store.record_rating(
-            self.session_id, self._plan_id, t=now, answer=stored, supply=self._supply, demand=self._demand,
-            flows=self._flows, effect=record.effect, operator=self.operator.name,
+            self.session_id, cycle.plan_id, t=now, answer=answer, supply=decision.supply, demand=decision.demand,
+            flows=decision.flows, effect=record.effect, operator=self.operator.name,
             estimator=self.estimator.name, estimator_state=self.estimator.state(),
         )
-        self.log(f"t={now:7.1f} s  rating {record.rating_id} acknowledged: cycle {record.cycle} {stored}")
-        self.records.append(record)
-        self.cycle_index += 1
+        if record.cycle in self._pending:
+            self._pending.remove(record.cycle)
+        self.log(f"t={now:7.1f} s  rating {record.rating_id} acknowledged: cycle {record.cycle} {answer}")
 
-    def _held_out(self, true: np.ndarray) -> Any | None:
+    # -- scores against the simulated operator's truth ---------------------------------------------------
+
+    def _held_out(self, true: np.ndarray) -> HeldOut | None:
         """The held-out situations with C*'s optimal plans (cached per true matrix), or None if unscored."""
         if self.settings.held_out <= 0 or 9 * self.m < self.n:
             return None
         key = true.tobytes()
         cached = self._held_out_cache.get(key)
         if cached is None:
-            from swarm_alloc.learning.scores import HeldOut, held_out_situations
-
             cases = held_out_situations(self.m, self.n, self.seed, self.settings.held_out)
             cached = HeldOut(true, cases)
             self._held_out_cache[key] = cached
         return cached
 
-    def _score(self, record: CycleRecord, estimate: np.ndarray) -> None:
+    def _score(self, record: CycleRecord, estimate: np.ndarray, decision: Decision) -> None:
         """Coincidence and regret on held-out situations, the angle, and this plan's own regret, against the
         operator's true matrix in force at this cycle."""
-        from swarm_alloc.tp import solve_transport
-        from swarm_alloc.tp.optimality import angle_between
-
-        if self.truth is None:
-            return
+        assert self.truth is not None
         true = np.asarray(self.truth.at_cycle(record.cycle), dtype=np.float64)
         held_out = self._held_out(true)
         if held_out is not None:
@@ -593,104 +499,6 @@ class Station:
         if self.m > 1 and self.n > 1:
             record.angle_deg = float(angle_between(estimate, true))
         if record.units_planned:
-            best = solve_transport(true, self._supply, self._demand).objective
-            got = float((true * self._flows).sum())
+            best = solve_transport(true, decision.supply, decision.demand).objective
+            got = float((true * decision.flows).sum())
             record.plan_regret = float((best - got) / abs(best)) if best else 0.0
-
-    # -- flying the plan ---------------------------------------------------------------------------------
-
-    async def _fly(self, flows: np.ndarray, now: float) -> list[UploadOutcome]:
-        """Turn the plan into per-drone missions, upload them concurrently, start them; send drones that got
-        no work and are airborne home."""
-        missions = self._build_missions(flows, now)
-        jobs = []
-        for sysid, (items, seq_units) in missions.items():
-            track = self.tracks[sysid]
-            if track.lost:
-                continue
-            jobs.append(self._upload(track, items, seq_units))
-        outcomes = list(await asyncio.gather(*jobs))
-        idle = [t for t in self.tracks.values() if not t.lost and t.sysid not in missions and t.seq_units]
-        await asyncio.gather(*(self._send_home(t) for t in idle))
-        return outcomes
-
-    async def _upload(self, track: DroneTrack, items: list[Any], seq_units: dict[int, int]) -> UploadOutcome:
-        """Upload one drone's mission (the link skips it when the vehicle has this very mission already), arm
-        it if needed and start it — unless it is flying that same mission right now."""
-        started = time.perf_counter()
-        error: str | None = None
-        resent = 0
-        for attempt in range(1, self.settings.upload_attempts + 1):
-            try:
-                result = await self.link.upload_mission(track.sysid, items)
-                resent += int(getattr(result, "resent", 0))
-                skipped = bool(getattr(result, "skipped", False))
-                view = self._telemetry(track.sysid)
-                track.seq_units = dict(seq_units)
-                if not skipped:
-                    track.reached_taken = 0
-                    track.arrived = set()
-                flying_it = skipped and view is not None and view.armed and not _mission_over(view, len(items))
-                if not flying_it and not self._paused():
-                    if view is not None and not view.armed:
-                        await self.link.arm(track.sysid)
-                    await self.link.start_mission(track.sysid)
-                return UploadOutcome(track.sysid, len(items), True, attempt, time.perf_counter() - started,
-                                     None, resent, skipped=skipped)
-            except LinkError as failure:
-                error = str(failure)
-        return UploadOutcome(track.sysid, len(items), False, self.settings.upload_attempts,
-                             time.perf_counter() - started, error, resent)
-
-    def _paused(self) -> bool:
-        """Whether the station's clock is paused (the web console holds the fleet): then a cycle that is being
-        planned uploads its missions but starts none and sends no drone home — the resume starts them."""
-        return bool(getattr(self.driver, "paused", False))
-
-    async def _send_home(self, track: DroneTrack) -> None:
-        """A drone with no work this cycle: return to launch (best effort; its old work is re-planned)."""
-        track.seq_units = {}
-        track.arrived = set()
-        if self._paused():
-            return
-        try:
-            await self.link.command(track.sysid, MAV_CMD_RTL)
-        except LinkError as failure:
-            self._event(self.driver.now(), "rtl_failed", track.sysid, {"error": str(failure)})
-
-    def _situation(self, now: float) -> tuple[np.ndarray, np.ndarray]:
-        """{a, b} now, from the latest snapshot (its readings were fused by the last look)."""
-        situation = self.situations.situation(self._snapshot)
-        self._last_situation = situation
-        return situation.supply.astype(np.int64), situation.demand.astype(np.int64)
-
-    def _build_missions(self, flows: np.ndarray, now: float) -> dict[int, tuple[list[Any], dict[int, int]]]:
-        """Per-drone mission items (link form) and seq → unit uid for the plan, from the open units."""
-        from dataclasses import asdict
-
-        from link import MissionItem
-        from swarm_alloc.mission import GeoPoint
-        from swarm_alloc.planning.routes import AIRBORNE_ALT_M, plan_missions
-
-        positions, airborne = [], []
-        for drone in self.mission.drones:
-            track = self.tracks[drone.sysid]
-            if track.position is None:
-                positions.append(drone.home)
-                airborne.append(False)
-            else:
-                lat, lon, alt = track.position
-                positions.append(GeoPoint(lat, lon, drone.home.alt))
-                airborne.append(track.armed and alt > AIRBORNE_ALT_M)
-        available = getattr(self._last_situation, "available_wh", None)
-        energy = None if available is None else [float(w) if math.isfinite(w) else 0.0 for w in available]
-        plan = plan_missions(
-            self.mission, flows, self._open_units(now), positions=positions, airborne=airborne, available_wh=energy
-        )
-        self.last_plan = plan
-        result: dict[int, tuple[list[Any], dict[int, int]]] = {}
-        for drone_mission in plan.missions:
-            self.last_missions[drone_mission.sysid] = drone_mission
-            items = [MissionItem(**asdict(item)) for item in drone_mission.items]
-            result[drone_mission.sysid] = (items, dict(drone_mission.seq_units))
-        return result

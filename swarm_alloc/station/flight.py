@@ -1,0 +1,159 @@
+"""Flying a plan: per-drone missions from the open units, concurrent uploads, mission starts, drones sent home.
+
+:func:`build_missions` turns the plan X (m, n) into one waypoint mission per drone
+(:func:`swarm_alloc.planning.routes.plan_missions`: nearest open units, NN + 2-opt, takeoff, holds, return to
+launch) from where each drone is now. :class:`Flight` uploads them over the link, all drones at once; a drone
+that already has this very mission is not sent it again (the link skips it) and, if it is flying it, not
+restarted. A drone that gets no work and has some of the station's is sent home (RTL). While the station's clock
+is paused (the web console holds the fleet) a cycle uploads its missions but starts none and sends no drone
+home: the resume starts them.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from pymavlink.dialects.v20 import ardupilotmega as mavlink
+
+from link import LinkError, MissionItem
+from swarm_alloc.mission import GeoPoint, Mission, WorkUnit
+from swarm_alloc.planning.routes import AIRBORNE_ALT_M, DroneMission, MissionPlan, plan_missions
+from swarm_alloc.station.tracking import DroneTrack, EventSink
+
+
+@dataclass
+class UploadOutcome:
+    """One drone's mission upload and start: ``attempts`` whole uploads tried, ``resent`` packets the link
+    re-sent inside them, ``skipped`` when the vehicle already had this very mission; ``error`` the last link
+    error's text when it failed; ``seconds`` wall time."""
+
+    sysid: int
+    items: int
+    ok: bool
+    attempts: int
+    seconds: float
+    error: str | None = None
+    resent: int = 0
+    skipped: bool = False
+
+
+class FleetLink(Protocol):
+    """The part of ``link.GroundLink`` the station uses."""
+
+    async def command(self, sysid: int, command_id: int, *params: float) -> Any: ...
+
+    async def upload_mission(self, sysid: int, items: Sequence[Any], mission_type: int = 0) -> Any: ...
+
+    async def start_mission(self, sysid: int) -> Any: ...
+
+    async def arm(self, sysid: int) -> Any: ...
+
+    def telemetry(self, sysid: int) -> Any: ...
+
+
+def mission_over(view: Any, count: int) -> bool:
+    """Whether the vehicle has reached the last item of its ``count``-item mission (or reports none)."""
+    seq = view.mission_seq
+    last = view.last_item_reached
+    return seq is None or seq >= count - 1 or (last is not None and last >= count - 1)
+
+
+def build_missions(
+    mission: Mission,
+    flows: np.ndarray,
+    tracks: dict[int, DroneTrack],
+    open_units: list[WorkUnit],
+    available_wh: Sequence[float] | None,
+) -> MissionPlan:
+    """The per-drone missions for plan ``flows`` (m, n) from each drone's position now (its home until one is
+    known); ``available_wh`` (n,) the energy each may spend (None: no energy limit)."""
+    positions, airborne = [], []
+    for drone in mission.drones:
+        track = tracks[drone.sysid]
+        if track.position is None:
+            positions.append(drone.home)
+            airborne.append(False)
+        else:
+            lat, lon, alt = track.position
+            positions.append(GeoPoint(lat, lon, drone.home.alt))
+            airborne.append(track.armed and alt > AIRBORNE_ALT_M)
+    energy = None if available_wh is None else [float(w) if math.isfinite(w) else 0.0 for w in available_wh]
+    return plan_missions(mission, flows, open_units, positions=positions, airborne=airborne, available_wh=energy)
+
+
+class Flight:
+    """Uploads and starts missions on the fleet (module docstring). ``attempts``: whole uploads per drone per
+    cycle (the link retries packets itself); ``paused``: whether the station's clock is paused now."""
+
+    def __init__(
+        self, link: FleetLink, *, attempts: int, paused: Callable[[], bool], event: EventSink,
+        now: Callable[[], float],
+    ) -> None:
+        self.link = link
+        self.attempts = attempts
+        self.paused = paused
+        self.event = event
+        self.now = now
+
+    def telemetry(self, sysid: int) -> Any | None:
+        """The link's telemetry view of ``sysid``, or None if the vehicle was never heard."""
+        try:
+            return self.link.telemetry(sysid)
+        except KeyError:
+            return None
+
+    async def fly(self, plan: MissionPlan, tracks: dict[int, DroneTrack]) -> list[UploadOutcome]:
+        """Upload every drone's mission of ``plan`` concurrently and start them; send drones that got no work
+        and have some of the station's home."""
+        jobs = []
+        given = set()
+        for drone_mission in plan.missions:
+            given.add(drone_mission.sysid)
+            track = tracks[drone_mission.sysid]
+            if not track.lost:
+                jobs.append(self._upload(track, drone_mission))
+        outcomes = list(await asyncio.gather(*jobs))
+        idle = [t for t in tracks.values() if not t.lost and t.sysid not in given and t.seq_units]
+        await asyncio.gather(*(self._send_home(t) for t in idle))
+        return outcomes
+
+    async def _upload(self, track: DroneTrack, drone_mission: DroneMission) -> UploadOutcome:
+        """Upload one drone's mission, arm it if needed and start it — unless it is flying that same mission."""
+        items = [MissionItem(**asdict(item)) for item in drone_mission.items]
+        started = time.perf_counter()
+        error: str | None = None
+        resent = 0
+        for attempt in range(1, self.attempts + 1):
+            try:
+                result = await self.link.upload_mission(track.sysid, items)
+                resent += int(getattr(result, "resent", 0))
+                skipped = bool(getattr(result, "skipped", False))
+                view = self.telemetry(track.sysid)
+                track.new_mission(drone_mission.seq_units, replaced=not skipped)
+                flying_it = skipped and view is not None and view.armed and not mission_over(view, len(items))
+                if not flying_it and not self.paused():
+                    if view is not None and not view.armed:
+                        await self.link.arm(track.sysid)
+                    await self.link.start_mission(track.sysid)
+                return UploadOutcome(track.sysid, len(items), True, attempt, time.perf_counter() - started,
+                                     None, resent, skipped=skipped)
+            except LinkError as failure:
+                error = str(failure)
+        return UploadOutcome(track.sysid, len(items), False, self.attempts, time.perf_counter() - started,
+                             error, resent)
+
+    async def _send_home(self, track: DroneTrack) -> None:
+        """A drone with no work this cycle: return to launch (best effort; its old work is re-planned)."""
+        track.no_mission()
+        if self.paused():
+            return
+        try:
+            await self.link.command(track.sysid, mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH)
+        except LinkError as failure:
+            self.event(self.now(), "rtl_failed", track.sysid, {"error": str(failure)})
