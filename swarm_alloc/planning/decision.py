@@ -315,7 +315,7 @@ class TriggerRule:
             return None
         if "battery" in self.pending:
             return self._take("battery")
-        moved = np.abs(np.asarray(state.levels) - self.planned_levels)
+        moved = np.abs(np.asarray(state.levels) + np.asarray(state.done_since) - self.planned_levels)
         if np.max(moved, initial=0.0) > s.demand_threshold:
             return self._take("demand")
         if self.planned_units and state.done_since.sum() and state.plan_done and state.open_work:

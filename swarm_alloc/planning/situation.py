@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -258,42 +258,6 @@ class SituationBuilder:
         )
 
 
-def replan_reasons(
-    mission: Mission,
-    previous: FleetSnapshot | None,
-    current: FleetSnapshot,
-    planned_levels: NDArray[np.float64] | None,
-    levels: NDArray[np.float64],
-    done_since: Sequence[float] | None = None,
-) -> tuple[str, ...]:
-    """Why a new decision cycle should start now, besides the period (empty if none):
-
-    - ``"lost <sysid>"`` — a drone lost since ``previous``;
-    - ``"battery <sysid>"`` — a drone's battery crossed ``low_battery_pct`` downwards since ``previous``;
-    - ``"demand <class>"`` — smoothed demand of a class moved more than ``demand_threshold`` units from the
-      ``planned_levels`` the last plan was made with, beyond what the fleet's own work explains:
-      |ℓ_i + done_i − planned_i| > threshold, with ``done_since`` (m,) the units of class i completed since
-      that plan (the plan's own progress is no surprise and is no reason to re-plan).
-    """
-    reasons: list[str] = []
-    before = {d.sysid: d for d in previous.drones} if previous else {}
-    limit = mission.situation.low_battery_pct
-    for drone in current.drones:
-        old = before.get(drone.sysid)
-        if old is None:
-            continue
-        if drone.lost and not old.lost:
-            reasons.append(f"lost {drone.sysid}")
-        if old.battery_pct >= limit > drone.battery_pct:
-            reasons.append(f"battery {drone.sysid}")
-    if planned_levels is not None:
-        done = np.zeros(len(levels)) if done_since is None else np.asarray(done_since, dtype=np.float64)
-        moved = np.abs(np.nan_to_num(levels) + done - np.nan_to_num(planned_levels))
-        for i in np.flatnonzero(moved > mission.situation.demand_threshold):
-            reasons.append(f"demand {mission.classes[int(i)].name}")
-    return tuple(reasons)
-
-
 def snapshot_of_homes(mission: Mission, time_s: float = 0.0, battery_pct: float = 100.0) -> FleetSnapshot:
     """Every drone at home with ``battery_pct`` and no readings — the situation before telemetry arrives,
     and a convenient start for tests and benchmarks."""
@@ -301,10 +265,3 @@ def snapshot_of_homes(mission: Mission, time_s: float = 0.0, battery_pct: float 
         time_s,
         tuple(DroneSnapshot(d.sysid, d.home.lat, d.home.lon, 0.0, battery_pct) for d in mission.drones),
     )
-
-
-def readings_of(snapshot: FleetSnapshot) -> Iterable[tuple[int, DemandReading]]:
-    """Every (sysid, reading) of a snapshot."""
-    for drone in snapshot.drones:
-        for reading in drone.demand:
-            yield drone.sysid, reading

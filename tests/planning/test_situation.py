@@ -17,7 +17,6 @@ from swarm_alloc.planning.situation import (
     SituationBuilder,
     demand_name,
     parse_demand_name,
-    replan_reasons,
     snapshot_of_homes,
 )
 
@@ -144,20 +143,3 @@ def test_before_any_reading_there_is_no_demand() -> None:
     situation = SituationBuilder(mission).situation(snapshot_of_homes(mission))
     assert situation.supply.tolist() == [0, 0]
     assert np.all(np.isnan(situation.smoothed))
-
-
-def test_replan_triggers_lost_battery_crossing_and_demand_moved() -> None:
-    mission = parse_mission(MISSION, "s.toml")
-    before = snapshot(0.0, [5.0, 5.0], d2={"battery_pct": 31.0})
-    after = snapshot(10.0, [5.0, 5.0], d1={"lost": True}, d2={"battery_pct": 29.5})
-    levels = np.array([5.0, 7.0])
-    assert replan_reasons(mission, before, after, np.array([5.0, 5.0]), levels) == (
-        "lost 1",
-        "battery 2",
-        "demand b",
-    )
-    assert replan_reasons(mission, after, after, levels, levels) == ()
-    # the fleet did 3 units of class b since the plan: a drop of 3 is no surprise, a drop of 3 with none done is
-    assert replan_reasons(mission, after, after, np.array([5.0, 7.0]), np.array([5.0, 4.0]), [0.0, 3.0]) == ()
-    assert replan_reasons(mission, after, after, np.array([5.0, 7.0]), np.array([5.0, 4.0])) == ("demand b",)
-    assert replan_reasons(mission, None, after, None, levels) == ()
