@@ -4,13 +4,8 @@
 from __future__ import annotations
 
 import json
-import os
-import queue
 import signal
 import sqlite3
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
@@ -21,55 +16,16 @@ from sitl_mock.process import start_fleet
 from swarm_alloc.mission import find_mission, load_mission
 from swarm_alloc.mission.scenario_export import write_scenario
 
+from ..processes import LineProcess
+
 pytestmark = pytest.mark.timeout(240)
 
 SPEEDUP = 20.0
 
 
-class Gcs:
-    """``python -m swarm_alloc gcs …`` with its stdout read line by line on a thread."""
-
-    def __init__(self, args: list[str]) -> None:
-        self.popen = subprocess.Popen(
-            [sys.executable, "-m", "swarm_alloc", "gcs", *args], stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True, bufsize=1,
-        )
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.seen: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.popen.stdout is not None
-        for line in self.popen.stdout:
-            self.lines.put(line.rstrip("\n"))
-
-    def wait_for(self, prefix: str, timeout: float = 60.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.2)
-            except queue.Empty:
-                if self.popen.poll() is not None:
-                    break
-                continue
-            self.seen.append(line)
-            if prefix in line:
-                return line
-        err = self.popen.stderr.read() if self.popen.poll() is not None and self.popen.stderr else ""
-        raise AssertionError(f"gcs never said {prefix!r}; it said {self.seen[-10:]} {err}")
-
-    def acknowledged(self) -> list[int]:
-        """Rating ids acknowledged so far (lines already read)."""
-        return [int(line.split("rating ")[1].split()[0]) for line in self.seen if " acknowledged:" in line]
-
-    def kill9(self) -> None:
-        os.kill(self.popen.pid, signal.SIGKILL)
-        self.popen.wait(timeout=30)
-        while True:  # what it printed before dying counts too
-            try:
-                self.seen.append(self.lines.get(timeout=0.5))
-            except queue.Empty:
-                break
+def acknowledged(gcs: LineProcess) -> list[int]:
+    """Rating ids the station acknowledged in the lines read so far."""
+    return [int(line.split("rating ")[1].split()[0]) for line in gcs.seen if " acknowledged:" in line]
 
 
 def _fast_mission(tmp_path: Path) -> Path:
@@ -80,18 +36,21 @@ def _fast_mission(tmp_path: Path) -> Path:
 
 
 def _run_until(db: Path, mission: Path, *, resume: bool, ratings: int, rng: np.random.Generator,
-               scenario: Path) -> tuple[Gcs, list[int]]:
-    args = ["--connect", "udpin:127.0.0.1:0", "--mission", str(mission), "--operator", "sim", "--db", str(db),
+               scenario: Path) -> tuple[LineProcess, list[int]]:
+    args = ["gcs", "--connect", "udpin:127.0.0.1:0", "--mission", str(mission), "--operator", "sim", "--db", str(db),
             "--speedup", str(SPEEDUP), "--wait", "30"]
-    gcs = Gcs([*args, "--resume"] if resume else args)
-    port = int(gcs.wait_for("listening on").rsplit(":", 1)[1])
-    with start_fleet(["--scenario", str(scenario), "--gcs", f"127.0.0.1:{port}", "--speedup", str(SPEEDUP),
-                      "--status-s", "0"]):
-        for _ in range(ratings):
-            gcs.wait_for(" acknowledged:", timeout=90)
-        time.sleep(float(rng.uniform(0.0, 0.5)))  # kill at a random moment, mid-cycle or mid-commit
-        gcs.kill9()
-    return gcs, gcs.acknowledged()
+    gcs = LineProcess.swarm_alloc(*args, *(["--resume"] if resume else []))
+    try:
+        port = int(gcs.wait_for(r"listening on \S+:(\d+)").group(1))
+        with start_fleet(["--scenario", str(scenario), "--gcs", f"127.0.0.1:{port}", "--speedup", str(SPEEDUP),
+                          "--status-s", "0"]):
+            for _ in range(ratings):
+                gcs.wait_for(" acknowledged:", timeout=90)
+            time.sleep(float(rng.uniform(0.0, 0.5)))  # kill at a random moment, mid-cycle or mid-commit
+            gcs.kill9()
+    finally:
+        gcs.stop()  # a test that failed before the kill leaves no station running
+    return gcs, acknowledged(gcs)
 
 
 def test_kill_9_of_the_gcs_loses_no_acknowledged_rating_and_resume_goes_on_learning(tmp_path: Path) -> None:

@@ -6,23 +6,21 @@ by Playwright (no browser download).
 from __future__ import annotations
 
 import os
-import queue
-import re
 import shutil
 import sqlite3
-import subprocess
-import sys
-import threading
-import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-#: Debian's chromium package (installed by .ci/run)
-CHROMIUM = os.environ.get("SWARM_ALLOC_CHROMIUM", "/usr/bin/chromium")
+from ..processes import LineProcess
+
+#: Debian's chromium package (installed by .ci/run); SWARM_ALLOC_CHROMIUM names another
+DEBIAN_CHROMIUM = "/usr/bin/chromium"
+HOW_TO_RUN = ("the browser tests need a headless Chromium: install Debian's (apt-get install -y chromium) "
+              "or set SWARM_ALLOC_CHROMIUM=/path/to/chromium")
 CHROMIUM_ARGS = [
     "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
     "--disable-component-update", "--disable-sync",
@@ -36,54 +34,28 @@ KILLED, KILLED_AT_S = 5, 30.0
 SIGN_KEY = "5a" * 32
 
 
-@dataclass
-class Process:
-    """A subprocess whose output lines are collected by a thread (so it never blocks on a full pipe)."""
-
-    popen: subprocess.Popen[str]
-    lines: queue.Queue[str] = field(default_factory=queue.Queue)
-    seen: list[str] = field(default_factory=list)
-
-    def __post_init__(self) -> None:
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.popen.stdout is not None
-        for line in self.popen.stdout:
-            self.lines.put(line.rstrip("\n"))
-
-    def wait_for(self, pattern: str, timeout: float = 60.0) -> re.Match[str]:
-        deadline = time.monotonic() + timeout
-        regex = re.compile(pattern)
-        for line in self.seen:
-            if (found := regex.search(line)) is not None:
-                return found
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.2)
-            except queue.Empty:
-                if self.popen.poll() is not None:
-                    break
-                continue
-            self.seen.append(line)
-            if (found := regex.search(line)) is not None:
-                return found
-        raise AssertionError(f"no line matching {pattern!r} within {timeout} s; output so far:\n"
-                             + "\n".join(self.seen[-40:]))
-
-    def stop(self) -> None:
-        if self.popen.poll() is None:
-            self.popen.terminate()
-            try:
-                self.popen.wait(10)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait(10)
+def _spawn(args: list[str], cwd: Path) -> LineProcess:
+    return LineProcess.swarm_alloc(*args, cwd=cwd)
 
 
-def _spawn(args: list[str], cwd: Path) -> Process:
-    return Process(subprocess.Popen([sys.executable, "-m", "swarm_alloc", *args], cwd=cwd, stdout=subprocess.PIPE,
-                                    stderr=subprocess.STDOUT, text=True, bufsize=1))
+def in_ci() -> bool:
+    """Whether the tests run in CI (``CI=true``, as .ci/run and CI services set it)."""
+    return os.environ.get("CI", "").strip().lower() not in ("", "0", "false", "no")
+
+
+def find_chromium() -> str:
+    """The browser the tests drive: $SWARM_ALLOC_CHROMIUM if set, else Debian's chromium (or one on the PATH).
+
+    None found: the browser tests skip, saying how to run them; in CI (``CI=true``) they fail instead, so that a
+    missing browser cannot pass for a green run."""
+    wanted = os.environ.get("SWARM_ALLOC_CHROMIUM")
+    found = shutil.which(wanted) if wanted else shutil.which(DEBIAN_CHROMIUM) or shutil.which("chromium")
+    if found is not None:
+        return found
+    missing = f"SWARM_ALLOC_CHROMIUM={wanted} is not an executable" if wanted else f"no {DEBIAN_CHROMIUM}"
+    if in_ci():
+        pytest.fail(f"{missing}: {HOW_TO_RUN} (CI=true: a missing browser fails the run)", pytrace=False)
+    pytest.skip(f"{missing}: {HOW_TO_RUN}")
 
 
 @dataclass
@@ -94,8 +66,8 @@ class LiveConsole:
     base: str
     token: str
     db: Path
-    gcs: Process
-    fleet: Process
+    gcs: LineProcess
+    fleet: LineProcess
     folder: Path
     mavlink_port: int
 
@@ -124,7 +96,7 @@ def live_console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveConso
     gcs = _spawn(["gcs", "--connect", "udpin:127.0.0.1:0", "--mission", str(mission_path), "--operator", "web",
                   "--db", str(db), "--speedup", str(SPEEDUP), "--duration", "36000", "--wait", "60",
                   "--sign-key", SIGN_KEY], folder)
-    fleet: Process | None = None
+    fleet: LineProcess | None = None
     try:
         port = gcs.wait_for(r"listening on udpin:127\.0\.0\.1:(\d+)").group(1)
         fleet = _spawn(["sim", "--scenario", str(folder / "scenario.toml"), "--gcs", f"127.0.0.1:{port}",
@@ -144,12 +116,11 @@ def browser_context(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
     """Headless Chromium with a fresh profile (``--user-data-dir``), through Playwright's sync API."""
     from playwright.sync_api import sync_playwright
 
-    if shutil.which(CHROMIUM) is None and not Path(CHROMIUM).exists():
-        raise AssertionError(f"{CHROMIUM} not found: install Debian's chromium (apt-get install -y chromium)")
+    chromium = find_chromium()
     profile = tmp_path_factory.mktemp("chromium-profile")
     with sync_playwright() as playwright:
         context = playwright.chromium.launch_persistent_context(
-            str(profile), executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS,
+            str(profile), executable_path=chromium, headless=True, args=CHROMIUM_ARGS,
             viewport={"width": 1600, "height": 1000},
         )
         try:
