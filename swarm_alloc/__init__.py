@@ -2,10 +2,11 @@
 
 The core (transportation problem, inverse TP estimators, smoothing, situations, plan → task lists) does no I/O;
 the application layer (the ground-station process, the CLI, persistence, replays) composes it with ``link``.
+The browser console is not imported here: only the composition root :mod:`swarm_alloc.commands` imports
+:mod:`swarm_alloc.web` (``swarm_alloc.web.WebOperator``).
 """
 
-from swarm_alloc.errors import InputFileError, InvalidProblemError, SwarmAllocError
-from swarm_alloc.learning.adaptive_loop import AdaptiveLoop, RoundRecord
+from swarm_alloc.errors import InputFileError, InvalidProblemError, PlanEditError, StoreError, SwarmAllocError
 from swarm_alloc.learning.audit import Audit, AuditVerdict, audit_power
 from swarm_alloc.learning.estimators import BayesEstimator, Estimator, SeedEstimator, make_estimator
 from swarm_alloc.learning.estimators import restore as restore_estimator
@@ -13,15 +14,15 @@ from swarm_alloc.learning.scores import HeldOut, Scores
 from swarm_alloc.learning.simulated_operator import Drift, SimulatedOperator
 from swarm_alloc.learning.value_model import OperatorTruth, operator_truth, prior_matrix, value_matrix
 from swarm_alloc.mission import Mission, WorkUnit, find_mission, load_mission, parse_mission, work_units
+from swarm_alloc.planning.adaptive_loop import AdaptiveLoop, RoundRecord
 from swarm_alloc.planning.routes import DroneMission, MissionPlan, plan_missions, write_mission_files
 from swarm_alloc.planning.situation import DemandReading, DroneSnapshot, FleetSnapshot, Situation, SituationBuilder
 from swarm_alloc.planning.smoothing import DemandSmoother, Reading
 from swarm_alloc.station.operators import CliOperator, Operator, PlanReview, SimOperator
-from swarm_alloc.station.store import Store, StoreError
+from swarm_alloc.station.store import Store
 from swarm_alloc.study import Study, StudyResult, load_study, run_study
 from swarm_alloc.tp import TransportPlan, TransportSolver, solve_transport
 from swarm_alloc.tp.optimality import CertificateStack, PlanCertificate, is_optimal, reduced_vector
-from swarm_alloc.web.console_operator import PlanEditError, WebOperator
 
 __all__ = [
     "AdaptiveLoop",
@@ -62,7 +63,6 @@ __all__ = [
     "SwarmAllocError",
     "TransportPlan",
     "TransportSolver",
-    "WebOperator",
     "WorkUnit",
     "audit_power",
     "find_mission",

@@ -1,7 +1,7 @@
 """The decision core: situation in, plan and review out, answer in, estimate out — and when to decide again.
 
 Pure and typed: no asyncio, no sockets, no sqlite. The ground station's async shell
-(:mod:`swarm_alloc.station.shell`) and the learning benchmark's rounds (:mod:`swarm_alloc.learning.adaptive_loop`)
+(:mod:`swarm_alloc.station.shell`) and the learning benchmark's rounds (:mod:`swarm_alloc.planning.adaptive_loop`)
 both drive this one :class:`DecisionCore`, so a learning figure is a figure of the code that flies.
 
 One cycle::
@@ -78,7 +78,8 @@ class Decision:
     ``field_supply`` (m,) / ``field_demand`` (n,): the situation {a, b} as sensed; ``supply`` (m,) / ``demand``
     (n,): the balanced situation the plan serves (rows and columns of ``flows``), shown, rated and learned;
     ``flows`` (m, n) X in units; ``estimate`` (m, n) Ĉ it was planned with; ``objective`` L(X) under Ĉ;
-    ``unserved`` (m,) the field's work the plan leaves; ``t`` station-clock s.
+    ``unserved`` (m,) the field's work the plan leaves; ``t`` station-clock s; ``choice``: in experiment mode
+    the index of the chosen candidate (0: the situation the DTP serves, k ≥ 1: the k-th variant), else None.
     """
 
     cycle: int
@@ -93,6 +94,7 @@ class Decision:
     estimate: Floats
     objective: float
     unserved: Ints
+    choice: int | None = None
 
     @property
     def units(self) -> int:
@@ -190,18 +192,23 @@ class DecisionCore:
                 f"situation: expected shapes ({self.m},) and ({self.n},), got {a.shape} and {b.shape}"
             )
         estimate = self.estimate()
-        flows, shown_a, shown_b = self._plan(estimate, a, b, variants)
+        flows, shown_a, shown_b, choice = self._plan(estimate, a, b, variants)
         decision = Decision(
             cycle=self.next_cycle, t=t, trigger=trigger, mode=self.mode, field_supply=a, field_demand=b,
             supply=shown_a, demand=shown_b, flows=flows, estimate=estimate,
             objective=float((estimate * flows).sum()), unserved=(a - flows.sum(axis=1)).astype(np.int64),
+            choice=choice,
         )
         self.next_cycle += 1
         return decision
 
-    def _plan(self, estimate: Floats, a: Ints, b: Ints, variants: Variants | None) -> tuple[Ints, Ints, Ints]:
+    def _plan(
+        self, estimate: Floats, a: Ints, b: Ints, variants: Variants | None
+    ) -> tuple[Ints, Ints, Ints, int | None]:
+        """(X, a', b', the chosen candidate's index in experiment mode)."""
         if a.sum() == 0 or b.sum() == 0:
-            return np.zeros((self.m, self.n), dtype=np.int64), np.zeros(self.m, np.int64), np.zeros(self.n, np.int64)
+            zero = np.zeros((self.m, self.n), dtype=np.int64)
+            return zero, np.zeros(self.m, np.int64), np.zeros(self.n, np.int64), None
         flows = np.asarray(solve_transport(estimate, a, b).flows, dtype=np.int64)
         served_a, served_b = flows.sum(axis=1), flows.sum(axis=0)
         if self.mode == "experiment" and served_a.sum() > 0:
@@ -218,8 +225,8 @@ class DecisionCore:
                 and (chosen.sum(axis=1) == shown_a).all()
                 and (chosen.sum(axis=0) == shown_b).all()
             ):
-                return chosen, shown_a, shown_b
-        return flows, served_a, served_b
+                return chosen, shown_a, shown_b, int(index)
+        return flows, served_a, served_b, None
 
     def review(
         self,

@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 
 from swarm_alloc.errors import InvalidProblemError
-from swarm_alloc.learning.adaptive_loop import AdaptiveLoop, fit_to_situation
 from swarm_alloc.learning.estimators import make_estimator
 from swarm_alloc.learning.protocol import true_matrix
 from swarm_alloc.learning.scores import held_out_situations
 from swarm_alloc.learning.simulated_operator import SimulatedOperator
+from swarm_alloc.planning.adaptive_loop import AdaptiveLoop, fit_to_situation
 
 
 def make_loop(mode: str, seed: int = 0, **options: float) -> AdaptiveLoop:

@@ -1,14 +1,16 @@
 """The adaptive loop of the ATP: situation → plan → the operator's rating → the estimator, round after round.
 
-One round (:meth:`AdaptiveLoop.step`)::
+The rounds drive the station's own decision core (:class:`~swarm_alloc.planning.decision.DecisionCore`): the plan
+and what is learned from an answer come from the code that flies. One round (:meth:`AdaptiveLoop.step`)::
 
-    normal mode       a situation arrives; the plan is the DTP's with the current estimate Ĉ
-    experiment mode   ``candidates`` situations are offered; the estimator's ``choose`` picks one and its plan
+    normal mode       a situation arrives; the core plans the DTP with the current estimate Ĉ
+    experiment mode   ``candidates`` situations are offered; the core's estimator picks one and its plan
     perception        the station plans on the *perceived* situation (true ± ``perception_noise``)
     execution         the executed plan is the shown plan fitted to the true situation (the drones keep to the
                       plan's cells as far as the real work allows), minus units lost with probability ``unit_loss``
     rating            the operator rates the executed plan on the true situation; None = lost on the way
-    learning          the estimator observes (perceived situation, shown plan, rating) — it cannot know better
+    learning          the core learns the answer for the decision (perceived situation, shown plan) — it cannot
+                      know better
 
 Lost ratings.  A lost rating leaves the estimate as it was: the record says how many rounds the model has gone
 without a rating (``rounds_since_rating``) and flags it ``stale`` past ``stale_after`` rounds; in experiment mode
@@ -33,16 +35,14 @@ from swarm_alloc.learning.estimators.base import Estimator
 from swarm_alloc.learning.protocol import perturb_situation, situation
 from swarm_alloc.learning.scores import HeldOut, Scores
 from swarm_alloc.learning.simulated_operator import SimulatedOperator
+from swarm_alloc.planning.decision import MODES, Answer, Decision, DecisionCore, SupplyDemand
 from swarm_alloc.tp import solve_transport
 from swarm_alloc.tp.optimality import angle_between
 
 Floats = NDArray[np.float64]
 Ints = NDArray[np.int64]
-Situation = tuple[Ints, Ints]
 #: draws one situation from a Generator
-SituationSource = Callable[[np.random.Generator], Situation]
-
-MODES = ("normal", "experiment")
+SituationSource = Callable[[np.random.Generator], SupplyDemand]
 
 
 @dataclass(frozen=True)
@@ -59,7 +59,7 @@ class RoundRecord:
     mode: str
     supply: Ints
     demand: Ints
-    perceived: Situation
+    perceived: SupplyDemand
     plan: Ints
     executed: Ints
     rating: bool | None
@@ -75,7 +75,7 @@ class RoundRecord:
 def protocol_source(m: int, n: int) -> SituationSource:
     """The benchmark protocol's situations (DESIGN §5) as a source."""
 
-    def draw(rng: np.random.Generator) -> Situation:
+    def draw(rng: np.random.Generator) -> SupplyDemand:
         return situation(rng, m, n)
 
     return draw
@@ -119,7 +119,7 @@ class AdaptiveLoop:
         source: SituationSource | None = None,
         mode: str = "experiment",
         candidates: int = 30,
-        held_out: Sequence[Situation] | None = None,
+        held_out: Sequence[SupplyDemand] | None = None,
         score_every: int = 1,
         exact_at: Sequence[int] = (),
         perception_noise: float = 0.0,
@@ -152,7 +152,8 @@ class AdaptiveLoop:
         self._rng = np.random.default_rng([seed, 0xADA])
         self._cases = list(held_out) if held_out is not None else None
         self._held: HeldOut | None = None
-        self._pending: tuple[Situation, Situation, Ints, int] | None = None
+        self.core = DecisionCore(estimator, mode=mode, candidates=candidates, rng=self._rng)
+        self._pending: tuple[SupplyDemand, Decision, int] | None = None
         self.rounds = 0
         self.rounds_since_rating = 0
         self.records: list[RoundRecord] = []
@@ -165,27 +166,27 @@ class AdaptiveLoop:
             self._held = HeldOut(true, self._cases)
         return self._held
 
-    def _perceive(self, true: Situation) -> Situation:
+    def _perceive(self, true: SupplyDemand) -> SupplyDemand:
         if self.perception_noise == 0.0:
             return true
         return perturb_situation(self._rng, true[0], true[1], self.perception_noise)
 
-    def _next_plan(self) -> tuple[Situation, Situation, Ints, int]:
-        """(true situation, perceived situation, plan to show, how often it was shown unanswered before)."""
+    def _next_plan(self) -> tuple[SupplyDemand, Decision, int]:
+        """(true situation, the core's decision on the perceived one, how often it was shown unanswered before)."""
         if self._pending is not None:
             pending = self._pending
             self._pending = None
             return pending
+        t = float(self.rounds)
         if self.mode == "normal":
             true = self.source(self._rng)
-            seen = self._perceive(true)
-            return true, seen, solve_transport(self.estimator.matrix(), *seen).flows, 0
+            return true, self.core.decide(*self._perceive(true), t=t, trigger="round"), 0
         trues = [self.source(self._rng) for _ in range(self.candidates)]
-        seens = [self._perceive(t) for t in trues]
-        k, plan = self.estimator.choose(seens)
-        return trues[k], seens[k], np.asarray(plan, dtype=np.int64), 0
+        seens = [self._perceive(s) for s in trues]
+        decision = self.core.decide(*seens[0], t=t, trigger="round", variants=lambda _a, _b: seens[1:])
+        return trues[decision.choice or 0], decision, 0
 
-    def _execute(self, plan: Ints, true: Situation) -> Ints:
+    def _execute(self, plan: Ints, true: SupplyDemand) -> Ints:
         executed = fit_to_situation(plan, *true)
         if self.unit_loss > 0.0:
             executed = executed - self._rng.binomial(executed, self.unit_loss)
@@ -193,17 +194,19 @@ class AdaptiveLoop:
 
     def step(self) -> RoundRecord:
         """Run one round and return its record."""
-        true, seen, plan, repeats = self._next_plan()
+        true, decision, repeats = self._next_plan()
+        plan = decision.flows
         executed = self._execute(plan, true)
         rating = self.operator.rate(true[0], true[1], executed)
+        answer: Answer = "lost" if rating is None else ("good" if rating else "bad")
         self.rounds += 1
         if rating is None:
             self.rounds_since_rating += 1
             if self.mode == "experiment" and repeats < self.max_repeats:
-                self._pending = (true, seen, plan, repeats + 1)
+                self._pending = (true, decision, repeats + 1)
         else:
             self.rounds_since_rating = 0
-            self.estimator.observe(seen[0], seen[1], plan, rating)
+        self.core.learn(decision, answer)
         direction = self.estimator.direction()
         held = self._held_out()
         coincidence = angle = None
@@ -218,7 +221,7 @@ class AdaptiveLoop:
             mode=self.mode,
             supply=true[0],
             demand=true[1],
-            perceived=seen,
+            perceived=(decision.supply, decision.demand),
             plan=plan,
             executed=executed,
             rating=rating,
