@@ -17,11 +17,15 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any, Protocol
 
+from pymavlink.dialects.v20.ardupilotmega import MAV_CMD_USER_1
+
 from link import LinkError
-from swarm_alloc.errors import SwarmAllocError
+from swarm_alloc.errors import InvalidArgumentError
+from swarm_alloc.errors import LockstepError as LockstepError  # defined in errors; still importable from here
+from swarm_alloc.errors import StationError as StationError
 
 #: MAV_CMD_USER_1: the lockstep "advance virtual time by param1 seconds" command agreed with sitl_mock
-MAV_CMD_ADVANCE = 31010
+MAV_CMD_ADVANCE: int = MAV_CMD_USER_1
 
 
 #: every other advance request asks for (1 + this) × the span: distinct in param1's float32, and so small that
@@ -42,7 +46,7 @@ class RealTimeDriver:
 
     def __init__(self, speedup: float = 1.0, monotonic: Callable[[], float] = time.monotonic) -> None:
         if not speedup > 0:
-            raise ValueError(f"speedup must be > 0, got {speedup}")
+            raise InvalidArgumentError("speedup", "> 0", speedup)
         self.speedup = speedup
         self._monotonic = monotonic
         self._start = monotonic()
@@ -97,12 +101,4 @@ class LockstepDriver:
             self.steps += 1
             self._now += seconds
             return
-        raise LockstepError(f"no vehicle of the fleet acknowledges lockstep advances (tried {self.failed_masters})")
-
-
-class StationError(SwarmAllocError):
-    """The ground station cannot go on: the link failed, or no vehicle of the mission answers."""
-
-
-class LockstepError(StationError):
-    """The lockstep fleet stopped answering ``advance`` requests."""
+        raise LockstepError(self.failed_masters)

@@ -28,20 +28,9 @@ import math
 from pathlib import Path
 from typing import Any
 
+from swarm_alloc.station.jsonable import jsonable
+
 REPORT_FORMAT = "swarm-alloc-report/1"
-
-
-def _clean(value: Any) -> Any:
-    """JSON-ready: NaN/inf → None, numpy → Python, tuples → lists, recursively."""
-    if isinstance(value, dict):
-        return {str(k): _clean(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_clean(v) for v in value]
-    if hasattr(value, "tolist"):
-        return _clean(value.tolist())
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    return value
 
 
 def without_timing(report: dict[str, Any]) -> dict[str, Any]:
@@ -52,7 +41,7 @@ def without_timing(report: dict[str, Any]) -> dict[str, Any]:
 def write_report(out_dir: Path, report: dict[str, Any]) -> tuple[Path, Path]:
     """Write ``report.json`` and ``report.html`` into ``out_dir``; returns their paths."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    data = _clean({"format": REPORT_FORMAT, **report})
+    data = jsonable({"format": REPORT_FORMAT, **report}, finite=True)
     json_path = out_dir / "report.json"
     json_path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
     html_path = out_dir / "report.html"
@@ -60,7 +49,8 @@ def write_report(out_dir: Path, report: dict[str, Any]) -> tuple[Path, Path]:
     return json_path, html_path
 
 
-def _png(figure: Any) -> str:
+def png_base64(figure: Any) -> str:
+    """A matplotlib figure as a base64 PNG, for an ``<img src="data:image/png;base64,…">`` of a self-contained page."""
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=90, bbox_inches="tight")
     return base64.b64encode(buffer.getvalue()).decode("ascii")
@@ -185,7 +175,7 @@ def render_html(report: dict[str, Any]) -> str:
     figures = []
     for title, draw in (("Convergence", _convergence), ("Demand", _demand), ("Map", _map), ("Timeline", _timeline)):
         figure = draw(plt, report)
-        figures.append((title, _png(figure)))
+        figures.append((title, png_base64(figure)))
         plt.close(figure)
     mission = report.get("mission", {})
     summary = report.get("summary", {})

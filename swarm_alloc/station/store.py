@@ -39,7 +39,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
-from swarm_alloc.errors import SwarmAllocError
+from swarm_alloc.errors import StoreError as StoreError  # defined in errors; still importable from here
+from swarm_alloc.station.jsonable import jsonable
 
 #: the schema version written into ``PRAGMA user_version``
 SCHEMA_VERSION = 1
@@ -124,15 +125,6 @@ CREATE INDEX events_by_session ON events(session_id, t);
 _MIGRATIONS: dict[int, str] = {1: _SCHEMA_V1}
 
 
-class StoreError(SwarmAllocError):
-    """The database cannot be used: not SQLite, from a newer schema, or a lookup found nothing."""
-
-    def __init__(self, path: str, problem: str) -> None:
-        self.path = path
-        self.problem = problem
-        super().__init__(f"{path}: {problem}")
-
-
 @dataclass(frozen=True)
 class SessionRecord:
     """One row of ``sessions``."""
@@ -210,19 +202,8 @@ class EventRecord:
 
 
 def _dumps(value: Any) -> str:
-    return json.dumps(value, separators=(",", ":"), sort_keys=True, default=_json_default)
-
-
-def _json_default(value: Any) -> Any:
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    raise TypeError(f"cannot store {type(value).__name__} as JSON")
+    # NaN and infinities stay (json writes NaN / Infinity and reads them back): estimator states hold them
+    return json.dumps(value, separators=(",", ":"), sort_keys=True, default=jsonable)
 
 
 def _array(value: ArrayLike) -> list[Any]:
@@ -237,6 +218,7 @@ class Store:
     """
 
     def __init__(self, connection: sqlite3.Connection, path: str) -> None:
+        connection.row_factory = sqlite3.Row  # rows are read by column name
         self._db = connection
         self.path = path
 
@@ -252,10 +234,11 @@ class Store:
                 raise StoreError(where, "its folder does not exist")
         try:
             connection = sqlite3.connect(where, isolation_level=None, timeout=10.0)
+            connection.row_factory = sqlite3.Row
             connection.execute("PRAGMA journal_mode=WAL")
             connection.execute("PRAGMA synchronous=FULL")
             connection.execute("PRAGMA foreign_keys=ON")
-            version = int(connection.execute("PRAGMA user_version").fetchone()[0])
+            version = int(connection.execute("PRAGMA user_version").fetchone()["user_version"])
         except sqlite3.DatabaseError as error:
             raise StoreError(where, f"not a usable SQLite database ({error})") from None
         if version > SCHEMA_VERSION:
@@ -284,7 +267,7 @@ class Store:
 
     @property
     def schema_version(self) -> int:
-        return int(self._db.execute("PRAGMA user_version").fetchone()[0])
+        return int(self._db.execute("PRAGMA user_version").fetchone()["user_version"])
 
     def _transaction(self) -> _Transaction:
         return _Transaction(self._db)
@@ -469,8 +452,8 @@ class Store:
         ).fetchone()
         if row is None:
             return None
-        state: dict[str, Any] = json.loads(row[1])
-        return str(row[0]), state
+        state: dict[str, Any] = json.loads(row["state_json"])
+        return str(row["estimator"]), state
 
     # -- reading back --------------------------------------------------------------------------------------
 
@@ -485,26 +468,38 @@ class Store:
 
     def uploads(self, plan_id: int) -> list[UploadRecord]:
         rows = self._db.execute("SELECT * FROM uploads WHERE plan_id = ? ORDER BY id", (plan_id,))
-        return [UploadRecord(r[0], r[1], r[2], r[3], bool(r[4]), r[5], r[6], r[7]) for r in rows]
+        return [
+            UploadRecord(
+                id=r["id"],
+                plan_id=r["plan_id"],
+                sysid=r["sysid"],
+                items=r["items"],
+                ok=bool(r["ok"]),
+                attempts=r["attempts"],
+                seconds=r["seconds"],
+                error=r["error"],
+            )
+            for r in rows
+        ]
 
     def count(self, table: str, session_ids: Sequence[int]) -> int:
         if table not in ("plans", "ratings", "events", "estimator_states"):
             raise StoreError(self.path, f"no table {table!r} to count")
         marks = ",".join("?" * len(session_ids)) or "NULL"
         row = self._db.execute(
-            f"SELECT COUNT(*) FROM {table} WHERE session_id IN ({marks})", tuple(session_ids)
+            f"SELECT COUNT(*) AS count FROM {table} WHERE session_id IN ({marks})", tuple(session_ids)
         ).fetchone()
-        return int(row[0])
+        return int(row["count"])
 
     def last_cycle(self, session_ids: Sequence[int]) -> int:
         """The highest cycle number planned in these sessions, −1 when none."""
         marks = ",".join("?" * len(session_ids)) or "NULL"
         row = self._db.execute(
-            f"SELECT MAX(cycle) FROM plans WHERE session_id IN ({marks})", tuple(session_ids)
+            f"SELECT MAX(cycle) AS last FROM plans WHERE session_id IN ({marks})", tuple(session_ids)
         ).fetchone()
-        return -1 if row[0] is None else int(row[0])
+        return -1 if row["last"] is None else int(row["last"])
 
-    def _select(self, table: str, session_ids: Sequence[int]) -> Iterator[tuple[Any, ...]]:
+    def _select(self, table: str, session_ids: Sequence[int]) -> Iterator[sqlite3.Row]:
         marks = ",".join("?" * len(session_ids)) or "NULL"
         yield from self._db.execute(
             f"SELECT * FROM {table} WHERE session_id IN ({marks}) ORDER BY id", tuple(session_ids)
@@ -529,41 +524,59 @@ class _Transaction:
             self._db.execute("ROLLBACK")
 
 
-def _session(row: tuple[Any, ...]) -> SessionRecord:
-    return SessionRecord(row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], row[8], json.loads(row[9]))
+def _session(row: sqlite3.Row) -> SessionRecord:
+    return SessionRecord(
+        id=row["id"],
+        created=row["created"],
+        mission=row["mission"],
+        mission_sha256=row["mission_sha256"],
+        estimator=row["estimator"],
+        m=row["m"],
+        n=row["n"],
+        seed=row["seed"],
+        resumed_from=row["resumed_from"],
+        config=json.loads(row["config_json"]),
+    )
 
 
-def _plan(row: tuple[Any, ...]) -> PlanRecord:
+def _plan(row: sqlite3.Row) -> PlanRecord:
     return PlanRecord(
-        id=row[0],
-        session_id=row[1],
-        cycle=row[2],
-        t=row[3],
-        trigger=row[4],
-        mode=row[5],
-        supply=np.asarray(json.loads(row[6]), dtype=np.int64),
-        demand=np.asarray(json.loads(row[7]), dtype=np.int64),
-        flows=np.asarray(json.loads(row[8]), dtype=np.int64),
-        objective=row[9],
-        estimate=np.asarray(json.loads(row[10]), dtype=float),
-        sysids=tuple(json.loads(row[11])),
+        id=row["id"],
+        session_id=row["session_id"],
+        cycle=row["cycle"],
+        t=row["t"],
+        trigger=row["trigger"],
+        mode=row["mode"],
+        supply=np.asarray(json.loads(row["supply_json"]), dtype=np.int64),
+        demand=np.asarray(json.loads(row["demand_json"]), dtype=np.int64),
+        flows=np.asarray(json.loads(row["flows_json"]), dtype=np.int64),
+        objective=row["objective"],
+        estimate=np.asarray(json.loads(row["estimate_json"]), dtype=float),
+        sysids=tuple(json.loads(row["sysids_json"])),
     )
 
 
-def _rating(row: tuple[Any, ...]) -> RatingRecord:
+def _rating(row: sqlite3.Row) -> RatingRecord:
     return RatingRecord(
-        id=row[0],
-        session_id=row[1],
-        plan_id=row[2],
-        t=row[3],
-        answer=row[5],
-        supply=np.asarray(json.loads(row[6]), dtype=np.int64),
-        demand=np.asarray(json.loads(row[7]), dtype=np.int64),
-        flows=np.asarray(json.loads(row[8]), dtype=np.int64),
-        effect=row[9],
-        operator=row[10],
+        id=row["id"],
+        session_id=row["session_id"],
+        plan_id=row["plan_id"],
+        t=row["t"],
+        answer=row["answer"],
+        supply=np.asarray(json.loads(row["supply_json"]), dtype=np.int64),
+        demand=np.asarray(json.loads(row["demand_json"]), dtype=np.int64),
+        flows=np.asarray(json.loads(row["flows_json"]), dtype=np.int64),
+        effect=row["effect"],
+        operator=row["operator"],
     )
 
 
-def _event(row: tuple[Any, ...]) -> EventRecord:
-    return EventRecord(row[0], row[1], row[2], row[3], row[4], json.loads(row[5]))
+def _event(row: sqlite3.Row) -> EventRecord:
+    return EventRecord(
+        id=row["id"],
+        session_id=row["session_id"],
+        t=row["t"],
+        kind=row["kind"],
+        sysid=row["sysid"],
+        detail=json.loads(row["detail_json"]),
+    )

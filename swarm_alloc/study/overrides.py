@@ -16,8 +16,7 @@ from typing import Any
 _SEGMENT = re.compile(r"([^.\[\]]+)((?:\[\d+\])*)")
 
 
-class OverrideError(ValueError):
-    """An override path that does not fit the mission's data (the message says why)."""
+from swarm_alloc.errors import OverrideError as OverrideError  # noqa: E402  (defined in errors; importable here)
 
 
 def split_path(path: str) -> list[str | int]:

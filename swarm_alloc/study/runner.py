@@ -31,14 +31,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from swarm_alloc.errors import InputFileError, SwarmAllocError
+from swarm_alloc.errors import InputFileError
+from swarm_alloc.errors import StudyError as StudyError  # defined in errors; still importable from here
 from swarm_alloc.study.spec import Study, TaskSpec
 
 RESULT_FORMAT = "swarm-alloc-study-result/1"
-
-
-class StudyError(SwarmAllocError):
-    """The study could not run at all (no scheduler at the address given, an unwritable folder, …)."""
 
 
 @dataclass
@@ -252,31 +249,31 @@ def _save_study_file(study: Study, out_dir: Path) -> None:
 
 @contextmanager
 def _folder_lock(out_dir: Path) -> Iterator[None]:
-    """One study run per folder at a time: ``DIR/.lock`` holds the running process's id (a stale one is taken)."""
-    import psutil  # type: ignore[import-untyped]
+    """One study run per folder at a time: an exclusive ``flock`` on ``DIR/.lock``, held for the whole run.
+
+    The kernel releases the lock when its holder exits, however it exits, so a crashed run never leaves a stale
+    lock behind and a reused process id cannot pass for a live holder. The file stays (removing it would let
+    a run that opened it just before lock a file no later run sees); it names the holder's process id, for
+    the message a refused run prints.
+    """
+    import fcntl
 
     lock = out_dir / ".lock"
-    for _attempt in range(2):
-        try:
-            descriptor = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-        except FileExistsError:
-            try:
-                holder = int(lock.read_text().strip() or 0)
-            except (OSError, ValueError):
-                holder = 0
-            if holder and holder != os.getpid() and psutil.pid_exists(holder):
-                raise StudyError(f"{out_dir}: another study run (process {holder}) writes into this folder") from None
-            lock.unlink(missing_ok=True)
-            continue
-        with os.fdopen(descriptor, "w") as stream:
-            stream.write(f"{os.getpid()}\n")
-        break
-    else:
-        raise StudyError(f"{out_dir}: could not take the folder's lock ({lock})")
     try:
+        descriptor = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as error:
+        raise StudyError(str(out_dir), f"cannot open the folder's lock file ({error.strerror})") from None
+    try:
+        try:
+            fcntl.flock(descriptor, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(descriptor, 32, 0).decode("ascii", "replace").strip() or "?"
+            raise StudyError(str(out_dir), f"another study run (process {holder}) writes into this folder") from None
+        os.ftruncate(descriptor, 0)
+        os.pwrite(descriptor, f"{os.getpid()}\n".encode("ascii"), 0)
         yield
     finally:
-        lock.unlink(missing_ok=True)
+        os.close(descriptor)  # releases the lock
 
 
 @contextmanager
@@ -291,7 +288,7 @@ def _cluster(client: Any, scheduler: str | None, workers: int | None) -> Iterato
         try:
             remote = Client(scheduler, timeout=30)
         except (OSError, TimeoutError, ValueError) as error:
-            raise StudyError(f"--scheduler {scheduler}: no Dask scheduler answered ({error})") from None
+            raise StudyError(f"--scheduler {scheduler}", f"no Dask scheduler answered ({error})") from None
         with remote:
             yield remote
         return

@@ -135,7 +135,7 @@ def render_summary(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from swarm_alloc.station.report import _png
+    from swarm_alloc.station.report import png_base64
 
     rows = config_rows(study, records, failures)
     failed = [t for t in study.tasks if t.key in failures and t.key not in records]
@@ -165,13 +165,13 @@ def render_summary(
         many = len(study.configurations) > 6
         figure = _coincidence_overlay(plt, study, records, mission.name)
         if figure is not None:
-            image = f"<img alt='coincidence against cycle' src='data:image/png;base64,{_png(figure)}'>"
+            image = f"<img alt='coincidence against cycle' src='data:image/png;base64,{png_base64(figure)}'>"
             parts.append(f"<details><summary>all configurations in one plot</summary>{image}</details>" if many
                          else image)
             plt.close(figure)
         figure = _coincidence_facets(plt, study, records, mission.name)
         if figure is not None:
-            image = f"<img alt='coincidence per seed' src='data:image/png;base64,{_png(figure)}'>"
+            image = f"<img alt='coincidence per seed' src='data:image/png;base64,{png_base64(figure)}'>"
             parts.append(f"<p>Coincidence (held-out) against decision cycle: each seed (blue), their mean (black)."
                          f"</p>{image}" if many else
                          f"<details><summary>every seed, per configuration</summary>{image}</details>")
@@ -179,7 +179,7 @@ def render_summary(
         parts.append(_config_table([r for r in rows if r["mission"] == mission.name]))
         figure = _uploads_plot(plt, [r for r in rows if r["mission"] == mission.name])
         if figure is not None:
-            parts.append(f"<img alt='upload retries' src='data:image/png;base64,{_png(figure)}'>")
+            parts.append(f"<img alt='upload retries' src='data:image/png;base64,{png_base64(figure)}'>")
             plt.close(figure)
     parts.append("<h2>Failures</h2>")
     if failed:

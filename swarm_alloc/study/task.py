@@ -129,8 +129,8 @@ class _Watchdog:
 
 
 def _replay(spec: TaskSpec, folder: Path) -> dict[str, Any]:
+    from swarm_alloc.station.jsonable import jsonable
     from swarm_alloc.station.replay import run_replay
-    from swarm_alloc.station.report import _clean
 
     if folder.exists() and not folder.is_dir():
         from swarm_alloc.errors import InputFileError
@@ -148,5 +148,5 @@ def _replay(spec: TaskSpec, folder: Path) -> dict[str, Any]:
                 raise TimeoutError(f"the replay was still running after {spec.timeout_s:g} s (timeout_s): its fleet "
                                    f"was stopped ({type(error).__name__}: {error})") from error
             raise
-    report: dict[str, Any] = _clean(result.report)
+    report: dict[str, Any] = jsonable(result.report, finite=True)
     return report

@@ -8,10 +8,10 @@ from __future__ import annotations
 
 import highspy
 import numpy as np
-from highspy._core import _Highs
 from numpy.typing import NDArray
 
-from swarm_alloc.tp.network_simplex import SolverFailure
+from swarm_alloc.errors import SolverFailure
+from swarm_alloc.tp import highs_adapter
 
 Floats = NDArray[np.float64]
 
@@ -23,9 +23,7 @@ def solve_lp(cost: Floats, supply: Floats, demand: Floats) -> tuple[Floats, floa
     The row duals y satisfy y_i + y_{m+j} ≤ cost_ij (reduced costs ≥ 0 at a minimum): alpha, beta = y.
     """
     m, n = cost.shape
-    # the plain core object: highspy.Highs() adds callbacks and prints a banner on stdout at its first use
-    h = _Highs()
-    h.setOptionValue("output_flag", False)
+    h = highs_adapter.new_highs()  # output off; see highs_adapter for which class
     h.setOptionValue("presolve", "off")
     h.setOptionValue("solver", "simplex")
     index = np.empty((m, n, 2), dtype=np.int32)
@@ -52,11 +50,11 @@ def solve_lp(cost: Floats, supply: Floats, demand: Floats) -> tuple[Floats, floa
         np.zeros(cells, dtype=np.int32),
     )
     if passed != highspy.HighsStatus.kOk:
-        raise SolverFailure(f"HiGHS rejected the {m}×{n} model: {passed}")
+        raise SolverFailure("HiGHS", f"model rejected ({passed})", m, n)
     h.run()
     status = h.getModelStatus()
     if status != highspy.HighsModelStatus.kOptimal:
-        raise SolverFailure(f"HiGHS stopped: {h.modelStatusToString(status)} on a {m}×{n} problem")
+        raise SolverFailure("HiGHS", str(h.modelStatusToString(status)), m, n)
     solution = h.getSolution()
     flows = np.asarray(solution.col_value, dtype=np.float64).reshape(m, n)
     duals = np.asarray(solution.row_dual, dtype=np.float64)

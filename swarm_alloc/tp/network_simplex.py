@@ -1,7 +1,8 @@
-"""The network simplex of POT (``ot.emd``'s C++ core), called directly: the fastest exact TP solver measured here.
+"""The network simplex of POT (``ot.emd``'s C++ core): the fastest exact TP solver measured here.
 
 ``ot.emd`` itself spends ~60 µs of Python around a ~3 µs solve of a 3×4 problem, so the compiled entry point
-``emd_c`` is called with the problem already balanced and checked.
+is called with the problem already balanced and checked — through :mod:`swarm_alloc.tp.pot_adapter`, the one
+module that knows POT's internals (and falls back to ``ot.emd`` when they change).
 """
 
 from __future__ import annotations
@@ -10,19 +11,12 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from ot.lp.emd_wrap import emd_c
 
-from swarm_alloc.errors import SwarmAllocError
+from swarm_alloc.errors import SolverFailure as SolverFailure  # defined in errors; still importable from here
+from swarm_alloc.tp import pot_adapter
 from swarm_alloc.tp.potentials import repair_null_potentials
 
 Floats = NDArray[np.float64]
-
-#: emd_c's result codes
-_RESULTS = {0: "infeasible", 1: "optimal", 2: "unbounded", 3: "iteration limit reached"}
-
-
-class SolverFailure(SwarmAllocError):
-    """An exact solver did not reach an optimal solution (a bug or a limit, never the user's input)."""
 
 
 def max_iterations(m: int, n: int) -> int:
@@ -71,8 +65,8 @@ def _emd(
     cost: Floats, supply: Floats, demand: Floats, alpha_init: Floats | None, beta_init: Floats | None
 ) -> tuple[Floats, float, Floats, Floats]:
     m, n = cost.shape
-    result: Any = emd_c(supply, demand, cost, max_iterations(m, n), 1, alpha_init, beta_init)
+    result: Any = pot_adapter.solve_emd(supply, demand, cost, max_iterations(m, n), 1, alpha_init, beta_init)
     flows, total, alpha, beta, code = result
     if code != 1:
-        raise SolverFailure(f"network simplex stopped: {_RESULTS.get(code, code)} on a {m}×{n} problem")
+        raise SolverFailure("network simplex", pot_adapter.RESULTS.get(code, str(code)), m, n)
     return flows, float(total), alpha, beta

@@ -45,11 +45,6 @@ def checked_value(value: ArrayLike, name: str = "value") -> tuple[Floats, float,
     return array, low, high
 
 
-def check_amounts(amounts: ArrayLike, name: str, length: int | None) -> Floats:
-    """``amounts`` (supply or demand) as a float64 vector of non-negative integers, or InvalidProblemError."""
-    return checked_amounts(amounts, name, length)[0]
-
-
 def checked_amounts(amounts: ArrayLike, name: str, length: int | None) -> tuple[Floats, float, bool]:
     """``amounts`` as a float64 vector of non-negative integers, with its total and whether all are positive."""
     try:

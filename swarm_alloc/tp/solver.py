@@ -93,9 +93,7 @@ def solve_balanced(problem: BalancedProblem, method: str = "auto") -> TransportP
     real_supply, real_demand = problem.supply[:m], problem.demand[:n]
     unit = problem.unit
     if method == "auto":
-        method = "assignment" if unit else "network-simplex"
-    if method == "network-simplex":
-        return _solve_network_simplex(problem, None, None)
+        method = "assignment"  # "auto" gets here only for a unit problem: any other went to the network simplex
     if method == "highs":
         from swarm_alloc.tp.highs import solve_lp
 

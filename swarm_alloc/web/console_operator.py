@@ -21,16 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.errors import ConsoleNotStarted, InvalidProblemError
+from swarm_alloc.errors import NoPendingReview as NoPendingReview  # defined in errors; still importable from here
+from swarm_alloc.errors import PlanEditError as PlanEditError
 from swarm_alloc.station.operators import Answer, PlanReview, review_arrays
-
-
-class PlanEditError(InvalidProblemError):
-    """An edited plan that the fleet cannot fly for the shown situation (the message says which line)."""
-
-
-class NoPendingReview(InvalidProblemError):
-    """An answer for a plan the console is not asking about (already answered, or another cycle)."""
 
 
 def check_override(review: PlanReview, flows: Any, capabilities: list[tuple[int, ...]]) -> np.ndarray:
@@ -55,17 +49,20 @@ def check_override(review: PlanReview, flows: Any, capabilities: list[tuple[int,
     for i in range(m):
         if plan[i].sum() > a[i]:
             raise PlanEditError(
-                f"class {review.class_names[i]}: {int(plan[i].sum())} units planned, only {int(a[i])} open (a)"
+                f"class {review.class_names[i]}: {int(plan[i].sum())} units planned, only {int(a[i])} open (a)", row=i
             )
     for j in range(n):
         if plan[:, j].sum() > b[j]:
             raise PlanEditError(
-                f"drone {review.sysids[j]}: {int(plan[:, j].sum())} units planned, it can take {int(b[j])} (b)"
+                f"drone {review.sysids[j]}: {int(plan[:, j].sum())} units planned, it can take {int(b[j])} (b)",
+                column=j,
             )
     for i in range(m):
         for j in range(n):
             if plan[i, j] and i not in capabilities[j]:
-                raise PlanEditError(f"drone {review.sysids[j]} cannot do class {review.class_names[i]}")
+                raise PlanEditError(
+                    f"drone {review.sysids[j]} cannot do class {review.class_names[i]}", row=i, column=j
+                )
     total = int(min(a.sum(), b.sum()))
     if int(plan.sum()) != total:
         raise PlanEditError(
@@ -132,7 +129,7 @@ class WebOperator:
     def url(self) -> str:
         """The console's address with the token (valid once :meth:`start` has bound the port)."""
         if self.server is None:
-            raise RuntimeError("the console is not started")
+            raise ConsoleNotStarted("the console's URL")
         return str(self.server.url)
 
     async def start(self, station: Any) -> None:
@@ -176,8 +173,7 @@ class WebOperator:
     def _pending_for(self, cycle: int) -> PendingReview:
         pending = self.pending
         if pending is None or pending.cycle != cycle or pending.answer.done():
-            asked = "nothing" if pending is None else f"cycle {pending.cycle}"
-            raise NoPendingReview(f"cycle {cycle}: no rating is asked for it (the console asks about {asked})")
+            raise NoPendingReview(cycle, None if pending is None else pending.cycle)
         return pending
 
     def answer(self, cycle: int, answer: str) -> None:

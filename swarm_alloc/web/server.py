@@ -27,8 +27,8 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from swarm_alloc.errors import InvalidProblemError
-from swarm_alloc.web.console_operator import NoPendingReview
+from swarm_alloc.errors import ConsoleNotStarted, InvalidProblemError, NoPendingReview
+from swarm_alloc.station.jsonable import jsonable
 from swarm_alloc.web.pause import FleetPause, PausableDriver
 from swarm_alloc.web.security import COOKIE, Guard
 from swarm_alloc.web.view import ConsoleView, mission_layout
@@ -98,14 +98,14 @@ class ConsoleServer:
     @property
     def port(self) -> int:
         if self.guard is None:
-            raise RuntimeError("the console is not started")
+            raise ConsoleNotStarted("the console's port")
         return self.guard.port
 
     @property
     def url(self) -> str:
         """``http://host:port/?token=…`` — what the operator opens."""
         if self.guard is None:
-            raise RuntimeError("the console is not started")
+            raise ConsoleNotStarted("the console's URL")
         return f"{self.guard.origin()}/?token={self.token}"
 
     def notify(self) -> None:
@@ -250,31 +250,7 @@ class ConsoleServer:
 
 def _dumps(value: Any) -> str:
     """JSON for the page: numpy values as plain ones, NaN and infinities as null."""
-    try:
-        return json.dumps(value, allow_nan=False, default=_default, separators=(",", ":"))
+    try:  # the common case, all in json's C encoder: nothing to turn into null
+        return json.dumps(value, allow_nan=False, default=jsonable, separators=(",", ":"))
     except ValueError:
-        return json.dumps(_no_nan(value), allow_nan=False, default=_default, separators=(",", ":"))
-
-
-def _no_nan(value: Any) -> Any:
-    import math
-
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, dict):
-        return {k: _no_nan(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_no_nan(v) for v in value]
-    return value
-
-
-def _default(value: Any) -> Any:
-    import numpy as np
-
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.floating):
-        return float(value) if np.isfinite(value) else None
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    raise TypeError(f"not JSON-serializable: {type(value).__name__}")
+        return json.dumps(jsonable(value, finite=True), allow_nan=False, separators=(",", ":"))

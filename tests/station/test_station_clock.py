@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from link import LinkTimeout
+from swarm_alloc.errors import InvalidArgumentError, StationError
 from swarm_alloc.station.clock import MAV_CMD_ADVANCE, LockstepDriver, LockstepError, RealTimeDriver
 
 
@@ -14,8 +15,15 @@ def test_real_time_runs_at_the_fleets_speedup() -> None:
     driver = RealTimeDriver(speedup=20.0, monotonic=lambda: wall[0])
     wall[0] += 1.5
     assert driver.now() == pytest.approx(30.0)
-    with pytest.raises(ValueError, match="speedup must be > 0"):
+    with pytest.raises(InvalidArgumentError, match=r"speedup: expected > 0, got 0\.0") as refused:
         RealTimeDriver(speedup=0.0)
+    assert isinstance(refused.value, ValueError) and refused.value.got == 0.0
+
+
+def test_the_advance_command_is_the_dialects_user_1() -> None:
+    from pymavlink.dialects.v20 import ardupilotmega
+
+    assert ardupilotmega.enums["MAV_CMD"][MAV_CMD_ADVANCE].name == "MAV_CMD_USER_1"
 
 
 class _Fleet:
@@ -51,5 +59,6 @@ async def test_lockstep_addresses_one_master_and_moves_on_when_it_dies() -> None
 
 async def test_lockstep_with_no_live_vehicle_is_a_clear_error() -> None:
     driver = LockstepDriver(_Fleet(dead={1, 2}), [1, 2])
-    with pytest.raises(LockstepError, match=r"tried \[1, 2\]"):
+    with pytest.raises(LockstepError, match=r"tried \[1, 2\]") as stopped:
         await driver.advance(1.0)
+    assert isinstance(stopped.value, StationError) and stopped.value.tried == (1, 2)

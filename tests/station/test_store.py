@@ -62,6 +62,29 @@ def test_uploads_and_events_are_kept(tmp_path: Path) -> None:
         assert (event.kind, event.sysid, event.detail) == ("vehicle_lost", 2, {"after_s": 5})
 
 
+def test_numpy_values_are_stored_as_plain_json_and_non_finite_state_survives(tmp_path: Path) -> None:
+    with Store.open(tmp_path / "s.db") as store:
+        sid = _session(store, config={"seed": np.int64(7), "scale": np.float32(0.5), "ok": np.bool_(True)})
+        pid = _plan(store, sid)
+        store.record_event(sid, 1.0, "note", None, {"done": np.arange(3), "pair": (np.int32(1), np.float64(2.5))})
+        state = {"logml_ref": np.array([-np.inf, 0.25]), "missing": np.nan, "counts": np.zeros(2, dtype=np.int64)}
+        store.record_rating(
+            sid, pid, t=2.0, answer="good", supply=np.array([2, 1]), demand=np.array([1, 1, 1]),
+            flows=np.array([[1, 1, 0], [0, 0, 1]]), effect=np.float64(1.5), operator="sim", estimator="bayes",
+            estimator_state=state,
+        )
+        with pytest.raises(TypeError, match="not JSON-serializable: set"):
+            store.record_event(sid, 3.0, "bad", None, {"what": {1, 2}})
+    with Store.open(tmp_path / "s.db") as store:
+        assert store.session(sid).config == {"seed": 7, "scale": 0.5, "ok": True}
+        (event,) = store.events([sid])
+        assert event.detail == {"done": [0, 1, 2], "pair": [1, 2.5]}
+        name, restored = store.latest_estimator_state([sid])  # type: ignore[misc]
+        assert name == "bayes" and restored["logml_ref"] == [-np.inf, 0.25] and restored["counts"] == [0, 0]
+        assert np.isnan(restored["missing"])
+        assert store.count("events", [sid]) == 1 and store.last_cycle([sid]) == 0 and store.last_cycle([]) == -1
+
+
 def test_a_plan_is_rated_once_and_answers_are_checked(tmp_path: Path) -> None:
     with Store.open(tmp_path / "s.db") as store:
         sid = _session(store)

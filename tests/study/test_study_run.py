@@ -193,3 +193,55 @@ def test_the_command_on_a_finished_study_skips_everything_and_prints_its_table(
     err = capsys.readouterr().err
     assert "0 replay(s) run, 6 skipped" in err
     assert "study “ci-small”" in err and err.count("3/3") == 2  # the table: both configurations, 3 of 3 seeds
+
+
+_HOLDER = """
+import sys
+from pathlib import Path
+
+from swarm_alloc.study.runner import _folder_lock
+
+with _folder_lock(Path(sys.argv[1])):
+    print("held", flush=True)
+    sys.stdin.readline()
+print("released", flush=True)
+sys.stdin.readline()
+"""
+
+
+class _Reached(Exception):
+    """Raised by the stand-in Dask client: the run got past the folder's lock."""
+
+
+class _ClientPastTheLock:
+    def scheduler_info(self) -> dict[str, Any]:
+        raise _Reached
+
+
+def test_a_second_run_on_a_locked_folder_is_refused_and_proceeds_once_the_lock_is_released(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from swarm_alloc.errors import StudyError
+
+    study = load_study(CI_STUDY)
+    holder = subprocess.Popen([sys.executable, "-c", _HOLDER, str(tmp_path)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    assert holder.stdin is not None and holder.stdout is not None
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(StudyError, match=f"process {holder.pid}") as refused:
+            run_study(study, tmp_path, client=_ClientPastTheLock())
+        assert refused.value.where == str(tmp_path)
+        holder.stdin.write("\n")
+        holder.stdin.flush()
+        assert holder.stdout.readline().strip() == "released"
+        # the lock file still names a live process: only the lock itself counts, not a process id
+        assert (tmp_path / ".lock").read_text().strip() == str(holder.pid) and holder.poll() is None
+        with pytest.raises(_Reached):
+            run_study(study, tmp_path, client=_ClientPastTheLock())
+        with pytest.raises(_Reached):  # and a run that failed released the lock too
+            run_study(study, tmp_path, client=_ClientPastTheLock())
+    finally:
+        holder.kill()
+        holder.wait()

@@ -34,20 +34,3 @@ def test_a_watchdog_that_is_left_in_time_does_nothing(tmp_path: Path) -> None:
         pass
     assert not idle.fired
 
-
-def test_one_study_run_per_folder_and_a_stale_lock_is_taken_over(tmp_path: Path) -> None:
-    import pytest
-
-    from swarm_alloc.study.runner import StudyError, _folder_lock
-
-    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
-    try:
-        (tmp_path / ".lock").write_text(f"{other.pid}\n")
-        with pytest.raises(StudyError, match=f"process {other.pid}"), _folder_lock(tmp_path):
-            pass
-    finally:
-        other.kill()
-        other.wait()
-    with _folder_lock(tmp_path):  # its process is gone: the lock is stale
-        assert (tmp_path / ".lock").read_text().strip().isdigit()
-    assert not (tmp_path / ".lock").exists()
