@@ -14,8 +14,9 @@ from swarm_alloc.learning.scores import HeldOut, Scores
 from swarm_alloc.learning.simulated_operator import Drift, SimulatedOperator
 from swarm_alloc.learning.value_model import OperatorTruth, operator_truth, prior_matrix, value_matrix
 from swarm_alloc.mission import Mission, WorkUnit, find_mission, load_mission, parse_mission, work_units
+from swarm_alloc.mission.export import write_mission_files
 from swarm_alloc.planning.adaptive_loop import AdaptiveLoop, RoundRecord
-from swarm_alloc.planning.routes import DroneMission, MissionPlan, plan_missions, write_mission_files
+from swarm_alloc.planning.routes import DroneMission, MissionPlan, plan_missions
 from swarm_alloc.planning.situation import DemandReading, DroneSnapshot, FleetSnapshot, Situation, SituationBuilder
 from swarm_alloc.planning.smoothing import DemandSmoother, Reading
 from swarm_alloc.station.operators import CliOperator, Operator, PlanReview, SimOperator

@@ -133,7 +133,7 @@ def _replay_speed(seconds: float, workdir: Path, mode: str | None = None) -> dic
 
 def run(args: argparse.Namespace) -> int:
     from swarm_alloc.mission import find_mission, parse_mission
-    from swarm_alloc.mission.scenario_export import write_scenario
+    from swarm_alloc.station.scenario_export import write_scenario
 
     figures: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="bench-station-") as tmp:

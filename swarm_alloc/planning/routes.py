@@ -1,4 +1,4 @@
-"""Plan → per-drone waypoint missions, validated, and their export as QGC WPL 110 and QGC ``.plan`` files.
+"""Plan → per-drone waypoint missions, validated (their files: :mod:`swarm_alloc.mission.export`).
 
 From a TP plan X (rows task classes, columns drones: x_ij units of class i for drone j) and the open work units
 the station knows of:
@@ -33,67 +33,31 @@ duration (hover power is drawn all the time airborne, as ``sitl_mock`` flies it)
 from __future__ import annotations
 
 import itertools
-import json
 import math
 from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from swarm_alloc.errors import InvalidProblemError
-from swarm_alloc.mission import Drone, GeoPoint, Mission, WorkUnit
+from swarm_alloc.mission import Drone, GeoPoint, Mission, MissionItem, WorkUnit
+from swarm_alloc.mission.model import (
+    MAV_CMD_NAV_RETURN_TO_LAUNCH,
+    MAV_CMD_NAV_TAKEOFF,
+    MAV_CMD_NAV_WAYPOINT,
+    MAV_FRAME_GLOBAL,
+    MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_MISSION,
+)
 
-# MAVLink constants (common.xml), written out so that the core does not import pymavlink
-MAV_FRAME_GLOBAL = 0
-MAV_FRAME_MISSION = 2
-MAV_FRAME_GLOBAL_RELATIVE_ALT = 3
-MAV_FRAME_GLOBAL_INT = 5
-MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-MAV_CMD_NAV_WAYPOINT = 16
-MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
-MAV_CMD_NAV_TAKEOFF = 22
-MAV_MISSION_TYPE_MISSION = 0
-#: INT frames → the float frames files and legacy messages use
-FLOAT_FRAME = {MAV_FRAME_GLOBAL_INT: MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT: MAV_FRAME_GLOBAL_RELATIVE_ALT}
 #: the frames and commands this module writes (and :func:`validate_items` accepts)
 FRAMES = frozenset({MAV_FRAME_GLOBAL, MAV_FRAME_MISSION, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_INT,
                     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
 COMMANDS = frozenset({MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF})
 #: a drone this high above home (m) is airborne: its mission gets no takeoff
 AIRBORNE_ALT_M = 1.0
-#: QGroundControl's MAV_AUTOPILOT numbers in ``.plan`` files, and MAV_TYPE_QUADROTOR
-QGC_FIRMWARE = {"px4": 12, "ardupilot": 3}
-MAV_TYPE_QUADROTOR = 2
-
-
-@dataclass(frozen=True)
-class MissionItem:
-    """One mission item with exactly the fields of MISSION_ITEM_INT (so ``link.MissionItem(**asdict(item))``
-    builds the wire form): x, y = latitude, longitude × 1e7 (ints) in global frames; z in m."""
-
-    seq: int
-    frame: int
-    command: int
-    current: int
-    autocontinue: int
-    param1: float
-    param2: float
-    param3: float
-    param4: float
-    x: int
-    y: int
-    z: float
-    mission_type: int = MAV_MISSION_TYPE_MISSION
-
-    @property
-    def lat(self) -> float:
-        return self.x / 1e7
-
-    @property
-    def lon(self) -> float:
-        return self.y / 1e7
 
 
 @dataclass(frozen=True)
@@ -375,102 +339,3 @@ def plan_missions(
             )
         )
     return MissionPlan(tuple(missions), tuple(shortfall), tuple(all_dropped), incapable)
-
-
-# --------------------------------------------------------------------------------------------- export
-
-
-def _number(value: float) -> str:
-    return "nan" if math.isnan(value) else f"{value:.8g}"
-
-
-def _home_item(home: GeoPoint) -> MissionItem:
-    return _item(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, home, home.alt)
-
-
-def to_qgc_wpl(mission: DroneMission) -> str:
-    """The mission as a QGC WPL 110 text file (tab-separated; the format QGroundControl, MAVProxy and
-    pymavlink's ``mavwp`` read). Line 0 is always home, as those tools expect: a PX4 mission, which has no
-    home item, gets one prepended. Coordinates are written in degrees with the float variant of INT frames."""
-    items = list(mission.items)
-    if mission.flavor != "ardupilot":
-        items = [_home_item(mission.home), *(_renumber(item, item.seq + 1) for item in items)]
-    lines = ["QGC WPL 110"]
-    for item in items:
-        frame = FLOAT_FRAME.get(item.frame, item.frame)
-        fields = [
-            str(item.seq),
-            str(1 if item.seq == 0 else 0),
-            str(frame),
-            str(item.command),
-            *(_number(p) for p in (item.param1, item.param2, item.param3, item.param4)),
-            f"{item.x / 1e7:.7f}",
-            f"{item.y / 1e7:.7f}",
-            f"{item.z:.6f}",
-            str(item.autocontinue),
-        ]
-        lines.append("\t".join(fields))
-    return "\n".join(lines) + "\n"
-
-
-def _renumber(item: MissionItem, seq: int) -> MissionItem:
-    return MissionItem(**{**item.__dict__, "seq": seq, "current": 0})
-
-
-def to_qgc_plan(mission: DroneMission, *, cruise_speed: float | None = None) -> dict[str, Any]:
-    """The mission as a QGroundControl ``.plan`` document (JSON-ready dict, format version 1, mission
-    version 2). The home item is not an item there but ``plannedHomePosition``; NaN parameters are null."""
-    items = [item for item in mission.items if not (mission.flavor == "ardupilot" and item.seq == 0)]
-    plan_items = []
-    for k, item in enumerate(items):
-        frame = FLOAT_FRAME.get(item.frame, item.frame)
-        positional = item.command != MAV_CMD_NAV_RETURN_TO_LAUNCH
-        params = [item.param1, item.param2, item.param3, item.param4,
-                  item.x / 1e7 if positional else 0.0, item.y / 1e7 if positional else 0.0, item.z]
-        entry: dict[str, Any] = {
-            "autoContinue": bool(item.autocontinue),
-            "command": item.command,
-            "doJumpId": k + 1,
-            "frame": frame,
-            "params": [None if math.isnan(p) else p for p in params],
-            "type": "SimpleItem",
-        }
-        if positional:
-            entry.update({"AMSLAltAboveTerrain": None, "Altitude": item.z, "AltitudeMode": 1})
-        plan_items.append(entry)
-    speed = cruise_speed if cruise_speed is not None else 10.0
-    return {
-        "fileType": "Plan",
-        "geoFence": {"circles": [], "polygons": [], "version": 2},
-        "groundStation": "swarm-alloc",
-        "mission": {
-            "cruiseSpeed": speed,
-            "firmwareType": QGC_FIRMWARE.get(mission.flavor, 0),
-            "globalPlanAltitudeMode": 1,
-            "hoverSpeed": speed,
-            "items": plan_items,
-            "plannedHomePosition": [mission.home.lat, mission.home.lon, mission.home.alt],
-            "vehicleType": MAV_TYPE_QUADROTOR,
-            "version": 2,
-        },
-        "rallyPoints": {"points": [], "version": 2},
-        "version": 1,
-    }
-
-
-def write_mission_files(mission: Mission, plan: MissionPlan, folder: str | Path, *, prefix: str = "") -> list[Path]:
-    """Write each drone's mission as ``<prefix>drone-<sysid>.waypoints`` (QGC WPL 110) and ``.plan`` into
-    ``folder`` (created if needed); return the paths written."""
-    out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
-    speeds = {d.sysid: d.speed_mps for d in mission.drones}
-    written = []
-    for drone_mission in plan.missions:
-        stem = f"{prefix}drone-{drone_mission.sysid}"
-        wpl = out / f"{stem}.waypoints"
-        wpl.write_text(to_qgc_wpl(drone_mission), encoding="utf-8")
-        qgc = out / f"{stem}.plan"
-        document = to_qgc_plan(drone_mission, cruise_speed=speeds.get(drone_mission.sysid))
-        qgc.write_text(json.dumps(document, indent=2) + "\n", encoding="utf-8")
-        written += [wpl, qgc]
-    return written

@@ -102,7 +102,7 @@ async def _replay(
 ) -> _Run:
     from link import GroundLink
     from sitl_mock.process import start_fleet
-    from swarm_alloc.mission.scenario_export import write_scenario
+    from swarm_alloc.station.scenario_export import write_scenario
     from swarm_alloc.station.shell import Station
 
     scenario_path = out_dir / "scenario.toml"
@@ -213,7 +213,8 @@ class _progress:
 
 def _export_missions(station: Any, folder: Path) -> list[Path]:
     """Each drone's last uploaded mission as QGC WPL 110 (``drone-<sysid>.waypoints``) and QGC ``.plan``."""
-    from swarm_alloc.planning.routes import MissionPlan, write_mission_files
+    from swarm_alloc.mission import write_mission_files
+    from swarm_alloc.planning.routes import MissionPlan
 
     missions = tuple(mission for _sysid, mission in sorted(station.last_missions.items()))
     if not missions:

@@ -15,19 +15,9 @@ from pymavlink import mavwp
 import link
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.mission import GeoPoint, WorkUnit, find_mission, load_mission, parse_mission, work_units
-from swarm_alloc.planning.routes import (
-    MAV_CMD_NAV_RETURN_TO_LAUNCH,
-    MAV_CMD_NAV_TAKEOFF,
-    MAV_CMD_NAV_WAYPOINT,
-    assign_units,
-    order_route,
-    plan_missions,
-    route_cost,
-    to_qgc_plan,
-    to_qgc_wpl,
-    validate_items,
-    write_mission_files,
-)
+from swarm_alloc.mission.export import to_qgc_plan, to_qgc_wpl, write_mission_files
+from swarm_alloc.mission.model import MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT
+from swarm_alloc.planning.routes import assign_units, order_route, plan_missions, route_cost, validate_items
 
 MISSION = """
 schema = "swarm-alloc/mission"

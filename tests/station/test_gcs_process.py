@@ -14,7 +14,7 @@ import pytest
 
 from sitl_mock.process import start_fleet
 from swarm_alloc.mission import find_mission, load_mission
-from swarm_alloc.mission.scenario_export import write_scenario
+from swarm_alloc.station.scenario_export import write_scenario
 
 from ..processes import LineProcess
 

@@ -79,7 +79,7 @@ class LiveConsole:
 
 @pytest.fixture(scope="module")
 def live_console(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveConsole]:
-    from swarm_alloc.mission.scenario_export import write_scenario
+    from swarm_alloc.station.scenario_export import write_scenario
     from swarm_alloc.station.session import resolve_mission
 
     folder = tmp_path_factory.mktemp("console")

@@ -1,8 +1,9 @@
 """Mission file → the ``sitl_mock`` scenario that flies it (the fleet side of a replay).
 
 The scenario format belongs to ``sitl_mock`` (documented in :mod:`sitl_mock.scenario`); this module builds its
-:class:`~sitl_mock.scenario.Scenario` from a :class:`~swarm_alloc.mission.model.Mission` and writes it with
-``sitl_mock``'s own writer, so the two can never disagree on syntax. The mapping:
+:class:`~sitl_mock.scenario.Scenario` from a :class:`~swarm_alloc.mission.Mission` and writes it with
+``sitl_mock``'s own writer, so the two can never disagree on syntax. It is the station's (the application layer):
+the mission package, part of the core, never imports ``sitl_mock``. The mapping:
 
 ===============================================  ===============================================================
 mission file                                     scenario
@@ -15,7 +16,7 @@ sysid, home, ``speed_mps``, ``climb_mps``        ``sysid``, ``home``, ``speed``,
                                                  ``energy_per_hover_s`` = hover_w/3600
 ``reserve_pct``, ``senses``                      ``reserve`` = reserve_pct/100, ``sensing``
 each class's smallest ``acceptance_m``           the vehicles' ``acceptance_radius_m``
-:func:`~swarm_alloc.mission.model.work_units`     ``[[units]]`` in uid order (scenario unit k is uid k): class,
+:func:`~swarm_alloc.mission.work_units`          ``[[units]]`` in uid order (scenario unit k is uid k): class,
                                                  position, ``appear_s``, ``hold_s``, ``radius_m`` = acceptance
 ``[sensing]`` noise, dropout, period             ``[sensors]`` noise_sigma, dropout, rate_hz = 1/period_s
 ``[faults]`` loss, duplicate, reorder, delay     ``[faults.uplink]`` and ``[faults.downlink]`` alike
@@ -103,7 +104,7 @@ def mission_scenario(
         )
         for u in placed
     )
-    f = mission.faults
+    f = mission.simulation.faults
     link = LinkFaults(loss=f.loss, dup=f.duplicate, reorder=f.reorder, delay_ms=f.delay_ms)
     failures: list[SensorFailure] = []
     for failure in f.sensor_failures:

@@ -10,7 +10,7 @@ import pytest
 from sitl_mock.scenario import load_scenario
 from swarm_alloc.errors import InputFileError
 from swarm_alloc.mission import find_mission, load_mission, parse_mission, work_units
-from swarm_alloc.mission.scenario_export import mission_scenario, scenario_text, write_scenario
+from swarm_alloc.station.scenario_export import mission_scenario, scenario_text, write_scenario
 
 
 @pytest.mark.parametrize("name", ["demo", "survey-10", "lossy-link", "drift"])
