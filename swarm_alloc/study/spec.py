@@ -46,15 +46,19 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import math
 import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any, Literal
+
+import msgspec
+from msgspec import Meta
 
 from swarm_alloc.errors import InputFileError
+from swarm_alloc.mission.decode import convert, read_toml
+from swarm_alloc.mission.schema import FLOAT_MAX
 from swarm_alloc.study.overrides import OverrideError, apply_overrides, flatten
 
 #: the value of the ``schema`` key of every study file
@@ -65,6 +69,53 @@ SCHEMA_VERSION = 1
 KEEP = ("reports", "all")
 #: bumped when what a task computes changes, so that finished results of an older kind are not reused
 TASK_FORMAT = 1
+
+
+# ------------------------------------------------------------------------------------------------ the schema
+
+
+class _Table(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, frozen=True):
+    """A table of the study file: unknown keys are errors."""
+
+
+class SeedRange(_Table, kw_only=True, frozen=True):
+    """``seeds = { first, count }``: the seeds first, first + 1, …, first + count − 1."""
+
+    first: Annotated[int, Meta(ge=0)] = 0
+    count: Annotated[int, Meta(ge=1)]
+
+
+class VariantTable(_Table, kw_only=True, frozen=True):
+    """A named configuration: its mission-file fields (dotted keys or nested tables)."""
+
+    name: str | None = None
+    set: dict[str, Any] = msgspec.field(default_factory=dict)
+
+
+Seeds = Annotated[list[Annotated[int, Meta(ge=0)]], Meta(min_length=1)]
+SEEDS = "a non-empty array of integers or { first, count }"
+
+
+class StudyFile(_Table, kw_only=True, frozen=True):
+    """The study file's schema (version 1; the module docstring shows it). ``seeds`` may be left to the
+    command line; ``set``, ``grid`` and the variants' ``set`` are mission-file fields, checked by the mission
+    parser once the overrides are applied."""
+
+    schema: Literal["swarm-alloc/study"]
+    version: Literal[1]
+    name: Annotated[str, Meta(min_length=1)]
+    description: str = ""
+    missions: Annotated[list[Annotated[str, Meta(min_length=1)]], Meta(min_length=1,
+                                                                       description="mission names or paths")]
+    seeds: Annotated[Seeds | SeedRange, Meta(extra={"expected": SEEDS})] | None = None
+    duration_s: Annotated[float, Meta(gt=0.0, le=FLOAT_MAX, description="s of mission time")] | None = None
+    retries: Annotated[int, Meta(ge=0, le=10)] = 1
+    timeout_s: Annotated[float, Meta(gt=0.0, le=FLOAT_MAX, description="wall seconds per replay")] | None = None
+    keep: Literal["reports", "all"] = "reports"
+    set: Annotated[dict[str, Any], Meta(description="mission-file fields")] = msgspec.field(default_factory=dict)
+    grid: Annotated[dict[str, Any], Meta(description="axes")] = msgspec.field(default_factory=dict)
+    variants: Annotated[list[VariantTable], Meta(description="[[variants]] with name and set")] = msgspec.field(
+        default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -155,59 +206,34 @@ def parse_study(
     duration_s: float | None = None,
 ) -> Study:
     """Parse and validate a study's TOML ``text`` (``path`` names it in errors, ``base`` resolves mission paths)."""
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as error:
-        raise InputFileError(path, "", f"valid TOML ({error})") from None
-    known = ("schema", "version", "name", "description", "missions", "seeds", "duration_s", "retries", "timeout_s",
-             "keep", "set", "grid", "variants")
-    for key in data:
-        if key not in known:
-            raise InputFileError(path, key, "a known key (one of " + ", ".join(known) + ")", key)
+    data = read_toml(text, path)
     if data.get("schema") != SCHEMA:
         raise InputFileError(path, "schema", f'"{SCHEMA}"', data.get("schema"))
-    if data.get("version") != SCHEMA_VERSION:
+    version = data.get("version")
+    if not isinstance(version, int) or isinstance(version, bool) or version != SCHEMA_VERSION:
         raise InputFileError(path, "version", f"{SCHEMA_VERSION} (the study-file schema version this program reads)",
-                             data.get("version"))
-    name = data.get("name")
-    if not isinstance(name, str) or not name:
-        raise InputFileError(path, "name", "a non-empty study name (required)", name)
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise InputFileError(path, "description", "a string", description)
-    missions = _read_missions(path, data.get("missions"), base or Path.cwd())
-    seed_list = tuple(int(s) for s in seeds) if seeds is not None else _read_seeds(path, data.get("seeds"))
-    duration = _read_duration(path, data.get("duration_s")) if duration_s is None else float(duration_s)
-    retries = data.get("retries", 1)
-    if isinstance(retries, bool) or not isinstance(retries, int) or not 0 <= retries <= 10:
-        raise InputFileError(path, "retries", "an integer in [0, 10]", retries)
-    timeout = data.get("timeout_s")
-    if timeout is not None and (isinstance(timeout, bool) or not isinstance(timeout, int | float)
-                                or not math.isfinite(timeout) or timeout <= 0):
-        raise InputFileError(path, "timeout_s", "a number > 0 (wall seconds per replay)", timeout)
-    keep = data.get("keep", "reports")
-    if keep not in KEEP:
-        raise InputFileError(path, "keep", "one of " + ", ".join(f'"{k}"' for k in KEEP), keep)
-    fixed = _read_table(path, "set", data.get("set", {}))
-    axes = _read_grid(path, data.get("grid", {}))
-    variants = _read_variants(path, data.get("variants", []))
+                             version)
+    study = convert(data, StudyFile, path)
+    missions = _read_missions(path, study.missions, base or Path.cwd())
+    seed_list = tuple(int(s) for s in seeds) if seeds is not None else _read_seeds(path, study.seeds)
+    duration = study.duration_s if duration_s is None else float(duration_s)
+    timeout, keep = study.timeout_s, study.keep
+    fixed = flatten(study.set)
+    axes = _read_grid(path, study.grid)
+    variants = _read_variants(path, study.variants)
     configurations = _configurations(fixed, axes, variants)
     axis_names = tuple(["variant"] if variants else []) + tuple(name for name, _values in axes)
     tasks = _tasks(path, missions, configurations, seed_list, duration, fixed, axes, variants)
-    tasks = tuple(replace(t, timeout_s=None if timeout is None else float(timeout), keep=keep) for t in tasks)
-    return Study(path, name, description, missions, seed_list, configurations, axis_names, duration, retries, tasks,
-                 None if timeout is None else float(timeout), keep)
+    tasks = tuple(replace(t, timeout_s=timeout, keep=keep) for t in tasks)
+    return Study(path, study.name, study.description, missions, seed_list, configurations, axis_names, duration,
+                 study.retries, tasks, timeout, keep)
 
 
-def _read_missions(path: str, value: Any, base: Path) -> tuple[MissionSource, ...]:
+def _read_missions(path: str, refs: Sequence[str], base: Path) -> tuple[MissionSource, ...]:
     from swarm_alloc.mission import find_mission
 
-    if not isinstance(value, list) or not value:
-        raise InputFileError(path, "missions", "a non-empty array of mission names or paths", value)
     found: list[MissionSource] = []
-    for k, ref in enumerate(value):
-        if not isinstance(ref, str) or not ref:
-            raise InputFileError(path, f"missions[{k}]", "a mission name or path", ref)
+    for k, ref in enumerate(refs):
         local = base / ref
         try:
             file = local if local.is_file() else find_mission(ref)
@@ -225,45 +251,18 @@ def _read_missions(path: str, value: Any, base: Path) -> tuple[MissionSource, ..
     return tuple(found)
 
 
-def _read_seeds(path: str, value: Any) -> tuple[int, ...]:
-    if isinstance(value, dict):
-        first, count = value.get("first", 0), value.get("count")
-        extra = set(value) - {"first", "count"}
-        if extra:
-            raise InputFileError(path, f"seeds.{sorted(extra)[0]}", "a known key (first, count)", sorted(extra)[0])
-        if isinstance(first, bool) or not isinstance(first, int) or first < 0:
-            raise InputFileError(path, "seeds.first", "an integer >= 0", first)
-        if isinstance(count, bool) or not isinstance(count, int) or count < 1:
-            raise InputFileError(path, "seeds.count", "an integer >= 1 (required)", count)
-        return tuple(range(first, first + count))
-    if not isinstance(value, list) or not value:
-        raise InputFileError(path, "seeds", "a non-empty array of integers or { first, count }", value)
-    for k, seed in enumerate(value):
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise InputFileError(path, f"seeds[{k}]", "an integer >= 0", seed)
+def _read_seeds(path: str, value: list[int] | SeedRange | None) -> tuple[int, ...]:
+    if value is None:
+        raise InputFileError(path, "seeds", f"{SEEDS} (required)")
+    if isinstance(value, SeedRange):
+        return tuple(range(value.first, value.first + value.count))
     if len(set(value)) != len(value):
         raise InputFileError(path, "seeds", "distinct seeds", value)
     return tuple(value)
 
 
-def _read_duration(path: str, value: Any) -> float | None:
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
-        raise InputFileError(path, "duration_s", "a number > 0 (s of mission time)", value)
-    return float(value)
-
-
-def _read_table(path: str, where: str, value: Any) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise InputFileError(path, where, "a table of mission-file fields", value)
-    return flatten(value)
-
-
-def _read_grid(path: str, value: Any) -> list[tuple[str, list[tuple[str, dict[str, Any]]]]]:
+def _read_grid(path: str, value: Mapping[str, Any]) -> list[tuple[str, list[tuple[str, dict[str, Any]]]]]:
     """The grid's axes: (name, [(value label, overrides)]) in file order."""
-    if not isinstance(value, dict):
-        raise InputFileError(path, "grid", "a table of axes", value)
     axes: list[tuple[str, list[tuple[str, dict[str, Any]]]]] = []
     for key, values in _grid_leaves(value).items():
         where = f"grid.{_quote(key)}"
@@ -301,18 +300,13 @@ def _grid_leaves(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     return leaves
 
 
-def _read_variants(path: str, value: Any) -> list[tuple[str, dict[str, Any]]]:
-    if not isinstance(value, list) or not all(isinstance(v, dict) for v in value):
-        raise InputFileError(path, "variants", "an array of tables [[variants]] with name and set", value)
+def _read_variants(path: str, entries: Sequence[VariantTable]) -> list[tuple[str, dict[str, Any]]]:
     variants: list[tuple[str, dict[str, Any]]] = []
-    for k, entry in enumerate(value):
-        for key in entry:
-            if key not in ("name", "set"):
-                raise InputFileError(path, f"variants[{k}].{key}", "a known key (name, set)", key)
-        name = entry.get("name")
-        if not isinstance(name, str) or not name or any(n == name for n, _ in variants):
+    for k, entry in enumerate(entries):
+        name = entry.name
+        if not name or any(n == name for n, _ in variants):
             raise InputFileError(path, f"variants[{k}].name", "a non-empty name unique among the variants", name)
-        variants.append((name, _read_table(path, f"variants[{k}].set", entry.get("set", {}))))
+        variants.append((name, flatten(entry.set)))
     return variants
 
 
