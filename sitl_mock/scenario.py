@@ -61,19 +61,27 @@ angles degrees, altitudes metres above mean sea level. Every table and key is op
     class = 0                # default: every class
     until_s = 1e9            # default: forever
 
-:func:`load_scenario` reads such a file, :func:`write_scenario` writes one (the ground station's replay writes
-its scenario with it), :func:`scenario_from_options` builds one from command-line options.
+:func:`load_scenario` reads such a file (its schema: msgspec Structs, :class:`ScenarioFile`; every problem one
+:class:`~sitl_mock.errors.ScenarioError` naming the file and the dotted field), :func:`write_scenario` writes one
+with tomli-w (the ground station's replay writes its scenario with it), :func:`scenario_from_options` builds one
+from command-line options.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import tomllib
+import types
+import typing
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, fields, replace
-from typing import Any
+from dataclasses import asdict, dataclass, field, replace
+from typing import Annotated, Any, Literal, Union, get_args, get_origin
 
+import msgspec
 import numpy as np
+import tomli_w
+from msgspec import UNSET, Meta, UnsetType
 
 from sitl_mock.errors import ScenarioError
 from sitl_mock.geo import offset
@@ -195,208 +203,197 @@ class Scenario:
         return tuple(range(self.classes)) if vehicle.sensing is None else vehicle.sensing
 
 
+# ---------------------------------------------------------------------------------------------------- the schema
+# One msgspec Struct per table of the format above: types, bounds (msgspec.Meta), known keys. A key whose default
+# is the dataclass's is UNSET when absent. What no table says alone (class indices below ``classes``, sysids of
+# the scenario's vehicles, an end after its start) is checked by parse_scenario.
+
+Unset = UnsetType
+NonNegative = Annotated[float, Meta(ge=0.0)]
+Positive = Annotated[float, Meta(gt=0.0)]
+Probability = Annotated[float, Meta(ge=0.0, le=1.0)]
+
+
+class _Table(msgspec.Struct, forbid_unknown_fields=True, kw_only=True, frozen=True):
+    """A table of the scenario file: unknown keys are errors."""
+
+
+class HeadTable(_Table, kw_only=True, frozen=True):
+    classes: Annotated[int, Meta(ge=1, le=999)] | Unset = UNSET
+    dt: Annotated[float, Meta(gt=0.0, le=1.0)] | Unset = UNSET
+    seed: Annotated[int, Meta(ge=0, le=2**63 - 1)] | Unset = UNSET
+    flavor: Literal["px4", "ardupilot"] | Unset = UNSET
+
+
+class SensorsTable(_Table, kw_only=True, frozen=True):
+    noise_sigma: NonNegative | Unset = UNSET
+    dropout: Probability | Unset = UNSET
+    rate_hz: Annotated[float, Meta(gt=0.0, le=100.0)] | Unset = UNSET
+
+
+class VehicleKeys(_Table, kw_only=True, frozen=True):
+    """The keys of a vehicle that ``[vehicle_defaults]`` may set."""
+
+    speed: Positive | Unset = UNSET
+    climb_rate: Positive | Unset = UNSET
+    battery_wh: Positive | Unset = UNSET
+    energy_per_m: NonNegative | Unset = UNSET
+    energy_per_hover_s: NonNegative | Unset = UNSET
+    reserve: Annotated[float, Meta(ge=0.0, le=0.95)] | Unset = UNSET
+    sensing: list[int] | Unset = UNSET
+    sensing_range_m: Positive | Unset = UNSET
+    acceptance_radius_m: Positive | Unset = UNSET
+
+
+class HomeTable(_Table, kw_only=True, frozen=True):
+    lat: Annotated[float, Meta(ge=-90.0, le=90.0)]
+    lon: Annotated[float, Meta(ge=-180.0, le=180.0)]
+    alt: Annotated[float, Meta(ge=-500.0, le=9000.0)] = 0.0
+
+
+class VehicleTable(VehicleKeys, kw_only=True, frozen=True):
+    sysid: Annotated[int, Meta(ge=1, le=255)]
+    home: HomeTable
+
+
+class UnitTable(_Table, kw_only=True, frozen=True):
+    task_class: Annotated[int, Meta(ge=0, le=999)] = msgspec.field(name="class")
+    lat: Annotated[float, Meta(ge=-90.0, le=90.0)]
+    lon: Annotated[float, Meta(ge=-180.0, le=180.0)]
+    appear_s: NonNegative = 0.0
+    hold_s: NonNegative = 5.0
+    radius_m: Positive | Unset = UNSET
+
+
+class LinkTable(_Table, kw_only=True, frozen=True):
+    loss: Probability | Unset = UNSET
+    dup: Probability | Unset = UNSET
+    reorder: Probability | Unset = UNSET
+    delay_ms: Annotated[float, Meta(ge=0.0, le=60_000.0)] | Unset = UNSET
+
+
+class BlackoutTable(_Table, kw_only=True, frozen=True):
+    start_s: NonNegative = 0.0
+    end_s: NonNegative = math.inf
+    sysids: list[int] = msgspec.field(default_factory=list)
+
+
+class DeathTable(_Table, kw_only=True, frozen=True):
+    sysid: int
+    at_s: NonNegative = 0.0
+
+
+class SensorFailureTable(_Table, kw_only=True, frozen=True):
+    sysid: int
+    at_s: NonNegative = 0.0
+    task_class: Annotated[int, Meta(ge=0)] | Unset = msgspec.field(name="class", default=UNSET)
+    until_s: NonNegative = math.inf
+
+
+class FaultsTable(_Table, kw_only=True, frozen=True):
+    uplink: LinkTable = msgspec.field(default_factory=LinkTable)
+    downlink: LinkTable = msgspec.field(default_factory=LinkTable)
+    blackouts: list[BlackoutTable] = msgspec.field(default_factory=list)
+    deaths: list[DeathTable] = msgspec.field(default_factory=list)
+    sensor_failures: list[SensorFailureTable] = msgspec.field(default_factory=list)
+
+
+class ScenarioFile(_Table, kw_only=True, frozen=True):
+    """A whole scenario file."""
+
+    scenario: HeadTable = msgspec.field(default_factory=HeadTable)
+    sensors: SensorsTable = msgspec.field(default_factory=SensorsTable)
+    vehicle_defaults: VehicleKeys = msgspec.field(default_factory=VehicleKeys)
+    vehicles: list[VehicleTable] = msgspec.field(default_factory=list)
+    units: list[UnitTable] = msgspec.field(default_factory=list)
+    faults: FaultsTable = msgspec.field(default_factory=FaultsTable)
+
+
+_VEHICLE_KEYS = VehicleKeys.__struct_fields__
+
+
+def _given(table: msgspec.Struct) -> dict[str, Any]:
+    """The keys the file gives (not UNSET), by the dataclass's field names; tuples for arrays."""
+    return {name: tuple(value) if isinstance(value, list) else value
+            for name in table.__struct_fields__ if (value := getattr(table, name)) is not UNSET}
+
+
 # ---------------------------------------------------------------------------------------------------- reading
-
-
-class _Reader:
-    """Typed field access that raises ScenarioError naming the file and the dotted field."""
-
-    def __init__(self, path: str) -> None:
-        self.path = path
-
-    def fail(self, where: str, expected: str, got: object = None) -> ScenarioError:
-        return ScenarioError(self.path, where, expected, got)
-
-    def table(self, value: object, where: str, allowed: Sequence[str]) -> Mapping[str, Any]:
-        if not isinstance(value, Mapping):
-            raise self.fail(where, "a table", value)
-        for key in value:
-            if key not in allowed:
-                raise self.fail(f"{where}.{key}" if where else key, "one of the keys " + ", ".join(allowed), key)
-        return value
-
-    def number(
-        self, table: Mapping[str, Any], key: str, where: str, default: float, low: float = -math.inf,
-        high: float = math.inf, low_open: bool = False,
-    ) -> float:
-        value = table.get(key, default)
-        name = f"{where}.{key}" if where else key
-        if isinstance(value, bool) or not isinstance(value, int | float) or math.isnan(value):
-            raise self.fail(name, "a number", value)
-        value = float(value)
-        too_low = value <= low if low_open else value < low
-        if too_low or value > high:
-            bracket = "(" if low_open else "["
-            raise self.fail(name, f"a number in {bracket}{low}, {high}]", value)
-        return value
-
-    def integer(self, table: Mapping[str, Any], key: str, where: str, default: int | None, low: int, high: int) -> int:
-        name = f"{where}.{key}" if where else key
-        if key not in table and default is None:
-            raise self.fail(name, f"an integer in [{low}, {high}] (required)")
-        value = table.get(key, default)
-        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
-            raise self.fail(name, f"an integer in [{low}, {high}]", value)
-        return value
-
-    def array(self, table: Mapping[str, Any], key: str, where: str) -> list[Any]:
-        value = table.get(key, [])
-        if not isinstance(value, list):
-            raise self.fail(f"{where}.{key}" if where else key, "an array", value)
-        return value
-
-
-_VEHICLE_KEYS = tuple(f.name for f in fields(VehicleSpec)
-                      if f.name not in ("sysid", "home_lat", "home_lon", "home_alt"))
-
-
-def _vehicle_options(reader: _Reader, table: Mapping[str, Any], where: str, classes: int | None) -> dict[str, Any]:
-    """The performance keys of a vehicle (or of vehicle_defaults) that are present in ``table``."""
-    out: dict[str, Any] = {}
-    positive = {"speed", "climb_rate", "battery_wh", "acceptance_radius_m", "sensing_range_m"}
-    for key in ("speed", "climb_rate", "battery_wh", "energy_per_m", "energy_per_hover_s", "acceptance_radius_m",
-                "sensing_range_m"):
-        if key in table:
-            out[key] = reader.number(table, key, where, 0.0, low=0.0, low_open=key in positive)
-    if "reserve" in table:
-        out["reserve"] = reader.number(table, "reserve", where, 0.0, 0.0, 0.95)
-    if "sensing" in table:
-        items = reader.array(table, "sensing", where)
-        upper = (classes - 1) if classes is not None else 999
-        sensing = []
-        for i, value in enumerate(items):
-            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= upper:
-                raise reader.fail(f"{where}.sensing[{i}]", f"a task class index in [0, {upper}]", value)
-            sensing.append(value)
-        if len(set(sensing)) != len(sensing):
-            raise reader.fail(f"{where}.sensing", "distinct class indices", items)
-        out["sensing"] = tuple(sensing)
-    return out
-
-
-def _link_faults(reader: _Reader, value: object, where: str) -> LinkFaults:
-    table = reader.table(value, where, ("loss", "dup", "reorder", "delay_ms"))
-    return LinkFaults(
-        loss=reader.number(table, "loss", where, 0.0, 0.0, 1.0),
-        dup=reader.number(table, "dup", where, 0.0, 0.0, 1.0),
-        reorder=reader.number(table, "reorder", where, 0.0, 0.0, 1.0),
-        delay_ms=reader.number(table, "delay_ms", where, 0.0, 0.0, 60_000.0),
-    )
 
 
 def parse_scenario(document: Mapping[str, Any], path: str = "<scenario>") -> Scenario:
     """Build and check a :class:`Scenario` from a parsed TOML document; ``path`` names it in errors."""
-    reader = _Reader(path)
-    top = reader.table(document, "", ("scenario", "sensors", "vehicle_defaults", "vehicles", "units", "faults"))
-    head = reader.table(top.get("scenario", {}), "scenario", ("classes", "dt", "seed", "flavor"))
+    try:
+        file = msgspec.convert(document, ScenarioFile)
+    except msgspec.ValidationError as error:
+        raise _explain(error, document, path) from None
+
+    def fail(where: str, expected: str, got: object = None) -> ScenarioError:
+        return ScenarioError(path, where, expected, got)
+
+    head = _given(file.scenario)
     classes_given = "classes" in head
-    classes = reader.integer(head, "classes", "scenario", 1, 1, 999)
-    dt = reader.number(head, "dt", "scenario", 0.05, 0.0, 1.0, low_open=True)
-    seed = reader.integer(head, "seed", "scenario", 0, 0, 2**63 - 1)
-    flavor = head.get("flavor", "px4")
-    if flavor not in FLAVORS:
-        raise reader.fail("scenario.flavor", "one of " + ", ".join(FLAVORS), flavor)
-
-    raw_units = reader.array(top, "units", "")
-    units = []
-    for i, raw in enumerate(raw_units):
-        where = f"units[{i}]"
-        unit = reader.table(raw, where, ("class", "lat", "lon", "appear_s", "hold_s", "radius_m"))
-        upper = classes - 1 if classes_given else 999
-        task_class = reader.integer(unit, "class", where, None, 0, upper)
-        for key in ("lat", "lon"):
-            if key not in unit:
-                raise reader.fail(f"{where}.{key}", "a number (required)")
-        radius = unit.get("radius_m")
-        units.append(WorkUnit(
-            task_class=task_class,
-            lat=reader.number(unit, "lat", where, 0.0, -90.0, 90.0),
-            lon=reader.number(unit, "lon", where, 0.0, -180.0, 180.0),
-            appear_s=reader.number(unit, "appear_s", where, 0.0, 0.0),
-            hold_s=reader.number(unit, "hold_s", where, 5.0, 0.0),
-            radius_m=None if radius is None else reader.number(unit, "radius_m", where, 0.0, 0.0, low_open=True),
-        ))
+    upper = head["classes"] - 1 if classes_given else 999
+    for i, unit in enumerate(file.units):
+        if unit.task_class > upper:
+            raise fail(f"units[{i}].class", f"an integer in [0, {upper}]", unit.task_class)
+    units = tuple(WorkUnit(task_class=u.task_class, lat=u.lat, lon=u.lon, appear_s=u.appear_s, hold_s=u.hold_s,
+                           radius_m=None if isinstance(u.radius_m, UnsetType) else u.radius_m) for u in file.units)
     if not classes_given and units:
-        classes = max(1, 1 + max(u.task_class for u in units))
+        head["classes"] = max(1, 1 + max(u.task_class for u in units))
+    classes = head.get("classes", 1)
 
-    sensors_table = reader.table(top.get("sensors", {}), "sensors", ("noise_sigma", "dropout", "rate_hz"))
-    sensors = SensorSpec(
-        noise_sigma=reader.number(sensors_table, "noise_sigma", "sensors", 0.3, 0.0),
-        dropout=reader.number(sensors_table, "dropout", "sensors", 0.0, 0.0, 1.0),
-        rate_hz=reader.number(sensors_table, "rate_hz", "sensors", 1.0, 0.0, 100.0, low_open=True),
-    )
+    def sensing(table: VehicleKeys, where: str) -> None:
+        if isinstance(table.sensing, UnsetType):
+            return
+        for i, value in enumerate(table.sensing):
+            if not 0 <= value <= classes - 1:
+                raise fail(f"{where}.sensing[{i}]", f"a task class index in [0, {classes - 1}]", value)
+        if len(set(table.sensing)) != len(table.sensing):
+            raise fail(f"{where}.sensing", "distinct class indices", table.sensing)
 
-    defaults_table = reader.table(top.get("vehicle_defaults", {}), "vehicle_defaults", _VEHICLE_KEYS)
-    defaults = _vehicle_options(reader, defaults_table, "vehicle_defaults", classes)
-    raw_vehicles = reader.array(top, "vehicles", "")
-    if not raw_vehicles:
-        raise reader.fail("vehicles", "at least one [[vehicles]] table")
+    sensing(file.vehicle_defaults, "vehicle_defaults")
+    if not file.vehicles:
+        raise fail("vehicles", "at least one [[vehicles]] table")
     vehicles = []
     seen: set[int] = set()
-    for i, raw in enumerate(raw_vehicles):
-        where = f"vehicles[{i}]"
-        table = reader.table(raw, where, ("sysid", "home", *_VEHICLE_KEYS))
-        sysid = reader.integer(table, "sysid", where, None, 1, 255)
-        if sysid in seen:
-            raise reader.fail(f"{where}.sysid", "a system id not used by another vehicle", sysid)
-        seen.add(sysid)
-        if "home" not in table:
-            raise reader.fail(f"{where}.home", "a table {lat, lon, alt} (required)")
-        home = reader.table(table["home"], f"{where}.home", ("lat", "lon", "alt"))
-        for key in ("lat", "lon"):
-            if key not in home:
-                raise reader.fail(f"{where}.home.{key}", "a number (required)")
-        options = {**defaults, **_vehicle_options(reader, table, where, classes)}
-        vehicles.append(VehicleSpec(
-            sysid=sysid,
-            home_lat=reader.number(home, "lat", f"{where}.home", 0.0, -90.0, 90.0),
-            home_lon=reader.number(home, "lon", f"{where}.home", 0.0, -180.0, 180.0),
-            home_alt=reader.number(home, "alt", f"{where}.home", 0.0, -500.0, 9000.0),
-            **options,
-        ))
+    for i, v in enumerate(file.vehicles):
+        if v.sysid in seen:
+            raise fail(f"vehicles[{i}].sysid", "a system id not used by another vehicle", v.sysid)
+        seen.add(v.sysid)
+        sensing(v, f"vehicles[{i}]")
+        options = {**_given(file.vehicle_defaults), **{k: x for k, x in _given(v).items() if k in _VEHICLE_KEYS}}
+        vehicles.append(VehicleSpec(sysid=v.sysid, home_lat=v.home.lat, home_lon=v.home.lon, home_alt=v.home.alt,
+                                    **options))
 
-    faults_table = reader.table(
-        top.get("faults", {}), "faults", ("uplink", "downlink", "blackouts", "deaths", "sensor_failures")
-    )
+    def known(sysid: int, where: str) -> int:
+        if sysid not in seen:
+            raise fail(where, "the sysid of a vehicle of this scenario", sysid)
+        return sysid
+
+    f = file.faults
     blackouts = []
-    for i, raw in enumerate(reader.array(faults_table, "blackouts", "faults")):
+    for i, b in enumerate(f.blackouts):
         where = f"faults.blackouts[{i}]"
-        table = reader.table(raw, where, ("start_s", "end_s", "sysids"))
-        start = reader.number(table, "start_s", where, 0.0, 0.0)
-        end = reader.number(table, "end_s", where, math.inf, start)
-        sysids = tuple(_known_sysid(reader, v, f"{where}.sysids[{j}]", seen)
-                       for j, v in enumerate(reader.array(table, "sysids", where)))
-        blackouts.append(Blackout(start, end, sysids))
-    deaths = []
-    for i, raw in enumerate(reader.array(faults_table, "deaths", "faults")):
-        where = f"faults.deaths[{i}]"
-        table = reader.table(raw, where, ("sysid", "at_s"))
-        deaths.append(VehicleDeath(_known_sysid(reader, table.get("sysid"), f"{where}.sysid", seen),
-                                   reader.number(table, "at_s", where, 0.0, 0.0)))
+        if b.end_s < b.start_s:
+            raise fail(f"{where}.end_s", f"a number in [{b.start_s}, inf]", b.end_s)
+        sysids = tuple(known(s, f"{where}.sysids[{j}]") for j, s in enumerate(b.sysids))
+        blackouts.append(Blackout(b.start_s, b.end_s, sysids))
+    deaths = tuple(VehicleDeath(known(d.sysid, f"faults.deaths[{i}].sysid"), d.at_s) for i, d in enumerate(f.deaths))
     failures = []
-    for i, raw in enumerate(reader.array(faults_table, "sensor_failures", "faults")):
+    for i, sf in enumerate(f.sensor_failures):
         where = f"faults.sensor_failures[{i}]"
-        table = reader.table(raw, where, ("sysid", "at_s", "class", "until_s"))
-        at = reader.number(table, "at_s", where, 0.0, 0.0)
-        failures.append(SensorFailure(
-            sysid=_known_sysid(reader, table.get("sysid"), f"{where}.sysid", seen),
-            at_s=at,
-            task_class=None if "class" not in table else reader.integer(table, "class", where, None, 0, classes - 1),
-            until_s=reader.number(table, "until_s", where, math.inf, at),
-        ))
-    faults = Faults(
-        uplink=_link_faults(reader, faults_table.get("uplink", {}), "faults.uplink"),
-        downlink=_link_faults(reader, faults_table.get("downlink", {}), "faults.downlink"),
-        blackouts=tuple(blackouts), deaths=tuple(deaths), sensor_failures=tuple(failures),
-    )
-    return Scenario(vehicles=tuple(vehicles), units=tuple(units), classes=classes, dt=dt, seed=seed,
-                    flavor=flavor, sensors=sensors, faults=faults)
-
-
-def _known_sysid(reader: _Reader, value: object, where: str, known: set[int]) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value not in known:
-        raise reader.fail(where, "the sysid of a vehicle of this scenario", value)
-    return value
+        sysid = known(sf.sysid, f"{where}.sysid")
+        task_class = None if isinstance(sf.task_class, UnsetType) else sf.task_class
+        if task_class is not None and task_class > classes - 1:
+            raise fail(f"{where}.class", f"an integer in [0, {classes - 1}]", task_class)
+        if sf.until_s < sf.at_s:
+            raise fail(f"{where}.until_s", f"a number in [{sf.at_s}, inf]", sf.until_s)
+        failures.append(SensorFailure(sysid=sysid, at_s=sf.at_s, task_class=task_class, until_s=sf.until_s))
+    faults = Faults(uplink=LinkFaults(**_given(f.uplink)), downlink=LinkFaults(**_given(f.downlink)),
+                    blackouts=tuple(blackouts), deaths=deaths, sensor_failures=tuple(failures))
+    return Scenario(vehicles=tuple(vehicles), units=units, sensors=SensorSpec(**_given(file.sensors)), faults=faults,
+                    **head)
 
 
 def load_scenario(path: str) -> Scenario:
@@ -413,58 +410,128 @@ def load_scenario(path: str) -> Scenario:
     return parse_scenario(document, path)
 
 
+_LOCATION = re.compile(r"^(?P<message>.*?)(?: - at `\$(?P<at>[^`]*)`)?$", re.DOTALL)
+_STEP = re.compile(r"\.([^.\[]+)|\[(\d+)\]")
+_NAMED = re.compile(r"^Object (?P<what>contains unknown|missing required) field `(?P<key>[^`]*)`")
+
+
+def _explain(error: msgspec.ValidationError, document: Any, path: str) -> ScenarioError:
+    """msgspec's first problem (``Expected `float` > 0.0 - at `$.vehicles[0].speed```) as a ScenarioError:
+    the dotted field, what the schema expects there in words, the value the file has."""
+    match = _LOCATION.match(str(error))
+    message, at = (match.group("message"), match.group("at") or "") if match else (str(error), "")
+    kind: Any = ScenarioFile
+    value: Any = document
+    where = ""
+    for key, index in _STEP.findall(at):
+        kind = _strip(kind)[0]
+        if key:
+            kind = _field_types(kind).get(key, Any)
+            value = value.get(key) if isinstance(value, Mapping) else None
+            where = f"{where}.{key}" if where else key
+        else:
+            kind = (get_args(kind) or (Any,))[0]
+            value = value[int(index)] if isinstance(value, list) and int(index) < len(value) else None
+            where = f"{where}[{index}]"
+    named = _NAMED.match(message)
+    if named:
+        key = named.group("key")
+        fields = _field_types(_strip(kind)[0])
+        name = f"{where}.{key}" if where else key
+        if named.group("what") == "contains unknown":
+            return ScenarioError(path, name, "one of the keys " + ", ".join(fields), key)
+        return ScenarioError(path, name, f"{_words(fields.get(key, Any))} (required)")
+    if message.startswith("Expected") or message.startswith("Invalid enum value"):
+        return ScenarioError(path, where, _words(kind), value)
+    return ScenarioError(path, where, message[:1].lower() + message[1:], value)
+
+
+def _strip(kind: Any) -> tuple[Any, list[Meta]]:
+    """The type under ``Annotated`` and ``| UnsetType``, and its Meta."""
+    metas: list[Meta] = []
+    while True:
+        if get_origin(kind) is Annotated:
+            kind, *extra = get_args(kind)
+            metas += [m for m in extra if isinstance(m, Meta)]
+        elif get_origin(kind) in (Union, types.UnionType):
+            kind = next(m for m in get_args(kind) if m is not UnsetType)
+        else:
+            return kind, metas
+
+
+def _field_types(cls: Any) -> dict[str, Any]:
+    """A Struct's keys as the file spells them → their types."""
+    if not (isinstance(cls, type) and issubclass(cls, msgspec.Struct)):
+        return {}
+    hints = typing.get_type_hints(cls, include_extras=True)
+    return {encoded: hints[name] for name, encoded in zip(cls.__struct_fields__, cls.__struct_encode_fields__,
+                                                           strict=True)}
+
+
+def _words(kind: Any) -> str:
+    """``a number in (0.0, inf]``, ``an integer in [1, 255]``, ``a table {lat, lon, alt}``, ``one of px4, …``."""
+    base, metas = _strip(kind)
+    low = next((m.gt if m.gt is not None else m.ge for m in metas if m.gt is not None or m.ge is not None), None)
+    high = next((m.le for m in metas if m.le is not None), None)
+    if base is float:
+        bracket = "(" if any(m.gt is not None for m in metas) else "["
+        lowest, highest = float(-math.inf if low is None else low), float(math.inf if high is None else high)
+        return f"a number in {bracket}{lowest}, {highest}]"
+    if base is int:
+        return "an integer" if low is None else f"an integer in [{low}, {high}]"
+    if get_origin(base) is Literal:
+        return "one of " + ", ".join(map(str, get_args(base)))
+    if get_origin(base) is list:
+        return "an array"
+    if isinstance(base, type) and issubclass(base, msgspec.Struct):
+        return "a table {" + ", ".join(_field_types(base)) + "}"
+    return "a value"
+
+
 # ---------------------------------------------------------------------------------------------------- writing
 
 
-def _toml_value(value: object) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, tuple | list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(f"cannot write {value!r} as TOML")
+def _document(scenario: Scenario) -> dict[str, Any]:
+    """The scenario as TOML-ready data, in the format's keys (empty arrays of tables left out)."""
+    def plain(value: Any) -> Any:
+        return list(value) if isinstance(value, tuple) else value
+
+    vehicles = [
+        {"sysid": v.sysid, "home": {"lat": v.home_lat, "lon": v.home_lon, "alt": v.home_alt},
+         **{key: plain(value) for key in _VEHICLE_KEYS if (value := getattr(v, key)) is not None}}
+        for v in scenario.vehicles
+    ]
+    units = [
+        {"class": u.task_class, "lat": u.lat, "lon": u.lon, "appear_s": u.appear_s, "hold_s": u.hold_s,
+         **({} if u.radius_m is None else {"radius_m": u.radius_m})}
+        for u in scenario.units
+    ]
+    f = scenario.faults
+    faults: dict[str, Any] = {
+        "uplink": asdict(f.uplink),
+        "downlink": asdict(f.downlink),
+        "blackouts": [{"start_s": b.start_s, "end_s": b.end_s, "sysids": list(b.sysids)} for b in f.blackouts],
+        "deaths": [{"sysid": d.sysid, "at_s": d.at_s} for d in f.deaths],
+        "sensor_failures": [
+            {"sysid": s.sysid, "at_s": s.at_s, "until_s": s.until_s,
+             **({} if s.task_class is None else {"class": s.task_class})}
+            for s in f.sensor_failures
+        ],
+    }
+    document: dict[str, Any] = {
+        "scenario": {"classes": scenario.classes, "dt": scenario.dt, "seed": scenario.seed, "flavor": scenario.flavor},
+        "sensors": asdict(scenario.sensors),
+        "vehicles": vehicles,
+        "units": units,
+        "faults": {key: value for key, value in faults.items() if value != []},
+    }
+    return {key: value for key, value in document.items() if value != []}
 
 
 def format_scenario(scenario: Scenario) -> str:
-    """The scenario as TOML text that :func:`parse_scenario` reads back to an equal :class:`Scenario`."""
-    lines = ["# sitl_mock scenario (format: the docstring of sitl_mock.scenario)", "[scenario]",
-             f"classes = {scenario.classes}", f"dt = {scenario.dt!r}", f"seed = {scenario.seed}",
-             f"flavor = {_toml_value(scenario.flavor)}", "", "[sensors]"]
-    for f in fields(SensorSpec):
-        lines.append(f"{f.name} = {_toml_value(getattr(scenario.sensors, f.name))}")
-    for vehicle in scenario.vehicles:
-        lines += ["", "[[vehicles]]", f"sysid = {vehicle.sysid}",
-                  f"home = {{ lat = {vehicle.home_lat!r}, lon = {vehicle.home_lon!r}, alt = {vehicle.home_alt!r} }}"]
-        for key in _VEHICLE_KEYS:
-            value = getattr(vehicle, key)
-            if value is not None:
-                lines.append(f"{key} = {_toml_value(value)}")
-    for unit in scenario.units:
-        lines += ["", "[[units]]", f"class = {unit.task_class}", f"lat = {unit.lat!r}", f"lon = {unit.lon!r}",
-                  f"appear_s = {unit.appear_s!r}", f"hold_s = {unit.hold_s!r}"]
-        if unit.radius_m is not None:
-            lines.append(f"radius_m = {unit.radius_m!r}")
-    faults = scenario.faults
-    for name, link in (("uplink", faults.uplink), ("downlink", faults.downlink)):
-        lines += ["", f"[faults.{name}]"] + [f"{f.name} = {getattr(link, f.name)!r}" for f in fields(LinkFaults)]
-    for blackout in faults.blackouts:
-        lines += ["", "[[faults.blackouts]]", f"start_s = {_toml_value(blackout.start_s)}",
-                  f"end_s = {_toml_value(blackout.end_s)}", f"sysids = {_toml_value(blackout.sysids)}"]
-    for death in faults.deaths:
-        lines += ["", "[[faults.deaths]]", f"sysid = {death.sysid}", f"at_s = {death.at_s!r}"]
-    for failure in faults.sensor_failures:
-        lines += ["", "[[faults.sensor_failures]]", f"sysid = {failure.sysid}", f"at_s = {failure.at_s!r}",
-                  f"until_s = {_toml_value(failure.until_s)}"]
-        if failure.task_class is not None:
-            lines.append(f"class = {failure.task_class}")
-    return "\n".join(lines) + "\n"
+    """The scenario as TOML text (written by tomli-w) that :func:`parse_scenario` reads back to an equal
+    :class:`Scenario`."""
+    return "# sitl_mock scenario (format: the docstring of sitl_mock.scenario)\n" + tomli_w.dumps(_document(scenario))
 
 
 def write_scenario(scenario: Scenario, path: str) -> None:
