@@ -14,7 +14,17 @@ import pytest
 import sitl_mock
 from sitl_mock.errors import ScenarioError
 from sitl_mock.process import start_fleet
-from sitl_mock.scenario import format_scenario, load_scenario, parse_scenario, scenario_from_options
+from sitl_mock.scenario import (
+    Blackout,
+    Faults,
+    LinkFaults,
+    SensorFailure,
+    VehicleDeath,
+    format_scenario,
+    load_scenario,
+    parse_scenario,
+    scenario_from_options,
+)
 
 EXAMPLE = Path(__file__).resolve().parents[2] / "missions" / "scenarios" / "three_classes.toml"
 MINIMAL = """
@@ -32,6 +42,16 @@ def test_example_scenario_loads_and_round_trips_through_the_writer() -> None:
     assert scenario.vehicles[2].speed == 12.0 and scenario.vehicles[0].speed == 8.0
     assert scenario.faults.deaths[0].sysid == 4 and scenario.faults.sensor_failures[0].until_s == math.inf
     assert parse_scenario(tomllib.loads(format_scenario(scenario))) == scenario
+
+
+def test_the_writer_writes_what_a_toml_reader_reads_back_equal_with_every_fault_and_option() -> None:
+    faults = Faults(uplink=LinkFaults(loss=0.1, delay_ms=20.0), blackouts=(Blackout(1.0, math.inf, (2,)),),
+                    deaths=(VehicleDeath(1, 5.0),),
+                    sensor_failures=(SensorFailure(2, 1.0, None), SensorFailure(1, 2.0, 1, until_s=9.0)))
+    scenario = scenario_from_options(sysids=[1, 2], demand=[2, 1], seed=3, flavor="ardupilot", faults=faults)
+    text = format_scenario(scenario)
+    assert text.startswith("# sitl_mock scenario")
+    assert parse_scenario(tomllib.loads(text)) == scenario
 
 
 def test_defaults_fill_a_minimal_scenario() -> None:
@@ -53,6 +73,12 @@ def test_defaults_fill_a_minimal_scenario() -> None:
     (MINIMAL + "[[faults.deaths]]\nsysid = 9\nat_s = 1.0\n", "faults.deaths[0].sysid", "sysid of a vehicle"),
     ("[scenario]\nflavor = \"apm\"\n" + MINIMAL, "scenario.flavor", "px4, ardupilot"),
     ("", "vehicles", "at least one"),
+    (MINIMAL + "[[faults.sensor_failures]]\nsysid = 3\nbogus = 1\n", "faults.sensor_failures[0].bogus",
+     "one of the keys sysid, at_s, class, until_s"),
+    ("[[vehicles]]\nsysid = 1\nhome = { lat = 1.0 }\n", "vehicles[0].home.lon",
+     "a number in [-180.0, 180.0] (required)"),
+    (MINIMAL + "[[faults.blackouts]]\nstart_s = 5.0\nend_s = 4.0\n", "faults.blackouts[0].end_s", "[5.0, inf]"),
+    (MINIMAL + "sensing = [1]\n", "vehicles[0].sensing[0]", "a task class index in [0, 0]"),
 ])
 def test_bad_fields_raise_one_error_naming_the_field(text: str, field: str, expected: str) -> None:
     with pytest.raises(ScenarioError) as error:

@@ -109,6 +109,8 @@ def test_a_mistake_is_one_error_naming_the_study_field(text: str, field: str, ex
         (HEAD.replace('["demo"]', '["demo", "demo"]'), "missions[1]"),
         (HEAD.replace("[1, 2]", "[1, 1]"), "seeds"),
         (HEAD.replace("[1, 2]", '{ first = 3 }'), "seeds.count"),
+        (HEAD.replace("[1, 2]", "[]"), "seeds"),
+        (HEAD.replace('["demo"]', '[""]'), "missions[0]"),
         (HEAD.replace('name = "t"\n', ""), "name"),
     ],
 )
