@@ -1,14 +1,17 @@
 """Flat-earth geometry around a point: good to centimetres over the few kilometres a mock fleet flies.
 
 Angles in degrees, distances in metres; north/east offsets are a local tangent plane at the reference point.
+``sitl_mock`` keeps its own geodesy (it never imports ``swarm_alloc``: the two ends are written independently)
+but uses the same Earth radius as the ground station's geodesy (``swarm_alloc.mission.geodesy.EARTH_RADIUS_M``),
+so that a position the station computes and one the fleet flies agree.
 """
 
 from __future__ import annotations
 
 import math
 
-#: mean Earth radius, m
-EARTH_RADIUS_M = 6_371_000.0
+#: mean Earth radius, m (IUGG R1: the value of swarm_alloc.mission.geodesy.EARTH_RADIUS_M)
+EARTH_RADIUS_M = 6_371_008.8
 
 
 def offset(lat: float, lon: float, north_m: float, east_m: float) -> tuple[float, float]:
