@@ -1,7 +1,7 @@
 """Parameter overrides on a mission file: dotted field paths (``learning.options.particles``,
 ``fleet.drones[2].battery_wh``) set in the mission's TOML data, giving a new mission text.
 
-The result is validated by the mission parser itself (:func:`swarm_alloc.mission.model.parse_mission`), so an
+The result is validated by the mission parser itself (:func:`swarm_alloc.mission.parse_mission`), so an
 override can only produce a mission the station accepts; a typo in a field name is refused like a typo in the
 mission file (unknown keys are errors there).
 """
