@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from swarm_alloc.learning.scores import rounds_to
+
 ESTIMATOR_NAMES = ("seed", "bayes")
 SIZES = ((2, 3), (3, 4), (5, 10))
 CHECKPOINTS = (25, 100, 250)
@@ -123,15 +125,6 @@ def run_case(case: Case) -> dict[str, Any]:
         "good": sum(r.rating is True for r in records),
         "lost": sum(r.rating is None for r in records),
     }
-
-
-def rounds_to(curve: np.ndarray, level: float, start: int = 0) -> int | None:
-    """The first round (1-based, > start) from which the curve stays ≥ level to its end; None if it never does."""
-    below = np.flatnonzero(curve[start:] < level)
-    if below.size == 0:
-        return start + 1
-    first_ok = start + int(below[-1]) + 1
-    return first_ok + 1 if first_ok < curve.size else None
 
 
 def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -85,14 +85,14 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                 )
                 for _ in range(5):
                     await driver.advance(1.0)
-                    station._look()
-                await station._start_cycle("start")
+                    station.look()
+                await station.replan("start")
                 wall: list[float] = []
                 units: list[int] = []
                 uploads: list[int] = []
                 for _ in range(cycles):
                     await driver.advance(gap)  # one request: the fleet flies the whole gap
-                    station._look()
+                    station.look()
                     started = time.perf_counter()
                     record = await station.replan("bench")
                     wall.append(time.perf_counter() - started)

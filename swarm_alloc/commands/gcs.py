@@ -41,5 +41,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from swarm_alloc.station.session import run_gcs
+    from swarm_alloc.web.options import console_of
 
-    return run_gcs(args)
+    operator, console = console_of(args, lambda line: print(line, flush=True))
+    return run_gcs(args, operator=operator, console=console)

@@ -30,13 +30,10 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from swarm_alloc.station.replay import print_summary, run_replay
+    from swarm_alloc.web.options import console_of
 
-    operator = None
-    if args.operator == "web":
-        from swarm_alloc.web.options import web_operator
-
-        operator = web_operator(args, lambda line: print(line, flush=True))
+    operator, console = console_of(args, lambda line: print(line, flush=True))
     result = run_replay(args.mission, seed=args.seed, out_dir=Path(args.out), duration=args.duration,
-                        progress=not args.no_progress, operator=operator)
+                        progress=not args.no_progress, operator=operator, console=console)
     print_summary(result)
     return 0

@@ -94,3 +94,12 @@ class HeldOut:
             regret += gap / abs(best) if best != 0 else 0.0
         count = len(self.cases)
         return Scores(hits / count, regret / count, angle_between(reduced_vector(c_hat), self._true_reduced))
+
+
+def rounds_to(curve: np.ndarray, level: float, start: int = 0) -> int | None:
+    """The first round (1-based, > start) from which the curve stays ≥ level to its end; None if it never does."""
+    below = np.flatnonzero(curve[start:] < level)
+    if below.size == 0:
+        return start + 1
+    first_ok = start + int(below[-1]) + 1
+    return first_ok + 1 if first_ok < curve.size else None

@@ -19,6 +19,7 @@ moves when the station says so, every random stream is seeded, and wall-clock fi
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 import math
 import time
@@ -31,7 +32,7 @@ import numpy as np
 
 from swarm_alloc.errors import InputFileError
 from swarm_alloc.station.operators import SimOperator
-from swarm_alloc.station.session import open_session, resolve_mission, simulated_operator
+from swarm_alloc.station.session import Console, open_session, resolve_mission, simulated_operator
 from swarm_alloc.station.store import Store
 
 
@@ -57,6 +58,7 @@ def run_replay(
     settings: Any | None = None,
     log: Callable[[str], None] | None = None,
     operator: Any | None = None,
+    console: Console | None = None,
 ) -> ReplayResult:
     """Replay the mission (a path or a built-in name) with ``seed`` into ``out_dir``; see the module docstring."""
     mission = resolve_mission(mission_ref)
@@ -67,7 +69,9 @@ def run_replay(
     for stale in ("station.db", "station.db-wal", "station.db-shm", "session.tlog", "fleet-summary.json"):
         (out_dir / stale).unlink(missing_ok=True)
     started = time.perf_counter()
-    run = asyncio.run(_replay(mission, seed, out_dir, duration, progress, settings, log, operator=operator))
+    run = asyncio.run(
+        _replay(mission, seed, out_dir, duration, progress, settings, log, operator=operator, console=console)
+    )
     wall = time.perf_counter() - started
     report = build_report(mission, seed, run, wall)
     from swarm_alloc.station.report import write_report
@@ -99,6 +103,7 @@ async def _replay(
     settings: Any | None,
     log: Callable[[str], None] | None,
     operator: Any | None = None,
+    console: Console | None = None,
 ) -> _Run:
     from link import GroundLink
     from sitl_mock.process import start_fleet
@@ -128,9 +133,7 @@ async def _replay(
                         on_step=advance, log=log,
                     )
                     loop_started = time.perf_counter()
-                    from swarm_alloc.web import serving
-
-                    async with serving(operator, station):  # the browser console, with --operator web
+                    async with console(station) if console is not None else contextlib.nullcontext():
                         records = await station.run()
                     loop_wall = time.perf_counter() - loop_started
                 mission_files = _export_missions(station, out_dir / "missions")
@@ -159,7 +162,8 @@ async def _meet_fleet(link: Any, mission: Any) -> Any:
     ``_MEET_S``). Vehicles never heard count as lost from the start.
     """
     from link import LinkError
-    from swarm_alloc.station.shell import LockstepDriver, StationError
+    from swarm_alloc.errors import StationError
+    from swarm_alloc.station.clock import LockstepDriver
 
     sysids = [d.sysid for d in mission.drones]
     found = await asyncio.gather(*(link.wait_vehicle(s, timeout=3.0) for s in sysids), return_exceptions=True)

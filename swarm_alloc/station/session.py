@@ -6,14 +6,20 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import hashlib
 import sys
+from collections.abc import Callable
+from contextlib import AbstractAsyncContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from swarm_alloc.errors import InputFileError
-from swarm_alloc.station.store import Store, StoreError
+from swarm_alloc.errors import InputFileError, StoreError
+from swarm_alloc.station.store import Store
+
+#: what the composition root enters around a station's run, given the station (the browser console)
+Console = Callable[[Any], AbstractAsyncContextManager[None]]
 
 
 @dataclass
@@ -115,19 +121,22 @@ def parse_sign_key(text: str | None) -> bytes | None:
     return key
 
 
-def run_gcs(args: argparse.Namespace) -> int:
-    """``swarm-alloc gcs``: run the station against the fleet at ``--connect`` until the mission's duration."""
+def run_gcs(args: argparse.Namespace, *, operator: Any | None = None, console: Console | None = None) -> int:
+    """``swarm-alloc gcs``: run the station against the fleet at ``--connect`` until the mission's duration.
+
+    ``operator``: who rates (default: ``--operator`` sim or cli); ``console``: entered around the station's run
+    with the station (the composition root passes the browser console's here)."""
     mission = resolve_mission(args.mission)
     seed = mission.seed if args.seed is None else int(args.seed)
     sign_key = parse_sign_key(args.sign_key)
     from link import LinkError
-    from swarm_alloc.station.shell import StationError
+    from swarm_alloc.errors import StationError
 
     with Store.open(Path(args.db)) as store:
         if args.resume and store.latest_session() is None:
             raise StoreError(store.path, "--resume: there is no session in this database to resume")
         try:
-            return asyncio.run(_gcs(args, mission, seed, sign_key, store))
+            return asyncio.run(_gcs(args, mission, seed, sign_key, store, operator, console))
         except LinkError as error:
             raise StationError(f"{args.connect}: {error}") from None
 
@@ -136,20 +145,21 @@ def _say(line: str) -> None:
     print(line, flush=True)
 
 
-async def _gcs(args: argparse.Namespace, mission: Any, seed: int, sign_key: bytes | None, store: Store) -> int:
+async def _gcs(
+    args: argparse.Namespace, mission: Any, seed: int, sign_key: bytes | None, store: Store, operator: Any | None,
+    console: Console | None,
+) -> int:
     from link import GroundLink
+    from swarm_alloc.station.clock import RealTimeDriver
     from swarm_alloc.station.operators import CliOperator, SimOperator
-    from swarm_alloc.station.shell import RealTimeDriver, Station
+    from swarm_alloc.station.shell import Station
 
     truth = None
-    operator: Any
-    if args.operator == "sim":
+    if operator is not None:
+        pass
+    elif args.operator == "sim":
         model, truth = simulated_operator(mission, seed)
         operator = SimOperator(model)
-    elif args.operator == "web":
-        from swarm_alloc.web.options import web_operator
-
-        operator = web_operator(args, _say)
     else:
         operator = CliOperator()
     async with GroundLink(args.connect, sign_key=sign_key, tlog=args.tlog) as link:
@@ -170,9 +180,7 @@ async def _gcs(args: argparse.Namespace, mission: Any, seed: int, sign_key: byte
             store=session.store, session_id=session.session_id, seed=seed, truth=truth,
             first_cycle=session.first_cycle, duration_s=args.duration, log=_say,
         )
-        from swarm_alloc.web import serving
-
-        async with serving(operator, station):  # the browser console, with --operator web
+        async with console(station) if console is not None else contextlib.nullcontext():
             records = await station.run()
     good = sum(r.rating == "good" for r in records)
     bad = sum(r.rating == "bad" for r in records)

@@ -31,6 +31,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from swarm_alloc.errors import StationError
 from swarm_alloc.learning.scores import HeldOut, held_out_situations
 from swarm_alloc.mission import Mission, WorkUnit, work_units
 from swarm_alloc.planning.decision import (
@@ -44,34 +45,14 @@ from swarm_alloc.planning.decision import (
 )
 from swarm_alloc.planning.routes import DroneMission, MissionPlan
 from swarm_alloc.planning.situation import SituationBuilder, snapshot_of_homes
-from swarm_alloc.station.clock import (
-    MAV_CMD_ADVANCE,
-    LockstepDriver,
-    LockstepError,
-    RealTimeDriver,
-    StationError,
-    TimeDriver,
-)
+from swarm_alloc.station.clock import TimeDriver
 from swarm_alloc.station.flight import FleetLink, Flight, UploadOutcome, build_missions
 from swarm_alloc.station.operators import Operator
 from swarm_alloc.station.tracking import DroneTrack, FleetTracker
 from swarm_alloc.tp import solve_transport
 from swarm_alloc.tp.optimality import angle_between
 
-__all__ = [
-    "MAV_CMD_ADVANCE",
-    "CycleRecord",
-    "DroneTrack",
-    "LockstepDriver",
-    "LockstepError",
-    "RealTimeDriver",
-    "Station",
-    "StationError",
-    "StationSettings",
-    "StationSnapshot",
-    "TimeDriver",
-    "UploadOutcome",
-]
+__all__ = ["CycleRecord", "Station", "StationSettings", "StationSnapshot"]
 
 
 @dataclass
@@ -276,7 +257,7 @@ class Station:
         """End the running cycle (its review is put to the operator) and plan a new one now; returns the new
         cycle's record (its uploads acknowledged and missions started). For callers that drive the station
         themselves."""
-        self._look()
+        self.look()
         await self._finish_cycle()
         await self._start_cycle(trigger)
         if self._current is None:  # pragma: no cover - _start_cycle always sets it
@@ -298,19 +279,19 @@ class Station:
         """Take telemetry in for ``warmup_s`` before the first plan (counted from now: building the station may
         have taken a while of a real fleet's time), longer while some class has never been read."""
         start = self.driver.now()
-        self._look()
+        self.look()
         end = min(self.duration_s, start + self.settings.warmup_s)
         patience = min(self.duration_s, start + 4 * self.settings.warmup_s)
         while self.driver.now() < end - 1e-9 or (self._unread_classes() and self.driver.now() < patience):
             await self.driver.advance(self.settings.step_s)
-            self._look()
+            self.look()
             self.on_step(self.driver.now())
 
     def _step(self) -> str | None:
         """One look at the fleet and the trigger rule's verdict."""
         if self._asking is not None and self._asking.done() and not self._asking.cancelled():
             self._asking.result()  # an operator that failed ends the run with its error
-        fired = self._look()
+        fired = self.look()
         self.on_step(self.driver.now())
         current = self._current
         done = np.zeros((self.m, self.n), np.int64) if current is None else current.done
@@ -323,7 +304,7 @@ class Station:
 
     # -- looking at the fleet ----------------------------------------------------------------------------
 
-    def _look(self) -> frozenset[str]:
+    def look(self) -> frozenset[str]:
         """Take in what the fleet reported since the last look; returns the trigger events that fired."""
         now = self.driver.now()
         look = self.fleet.look(self.flight.telemetry, now)

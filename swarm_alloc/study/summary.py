@@ -68,7 +68,7 @@ def config_rows(
             drift = drift_cycle(tasks[0].mission_text) if tasks else None
             recovered = None
             if drift is not None and curves and mean.size > drift:
-                from swarm_alloc.bench.learning import rounds_to
+                from swarm_alloc.learning.scores import rounds_to
 
                 reached = rounds_to(np.where(np.isnan(mean), -np.inf, mean), 0.95, start=drift)
                 recovered = None if reached is None else reached - drift

@@ -71,10 +71,10 @@ def cycle_rows(study: Study, task: TaskSpec, report: Mapping[str, Any]) -> list[
 
 def cycles_to(values: Sequence[float | None], level: float = 0.95) -> int | None:
     """The first cycle (1-based) from which ``values`` stay ≥ ``level`` to the end; None if never
-    (:func:`swarm_alloc.bench.learning.rounds_to` on the cycle axis; a missing value counts as below)."""
+    (:func:`swarm_alloc.learning.scores.rounds_to` on the cycle axis; a missing value counts as below)."""
     import numpy as np
 
-    from swarm_alloc.bench.learning import rounds_to
+    from swarm_alloc.learning.scores import rounds_to
 
     if not values:
         return None

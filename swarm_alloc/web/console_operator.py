@@ -76,7 +76,7 @@ class PendingReview:
     """The review the console is asking about and the future its answer resolves."""
 
     review: PlanReview
-    answer: asyncio.Future[Answer | None]
+    answer: asyncio.Future[Answer]
 
     @property
     def cycle(self) -> int:
@@ -100,6 +100,7 @@ class WebOperator:
     """
 
     name = "web"
+    interactive = True
 
     def __init__(
         self,
@@ -144,15 +145,15 @@ class WebOperator:
 
     async def stop(self) -> None:
         if self.pending is not None and not self.pending.answer.done():
-            self.pending.answer.set_result(None)
+            self.pending.answer.set_result("lost")
         if self.server is not None:
             await self.server.stop()
 
     # -- the Operator interface --------------------------------------------------------------------------
 
-    async def rate(self, review: PlanReview) -> Answer | None:
-        """Ask every open console about ``review``; the first answer counts. None if the timeout ran out."""
-        future: asyncio.Future[Answer | None] = asyncio.get_running_loop().create_future()
+    async def rate(self, review: PlanReview) -> Answer:
+        """Ask every open console about ``review``; the first answer counts; "lost" if the timeout ran out."""
+        future: asyncio.Future[Answer] = asyncio.get_running_loop().create_future()
         self.pending = PendingReview(review, future)
         self._notify()
         self.say(f"cycle {review.cycle}: waiting for your rating in the console")
@@ -163,7 +164,7 @@ class WebOperator:
                 return await asyncio.wait_for(asyncio.shield(future), self.rating_timeout_s)
             except TimeoutError:
                 self._note("rating_timed_out", {"cycle": review.cycle, "after_s": self.rating_timeout_s})
-                return None
+                return "lost"
         finally:
             self.pending = None
             self._notify()

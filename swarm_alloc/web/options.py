@@ -39,3 +39,18 @@ def web_operator(args: argparse.Namespace, say: Callable[[str], None]) -> Any:
     if host not in ("127.0.0.1", "localhost", "::1"):
         say(f"warning: the console listens on {host}, reachable from other machines (the token still guards it)")
     return WebOperator(host=host, port=port, rating_timeout_s=timeout, say=say)
+
+
+def console_of(args: argparse.Namespace, say: Callable[[str], None]) -> tuple[Any | None, Any | None]:
+    """(operator, console) for ``--operator web``: the web operator and the context that serves the browser
+    console around the station's run; (None, None) for any other operator (the station picks its own)."""
+    if getattr(args, "operator", None) != "web":
+        return None, None
+    from swarm_alloc.web import serving
+
+    operator = web_operator(args, say)
+
+    def console(station: Any) -> Any:
+        return serving(operator, station)
+
+    return operator, console

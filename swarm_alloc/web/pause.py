@@ -15,12 +15,14 @@ import asyncio
 from dataclasses import dataclass, field
 from typing import Any
 
+from pymavlink.dialects.v20 import ardupilotmega as _dialect
+
 #: MAV_CMD_DO_PAUSE_CONTINUE (param1: 0 = pause/hold, 1 = continue)
-MAV_CMD_DO_PAUSE_CONTINUE = 193
+MAV_CMD_DO_PAUSE_CONTINUE = _dialect.MAV_CMD_DO_PAUSE_CONTINUE
 #: MAV_CMD_NAV_LOITER_UNLIM (hold position; the fall-back pause)
-MAV_CMD_NAV_LOITER_UNLIM = 17
+MAV_CMD_NAV_LOITER_UNLIM = _dialect.MAV_CMD_NAV_LOITER_UNLIM
 #: MAV_CMD_MISSION_START (param1 first item, 0 = the current one; the fall-back continue)
-MAV_CMD_MISSION_START = 300
+MAV_CMD_MISSION_START = _dialect.MAV_CMD_MISSION_START
 
 
 class PausableDriver:

@@ -1,7 +1,7 @@
 """What the console shows, as JSON-ready values built from the station, its link and the mission file.
 
-The map is drawn in local metres around the mission's origin (east, north): an equirectangular projection,
-exact to well under a metre over the few kilometres a swarm mission spans, and needing no map tiles.
+The map is drawn in local metres around the mission's origin (east, north), by the mission's one geodesy
+(:func:`swarm_alloc.mission.local_m`), needing no map tiles.
 :func:`mission_layout` is sent once per page load; :class:`ConsoleView` builds the live snapshot (every push)
 and keeps the console's own event list (the station's events plus upload retries and signing rejects it
 derives from the cycle records and the link's counters).
@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 
 from swarm_alloc.errors import SwarmAllocError
+from swarm_alloc.mission import local_m
+from swarm_alloc.station.shell import CycleRecord, StationSnapshot
 
-#: metres per degree of latitude (mean, WGS-84)
-M_PER_DEG_LAT = 111_132.0
 #: how many recent points of each drone's flown track the map draws
 TRAIL_POINTS = 120
 #: how many events and ratings a snapshot carries at most
@@ -27,9 +27,8 @@ EVENTS_KEPT = 200
 
 
 def project(origin: Any, lat: float, lon: float) -> tuple[float, float]:
-    """(east, north) in m of (lat, lon) degrees relative to ``origin`` (a GeoPoint)."""
-    north = (lat - origin.lat) * M_PER_DEG_LAT
-    east = (lon - origin.lon) * M_PER_DEG_LAT * math.cos(math.radians(origin.lat))
+    """(east, north) in m of (lat, lon) degrees relative to ``origin`` (a GeoPoint), to the centimetre."""
+    east, north = local_m(origin.lat, origin.lon, lat, lon)
     return round(east, 2), round(north, 2)
 
 
@@ -148,13 +147,12 @@ class ConsoleView:
         except (KeyError, AttributeError):
             return None
 
-    def drones(self, now: float) -> list[dict[str, Any]]:
+    def drones(self, s: StationSnapshot) -> list[dict[str, Any]]:
         """Each drone as the link sees it now (the station looks at the fleet only between its own steps)."""
-        station = self.station
         link_now = self.link_clock()
         out = []
-        for drone in station.mission.drones:
-            track = station.tracks[drone.sysid]
+        for drone in self.station.mission.drones:
+            track = s.tracks[drone.sysid]
             view = self._telemetry(drone.sysid)
             east = north = alt = None
             if view is not None and view.lat_deg is not None and view.lon_deg is not None:
@@ -172,7 +170,7 @@ class ConsoleView:
             else:
                 age = max(0.0, link_now - float(view.last_heartbeat))
                 state = "lost" if track.lost or not view.connected else "ok"
-            mission = station.last_missions.get(drone.sysid)
+            mission = s.last_missions.get(drone.sysid)
             route: list[tuple[float, float]] = []
             if mission is not None and track.seq_units:
                 points = [mission.start, *(u.position for u in mission.units), mission.home]
@@ -198,33 +196,31 @@ class ConsoleView:
             })
         return out
 
-    def units(self, now: float) -> list[dict[str, Any]]:
-        station = self.station
+    def units(self, s: StationSnapshot) -> list[dict[str, Any]]:
         out = []
-        for unit in station.units.values():
-            if unit.appear_s > now + 1e-9:
+        for unit in s.units.values():
+            if unit.appear_s > s.t + 1e-9:
                 continue
             east, north = project(self.origin, unit.position.lat, unit.position.lon)
             out.append({"uid": unit.uid, "class": unit.class_index, "east": east, "north": north,
-                        "done_by": station.done_by.get(unit.uid)})
+                        "done_by": s.done_by.get(unit.uid)})
         return out
 
-    def demand(self) -> dict[str, Any]:
-        series = self.station.series
+    def demand(self, s: StationSnapshot) -> dict[str, Any]:
+        series = s.series
         if not series:
             return {"t": None, "raw": [None] * self.station.m, "smoothed": [None] * self.station.m}
         t, raw, smoothed = series[-1]
         return {"t": round(float(t), 2), "raw": [_finite(v) for v in raw], "smoothed": [_finite(v) for v in smoothed]}
 
-    def plan(self) -> dict[str, Any] | None:
+    def plan(self, s: StationSnapshot) -> dict[str, Any] | None:
         """The plan flying now: situation {a, b}, flows X, units done, predicted and observed effect."""
-        station = self.station
-        record = getattr(station, "_current", None)
+        record = s.current
         if record is None:
             return None
         flows = np.asarray(record.flows, dtype=np.int64)
-        done = np.asarray(getattr(station, "_done", np.zeros_like(flows)), dtype=np.int64)
-        estimate = np.asarray(station.estimator.matrix(), dtype=float)
+        done = np.asarray(s.current_done if s.current_done is not None else np.zeros_like(flows), dtype=np.int64)
+        estimate = np.asarray(self.station.estimator.matrix(), dtype=float)
         return {
             "cycle": record.cycle,
             "t_start": round(record.t_start, 2),
@@ -243,10 +239,11 @@ class ConsoleView:
             "lost": list(record.lost),
         }
 
-    def ratings(self) -> list[dict[str, Any]]:
-        """The ratings of the sessions this one resumed (from the store), then this session's."""
+    def ratings(self, s: StationSnapshot) -> list[dict[str, Any]]:
+        """The ratings of the sessions this one resumed (from the store), then this session's (``answer`` None:
+        still asked)."""
         out = list(self._earlier[-EVENTS_KEPT:])
-        for record in self.station.records[-EVENTS_KEPT:]:
+        for record in s.records[-EVENTS_KEPT:]:
             out.append({
                 "cycle": record.cycle,
                 "t": None if record.t_end is None else round(record.t_end, 2),
@@ -257,14 +254,14 @@ class ConsoleView:
             })
         return out
 
-    def estimator(self) -> dict[str, Any]:
+    def estimator(self, s: StationSnapshot) -> dict[str, Any]:
         """:func:`estimator_summary` plus how far (degrees) the estimate moved at each of the last ratings."""
         estimator = self.station.estimator
         out = estimator_summary(estimator)
         direction = getattr(estimator, "direction", None)
         if callable(direction):
             current = np.asarray(direction(), dtype=float)
-            count = len(self.station.records)
+            count = len(s.records)
             if not self._directions or self._directions[-1][0] != count:
                 self._directions.append((count, current))
                 del self._directions[:-50]
@@ -276,12 +273,12 @@ class ConsoleView:
         out["matrix"] = np.round(np.asarray(estimator.matrix(), dtype=float), 3).tolist()
         return out
 
-    def _collect_events(self, now: float) -> None:
-        station = self.station
-        for event in station.events[self._station_events_seen:]:
+    def _collect_events(self, s: StationSnapshot) -> None:
+        now = s.t
+        for event in s.events[self._station_events_seen:]:
             self.add_event(event["t"], event["kind"], event.get("sysid"), dict(event.get("detail", {})))
-        self._station_events_seen = len(station.events)
-        records: Sequence[Any] = [*station.records[-3:], getattr(station, "_current", None)]
+        self._station_events_seen = len(s.events)
+        records: Sequence[CycleRecord | None] = [*s.records[-3:], s.current]
         for record in records:
             if record is None or record.cycle in self._retries_seen or not record.uploads:
                 continue
@@ -305,17 +302,18 @@ class ConsoleView:
                 self._bad_packets = counters.bad_packets
 
     def snapshot(self) -> dict[str, Any]:
-        """Everything live, JSON-ready."""
-        now = float(self.station.driver.now())
-        self._collect_events(now)
+        """Everything live, JSON-ready, from the station's published snapshot."""
+        s = self.station.snapshot()
+        self._collect_events(s)
         return {
-            "t": round(now, 2),
-            "cycle": self.station.cycle_index,
-            "drones": self.drones(now),
-            "units": self.units(now),
-            "demand": self.demand(),
-            "plan": self.plan(),
-            "ratings": self.ratings(),
-            "estimator": self.estimator(),
+            "t": round(s.t, 2),
+            "cycle": s.cycle,
+            "drones": self.drones(s),
+            "units": self.units(s),
+            "demand": self.demand(s),
+            "plan": self.plan(s),
+            "ratings": self.ratings(s),
+            "asked": list(s.pending),
+            "estimator": self.estimator(s),
             "events": self.events[-EVENTS_KEPT:],
         }

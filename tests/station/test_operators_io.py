@@ -61,5 +61,5 @@ class _Model:
 async def test_sim_operator_maps_true_false_none_to_good_bad_lost() -> None:
     model = _Model([True, False, None])
     operator = SimOperator(model)
-    assert [await operator.rate(_review()) for _ in range(3)] == ["good", "bad", None]
+    assert [await operator.rate(_review()) for _ in range(3)] == ["good", "bad", "lost"]
     np.testing.assert_array_equal(model.seen[0], _review().flows)

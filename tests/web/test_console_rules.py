@@ -179,7 +179,7 @@ async def test_a_rating_not_given_in_time_is_lost() -> None:
 
     said: list[str] = []
     operator = WebOperator(rating_timeout_s=0.05, say=said.append)
-    assert await asyncio.wait_for(operator.rate(SHOWN), 5.0) is None
+    assert await asyncio.wait_for(operator.rate(SHOWN), 5.0) == "lost"
     assert operator.pending is None
     assert said == [f"cycle {SHOWN.cycle}: waiting for your rating in the console"]
 
