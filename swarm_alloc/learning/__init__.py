@@ -7,7 +7,6 @@
     protocol             DESIGN §5's benchmark situations, truths and priors
     scores               held-out coincidence, regret and angle
     audit                the supervisor's check of an operator's ratings
-    adaptive_loop        the benchmark's rounds, driving the same decision core as the station
 
-Imports: ``tp`` and ``mission``; never ``planning``'s I/O shell, ``station``, ``link`` or ``sitl_mock``.
+Imports: ``tp`` and ``mission`` only (the rounds that drive the decision core live in ``planning``, above).
 """

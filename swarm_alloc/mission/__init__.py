@@ -7,10 +7,9 @@
     decode            TOML → a schema, every problem one InputFileError (mission and study files)
     parser            mission files read and cross-checked; built-in missions found by name
     export            the drones' missions as QGC WPL 110 and QGroundControl ``.plan`` files
-    scenario_export   the simulated fleet's scenario file written from a mission (truth, faults)
 
 Everybody imports these names from ``swarm_alloc.mission``. Imports nothing of the rest of ``swarm_alloc`` but
-``errors`` (and, to name the known estimators, ``learning.estimators`` when a file is parsed).
+``errors`` (the estimator names a file may give are the schema's own; a test keeps them equal to the registry).
 """
 
 from swarm_alloc.mission.export import to_qgc_plan, to_qgc_wpl, write_mission_files

@@ -39,8 +39,8 @@ def test_replay_with_the_web_operator_learns_and_reports_its_answers(tmp_path: P
             try:
                 with urllib.request.urlopen(f"{base}/api/state?token={token}", timeout=10) as response:
                     state = json.loads(response.read())
-            except (urllib.error.URLError, ConnectionError):
-                time.sleep(0.2)  # the replay is ending: the console has closed
+            except (urllib.error.URLError, ConnectionError, TimeoutError):
+                time.sleep(0.2)  # the replay is ending: the console has closed (or closes under this request)
                 continue
             review = state["review"]
             if review is not None and review["cycle"] not in answers:
