@@ -1,20 +1,26 @@
 """link: the ground station's MAVLink layer (the only package that imports pymavlink on the station side).
 
 ``GroundLink`` is the whole station-side API: transports from a URL, telemetry per vehicle, an event stream,
-mission upload/download/clear, commands, signing and tlog recording. The mission-transfer protocol lives in
-``link.mission_transfer`` as state machines with no I/O; ``link.codec`` wraps pymavlink's generated dialect.
+mission upload/download/clear, commands, signing and tlog recording, with all its time and timers on one
+``Clock`` (``link.clock``). The mission-transfer protocol lives in ``link.mission_transfer`` as state machines
+with no I/O; ``link.codec`` wraps pymavlink's generated dialect. Everything link raises on purpose is a
+``LinkError`` (the tree is drawn in ``link.errors``).
 """
 
-from link.clock import Clock, FakeClock, MonotonicClock
+from link.clock import Clock, FakeClock, MonotonicClock, Timer
 from link.codec import CodecStats, MavCodec, mavlink
 from link.errors import (
     CommandRejected,
+    InvalidCommand,
     InvalidMission,
+    InvalidSetting,
+    LinkClosed,
     LinkError,
     LinkTimeout,
     LocalProtocolError,
     MissionRejected,
     RemoteProtocolError,
+    TimeWentBack,
     TransferCancelled,
     TransportError,
     UnknownVehicle,
@@ -50,7 +56,10 @@ __all__ = [
     "EventsDropped",
     "FakeClock",
     "GroundLink",
+    "InvalidCommand",
     "InvalidMission",
+    "InvalidSetting",
+    "LinkClosed",
     "LinkError",
     "LinkTimeout",
     "LocalProtocolError",
@@ -65,6 +74,8 @@ __all__ = [
     "NamedValue",
     "RemoteProtocolError",
     "StatusText",
+    "TimeWentBack",
+    "Timer",
     "TlogWriter",
     "TransferCancelled",
     "TransportError",

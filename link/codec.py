@@ -15,6 +15,8 @@ from typing import Any
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from link.errors import InvalidSetting
+
 __all__ = ["CodecStats", "MavCodec", "Message", "mavlink", "signing_timestamp"]
 
 #: A decoded MAVLink message (an instance of one of the dialect's generated ``MAVLink_*_message`` classes).
@@ -62,16 +64,16 @@ class MavCodec:
     def __init__(
         self,
         system_id: int = 255,
-        component_id: int = 190,
+        component_id: int = mavlink.MAV_COMP_ID_MISSIONPLANNER,
         *,
         sign_key: bytes | None = None,
         link_id: int = 0,
         wall_time: Callable[[], float] = time.time,
     ) -> None:
         if not 1 <= system_id <= 255:
-            raise ValueError(f"system_id must be in 1..255, got {system_id}")
+            raise InvalidSetting("system_id", "1..255", system_id)
         if not 0 <= component_id <= 255:
-            raise ValueError(f"component_id must be in 0..255, got {component_id}")
+            raise InvalidSetting("component_id", "0..255", component_id)
         self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._mav.robust_parsing = True
         self._wall_time = wall_time
@@ -85,7 +87,7 @@ class MavCodec:
         self._unknown = 0
         if sign_key is not None:
             if len(sign_key) != 32:
-                raise ValueError(f"a MAVLink 2 signing key has 32 bytes, got {len(sign_key)}")
+                raise InvalidSetting("sign_key length", "32 bytes (a MAVLink 2 signing key)", len(sign_key))
             signing = self._mav.signing
             signing.secret_key = bytes(sign_key)
             signing.sign_outgoing = True
@@ -167,6 +169,7 @@ class MavCodec:
 
 
 _EXTENSION_U32 = struct.Struct("<I")
+_HEADER_LEN = mavlink.HEADER_LEN_V2
 
 
 def extension_u32(message: Message, offset: int) -> int:
@@ -175,11 +178,11 @@ def extension_u32(message: Message, offset: int) -> int:
     pymavlink 2.4.50 lacks the newer ``opaque_id`` / ``mission_id`` extensions; MAVLink 2 trims trailing zero
     bytes, so a short payload reads as zeros, as the specification says.
     """
-    buf = getattr(message, "_msgbuf", None)
-    if buf is None or len(buf) < 10 or buf[0] != mavlink.PROTOCOL_MARKER_V2:
+    buf = message.get_msgbuf()
+    if len(buf) < _HEADER_LEN or buf[0] != mavlink.PROTOCOL_MARKER_V2:
         return 0
     payload_len = buf[1]
-    payload = bytes(buf[10 : 10 + payload_len]) + bytes(offset + 4)
+    payload = bytes(buf[_HEADER_LEN : _HEADER_LEN + payload_len]) + bytes(offset + 4)
     value: int = _EXTENSION_U32.unpack_from(payload, offset)[0]
     return value
 

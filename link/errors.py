@@ -1,17 +1,22 @@
 """Errors raised by link.
 
     LinkError                       base of everything link raises on purpose
+    ├── InvalidSetting              a GroundLink or MavCodec argument is out of range (also a ValueError)
+    ├── TimeWentBack                a FakeClock was asked to move backwards (also a ValueError)
     ├── LinkTimeout                 the peer stayed silent through every retry (also a TimeoutError)
+    ├── LinkClosed                  the link was closed while something waited on it
     ├── MissionRejected             the vehicle answered a mission transfer with a MISSION_ACK error
     ├── CommandRejected             the vehicle answered a COMMAND_LONG with a refusing COMMAND_ACK
     ├── TransferCancelled           a mission transfer was cancelled locally
     ├── UnknownVehicle              no vehicle with that system id has been heard (also a KeyError)
     ├── TransportError              a transport URL is malformed or its endpoint cannot be opened
     ├── LocalProtocolError          we were asked to do something the protocol forbids
-    │   └── InvalidMission          a mission fails validation before its first packet (also a ValueError)
+    │   ├── InvalidMission          a mission fails validation before its first packet (also a ValueError)
+    │   └── InvalidCommand          a COMMAND_LONG that cannot be built, e.g. > 7 params (also a ValueError)
     └── RemoteProtocolError         the peer did something the protocol forbids (e.g. ACK before all items)
 
-Every message is built from the exception's fields, which stay readable as attributes.
+The errors that are also ``ValueError`` are the caller's bad arguments: ``except ValueError`` still catches
+them. Every message is built from the exception's fields, which stay readable as attributes.
 """
 
 from __future__ import annotations
@@ -19,6 +24,26 @@ from __future__ import annotations
 
 class LinkError(Exception):
     """Base class of the errors link raises on purpose."""
+
+
+class InvalidSetting(LinkError, ValueError):
+    """Setting ``name`` of a ``GroundLink`` or ``MavCodec`` is out of range: ``expected`` says what it takes,
+    ``got`` is what it was given (for a signing key, its length: the key itself is never put in a message)."""
+
+    def __init__(self, name: str, expected: str, got: object) -> None:
+        self.name = name
+        self.expected = expected
+        self.got = got
+        super().__init__(f"{name}: expected {expected}, got {got!r}")
+
+
+class TimeWentBack(LinkError, ValueError):
+    """A ``FakeClock`` at ``now`` was asked to move to the earlier time ``requested`` (s)."""
+
+    def __init__(self, now: float, requested: float) -> None:
+        self.now = now
+        self.requested = requested
+        super().__init__(f"a clock cannot go back: from {now!r} s to {requested!r} s")
 
 
 class LinkTimeout(LinkError, TimeoutError):
@@ -32,6 +57,16 @@ class LinkTimeout(LinkError, TimeoutError):
         who = "" if sysid is None else f" from system {sysid}"
         waited = "" if waited_s is None else f", {waited_s:.2f} s"
         super().__init__(f"no answer{who} to {what} after {attempts} attempt(s){waited}")
+
+
+class LinkClosed(LinkError):
+    """The link was closed while ``what`` (e.g. waiting for a HEARTBEAT) was under way for system ``sysid``."""
+
+    def __init__(self, what: str, sysid: int | None = None) -> None:
+        self.what = what
+        self.sysid = sysid
+        who = "" if sysid is None else f" (system {sysid})"
+        super().__init__(f"the link was closed while {what}{who}")
 
 
 class MissionRejected(LinkError):
@@ -110,6 +145,15 @@ class InvalidMission(LocalProtocolError, ValueError):
         where = "mission" if index is None else f"mission item {index}"
         tail = "" if got is None else f", got {got!r}"
         super().__init__(f"{where}: {field}: expected {expected}{tail}")
+
+
+class InvalidCommand(LocalProtocolError, ValueError):
+    """COMMAND_LONG ``command`` cannot be built as asked; ``reason`` says why (e.g. more than 7 params)."""
+
+    def __init__(self, command: int, reason: str) -> None:
+        super().__init__(f"command {command}: {reason}")
+        self.command = command
+        self.reason = reason
 
 
 class RemoteProtocolError(LinkError):

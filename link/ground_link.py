@@ -6,6 +6,10 @@ mission and command replies go to the transfer that waits for them, the rest upd
 Mission transfers and commands are the no-I/O state machines of ``link.mission_transfer``; this module is
 their one asyncio driver (a timer per transfer at its deadline, messages fed as they arrive). Transfers to
 different vehicles run concurrently; one vehicle has at most one mission transfer at a time.
+
+Every time the link reads or waits for is on its ``Clock`` (``link.clock``): the 1 Hz heartbeat, the liveness
+tick, transfer deadlines and ``wait_vehicle``'s timeout are the clock's timers, so a ``FakeClock`` drives them
+all in a test without waiting.
 """
 
 from __future__ import annotations
@@ -21,9 +25,11 @@ from dataclasses import replace
 from types import TracebackType
 from typing import BinaryIO, Protocol
 
-from link.clock import Clock, MonotonicClock
+from link.clock import Clock, MonotonicClock, Timer
 from link.codec import CodecStats, MavCodec, Message, mavlink, mode_command_params
 from link.errors import (
+    InvalidSetting,
+    LinkClosed,
     LinkError,
     LinkTimeout,
     LocalProtocolError,
@@ -44,7 +50,7 @@ from link.events import (
     VehicleFound,
     VehicleLost,
 )
-from link.mission import MissionItem, items_equivalent
+from link.mission import MissionItem, MissionType, items_equivalent
 from link.mission_transfer import (
     CommandTransfer,
     MissionClear,
@@ -78,6 +84,11 @@ _MISSION_CURRENT = mavlink.MAVLINK_MSG_ID_MISSION_CURRENT
 _STATUSTEXT = mavlink.MAVLINK_MSG_ID_STATUSTEXT
 _GCS_TYPE = mavlink.MAV_TYPE_GCS
 _NO_AUTOPILOT = mavlink.MAV_AUTOPILOT_INVALID
+#: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces arming/disarming past the safety checks (the dialect's
+#: description of the command gives the value; it has no constant for it)
+_FORCE_ARM_DISARM = 21196
+#: a transfer's timer never fires sooner than this after it was armed, s (no busy loop on a past deadline)
+_MIN_TIMER_S = 0.005
 
 
 class _Machine(Protocol):
@@ -96,20 +107,24 @@ class _Machine(Protocol):
 
 
 class _Driver:
-    """Runs one state machine: sends what it asks, wakes it at its deadline, resolves ``future`` when done."""
+    """Runs one state machine: sends what it asks (``send(sysid, message)``), wakes it at its deadline on
+    ``clock``, resolves ``future`` when done. Its owner, ``GroundLink``, hands it those two."""
 
-    def __init__(self, link: GroundLink, machine: _Machine, sysid: int) -> None:
-        self.link = link
+    def __init__(
+        self, machine: _Machine, sysid: int, clock: Clock, send: Callable[[int, Message], None]
+    ) -> None:
         self.machine = machine
         self.sysid = sysid
-        self.loop = asyncio.get_running_loop()
-        self.future: asyncio.Future[None] = self.loop.create_future()
-        self._timer: asyncio.TimerHandle | None = None
+        self.clock = clock
+        self._send = send
+        self.future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._timer: Timer | None = None
         self._deadline: float | None = None
 
     def apply(self, step: Step) -> None:
+        send, sysid = self._send, self.sysid
         for message in step.send:
-            self.link._send_to(self.sysid, message)
+            send(sysid, message)
         if self.machine.done:
             self.stop()
             if not self.future.done():
@@ -124,19 +139,19 @@ class _Driver:
             if self._timer is not None:
                 self._timer.cancel()
             self._deadline = deadline
-            self._timer = self.loop.call_later(max(deadline - self.link._clock.now(), 0.005), self._on_timer)
+            self._timer = self.clock.call_at(max(deadline, self.clock.now() + _MIN_TIMER_S), self._on_timer)
 
     def _on_timer(self) -> None:
         self._timer = None
         self._deadline = None
-        self.apply(self.machine.poll(self.link._clock.now()))
+        self.apply(self.machine.poll(self.clock.now()))
 
     def feed(self, message: Message, now: float) -> None:
         self.apply(self.machine.handle(message, now))
 
     def cancel(self) -> None:
         if not self.machine.done:
-            self.apply(self.machine.cancel(self.link._clock.now()))
+            self.apply(self.machine.cancel(self.clock.now()))
 
     def fail(self, error: LinkError) -> None:
         self.stop()
@@ -149,57 +164,73 @@ class _Driver:
             self._timer = None
 
 
+class _Subscription:
+    """The link's end of one subscriber's queue: ``GroundLink`` puts events in, its ``EventStream`` takes them.
+
+    Holds at most ``maxlen`` events; beyond that the oldest go and ``dropped`` counts them.
+    """
+
+    __slots__ = ("closed", "dropped", "events", "maxlen", "wakeup")
+
+    def __init__(self, maxlen: int) -> None:
+        self.events: collections.deque[Event] = collections.deque()
+        self.maxlen = maxlen
+        self.dropped = 0
+        self.wakeup = asyncio.Event()
+        self.closed = False
+
+    def put(self, event: Event) -> None:
+        events = self.events
+        if len(events) >= self.maxlen:
+            events.popleft()
+            self.dropped += 1
+        events.append(event)
+        self.wakeup.set()
+
+    def end(self) -> None:
+        """No more events: the stream ends once its queue is empty."""
+        self.closed = True
+        self.wakeup.set()
+
+
 class EventStream:
     """An async iterator over the link's events from the moment it was made; ends when the link closes.
 
     A subscriber that falls more than ``maxlen`` events behind loses the oldest ones and gets one
-    ``EventsDropped`` saying how many.
+    ``EventsDropped`` saying how many. Made by ``GroundLink.events()``.
     """
 
-    def __init__(self, link: GroundLink, maxlen: int) -> None:
-        self._link = link
-        self._queue: collections.deque[Event] = collections.deque()
-        self._maxlen = maxlen
-        self._dropped = 0
-        self._wakeup = asyncio.Event()
-        self._closed = False
-
-    def _put(self, event: Event) -> None:
-        if len(self._queue) >= self._maxlen:
-            self._queue.popleft()
-            self._dropped += 1
-        self._queue.append(event)
-        self._wakeup.set()
-
-    def _end(self) -> None:
-        self._closed = True
-        self._wakeup.set()
+    def __init__(self, subscription: _Subscription, clock: Clock, unsubscribe: Callable[[], None]) -> None:
+        self._subscription = subscription
+        self._clock = clock
+        self._unsubscribe = unsubscribe
 
     def __aiter__(self) -> EventStream:
         return self
 
     async def __anext__(self) -> Event:
+        sub = self._subscription
         while True:
-            if self._dropped:
-                count, self._dropped = self._dropped, 0
-                return EventsDropped(0, self._link._clock.now(), count)
-            if self._queue:
-                return self._queue.popleft()
-            if self._closed:
+            if sub.dropped:
+                count, sub.dropped = sub.dropped, 0
+                return EventsDropped(0, self._clock.now(), count)
+            if sub.events:
+                return sub.events.popleft()
+            if sub.closed:
                 raise StopAsyncIteration
-            self._wakeup.clear()
-            await self._wakeup.wait()
+            sub.wakeup.clear()
+            await sub.wakeup.wait()
 
     def pending(self) -> list[Event]:
         """Take every event already queued, without waiting."""
-        events = list(self._queue)
-        self._queue.clear()
+        events = list(self._subscription.events)
+        self._subscription.events.clear()
         return events
 
     def close(self) -> None:
         """Unsubscribe."""
-        self._link._streams.discard(self)
-        self._end()
+        self._unsubscribe()
+        self._subscription.end()
 
     def __enter__(self) -> EventStream:
         return self
@@ -212,10 +243,11 @@ class GroundLink:
     """The ground station's MAVLink link to a swarm; use as ``async with GroundLink("udpin:0.0.0.0:14550") as gl``.
 
     ``url``: a transport URL (``link.transports``). ``sign_key``: 32 bytes to sign everything sent and reject
-    unsigned, wrongly signed and replayed packets (counted in ``stats()``). ``clock``: monotonic seconds (the
-    state machines' and liveness time). ``tlog``: a path or binary file to record all traffic to.
-    ``system_id``/``component_id``: our identity (255/190, a ground station). ``heartbeat_period_s``: our
-    HEARTBEAT period. ``lost_after_s``: silence after which a vehicle is reported lost.
+    unsigned, wrongly signed and replayed packets (counted in ``stats()``). ``clock``: monotonic seconds and
+    timers (the state machines', liveness and heartbeat time; ``MonotonicClock`` by default). ``tlog``: a path
+    or binary file to record all traffic to. ``system_id``/``component_id``: our identity (255/190, a ground
+    station). ``heartbeat_period_s``: our HEARTBEAT period. ``lost_after_s``: silence after which a vehicle is
+    reported lost. A bad setting raises ``InvalidSetting``.
     """
 
     def __init__(
@@ -232,8 +264,10 @@ class GroundLink:
         wall_time: Callable[[], float] = time.time,
         event_queue_size: int = 10_000,
     ) -> None:
-        if heartbeat_period_s <= 0 or lost_after_s <= 0:
-            raise ValueError("heartbeat_period_s and lost_after_s must be positive")
+        if not heartbeat_period_s > 0:
+            raise InvalidSetting("heartbeat_period_s", "a positive number of seconds", heartbeat_period_s)
+        if not lost_after_s > 0:
+            raise InvalidSetting("lost_after_s", "a positive number of seconds", lost_after_s)
         self.url = url
         self._clock: Clock = clock if clock is not None else MonotonicClock()
         self._codec = MavCodec(system_id, component_id, sign_key=sign_key, wall_time=wall_time)
@@ -255,8 +289,10 @@ class GroundLink:
         self._commands: dict[tuple[int, int], _Driver] = {}
         self._waiters: dict[int, list[asyncio.Future[None]]] = {}
         self._uploaded: dict[tuple[int, int], tuple[tuple[MissionItem, ...], int]] = {}
-        self._streams: set[EventStream] = set()
-        self._tasks: list[asyncio.Task[None]] = []
+        self._subscriptions: set[_Subscription] = set()
+        self._tick_s = min(0.1, heartbeat_period_s / 4)
+        self._heartbeat_timer: Timer | None = None
+        self._liveness_timer: Timer | None = None
         self._heartbeat_message = mavlink.MAVLink_heartbeat_message(
             _GCS_TYPE, _NO_AUTOPILOT, 0, 0, mavlink.MAV_STATE_ACTIVE, 3
         )
@@ -283,9 +319,8 @@ class GroundLink:
         if self._tlog_target is not None:
             self._tlog = TlogWriter(self._tlog_target, wall_time=self._wall_time)
         self._transport = await open_transport(self.url, self)
-        self._tasks.append(asyncio.create_task(self._housekeeping(), name="groundlink-housekeeping"))
-        if self._transport.peers():
-            self._send_heartbeat()
+        self._on_heartbeat_timer()  # our first HEARTBEAT at once; the next ones every heartbeat_period_s
+        self._liveness_timer = self._clock.call_at(self._clock.now() + self._tick_s, self._on_liveness_timer)
 
     async def close(self) -> None:
         """Cancel running transfers (telling the vehicles), stop, close the transport, flush the tlog."""
@@ -295,23 +330,27 @@ class GroundLink:
         for driver in [*self._active.values(), *self._commands.values()]:
             driver.cancel()
             driver.fail(TransferCancelled(driver.sysid, "transfer (link closed)"))
-        for task in self._tasks:
-            task.cancel()
-        for task in self._tasks:
-            with contextlib.suppress(asyncio.CancelledError):
-                await task
-        for waiters in self._waiters.values():
+        for timer in (self._heartbeat_timer, self._liveness_timer):
+            if timer is not None:
+                timer.cancel()
+        self._heartbeat_timer = self._liveness_timer = None
+        for sysid, waiters in self._waiters.items():
             for future in waiters:
                 if not future.done():
-                    future.set_exception(LinkError("the link was closed while waiting for a vehicle"))
-        for stream in list(self._streams):
-            stream._end()
+                    future.set_exception(LinkClosed("waiting for its HEARTBEAT", sysid))
+        for subscription in list(self._subscriptions):
+            subscription.end()
         if self._transport is not None:
             self._transport.close()
         if self._tlog is not None:
             self._tlog.close()
 
     # ------------------------------------------------------------------ what we know
+
+    @property
+    def clock(self) -> Clock:
+        """The link's clock: the time of ``last_heartbeat``, of events, and of every timer of the link."""
+        return self._clock
 
     @property
     def local_port(self) -> int | None:
@@ -340,24 +379,30 @@ class GroundLink:
 
     def events(self) -> EventStream:
         """Subscribe to the event stream (``async for event in link.events(): …``)."""
-        stream = EventStream(self, self._event_queue_size)
-        self._streams.add(stream)
+        subscription = _Subscription(self._event_queue_size)
+        self._subscriptions.add(subscription)
         if self._closed:
-            stream._end()
-        return stream
+            subscription.end()
+        return EventStream(subscription, self._clock, lambda: self._subscriptions.discard(subscription))
 
     async def wait_vehicle(self, sysid: int, timeout: float = 10.0) -> VehicleTelemetry:
-        """Wait until vehicle ``sysid`` is connected (its HEARTBEAT heard); ``LinkTimeout`` after ``timeout`` s."""
+        """Wait until vehicle ``sysid`` is connected (its HEARTBEAT heard); ``LinkTimeout`` after ``timeout`` s
+        of the link's clock; ``LinkClosed`` if the link closes first."""
         state = self._states.get(sysid)
         if state is not None and state.connected:
             return state.snapshot()
         future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+
+        def expire() -> None:
+            if not future.done():
+                future.set_exception(LinkTimeout("a HEARTBEAT", sysid, 1, timeout))
+
         self._waiters.setdefault(sysid, []).append(future)
+        timer = self._clock.call_at(self._clock.now() + timeout, expire)
         try:
-            await asyncio.wait_for(future, timeout)
-        except TimeoutError:
-            raise LinkTimeout("a HEARTBEAT", sysid, 1, timeout) from None
+            await future
         finally:
+            timer.cancel()
             with contextlib.suppress(ValueError):
                 self._waiters.get(sysid, []).remove(future)
         return self._states[sysid].snapshot()
@@ -368,7 +413,7 @@ class GroundLink:
         self,
         sysid: int,
         items: Sequence[MissionItem],
-        mission_type: int = 0,
+        mission_type: int = MissionType.MISSION,
         *,
         verify: bool = False,
         skip_unchanged: bool = True,
@@ -400,19 +445,19 @@ class GroundLink:
         if result is None:  # pragma: no cover - a finished machine without error has a result
             raise RemoteProtocolError("upload finished without a result", sysid)
         self._uploaded[(sysid, mission_type)] = (items, result.opaque_id)
-        if mission_type == 0 and result.opaque_id:
+        if mission_type == MissionType.MISSION and result.opaque_id:
             state.mission_opaque_id = result.opaque_id  # what the vehicle's next MISSION_CURRENT will say
-        if mission_type == 0:
+        if mission_type == MissionType.MISSION:
             state.items_reached.clear()
         if verify:
             downloaded = await self.download_mission(sysid, mission_type)
             # ArduPilot keeps home in item 0 of the mission and returns that instead of what was uploaded
-            home_first = mission_type == 0 and state.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+            home_first = mission_type == MissionType.MISSION and state.autopilot == mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
             _check_same(sysid, items, downloaded, 1 if home_first else 0)
             result = replace(result, verified=True)
         return result
 
-    async def download_mission(self, sysid: int, mission_type: int = 0) -> list[MissionItem]:
+    async def download_mission(self, sysid: int, mission_type: int = MissionType.MISSION) -> list[MissionItem]:
         """Download vehicle ``sysid``'s mission of ``mission_type`` (items as the vehicle returns them)."""
         state = self._state(sysid)
         machine = MissionDownload(
@@ -425,8 +470,8 @@ class GroundLink:
         await self._run_transfer(sysid, machine)
         return [] if machine.result is None else list(machine.result.items)
 
-    async def clear_mission(self, sysid: int, mission_type: int = 0) -> None:
-        """Clear vehicle ``sysid``'s mission of ``mission_type`` (255: all types)."""
+    async def clear_mission(self, sysid: int, mission_type: int = MissionType.MISSION) -> None:
+        """Clear vehicle ``sysid``'s mission of ``mission_type`` (``MissionType.ALL``: all types)."""
         state = self._state(sysid)
         machine = MissionClear(
             own_system=self.system_id,
@@ -465,7 +510,7 @@ class GroundLink:
             target_system=sysid,
             target_component=state.component if component is None else component,
         )
-        driver = _Driver(self, machine, sysid)
+        driver = _Driver(machine, sysid, self._clock, self._send_to)
         self._commands[key] = driver
         try:
             await self._drive(driver)
@@ -477,12 +522,12 @@ class GroundLink:
         await self.command(sysid, mavlink.MAV_CMD_MISSION_START, first_item, last_item)
 
     async def arm(self, sysid: int, *, force: bool = False) -> None:
-        """MAV_CMD_COMPONENT_ARM_DISARM (arm); ``force`` bypasses pre-arm checks (21196)."""
-        await self.command(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, 21196 if force else 0)
+        """MAV_CMD_COMPONENT_ARM_DISARM (arm); ``force`` bypasses pre-arm checks (param2 21196)."""
+        await self.command(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1, _FORCE_ARM_DISARM if force else 0)
 
     async def disarm(self, sysid: int, *, force: bool = False) -> None:
         """MAV_CMD_COMPONENT_ARM_DISARM (disarm)."""
-        await self.command(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196 if force else 0)
+        await self.command(sysid, mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0, _FORCE_ARM_DISARM if force else 0)
 
     async def set_mode(self, sysid: int, mode: str) -> None:
         """Switch flight mode by name (ArduPilot ``"GUIDED"``, ``"AUTO"``…; PX4 ``"MISSION"``, ``"LOITER"``…)
@@ -528,7 +573,7 @@ class GroundLink:
         async with lock:
             if self._closed:
                 raise TransferCancelled(sysid, "transfer (link closed)")
-            driver = _Driver(self, machine, sysid)
+            driver = _Driver(machine, sysid, self._clock, self._send_to)
             self._active[sysid] = driver
             try:
                 await self._drive(driver)
@@ -568,26 +613,26 @@ class GroundLink:
         self._send_raw(self._codec.encode(self._heartbeat_message), address)
 
     def _emit(self, event: Event) -> None:
-        for stream in self._streams:
-            stream._put(event)
+        for subscription in self._subscriptions:
+            subscription.put(event)
 
-    async def _housekeeping(self) -> None:
-        """1 Hz (``heartbeat_period_s``) ground-station HEARTBEAT; liveness of every vehicle; tlog flush."""
-        next_heartbeat = self._clock.now()
-        tick = min(0.1, self.heartbeat_period_s / 4)
-        while True:
-            now = self._clock.now()
-            if now >= next_heartbeat:
-                next_heartbeat = now + self.heartbeat_period_s
-                self._codec.tick_signing_clock()
-                self._send_heartbeat()
-                if self._tlog is not None:
-                    self._tlog.flush()
-            self.check_liveness(now)
-            await asyncio.sleep(tick)
+    def _on_heartbeat_timer(self) -> None:
+        """Every ``heartbeat_period_s`` (1 Hz): our HEARTBEAT to every peer; the signing clock moves; tlog flush."""
+        now = self._clock.now()
+        self._heartbeat_timer = self._clock.call_at(now + self.heartbeat_period_s, self._on_heartbeat_timer)
+        self._codec.tick_signing_clock()
+        self._send_heartbeat()
+        if self._tlog is not None:
+            self._tlog.flush()
+
+    def _on_liveness_timer(self) -> None:
+        """Every 0.1 s (a quarter of a shorter heartbeat period): ``check_liveness``."""
+        now = self._clock.now()
+        self._liveness_timer = self._clock.call_at(now + self._tick_s, self._on_liveness_timer)
+        self.check_liveness(now)
 
     def check_liveness(self, now: float | None = None) -> None:
-        """Report vehicles silent for ``lost_after_s`` as lost (runs by itself every 0.1 s)."""
+        """Report vehicles silent for ``lost_after_s`` as lost (runs by itself every 0.1 s of the link's clock)."""
         now = self._clock.now() if now is None else now
         for sysid, state in self._states.items():
             if state.connected and now - state.last_heartbeat >= self.lost_after_s:
@@ -640,7 +685,7 @@ class GroundLink:
     def _dispatch(self, message: Message, address: Address | None, now: float) -> None:
         if self._tlog is not None:
             self._tlog.write(message.get_msgbuf())
-        header = message._header
+        header = message.get_header()
         msg_id = header.msgId
         sysid = header.srcSystem
         if msg_id == _HEARTBEAT:
@@ -659,7 +704,7 @@ class GroundLink:
             if command_driver is not None:
                 command_driver.feed(message, now)
             return
-        state.ingest(message, now)
+        state.ingest(message, now, msg_id)
         if msg_id == _ITEM_REACHED:
             if not state.items_reached or state.items_reached[-1] != message.seq:
                 state.item_reached(message.seq)

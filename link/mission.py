@@ -24,10 +24,10 @@ __all__ = [
 class MissionType:
     """MAV_MISSION_TYPE values."""
 
-    MISSION = 0
-    FENCE = 1
-    RALLY = 2
-    ALL = 255
+    MISSION: int = mavlink.MAV_MISSION_TYPE_MISSION
+    FENCE: int = mavlink.MAV_MISSION_TYPE_FENCE
+    RALLY: int = mavlink.MAV_MISSION_TYPE_RALLY
+    ALL: int = mavlink.MAV_MISSION_TYPE_ALL
 
 
 #: frame (INT variant) → its float-coordinate variant; ArduPilot sends downloads in the latter

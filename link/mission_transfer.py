@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from link.codec import Message, extension_u32, mavlink
 from link.errors import (
     CommandRejected,
+    InvalidCommand,
     LinkError,
     LinkTimeout,
     MissionRejected,
@@ -166,7 +167,7 @@ class _Peer:
 
     def accepts(self, message: Message) -> bool:
         """From the vehicle's (system, component) and addressed to us or broadcast."""
-        header = message._header
+        header = message.get_header()
         if header.srcSystem != self.target_system:
             return False
         if self.target_component and header.srcComponent != self.target_component:
@@ -302,7 +303,7 @@ class MissionUpload(_Machine):
         """Feed one message (any message: what is not ours is ignored)."""
         if self.done or self.state is State.IDLE:
             return Step((), self.deadline)
-        msg_id = message._header.msgId
+        msg_id = message.get_msgId()
         if msg_id not in (_REQUEST_INT, _REQUEST, _ACK, _COUNT) or not self.peer.accepts(message):
             return self._wait()
         if message.mission_type != self.mission_type:
@@ -325,7 +326,7 @@ class MissionUpload(_Machine):
         if not 0 <= seq < len(self.items):
             return self._fail(
                 RemoteProtocolError(f"requested mission item {seq} of {len(self.items)}", self.sysid),
-                (self._ack(mavlink.MAV_MISSION_INVALID_SEQUENCE),),
+                (self._ack(_INVALID_SEQUENCE),),
             )
         self.state = State.SENDING
         if self._requested[seq]:
@@ -418,7 +419,7 @@ class MissionDownload(_Machine):
         """Feed one message (any message: what is not ours is ignored)."""
         if self.done or self.state is State.IDLE:
             return Step((), self.deadline)
-        msg_id = message._header.msgId
+        msg_id = message.get_msgId()
         if msg_id not in (_COUNT, _ITEM_INT, _ITEM, _ACK) or not self.peer.accepts(message):
             return self._wait()
         if message.mission_type != self.mission_type:
@@ -489,7 +490,7 @@ class MissionClear(_Machine):
         """Feed one message (any message: what is not ours is ignored)."""
         if self.done or self.state is State.IDLE:
             return Step((), self.deadline)
-        if message._header.msgId != _ACK or not self.peer.accepts(message):
+        if message.get_msgId() != _ACK or not self.peer.accepts(message):
             return self._wait()
         if self.mission_type != mavlink.MAV_MISSION_TYPE_ALL and message.mission_type != self.mission_type:
             return self._wait()  # (the ACK of a clear of all types may name any type)
@@ -521,7 +522,7 @@ class CommandTransfer(_Machine):
         target_component: int,
     ) -> None:
         if len(params) > 7:
-            raise ValueError(f"COMMAND_LONG has 7 params, got {len(params)}")
+            raise InvalidCommand(command, f"COMMAND_LONG has 7 params, got {len(params)}")
         super().__init__(_Peer(own_system, own_component, target_system, target_component), f"command {command}")
         self.command = command
         self.params = tuple(float(p) for p in params) + (0.0,) * (7 - len(params))
@@ -543,7 +544,7 @@ class CommandTransfer(_Machine):
     def handle(self, message: Message, now: float) -> Step:
         if self.done or self.state is State.IDLE:
             return Step((), self.deadline)
-        if message._header.msgId != _COMMAND_ACK or message.command != self.command:
+        if message.get_msgId() != _COMMAND_ACK or message.command != self.command:
             return self._wait()
         if not self.peer.accepts(message):
             return self._wait()

@@ -110,10 +110,13 @@ class VehicleState:
             mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
         }
 
-    def ingest(self, message: Message, now: float) -> None:
-        """Take one telemetry message into the state (messages this state does not track are ignored)."""
+    def ingest(self, message: Message, now: float, msg_id: int | None = None) -> None:
+        """Take one telemetry message into the state (messages this state does not track are ignored).
+
+        ``msg_id``: the message's id when the caller already has it (``message.get_msgId()`` otherwise).
+        """
         self.messages_received += 1
-        handler = self._handlers.get(message._header.msgId)
+        handler = self._handlers.get(message.get_msgId() if msg_id is None else msg_id)
         if handler is not None:
             handler(message, now)
 

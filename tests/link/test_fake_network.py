@@ -17,7 +17,8 @@ from link.mission_transfer import MissionDownload, MissionUpload
 from sitl_mock.mission_items import MissionItem as VehicleItem
 from sitl_mock.mission_protocol import MissionServer
 
-HOME = VehicleItem(0, 0, 16, 0, 1, 0.0, 0.0, 0.0, 0.0, 473977420, 85455940, 488.0)
+HOME = VehicleItem(0, vehicle_dialect.MAV_FRAME_GLOBAL, vehicle_dialect.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0, 0.0, 0.0, 0.0,
+                   473977420, 85455940, 488.0)
 
 
 class FakeNetwork:

@@ -1,4 +1,8 @@
-"""GroundLink over real UDP on 127.0.0.1 against independent peers: MAVSDK as the autopilot, pymavlink sockets."""
+"""GroundLink over real UDP on 127.0.0.1 against independent peers: MAVSDK as the autopilot, pymavlink sockets.
+
+Whatever waits on time (heartbeats, liveness, transfer deadlines, ``wait_vehicle``) runs on a ``FakeClock`` that
+the test moves: the packets are real, the seconds are not waited for.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +19,10 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from link import (
     DuplicateSystemId,
+    EventsDropped,
+    FakeClock,
     GroundLink,
+    LinkClosed,
     LinkTimeout,
     MissionItemReached,
     StatusText,
@@ -24,6 +31,7 @@ from link import (
     VehicleFound,
     VehicleLost,
 )
+from link.mission_transfer import HANDSHAKE_RETRIES, HANDSHAKE_TIMEOUT_S, MAX_RETRIES, TIMEOUT_S
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -96,18 +104,39 @@ async def test_garbage_datagrams_during_an_upload_crash_nothing(mavsdk_vehicle: 
             assert await gl.download_mission(7) == items
 
 
-async def test_wait_vehicle_times_out_and_unknown_vehicles_are_refused(make_waypoints: Any) -> None:
-    async with GroundLink("udpin:127.0.0.1:0") as gl:
-        with pytest.raises(LinkTimeout, match="system 42"):
-            await gl.wait_vehicle(42, timeout=0.2)
+async def test_wait_vehicle_times_out_on_the_link_clock_and_unknown_vehicles_are_refused(
+        make_waypoints: Any) -> None:
+    clock = FakeClock(7.0)
+    async with GroundLink("udpin:127.0.0.1:0", clock=clock) as gl:
+        waiting = asyncio.create_task(gl.wait_vehicle(42, timeout=3.0))
+        await asyncio.sleep(0)  # the wait arms its timer
+        clock.advance(2.99)
+        await asyncio.sleep(0)
+        assert not waiting.done()
+        clock.advance(0.01)
+        with pytest.raises(LinkTimeout, match="system 42") as caught:
+            await waiting
+        assert caught.value.waited_s == 3.0 and caught.value.sysid == 42
         with pytest.raises(UnknownVehicle, match="42"):
             await gl.upload_mission(42, make_waypoints(2))
         with pytest.raises(UnknownVehicle):
             gl.telemetry(42)
 
 
+async def test_wait_vehicle_ends_with_link_closed_when_the_link_closes() -> None:
+    gl = GroundLink("udpin:127.0.0.1:0", clock=FakeClock())
+    await gl.open()
+    waiting = asyncio.create_task(gl.wait_vehicle(9, timeout=60))
+    await asyncio.sleep(0)
+    await gl.close()
+    with pytest.raises(LinkClosed, match=r"closed while waiting for its HEARTBEAT \(system 9\)") as caught:
+        await waiting
+    assert caught.value.sysid == 9
+
+
 async def test_telemetry_view_and_events_from_a_vehicle(udp_peer: Any, wait_until: Any) -> None:
-    async with GroundLink("udpin:127.0.0.1:0", lost_after_s=0.5) as gl:
+    clock = FakeClock(100.0)
+    async with GroundLink("udpin:127.0.0.1:0", lost_after_s=0.5, clock=clock) as gl:
         events = gl.events()
         async with udp_peer(gl.local_port, 3) as peer:
             armed_auto = mavlink.MAV_MODE_FLAG_SAFETY_ARMED | mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
@@ -134,8 +163,11 @@ async def test_telemetry_view_and_events_from_a_vehicle(udp_peer: Any, wait_unti
             # the station's heartbeat reaches the vehicle
             await wait_until(lambda: bool(peer.of_type("HEARTBEAT")))
             assert peer.of_type("HEARTBEAT")[0].type == mavlink.MAV_TYPE_GCS
-            # silence: lost; heard again: found
-            await wait_until(lambda: not gl.telemetry(3).connected, timeout=3)
+            # silence: lost (by the link's own liveness tick); heard again: found
+            clock.advance(0.45)
+            assert gl.telemetry(3).connected
+            clock.advance(0.15)
+            assert not gl.telemetry(3).connected
             peer.heartbeat()
             await wait_until(lambda: gl.telemetry(3).connected)
         seen = events.pending()
@@ -158,8 +190,14 @@ async def test_two_vehicles_with_one_system_id_are_reported(udp_peer: Any, wait_
             await gl.wait_vehicle(5, 5)
             b.heartbeat()
             a.heartbeat()  # both keep sending
-            await wait_until(lambda: any(isinstance(e, DuplicateSystemId) for e in list(events._queue)))
-            duplicates = [e for e in events.pending() if isinstance(e, DuplicateSystemId)]
+            seen: list[Any] = []
+
+            def duplicate_reported() -> bool:
+                seen.extend(events.pending())
+                return any(isinstance(e, DuplicateSystemId) for e in seen)
+
+            await wait_until(duplicate_reported)
+            duplicates = [e for e in seen + events.pending() if isinstance(e, DuplicateSystemId)]
             assert [d.sysid for d in duplicates] == [5] and len(duplicates[0].addresses) == 2
 
 
@@ -207,7 +245,7 @@ async def test_signed_link_rejects_unsigned_wrong_key_and_replayed_packets(udp_p
             await wait_until(lambda: gl.stats().bad_signatures == before + 1)
             # what the station sends is signed with the key
             await wait_until(lambda: bool(good.of_type("HEARTBEAT")))
-            assert good.of_type("HEARTBEAT")[0]._signed
+            assert good.of_type("HEARTBEAT")[0].get_signed()
             assert not unsigned.of_type("HEARTBEAT")
 
 
@@ -229,27 +267,97 @@ async def test_tlog_records_all_traffic_readably_by_mavlogdump(mavsdk_vehicle: A
 
 
 async def test_liveness_runs_on_the_injected_clock(udp_peer: Any, wait_until: Any) -> None:
-    from link import FakeClock
-
     clock = FakeClock(50.0)
     async with GroundLink("udpin:127.0.0.1:0", clock=clock) as gl, udp_peer(gl.local_port, 2) as peer:
         events = gl.events()
         peer.heartbeat()
         await gl.wait_vehicle(2, 5)
         assert gl.telemetry(2).last_heartbeat == 50.0
+        for _ in range(4):  # a vehicle heard every second stays connected however long it goes on
+            clock.advance(1.0)
+            peer.heartbeat()
+            await wait_until(lambda: gl.telemetry(2).last_heartbeat == clock.now())
+            assert gl.telemetry(2).connected
+        silent_from = clock.now()
         clock.advance(4.9)
-        gl.check_liveness()
         assert gl.telemetry(2).connected  # 5 s is the default
         clock.advance(0.2)
-        await wait_until(lambda: not gl.telemetry(2).connected)  # the link's own 0.1 s tick sees it
+        assert not gl.telemetry(2).connected  # the link's own 0.1 s tick saw it, with no real time passing
         lost = [e for e in events.pending() if isinstance(e, VehicleLost)]
-        assert len(lost) == 1 and lost[0].silent_s == pytest.approx(5.1) and lost[0].time == pytest.approx(55.1)
+        assert len(lost) == 1 and 5.0 <= lost[0].silent_s <= 5.1 + 1e-9
+        assert lost[0].time == pytest.approx(silent_from + lost[0].silent_s)
 
 
 async def test_the_station_heartbeat_is_1_hz(udp_peer: Any, wait_until: Any) -> None:
-    async with GroundLink("udpin:127.0.0.1:0") as gl, udp_peer(gl.local_port, 2) as peer:
+    clock = FakeClock(0.0)
+    async with GroundLink("udpin:127.0.0.1:0", clock=clock) as gl, udp_peer(gl.local_port, 2) as peer:
         peer.heartbeat()
         await gl.wait_vehicle(2, 5)
-        await asyncio.sleep(2.6)
-        beats = len(peer.of_type("HEARTBEAT"))
-        assert 3 <= beats <= 5  # one at once on discovery, then one a second
+        await wait_until(lambda: len(peer.of_type("HEARTBEAT")) == 1)  # one at once on discovery
+        sent = gl.stats().packets_out
+        for second in range(1, 6):  # then one a second of the link's clock
+            clock.advance(0.5)
+            assert gl.stats().packets_out == sent + second - 1
+            clock.advance(0.5)
+            assert gl.stats().packets_out == sent + second
+        await wait_until(lambda: len(peer.of_type("HEARTBEAT")) == 6)
+        assert {m.type for m in peer.of_type("HEARTBEAT")} == {mavlink.MAV_TYPE_GCS}
+
+
+async def test_an_upload_to_a_silent_vehicle_resends_count_on_the_link_clock_then_times_out(
+        udp_peer: Any, make_waypoints: Any, wait_until: Any) -> None:
+    clock = FakeClock(0.0)
+    async with GroundLink("udpin:127.0.0.1:0", clock=clock) as gl, udp_peer(gl.local_port, 4) as peer:
+        peer.heartbeat()
+        await gl.wait_vehicle(4, 5)
+        upload = asyncio.create_task(gl.upload_mission(4, make_waypoints(3)))
+        await wait_until(lambda: len(peer.of_type("MISSION_COUNT")) == 1)
+        sent = gl.stats().packets_out
+        clock.advance(HANDSHAKE_TIMEOUT_S * 0.9)
+        assert gl.stats().packets_out == sent and not upload.done()
+        clock.advance(HANDSHAKE_TIMEOUT_S * 0.1)
+        assert gl.stats().packets_out == sent + 1  # the COUNT again, at its deadline
+        clock.advance(HANDSHAKE_TIMEOUT_S * (1 + HANDSHAKE_RETRIES))
+        with pytest.raises(LinkTimeout, match="mission upload") as caught:
+            await upload
+        assert caught.value.attempts == 1 + HANDSHAKE_RETRIES
+        assert caught.value.waited_s == pytest.approx(HANDSHAKE_TIMEOUT_S * (1 + HANDSHAKE_RETRIES))
+        await wait_until(lambda: len(peer.of_type("MISSION_COUNT")) == 1 + HANDSHAKE_RETRIES)
+
+
+async def test_a_command_to_a_silent_vehicle_is_resent_on_the_link_clock_then_times_out(
+        udp_peer: Any, wait_until: Any) -> None:
+    clock = FakeClock(0.0)
+    async with GroundLink("udpin:127.0.0.1:0", clock=clock) as gl, udp_peer(gl.local_port, 4) as peer:
+        peer.heartbeat()
+        await gl.wait_vehicle(4, 5)
+        command = asyncio.create_task(gl.return_to_launch(4))
+        await wait_until(lambda: len(peer.of_type("COMMAND_LONG")) == 1)
+        clock.advance(TIMEOUT_S * (1 + MAX_RETRIES))
+        with pytest.raises(LinkTimeout, match=f"command {mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH}"):
+            await command
+        await wait_until(lambda: len(peer.of_type("COMMAND_LONG")) == 1 + MAX_RETRIES)
+        longs = peer.of_type("COMMAND_LONG")
+        assert [m.confirmation for m in longs] == list(range(1 + MAX_RETRIES))
+        assert {m.command for m in longs} == {mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH}
+
+
+async def test_a_subscriber_that_falls_behind_gets_one_events_dropped(vehicle: Any) -> None:
+    clock = FakeClock(3.0)
+    gl = GroundLink("udpin:127.0.0.1:0", clock=clock, event_queue_size=2)  # not opened: fed by hand
+    events = gl.events()
+    heartbeat = mavlink.MAVLink_heartbeat_message(
+        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_PX4, 0, 0, mavlink.MAV_STATE_STANDBY, 3)
+    for sysid in range(1, 6):
+        gl.on_datagram(vehicle(sysid).wire(heartbeat), ("127.0.0.1", 5000 + sysid))
+    clock.advance(1.0)
+    got = []
+    async for event in events:
+        got.append(event)
+        if len(got) == 3:
+            events.close()
+    assert isinstance(got[0], EventsDropped) and got[0].count == 3 and got[0].time == 4.0
+    assert [type(e) for e in got[1:]] == [VehicleFound, VehicleFound] and [e.sysid for e in got[1:]] == [4, 5]
+    await gl.close()
+    async for _ in gl.events():  # a link closed: its streams end at once
+        raise AssertionError("a closed link has no events")

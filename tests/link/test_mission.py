@@ -41,7 +41,9 @@ def test_ardupilot_style_download_is_equivalent_to_the_upload() -> None:
 
 def test_a_float32_legacy_coordinate_is_equivalent_but_a_real_difference_is_not() -> None:
     sent = MissionItem.waypoint(1, 47.3977419, 8.5455938, 25.0)
-    f32 = mavlink.MAVLink_mission_item_message(255, 190, 1, 3, 16, 0, 1, 0, 0, 0, 0, 47.3977419, 8.5455938, 25, 0)
+    f32 = mavlink.MAVLink_mission_item_message(255, 190, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                                               mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, 47.3977419, 8.5455938,
+                                               25, 0)
     mav = mavlink.MAVLink(None, 1, 1)
     back = item_from_message(mavlink.MAVLink(None).parse_buffer(f32.pack(mav))[0])
     assert back.x != sent.x and items_equivalent(sent, back)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import struct
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,8 @@ from link.mission_transfer import (
 )
 
 GCS = {"own_system": 255, "own_component": 190, "target_system": 1, "target_component": 1}
+REL_INT = mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+WAYPOINT = mavlink.MAV_CMD_NAV_WAYPOINT
 
 
 def names(step: Step) -> list[str]:
@@ -258,14 +261,14 @@ def test_upload_filters_replies_by_source_and_target(vehicle: Any, make_waypoint
 @pytest.mark.parametrize(
     ("items", "field"),
     [
-        ([MissionItem(0, 6, 16, current=1), MissionItem(2, 6, 16)], "seq"),
-        ([MissionItem(0, 6, 16, current=1), MissionItem(1, 6, 16, current=1)], "current"),
-        ([MissionItem(0, 6, 16)], "current"),
-        ([MissionItem(0, 13, 16, current=1)], "frame"),
-        ([MissionItem(0, 6, 16, current=1, x=950_000_000)], "x"),
-        ([MissionItem(0, 6, 16, current=1, autocontinue=2)], "autocontinue"),
-        ([MissionItem(0, 6, 16, current=1, param1=float("inf"))], "param1"),
-        ([MissionItem(0, 6, 16, current=1, mission_type=1)], "mission_type"),
+        ([MissionItem(0, REL_INT, WAYPOINT, current=1), MissionItem(2, REL_INT, WAYPOINT)], "seq"),
+        ([MissionItem(0, REL_INT, WAYPOINT, current=1), MissionItem(1, REL_INT, WAYPOINT, current=1)], "current"),
+        ([MissionItem(0, REL_INT, WAYPOINT)], "current"),
+        ([MissionItem(0, mavlink.MAV_FRAME_RESERVED_13, WAYPOINT, current=1)], "frame"),
+        ([MissionItem(0, REL_INT, WAYPOINT, current=1, x=950_000_000)], "x"),
+        ([MissionItem(0, REL_INT, WAYPOINT, current=1, autocontinue=2)], "autocontinue"),
+        ([MissionItem(0, REL_INT, WAYPOINT, current=1, param1=float("inf"))], "param1"),
+        ([MissionItem(0, REL_INT, WAYPOINT, current=1, mission_type=1)], "mission_type"),
     ],
 )
 def test_upload_validates_the_mission_before_the_first_packet(items: list[MissionItem], field: str) -> None:
@@ -290,12 +293,15 @@ def test_upload_reads_the_opaque_id_extension_of_the_final_ack(vehicle: Any, mak
     machine = MissionUpload(make_waypoints(1), **GCS)
     machine.start(clock.now())
     machine.handle(v(request(0)), clock.now())
-    wire = bytearray(v.wire(ack(0)))
-    # append opaque_id (uint32 at payload offset 4) the way a newer dialect would: re-frame the packet
-    payload = bytes(wire[10 : 10 + wire[1]]).ljust(4, b"\0") + (0xCAFE1234).to_bytes(4, "little")
-    message = mavlink.MAVLink_mission_ack_message(255, 190, 0, 0)
-    message._header = mavlink.MAVLink_header(47, 0, 0, len(payload), 0, 1, 1)
-    message._msgbuf = bytearray(wire[:1]) + bytes([len(payload)]) + wire[2:10] + payload
+    wire = v.wire(ack(0))
+    # append opaque_id (uint32 at payload offset 4) the way a newer dialect would: re-frame the packet, new CRC
+    head = mavlink.HEADER_LEN_V2
+    payload = bytes(wire[head : head + wire[1]]).ljust(4, b"\0") + (0xCAFE1234).to_bytes(4, "little")
+    header = bytes(wire[:1]) + bytes([len(payload)]) + bytes(wire[2:head])
+    crc = mavlink.x25crc(header[1:] + payload)
+    crc.accumulate(bytes([mavlink.MAVLink_mission_ack_message.crc_extra]))
+    (message,) = v.codec.decode_datagram(header + payload + struct.pack("<H", crc.crc))
+    assert message.get_msgId() == mavlink.MAVLINK_MSG_ID_MISSION_ACK and message.type == mavlink.MAV_MISSION_ACCEPTED
     machine.handle(message, clock.now())
     assert machine.result is not None and machine.result.opaque_id == 0xCAFE1234
 
@@ -316,12 +322,12 @@ def _random_message(rng: np.random.Generator, v_ok: Any, v_other: Any) -> Any:
         message = mavlink.MAVLink_mission_count_message(target, 190, seq, mission_type)
     elif kind == 4:
         message = mavlink.MAVLink_mission_item_int_message(
-            target, 190, seq, 6, 16, 0, 1, 0, 0, 0, 0, int(rng.integers(-1e9, 1e9)), 0, 1.0, mission_type
+            target, 190, seq, REL_INT, WAYPOINT, 0, 1, 0, 0, 0, 0, int(rng.integers(-1e9, 1e9)), 0, 1.0, mission_type
         )
     elif kind == 5:
         message = mavlink.MAVLink_heartbeat_message(2, 3, 0, 0, 4, 3)
     else:
-        message = mavlink.MAVLink_command_ack_message(16, int(rng.integers(0, 10)), 0, 0, target, 190)
+        message = mavlink.MAVLink_command_ack_message(WAYPOINT, int(rng.integers(0, 10)), 0, 0, target, 190)
     return sender(message)
 
 
@@ -339,7 +345,7 @@ def test_machines_do_not_crash_on_random_messages(vehicle: Any, make_waypoints: 
         elif machine_kind == "clear":
             machine = MissionClear(**GCS)
         else:
-            machine = CommandTransfer(16, [1, 2], **GCS)
+            machine = CommandTransfer(WAYPOINT, [1, 2], **GCS)
         step = machine.start(clock.now())
         for _ in range(40):
             if rng.random() < 0.2 and step.deadline is not None:
@@ -372,7 +378,7 @@ def test_upload_completes_with_unrelated_traffic_interleaved(vehicle: Any, make_
 
 def item_int(seq: int, x: int = 473977000) -> Any:
     return mavlink.MAVLink_mission_item_int_message(
-        255, 190, seq, 6, 16, int(seq == 0), 1, 0, 0, 0, 0, x, 85456000, 20, 0
+        255, 190, seq, REL_INT, WAYPOINT, int(seq == 0), 1, 0, 0, 0, 0, x, 85456000, 20, 0
     )
 
 
@@ -419,11 +425,13 @@ def test_download_takes_legacy_float_items_and_a_repeated_count(vehicle: Any) ->
     count = mavlink.MAVLink_mission_count_message(255, 190, 1, 0)
     machine.handle(v(count), clock.now())
     assert names(machine.handle(v(count), clock.now())) == ["MISSION_REQUEST_INT"]  # our request was lost
-    legacy = mavlink.MAVLink_mission_item_message(255, 190, 0, 3, 16, 1, 1, 0, 0, 0, 0, 47.3977, 8.5456, 20, 0)
+    legacy = mavlink.MAVLink_mission_item_message(
+        255, 190, 0, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, WAYPOINT, 1, 1, 0, 0, 0, 0, 47.3977, 8.5456, 20, 0)
     machine.handle(v(legacy), clock.now())
     assert machine.result is not None
     item = machine.result.items[0]
-    assert item.frame == 3 and abs(item.x - 473977000) <= 60 and abs(item.y - 85456000) <= 60  # float32 degrees
+    assert item.frame == mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    assert abs(item.x - 473977000) <= 60 and abs(item.y - 85456000) <= 60  # float32 degrees
 
 
 def test_download_of_an_empty_mission_acks_at_once(vehicle: Any) -> None:
@@ -468,17 +476,22 @@ def test_command_resends_with_rising_confirmation_and_reports_rejection(vehicle:
     clock.set(step.deadline)
     step = machine.poll(clock.now())
     assert step.send[0].confirmation == 1
-    step = machine.handle(v(mavlink.MAVLink_command_ack_message(300, 5, 50, 0, 255, 190)), clock.now())
+    start, in_progress = mavlink.MAV_CMD_MISSION_START, mavlink.MAV_RESULT_IN_PROGRESS
+    failed = mavlink.MAV_RESULT_FAILED
+    step = machine.handle(v(mavlink.MAVLink_command_ack_message(start, in_progress, 50, 0, 255, 190)), clock.now())
     assert not machine.done and step.deadline is not None and step.deadline > clock.now() + TIMEOUT_S
-    machine.handle(v(mavlink.MAVLink_command_ack_message(999, 0, 0, 0, 255, 190)), clock.now())  # other command
+    other = mavlink.MAV_CMD_NAV_LAND
+    machine.handle(v(mavlink.MAVLink_command_ack_message(other, mavlink.MAV_RESULT_ACCEPTED, 0, 0, 255, 190)),
+                   clock.now())
     assert not machine.done
-    machine.handle(v(mavlink.MAVLink_command_ack_message(300, 4, 0, 0, 255, 190)), clock.now())
-    assert isinstance(machine.error, CommandRejected) and machine.error.result == 4 and "FAILED" in str(machine.error)
+    machine.handle(v(mavlink.MAVLink_command_ack_message(start, failed, 0, 0, 255, 190)), clock.now())
+    assert isinstance(machine.error, CommandRejected) and machine.error.result == failed
+    assert "FAILED" in str(machine.error)
 
 
 def test_command_gives_up_after_retries() -> None:
     clock = FakeClock()
-    machine = CommandTransfer(400, [1], **GCS)
+    machine = CommandTransfer(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, [1], **GCS)
     step = machine.start(clock.now())
     sent = 1
     while step.deadline is not None:

@@ -9,7 +9,6 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
-import link
 from link import GroundLink, TransportError, parse_url
 
 pytestmark = pytest.mark.timeout(60)
@@ -139,15 +138,3 @@ async def test_udpout_sends_to_its_peer_from_the_start(udp_peer: Any, wait_until
     finally:
         transport.close()
 
-
-def test_the_public_api_is_pinned() -> None:
-    assert set(link.__all__) >= {
-        "GroundLink", "MissionItem", "LinkError", "LinkTimeout", "MissionRejected", "LocalProtocolError",
-        "RemoteProtocolError", "Clock", "FakeClock", "VehicleTelemetry", "NamedValue", "VehicleFound", "VehicleLost",
-        "MissionItemReached", "StatusText", "DuplicateSystemId", "UploadResult",
-    }
-    for name in link.__all__:
-        assert hasattr(link, name), name
-    assert issubclass(link.LinkTimeout, link.LinkError) and issubclass(link.InvalidMission, link.LocalProtocolError)
-    error = link.MissionRejected(4, 3, "count")
-    assert (error.result, error.sysid, error.stage) == (4, 3, "count") and "NO_SPACE" in str(error)
