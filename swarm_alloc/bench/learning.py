@@ -82,14 +82,14 @@ def estimator_options(name: str, m: int, n: int) -> dict[str, Any]:
 def run_case(case: Case) -> dict[str, Any]:
     """Run one case; the learning curves (fast coincidence and angle per round) and the exact checkpoints."""
     from swarm_alloc.learning.estimators import make_estimator
-    from swarm_alloc.learning.protocol import prior_matrix, true_matrix
+    from swarm_alloc.learning.protocol import noisy_prior, true_matrix
     from swarm_alloc.learning.scores import held_out_situations
     from swarm_alloc.learning.simulated_operator import Drift, SimulatedOperator
     from swarm_alloc.planning.adaptive_loop import AdaptiveLoop
 
     rng = np.random.default_rng([case.seed, case.m, case.n])
     true = true_matrix(rng, case.m, case.n)
-    prior = prior_matrix(rng, true, case.prior)
+    prior = noisy_prior(rng, true, case.prior)
     operator = SimulatedOperator(
         true,
         error=case.error,

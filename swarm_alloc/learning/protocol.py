@@ -6,13 +6,9 @@ Every function takes a numpy ``Generator``; nothing here keeps state.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from swarm_alloc.errors import InvalidProblemError
-
-Floats = NDArray[np.float64]
-Ints = NDArray[np.int64]
-Situation = tuple[Ints, Ints]
+from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
 
 
 def true_matrix(rng: np.random.Generator, m: int, n: int) -> Floats:
@@ -20,14 +16,14 @@ def true_matrix(rng: np.random.Generator, m: int, n: int) -> Floats:
     return rng.uniform(0.0, 10.0, size=(m, n))
 
 
-def prior_matrix(rng: np.random.Generator, true: Floats, sigma: float | None) -> Floats | None:
+def noisy_prior(rng: np.random.Generator, true: Floats, sigma: float | None) -> Floats | None:
     """C0 = C* + N(0, (10σ)²) entrywise, or None for σ = None (no prior: a random direction)."""
     if sigma is None:
         return None
     return true + rng.normal(0.0, 10.0 * sigma, size=true.shape)
 
 
-def situation(rng: np.random.Generator, m: int, n: int) -> Situation:
+def situation(rng: np.random.Generator, m: int, n: int) -> SupplyDemand:
     """One situation {a, b}: a_i uniform on {1, …, 9}, redrawn until T = Σa ≥ n; b a uniform composition of T.
 
     The composition takes n − 1 distinct cut points from {1, …, T − 1}, so every b_j ≥ 1 and Σb = Σa.
@@ -46,12 +42,12 @@ def situation(rng: np.random.Generator, m: int, n: int) -> Situation:
     return a, b
 
 
-def situations(rng: np.random.Generator, m: int, n: int, count: int) -> list[Situation]:
+def situations(rng: np.random.Generator, m: int, n: int, count: int) -> list[SupplyDemand]:
     """``count`` independent situations."""
     return [situation(rng, m, n) for _ in range(count)]
 
 
-def perturb_situation(rng: np.random.Generator, a: Ints, b: Ints, noise: float) -> Situation:
+def perturb_situation(rng: np.random.Generator, a: Ints, b: Ints, noise: float) -> SupplyDemand:
     """A *perceived* situation: each a_i and b_j off by a rounded N(0, noise²), kept ≥ 1, then rebalanced.
 
     Rebalancing moves the excess of the larger side, one unit at a time, off randomly chosen entries > 1, so the

@@ -28,19 +28,17 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.estimators.base import Estimator
 from swarm_alloc.learning.protocol import perturb_situation, situation
 from swarm_alloc.learning.scores import HeldOut, Scores
 from swarm_alloc.learning.simulated_operator import SimulatedOperator
-from swarm_alloc.planning.decision import MODES, Answer, Decision, DecisionCore, SupplyDemand
+from swarm_alloc.planning.decision import MODES, Answer, Decision, DecisionCore
 from swarm_alloc.tp import solve_transport
+from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
 from swarm_alloc.tp.optimality import angle_between
 
-Floats = NDArray[np.float64]
-Ints = NDArray[np.int64]
 #: draws one situation from a Generator
 SituationSource = Callable[[np.random.Generator], SupplyDemand]
 

@@ -38,15 +38,12 @@ from dataclasses import dataclass, field
 from typing import Literal, Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.tp import solve_transport
+from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
 
-Ints = NDArray[np.int64]
-Floats = NDArray[np.float64]
-#: a situation {a, b}: supply a (m,) and demand b (n,), whole units
-SupplyDemand = tuple[Ints, Ints]
 #: balanced experiment situations offered beside the one the DTP serves, from (a', b') it serves
 Variants = Callable[[Ints, Ints], Sequence[SupplyDemand]]
 

@@ -32,6 +32,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from swarm_alloc.errors import StationError
+from swarm_alloc.learning.estimators import Estimator
 from swarm_alloc.learning.scores import HeldOut, held_out_situations
 from swarm_alloc.mission import Mission, WorkUnit, work_units
 from swarm_alloc.planning.decision import (
@@ -48,6 +49,7 @@ from swarm_alloc.planning.situation import SituationBuilder, snapshot_of_homes
 from swarm_alloc.station.clock import TimeDriver
 from swarm_alloc.station.flight import FleetLink, Flight, UploadOutcome, build_missions
 from swarm_alloc.station.operators import Operator
+from swarm_alloc.station.store import Store
 from swarm_alloc.station.tracking import DroneTrack, FleetTracker
 from swarm_alloc.tp import solve_transport
 from swarm_alloc.tp.optimality import angle_between
@@ -170,8 +172,8 @@ class Station:
         link: FleetLink,
         driver: TimeDriver,
         operator: Operator,
-        estimator: Any,
-        store: Any,
+        estimator: Estimator,
+        store: Store,
         session_id: int,
         seed: int,
         truth: Truth | None = None,
@@ -410,9 +412,9 @@ class Station:
             self._score(record, review.estimate, cycle.decision)
         self.records.append(record)
         if record.units_planned == 0:
-            self._answered(cycle, "skip")  # nothing was planned: there is nothing to rate
+            self._answered(cycle, review, "skip")  # nothing was planned: there is nothing to rate
         elif not self.operator.interactive:
-            self._answered(cycle, await self.operator.rate(review))
+            self._answered(cycle, review, await self.operator.rate(review))
         else:
             self._pending.append(record.cycle)
             self._questions.put_nowait((cycle, review))
@@ -424,7 +426,7 @@ class Station:
         while True:
             cycle, review = await self._questions.get()
             try:
-                self._answered(cycle, await self.operator.rate(review))
+                self._answered(cycle, review, await self.operator.rate(review))
             finally:
                 self._questions.task_done()
 
@@ -438,7 +440,7 @@ class Station:
             waiting.cancel()
             self._asking.result()
 
-    def _answered(self, cycle: _Cycle, answer: Answer) -> None:
+    def _answered(self, cycle: _Cycle, review: PlanReview, answer: Answer) -> None:
         """Learn the answer about ``cycle`` and commit it with the estimator's state; then it is acknowledged."""
         now = self.driver.now()
         decision, record = cycle.decision, cycle.record
@@ -446,7 +448,7 @@ class Station:
         record.rating = answer
         record.rating_id = self.store.record_rating(
             self.session_id, cycle.plan_id, t=now, answer=answer, supply=decision.supply, demand=decision.demand,
-            flows=decision.flows, effect=record.effect, operator=self.operator.name,
+            flows=decision.flows, effect=review.effect, operator=self.operator.name,
             estimator=self.estimator.name, estimator_state=self.estimator.state(),
         )
         if record.cycle in self._pending:
