@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from swarm_alloc.errors import InputFileError, StoreError
+from swarm_alloc.errors import InputFileError, InvalidProblemError, StoreError
 from swarm_alloc.station.store import Store
 
 #: what the composition root enters around a station's run, given the station (the browser console)
@@ -67,7 +67,12 @@ def open_session(store: Store, mission: Any, *, seed: int, resume: bool, config:
         saved = store.latest_estimator_state(lineage)
         if saved is None:
             raise StoreError(store.path, f"--resume: session {previous.id} has no estimator state")
-        estimator = restore(saved[1])
+        try:
+            estimator = restore(saved[1])
+        except (InvalidProblemError, KeyError, TypeError, ValueError) as error:  # a state damaged inside its JSON
+            raise StoreError(store.path, f"--resume: the estimator state of session {previous.id} cannot be "
+                                         f"restored ({type(error).__name__}: {error}); start a new session without "
+                                         "--resume, or from a backup") from None
         resumed_from = previous.id
         first_cycle = store.last_cycle(lineage) + 1
         ratings_before = store.count("ratings", lineage)

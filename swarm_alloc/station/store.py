@@ -13,9 +13,18 @@ What is kept (one database file, any number of sessions):
     events             anything else worth a line: vehicle found/lost, triggers, upload failures, …
 
 Durability contract: :meth:`Store.record_rating` writes the rating *and* the estimator state after it in one
-transaction and returns only after that transaction has committed (``synchronous=FULL``): a rating is
-acknowledged to the operator only once it has a rating id, so a ``kill -9`` at any moment loses no
-acknowledged rating. A killed process leaves the WAL behind; the next open recovers it.
+transaction and returns only after that transaction has committed (``synchronous=FULL``: the WAL is synced to
+disk) and has been copied into the database file (a passive checkpoint): a rating is acknowledged to the
+operator only once it has a rating id, so a ``kill -9`` at any moment loses no acknowledged rating, and a WAL
+damaged later holds none. A killed process leaves the WAL behind; the next open recovers it.
+
+Checked on open (:meth:`Store.open`), each refusal one :class:`StoreError` naming the file and what to do:
+the path is a regular file (not ``/dev/null``, not a folder); the WAL, read before SQLite touches it
+(:func:`check_wal`), holds no committed transaction that SQLite would silently drop (SQLite applies the
+frames up to the first one whose checksum fails and ignores the rest — after a flipped bit, the rest
+includes acknowledged ratings); the file is SQLite, from this schema or an older one; ``PRAGMA quick_check``
+finds the pages and b-trees whole (``integrity_check`` also compares every index with its table: 4–5× the
+time on a store of many small rows); and the store can be written (a read-only file or folder).
 
 The schema is versioned with ``PRAGMA user_version`` (:data:`SCHEMA_VERSION`); a database from a newer version
 is refused with :class:`StoreError`, one from an older version is migrated in place.
@@ -27,8 +36,13 @@ stamp where useful.
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import json
+import os
 import sqlite3
+import stat
+import struct
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -226,12 +240,14 @@ class Store:
 
     @classmethod
     def open(cls, path: str | Path) -> Store:
-        """Open (creating or migrating) the database at ``path``; ``":memory:"`` for a throwaway store."""
+        """Open (creating or migrating) the database at ``path``; ``":memory:"`` for a throwaway store.
+
+        Refuses a store it cannot use safely with :class:`StoreError` (see the module docstring).
+        """
         where = str(path)
         if where != ":memory:":
-            parent = Path(where).parent
-            if not parent.is_dir():
-                raise StoreError(where, "its folder does not exist")
+            _check_path(where)
+        connection: sqlite3.Connection | None = None
         try:
             connection = sqlite3.connect(where, isolation_level=None, timeout=10.0)
             connection.row_factory = sqlite3.Row
@@ -239,13 +255,23 @@ class Store:
             connection.execute("PRAGMA synchronous=FULL")
             connection.execute("PRAGMA foreign_keys=ON")
             version = int(connection.execute("PRAGMA user_version").fetchone()["user_version"])
-        except sqlite3.DatabaseError as error:
-            raise StoreError(where, f"not a usable SQLite database ({error})") from None
-        if version > SCHEMA_VERSION:
-            connection.close()
-            raise StoreError(where, f"schema version {version} is newer than this program's {SCHEMA_VERSION}")
-        store = cls(connection, where)
-        store._migrate(version)
+            if version > SCHEMA_VERSION:
+                raise StoreError(where, f"schema version {version} is newer than this program's {SCHEMA_VERSION}: "
+                                 "open it with that version, or use another file")
+            if where != ":memory:":
+                _quick_check(connection, where)
+                connection.execute("BEGIN IMMEDIATE")  # can it be written? (a read-only file or folder cannot)
+                connection.execute("ROLLBACK")
+            store = cls(connection, where)
+            store._migrate(version)
+        except sqlite3.Error as error:
+            if connection is not None:
+                connection.close()
+            raise StoreError(where, _explain(error)) from None
+        except StoreError:
+            if connection is not None:
+                connection.close()
+            raise
         return store
 
     def _migrate(self, version: int) -> None:
@@ -270,7 +296,7 @@ class Store:
         return int(self._db.execute("PRAGMA user_version").fetchone()["user_version"])
 
     def _transaction(self) -> _Transaction:
-        return _Transaction(self._db)
+        return _Transaction(self._db, self.path)
 
     # -- sessions ------------------------------------------------------------------------------------------
 
@@ -438,7 +464,15 @@ class Store:
                     )
         except sqlite3.IntegrityError as error:
             raise StoreError(self.path, f"cannot store the rating of plan {plan_id}: {error}") from None
+        self.checkpoint()
         return rating_id
+
+    def checkpoint(self) -> None:
+        """Copy the WAL's committed transactions into the database file (passive: never waits for a reader)."""
+        try:
+            self._db.execute("PRAGMA wal_checkpoint(PASSIVE)").fetchall()
+        except sqlite3.Error as error:
+            raise StoreError(self.path, _explain(error)) from None
 
     def latest_estimator_state(self, session_ids: Sequence[int]) -> tuple[str, dict[str, Any]] | None:
         """The newest (estimator name, state) stored for any of ``session_ids``, or None."""
@@ -452,7 +486,14 @@ class Store:
         ).fetchone()
         if row is None:
             return None
-        state: dict[str, Any] = json.loads(row["state_json"])
+        try:
+            state: dict[str, Any] = json.loads(row["state_json"])
+        except ValueError as error:  # bytes damaged inside a page: quick_check sees pages, not their content
+            raise StoreError(self.path, f"the latest estimator state is damaged ({error}): start from a backup or "
+                                        "a new file") from None
+        if not isinstance(state, dict):
+            raise StoreError(self.path, f"the latest estimator state is damaged (a JSON {type(state).__name__}, "
+                                        "expected an object): start from a backup or a new file")
         return str(row["estimator"]), state
 
     # -- reading back --------------------------------------------------------------------------------------
@@ -509,19 +550,222 @@ class Store:
 class _Transaction:
     """``BEGIN IMMEDIATE`` … ``COMMIT`` (or ``ROLLBACK`` on an exception) on an autocommit connection."""
 
-    def __init__(self, db: sqlite3.Connection) -> None:
+    def __init__(self, db: sqlite3.Connection, path: str) -> None:
         self._db = db
+        self._path = path
 
     def __enter__(self) -> None:
-        self._db.execute("BEGIN IMMEDIATE")
+        try:
+            self._db.execute("BEGIN IMMEDIATE")
+        except sqlite3.Error as error:
+            raise StoreError(self._path, _explain(error)) from None
 
     def __exit__(
         self, kind: type[BaseException] | None, error: BaseException | None, trace: TracebackType | None
     ) -> None:
         if kind is None:
-            self._db.execute("COMMIT")
-        else:
-            self._db.execute("ROLLBACK")
+            try:
+                self._db.execute("COMMIT")
+            except sqlite3.Error as failure:
+                _rollback(self._db)
+                raise StoreError(self._path, _explain(failure)) from None
+            return
+        _rollback(self._db)
+        if isinstance(error, sqlite3.Error) and not isinstance(error, sqlite3.IntegrityError):
+            raise StoreError(self._path, _explain(error)) from None  # the disk filled up, went away, …
+
+
+def _rollback(db: sqlite3.Connection) -> None:
+    if db.in_transaction:
+        with contextlib.suppress(sqlite3.Error):  # SQLite rolled back already (an I/O error ends the transaction)
+            db.execute("ROLLBACK")
+
+
+# -- checks on open ------------------------------------------------------------------------------------------
+
+#: SQLite's result codes → what the store's user should read (and do)
+_EXPLAINED = {
+    "SQLITE_READONLY": "read-only ({error}): the station writes every plan and rating into it; make the file and "
+                       "its folder writable (SQLite adds -wal and -shm files there), or use another file",
+    "SQLITE_NOTADB": "not a usable SQLite database ({error}): use a station database, or a new file",
+    "SQLITE_CORRUPT": "damaged ({error}): keep it for inspection and start from a backup or a new file "
+                      "(`sqlite3 FILE .recover` may salvage its rows)",
+    "SQLITE_CANTOPEN": "cannot be opened ({error}): check the path, and that the file and its folder are "
+                       "writable (SQLite adds -wal and -shm files there)",
+    "SQLITE_BUSY": "in use by another process ({error}): stop the other station, or use another file",
+    "SQLITE_FULL": "cannot be written: the disk is full ({error})",
+    "SQLITE_IOERR": "cannot be read or written ({error}): check the disk, or use another file",
+}
+
+
+def _explain(error: sqlite3.Error) -> str:
+    """One line for a SQLite error: what is wrong with the store and what to do."""
+    name = (getattr(error, "sqlite_errorname", None) or "").split("_")
+    for length in (2, 1):  # SQLITE_IOERR_WRITE → SQLITE_IOERR
+        template = _EXPLAINED.get("_".join(name[:length]))
+        if template is not None:
+            return template.format(error=error)
+    if "file is not a database" in str(error):
+        return _EXPLAINED["SQLITE_NOTADB"].format(error=error)
+    return f"not a usable SQLite database ({error})"
+
+
+def _check_path(path: str) -> None:
+    """The store's folder exists, the path is a regular file (or nothing yet), and its WAL drops no commit."""
+    if not Path(path).parent.is_dir():
+        raise StoreError(path, "its folder does not exist")
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return
+    except OSError as error:
+        raise StoreError(path, f"cannot be read ({error.strerror}): check the path and its permissions") from None
+    if not stat.S_ISREG(mode):
+        kind = "a folder" if stat.S_ISDIR(mode) else "a device or other special file"
+        raise StoreError(path, f"not a regular file ({kind}): the store must be a file of its own; use a file path")
+    try:  # SQLite falls back to reading a file it may not write, and fails only at the first commit
+        os.close(os.open(path, os.O_RDWR))
+    except OSError as error:
+        raise StoreError(path, _EXPLAINED["SQLITE_READONLY"].format(error=error.strerror)) from None
+    wal = check_wal(path + "-wal")
+    if wal.lost_commits:
+        name = Path(path).name + "-wal"
+        where = f"at frame {wal.damaged_frame} of {wal.frames}" if wal.header_ok else "in its header"
+        raise StoreError(
+            path,
+            f"its write-ahead log {name} is damaged {where}: SQLite would silently drop the committed "
+            f"transactions after that ({wal.lost_commits} or more); keep a copy of both files, then restore a "
+            f"backup, or move {name} aside to open the store as of its last checkpoint",
+        )
+
+
+def _quick_check(connection: sqlite3.Connection, path: str) -> None:
+    """``PRAGMA quick_check`` (every page and b-tree, not index contents); StoreError with its first finding."""
+    rows = connection.execute("PRAGMA quick_check(100)").fetchall()
+    findings = [line for row in rows for line in str(row[0]).splitlines() if line and not line.startswith("***")]
+    if findings != ["ok"]:
+        more = f"; {len(findings)} findings in all" if len(findings) > 1 else ""
+        raise StoreError(path, f"damaged (PRAGMA quick_check: {findings[0]}{more}): keep it for inspection and start "
+                               "from a backup or a new file (`sqlite3 FILE .recover` may salvage its rows)")
+
+
+@dataclass(frozen=True)
+class WalCheck:
+    """What a write-ahead log holds, read as SQLite's recovery reads it (sqlite.org/fileformat2.html#walformat).
+
+    ``frames``: frames in the file (whole ones); ``applied``: those SQLite applies (up to the last commit frame
+    before the first frame that fails its salt or checksum); ``lost_commits``: commit frames of the log's
+    current generation (its salts) at or after that first failing frame — committed transactions SQLite would
+    silently drop; ``damaged_frame``: that frame (1-based) when some are lost, else None. Frames of an earlier
+    generation (other salts) and an unfinished transaction's frames are stale by design and count for nothing.
+    ``header_ok`` False: SQLite would ignore the whole log (any frame in it counts as a lost commit).
+    """
+
+    frames: int
+    applied: int
+    damaged_frame: int | None
+    lost_commits: int
+    header_ok: bool = True
+
+
+_WAL_MAGIC = (0x377F0682, 0x377F0683)  # checksums over little-endian / big-endian 32-bit words
+_WAL_VERSION = 3007000
+_WAL_HEADER_BYTES = 32
+_FRAME_HEADER_BYTES = 24
+#: frames checksummed per numpy block (bounds the temporary arrays at ~ 16 MiB for 4 KiB pages)
+_WAL_BLOCK_FRAMES = 256
+
+
+def check_wal(path: str | Path) -> WalCheck:
+    """Read the WAL at ``path`` (a missing or empty file holds nothing) without SQLite; see :class:`WalCheck`."""
+    try:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        return WalCheck(0, 0, None, 0)
+    if len(data) < _WAL_HEADER_BYTES:
+        return WalCheck(0, 0, None, 0)
+    magic, version, page_size, _sequence, salt1, salt2, sum1, sum2 = struct.unpack(">8I", data[:32])
+    header_ok = (
+        magic in _WAL_MAGIC and version == _WAL_VERSION and 512 <= page_size <= 65536
+        and page_size & (page_size - 1) == 0
+    )
+    big = magic == _WAL_MAGIC[1]
+    if not header_ok or _wal_checksum(data[:24], big) != (sum1, sum2):
+        # SQLite ignores a log with a bad header: all of it. Frames there → their commits would be lost.
+        some = (len(data) - _WAL_HEADER_BYTES) // (_FRAME_HEADER_BYTES + 512)  # at least this many frames
+        return WalCheck(some, 0, 1 if some else None, 1 if some else 0, header_ok=False)
+    frame_bytes = _FRAME_HEADER_BYTES + page_size
+    count = (len(data) - _WAL_HEADER_BYTES) // frame_bytes
+    if not count:
+        return WalCheck(0, 0, None, 0)
+    raw = np.frombuffer(data, dtype=np.uint8, count=count * frame_bytes, offset=_WAL_HEADER_BYTES)
+    frames = raw.reshape(count, frame_bytes)
+    head = frames[:, :_FRAME_HEADER_BYTES].copy().view(">u4")  # page, commit size, salt 1, salt 2, sum 1, sum 2
+    current = (head[:, 2] == salt1) & (head[:, 3] == salt2)
+    stored = head[:, 4:6].astype(np.uint64)
+    seeds = np.vstack([np.array([[sum1, sum2]], dtype=np.uint64), stored[:-1]])
+    whole = np.empty(count, dtype=bool)
+    for start in range(0, count, _WAL_BLOCK_FRAMES):
+        block = slice(start, min(count, start + _WAL_BLOCK_FRAMES))
+        body = np.concatenate([frames[block, :8], frames[block, _FRAME_HEADER_BYTES:]], axis=1)
+        whole[block] = (_frame_checksums(body, seeds[block], big) == stored[block]).all(axis=1)
+    valid = current & whole & (head[:, 0] != 0)
+    first_bad = int(np.argmin(valid)) if not valid.all() else count
+    commits = np.flatnonzero(valid[:first_bad] & (head[:first_bad, 1] != 0))
+    applied = int(commits[-1]) + 1 if commits.size else 0
+    if first_bad == count:
+        return WalCheck(count, applied, None, 0)
+    lost = int(np.count_nonzero(current[first_bad:] & (head[first_bad:, 1] != 0)))
+    return WalCheck(count, applied, first_bad + 1 if lost else None, lost)
+
+
+def _wal_checksum(data: bytes, big: bool, s0: int = 0, s1: int = 0) -> tuple[int, int]:
+    """SQLite's WAL checksum of ``data`` (a multiple of 8 bytes) from (s0, s1), in pure Python (the header)."""
+    words = struct.unpack(f"{'>' if big else '<'}{len(data) // 4}I", data)
+    for k in range(0, len(words), 2):
+        s0 = (s0 + words[k] + s1) & 0xFFFFFFFF
+        s1 = (s1 + words[k + 1] + s0) & 0xFFFFFFFF
+    return s0, s1
+
+
+def _frame_checksums(body: np.ndarray, seeds: np.ndarray, big: bool) -> np.ndarray:
+    """The WAL checksum of each row of ``body`` (F, bytes) started from ``seeds`` (F, 2); (F, 2) uint64.
+
+    One step is linear mod 2³²: s0' = s0 + s1 + x0, s1' = s1 + x1 + s0' = s0 + 2 s1 + x0 + x1, i.e.
+    s' = M s + w with M = [[1, 1], [1, 2]] and w = (x0, x0 + x1); after N steps s_N = M^N s_0 + Σ_k M^(N−1−k) w_k.
+    uint64 arithmetic wraps mod 2⁶⁴, a multiple of 2³², so reducing at the end is exact.
+    """
+    words = body.view(">u4" if big else "<u4").astype(np.uint64)
+    x0, x1 = words[:, 0::2], words[:, 1::2]
+    steps = x0.shape[1]
+    powers = _matrix_powers(steps)  # (N, 4): M^(N-1-k) as (a, b, c, d), k = 0 … N-1
+    w1 = x0 + x1
+    s0 = x0 @ powers[:, 0] + w1 @ powers[:, 1]
+    s1 = x0 @ powers[:, 2] + w1 @ powers[:, 3]
+    a, b, c, d = (int(v) for v in _matrix_power(steps))
+    s0 = s0 + np.uint64(a) * seeds[:, 0] + np.uint64(b) * seeds[:, 1]
+    s1 = s1 + np.uint64(c) * seeds[:, 0] + np.uint64(d) * seeds[:, 1]
+    return np.stack([s0, s1], axis=1) & np.uint64(0xFFFFFFFF)
+
+
+def _matrix_power(k: int) -> tuple[int, int, int, int]:
+    """M^k mod 2³² for M = [[1, 1], [1, 2]], as (a, b, c, d) = [[a, b], [c, d]]."""
+    a, b, c, d = 1, 0, 0, 1
+    for _ in range(k):
+        a, b, c, d = (a + c) & 0xFFFFFFFF, (b + d) & 0xFFFFFFFF, (a + 2 * c) & 0xFFFFFFFF, (b + 2 * d) & 0xFFFFFFFF
+    return a, b, c, d
+
+
+@functools.cache
+def _matrix_powers(steps: int) -> np.ndarray:
+    """Rows M^(steps−1−k) (a, b, c, d) for k = 0 … steps−1, uint64 (one table per page size)."""
+    rows = [(1, 0, 0, 1)]
+    for _ in range(steps - 1):
+        a, b, c, d = rows[-1]
+        rows.append(((a + c) & 0xFFFFFFFF, (b + d) & 0xFFFFFFFF, (a + 2 * c) & 0xFFFFFFFF, (b + 2 * d) & 0xFFFFFFFF))
+    table = np.array(rows[::-1], dtype=np.uint64)
+    table.flags.writeable = False
+    return table
 
 
 def _session(row: sqlite3.Row) -> SessionRecord:
