@@ -18,6 +18,8 @@ __all__ = ["NamedValue", "VehicleState", "VehicleTelemetry"]
 _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 #: byte offset of MISSION_CURRENT.mission_id (an extension pymavlink 2.4.50 lacks)
 _MISSION_ID_OFFSET = 6
+#: SYS_STATUS sensor bit of the autopilot's pre-arm checks (ArduPilot: healthy once they pass)
+_PREARM_CHECK = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
 
 @dataclass(frozen=True, slots=True)
@@ -39,6 +41,10 @@ class VehicleTelemetry:
     ``mode`` (name), ``armed``, ``system_status`` (MAV_STATE); mission: ``mission_seq`` (current item),
     ``mission_total``, ``items_reached`` (seqs reached since the last upload, in order), ``mission_opaque_id``;
     ``last_heartbeat`` (link clock, s); ``connected`` (False once lost); ``named_values`` by name.
+    Readiness (ArduPilot): ``prearm_ok`` from SYS_STATUS's pre-arm check bit (None when the vehicle reports no such
+    check); ``landed_state`` (MAV_LANDED_STATE of EXTENDED_SYS_STATE, None until one came); ``status_text`` the
+    latest STATUSTEXT and ``warning_text`` the latest of severity WARNING or worse (a refusal's reason), with the
+    link-clock time ``warning_time`` it came.
     """
 
     sysid: int
@@ -67,6 +73,11 @@ class VehicleTelemetry:
     last_item_reached: int | None
     named_values: Mapping[str, NamedValue]
     messages_received: int
+    prearm_ok: bool | None = None
+    landed_state: int | None = None
+    status_text: str | None = None
+    warning_text: str | None = None
+    warning_time: float | None = None
 
 
 class VehicleState:
@@ -102,12 +113,19 @@ class VehicleState:
         self.items_reached: list[int] = []
         self.named: dict[str, tuple[float, float, int]] = {}
         self.messages_received = 0
+        self.prearm_ok: bool | None = None
+        self.landed_state: int | None = None
+        self.status_text: str | None = None
+        self.warning_text: str | None = None
+        self.warning_time: float | None = None
         self._handlers: dict[int, Callable[[Message, float], None]] = {
             mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: self._global_position_int,
             mavlink.MAVLINK_MSG_ID_SYS_STATUS: self._sys_status,
             mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: self._battery_status,
             mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT: self._named_value_float,
             mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: self._mission_current,
+            mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: self._extended_sys_state,
+            mavlink.MAVLINK_MSG_ID_STATUSTEXT: self._statustext,
         }
 
     def ingest(self, message: Message, now: float, msg_id: int | None = None) -> None:
@@ -148,6 +166,21 @@ class VehicleState:
             self.battery_remaining_pct = float(m.battery_remaining)
         if m.voltage_battery != 0xFFFF:
             self.battery_voltage_v = m.voltage_battery * 1e-3
+        if m.onboard_control_sensors_present & _PREARM_CHECK:
+            self.prearm_ok = bool(m.onboard_control_sensors_health & _PREARM_CHECK)
+
+    def _extended_sys_state(self, m: Message, now: float) -> None:
+        self.landed_state = int(m.landed_state)
+
+    def _statustext(self, m: Message, now: float) -> None:
+        text = m.text
+        if isinstance(text, bytes):
+            text = text.decode("utf-8", "replace")
+        text = text.rstrip("\x00")
+        self.status_text = text
+        if m.severity <= mavlink.MAV_SEVERITY_WARNING:
+            self.warning_text = text
+            self.warning_time = now
 
     def _battery_status(self, m: Message, now: float) -> None:
         if m.id != 0:
@@ -203,4 +236,9 @@ class VehicleState:
             last_item_reached=self.items_reached[-1] if self.items_reached else None,
             named_values=MappingProxyType(named),
             messages_received=self.messages_received,
+            prearm_ok=self.prearm_ok,
+            landed_state=self.landed_state,
+            status_text=self.status_text,
+            warning_text=self.warning_text,
+            warning_time=self.warning_time,
         )

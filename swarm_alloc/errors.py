@@ -12,7 +12,8 @@
     ├── SolverFailure               an exact TP solver did not reach an optimum (solver, status, m, n)
     ├── StoreError                  the station's database cannot be used (path, problem)
     ├── StationError                the ground station cannot go on (problem)
-    │   └── LockstepError           the lockstep fleet stopped answering advances (tried)
+    │   ├── LockstepError           the lockstep fleet stopped answering advances (tried)
+    │   └── StartFailed             a vehicle would not start its mission (sysid, reason)
     ├── StudyError                  a study could not run at all (where, problem)
     └── ConsoleNotStarted           the browser console was asked for its address before it started (asked;
                                     also a RuntimeError)
@@ -37,6 +38,7 @@ __all__ = [
     "OverrideError",
     "PlanEditError",
     "SolverFailure",
+    "StartFailed",
     "StationError",
     "StoreError",
     "StudyError",
@@ -162,6 +164,15 @@ class LockstepError(StationError):
     def __init__(self, tried: Sequence[int]) -> None:
         self.tried = tuple(tried)
         super().__init__(f"no vehicle of the fleet acknowledges lockstep advances (tried {list(self.tried)})")
+
+
+class StartFailed(StationError):
+    """Vehicle ``sysid`` would not start its mission; ``reason`` is the last thing it said or did."""
+
+    def __init__(self, sysid: int, reason: str) -> None:
+        self.sysid = sysid
+        self.reason = reason
+        super().__init__(f"drone {sysid}: mission not started: {reason}")
 
 
 class StudyError(SwarmAllocError):

@@ -31,8 +31,8 @@ TOP_LEVEL = [
 
 ERRORS = [
     "ConsoleNotStarted", "InputFileError", "InvalidArgumentError", "InvalidProblemError", "LockstepError",
-    "NoPendingReview", "OverrideError", "PlanEditError", "SolverFailure", "StationError", "StoreError", "StudyError",
-    "SwarmAllocError",
+    "NoPendingReview", "OverrideError", "PlanEditError", "SolverFailure", "StartFailed", "StationError", "StoreError",
+    "StudyError", "SwarmAllocError",
 ]
 
 #: one instance of every error, built from its fields
@@ -48,6 +48,7 @@ SAMPLES: list[errors.SwarmAllocError] = [
     errors.StoreError("s.db", "no session 7"),
     errors.StationError("no cycle was planned"),
     errors.LockstepError([1, 2]),
+    errors.StartFailed(3, "arming refused: PreArm: Need Position Estimate"),
     errors.StudyError("out", "another study run (process 12) writes into this folder"),
     errors.ConsoleNotStarted("the console's URL"),
 ]

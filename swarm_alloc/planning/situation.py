@@ -5,10 +5,12 @@ the mission) and a :class:`SituationBuilder` turns it into a :class:`Situation`:
 
     a_i = max(0, round(ℓ_i) − committed_i)                      (whole units of class i to plan)
 
-with ℓ_i the Kalman-smoothed open work of class i (:mod:`swarm_alloc.planning.smoothing`; 0 while never read) and
-committed_i the units of class i already in flight on busy drones (not yet done, so still sensed as open);
+with ℓ_i the Kalman-smoothed open work of class i (:mod:`swarm_alloc.planning.smoothing`) — while class i was
+never sensed, the mission's known open units of class i (its sites; 0 when none are given) — and committed_i
+the units of class i already in flight on busy drones (not yet done, so still sensed as open);
 
-    b_j = 0                                      if drone j is lost, busy, has no battery reading, or its
+    b_j = 0                                      if drone j is lost, busy, not ready (its autopilot's
+                                                 pre-arm checks fail), has no battery reading, or its
                                                  battery is below ``low_battery_pct``
     b_j = min(K_max, ⌊W_j / Ē_j⌋, Σ_{i ∈ cap_j} a_i)   otherwise, where
     W_j = battery_wh_j · (remaining_j − reserve_pct_j) / 100          (Wh it may spend; ≤ 0 → b_j = 0)
@@ -17,7 +19,8 @@ committed_i the units of class i already in flight on busy drones (not yet done,
 
 K_max is ``max_units_per_drone`` (no cap when 0) and cap_j the classes drone j can serve. A drone is capped
 at the work it could do at all, so that a balanced TP does not push it into classes it cannot serve.
-Each b_j comes with its reason (``"ok"``, ``"lost"``, ``"busy"``, ``"low battery"``, ``"no battery data"``,
+Each b_j comes with its reason (``"ok"``, ``"lost"``, ``"busy"``, ``"not ready: <the vehicle's reason>"``,
+``"low battery"``, ``"no battery data"``,
 ``"reserve"``, ``"no work it can do"``).
 """
 
@@ -67,7 +70,8 @@ class DroneSnapshot:
 
     ``lat``/``lon`` in degrees, ``alt`` in m above home (NaN if no position yet); ``battery_pct`` remaining
     0–100 (NaN if unknown); ``lost`` — no heartbeat for the liveness timeout; ``busy`` — flying a mission
-    the station will not replace this cycle; ``demand`` — its latest demand readings.
+    the station will not replace this cycle; ``demand`` — its latest demand readings; ``not_ready`` — why its
+    autopilot would not fly now (its own words), '' when ready.
     """
 
     sysid: int
@@ -78,6 +82,7 @@ class DroneSnapshot:
     lost: bool = False
     busy: bool = False
     demand: tuple[DemandReading, ...] = ()
+    not_ready: str = ""
 
     @classmethod
     def from_named_values(
@@ -154,6 +159,8 @@ def drone_capacity(
         return 0, 0.0, math.nan, "lost"
     if snapshot.busy:
         return 0, 0.0, math.nan, "busy"
+    if snapshot.not_ready:
+        return 0, 0.0, math.nan, f"not ready: {snapshot.not_ready}"
     if not math.isfinite(snapshot.battery_pct):
         return 0, 0.0, math.nan, "no battery data"
     if snapshot.battery_pct < mission.situation.low_battery_pct:
@@ -222,15 +229,21 @@ class SituationBuilder:
         *,
         done: Sequence[float] | None = None,
         committed: Sequence[int] | None = None,
+        known: Sequence[int] | None = None,
     ) -> Situation:
-        """The situation {a, b} now (see the module docstring); fuses the snapshot's readings first."""
+        """The situation {a, b} now (see the module docstring); fuses the snapshot's readings first. ``known``
+        (m,): the mission's open units per class, the open work of the classes never sensed."""
         m = self.mission.m
         readings = self._readings(snapshot)
         levels = self.smoother.step(snapshot.time_s, readings, done=done)
         in_flight = np.zeros(m, dtype=np.int64) if committed is None else np.asarray(committed, dtype=np.int64)
         if in_flight.shape != (m,) or np.any(in_flight < 0):
             raise InvalidProblemError(f"committed: expected {m} non-negative integers, got {list(in_flight)}")
-        supply = np.maximum(0, np.rint(np.nan_to_num(levels, nan=0.0)).astype(np.int64) - in_flight)
+        unsensed = np.zeros(m) if known is None else np.asarray(known, dtype=np.float64)
+        if unsensed.shape != (m,):
+            raise InvalidProblemError(f"known: expected {m} open-unit counts, got {list(unsensed)}")
+        work = np.where(np.isnan(levels), unsensed, levels)
+        supply = np.maximum(0, np.rint(work).astype(np.int64) - in_flight)
         by_sysid = {d.sysid: d for d in snapshot.drones}
         capacities, available, energies, reasons = [], [], [], []
         for j, drone in enumerate(self.mission.drones):

@@ -7,6 +7,11 @@ that already has this very mission is not sent it again (the link skips it) and,
 restarted. A drone that gets no work and has some of the station's is sent home (RTL). While the station's clock
 is paused (the web console holds the fleet) a cycle uploads its missions but starts none and sends no drone
 home: the resume starts them.
+
+How a mission is started depends on the drone's autopilot (``drone.flavor`` of the mission file): PX4 — arm,
+MISSION_START, awaited in the cycle; ArduPilot — GUIDED, arm (retried while its pre-arm checks refuse),
+NAV_TAKEOFF, MISSION_START (:mod:`swarm_alloc.station.autopilot`), a task of its own per drone beside the
+cycle (it waits for the vehicle), replaced by the drone's next upload.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink
 from link import LinkError, MissionItem
 from swarm_alloc.mission import GeoPoint, Mission, WorkUnit
 from swarm_alloc.planning.routes import AIRBORNE_ALT_M, DroneMission, MissionPlan, plan_missions
+from swarm_alloc.station.autopilot import StartFailed, StartSettings, start_ardupilot
 from swarm_alloc.station.tracking import DroneTrack, EventSink
 
 
@@ -53,6 +59,12 @@ class FleetLink(Protocol):
     async def start_mission(self, sysid: int) -> Any: ...
 
     async def arm(self, sysid: int) -> Any: ...
+
+    async def set_mode(self, sysid: int, mode: str) -> Any: ...
+
+    async def takeoff(self, sysid: int, rel_alt_m: float) -> Any: ...
+
+    async def set_current_item(self, sysid: int, seq: int) -> Any: ...
 
     def telemetry(self, sysid: int) -> Any: ...
 
@@ -93,13 +105,18 @@ class Flight:
 
     def __init__(
         self, link: FleetLink, *, attempts: int, paused: Callable[[], bool], event: EventSink,
-        now: Callable[[], float],
+        now: Callable[[], float], log: Callable[[str], None] | None = None,
+        start_settings: StartSettings | None = None,
     ) -> None:
         self.link = link
         self.attempts = attempts
         self.paused = paused
         self.event = event
         self.now = now
+        self.log = log or (lambda _line: None)
+        self.start_settings = start_settings or StartSettings()
+        #: sysid → the ArduPilot start sequence running for its latest mission
+        self.starts: dict[int, asyncio.Task[None]] = {}
 
     def telemetry(self, sysid: int) -> Any | None:
         """The link's telemetry view of ``sysid``, or None if the vehicle was never heard."""
@@ -138,9 +155,12 @@ class Flight:
                 track.new_mission(drone_mission.seq_units, replaced=not skipped)
                 flying_it = skipped and view is not None and view.armed and not mission_over(view, len(items))
                 if not flying_it and not self.paused():
-                    if view is not None and not view.armed:
-                        await self.link.arm(track.sysid)
-                    await self.link.start_mission(track.sysid)
+                    if drone_mission.flavor == "ardupilot":
+                        self._start_ardupilot(track.sysid, drone_mission)
+                    else:
+                        if view is not None and not view.armed:
+                            await self.link.arm(track.sysid)
+                        await self.link.start_mission(track.sysid)
                 return UploadOutcome(track.sysid, len(items), True, attempt, time.perf_counter() - started,
                                      None, resent, skipped=skipped)
             except LinkError as failure:
@@ -148,9 +168,49 @@ class Flight:
         return UploadOutcome(track.sysid, len(items), False, self.attempts, time.perf_counter() - started,
                              error, resent)
 
+    def _start_ardupilot(self, sysid: int, drone_mission: DroneMission) -> None:
+        """Run the ArduPilot start sequence for the mission just uploaded, instead of the one still running."""
+        self._cancel_start(sysid)
+        units = drone_mission.units
+        alt = units[0].altitude_m if units else AIRBORNE_ALT_M * 2
+
+        def say(kind: str, detail: dict[str, Any]) -> None:
+            self.event(self.now(), kind, sysid, detail)
+            words = ", ".join(f"{k} {v}" for k, v in detail.items() if v not in (None, ""))
+            said = kind.replace("_", " ") + (f": {words}" if words else "")
+            self.log(f"t={self.now():7.1f} s  drone {sysid}: {said}")
+
+        async def run() -> None:
+            try:
+                how = await start_ardupilot(
+                    self.link, sysid, takeoff_alt_m=alt, view=lambda: self.telemetry(sysid), now=self.now, say=say,
+                    settings=self.start_settings,
+                )
+                self.event(self.now(), "mission_started", sysid, {"how": how})
+            except StartFailed as failure:
+                say("start_failed", {"reason": failure.reason})
+            except LinkError as failure:
+                say("start_failed", {"reason": str(failure)})
+
+        self.starts[sysid] = asyncio.create_task(run(), name=f"start of drone {sysid}")
+
+    def _cancel_start(self, sysid: int) -> None:
+        task = self.starts.pop(sysid, None)
+        if task is not None and not task.done():
+            task.cancel()
+
+    async def stop(self) -> None:
+        """Cancel the start sequences still running (the station is done)."""
+        tasks = list(self.starts.values())
+        self.starts.clear()
+        for task in tasks:
+            task.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)
+
     async def _send_home(self, track: DroneTrack) -> None:
         """A drone with no work this cycle: return to launch (best effort; its old work is re-planned)."""
         track.no_mission()
+        self._cancel_start(track.sysid)
         if self.paused():
             return
         try:

@@ -32,6 +32,8 @@ class Session:
     first_cycle: int
     resumed_from: int | None
     ratings_before: int
+    #: one line for the operator about how this session learns (None: as the mission file says)
+    note: str | None = None
 
 
 def mission_digest(path: str | Path) -> str:
@@ -46,6 +48,7 @@ def open_session(store: Store, mission: Any, *, seed: int, resume: bool, config:
     says what is there. The new session records which one it resumed, so cycles and ratings go on counting.
     """
     from swarm_alloc.learning.estimators import make_estimator, restore
+    from swarm_alloc.learning.estimators.fixed import FixedEstimator, learnable
     from swarm_alloc.learning.value_model import prior_matrix
 
     learning = mission.learning
@@ -68,7 +71,7 @@ def open_session(store: Store, mission: Any, *, seed: int, resume: bool, config:
         if saved is None:
             raise StoreError(store.path, f"--resume: session {previous.id} has no estimator state")
         try:
-            estimator = restore(saved[1])
+            estimator = FixedEstimator.from_state(saved[1]) if saved[1].get("name") == "fixed" else restore(saved[1])
         except (InvalidProblemError, KeyError, TypeError, ValueError) as error:  # a state damaged inside its JSON
             raise StoreError(store.path, f"--resume: the estimator state of session {previous.id} cannot be "
                                          f"restored ({type(error).__name__}: {error}); start a new session without "
@@ -76,15 +79,25 @@ def open_session(store: Store, mission: Any, *, seed: int, resume: bool, config:
         resumed_from = previous.id
         first_cycle = store.last_cycle(lineage) + 1
         ratings_before = store.count("ratings", lineage)
+    elif not learnable(mission.m, mission.n):
+        from swarm_alloc.learning.value_model import value_matrix
+
+        prior = prior_matrix(mission)
+        estimator = FixedEstimator(mission.m, mission.n, prior=value_matrix(mission) if prior is None else prior,
+                                   seed=seed)
     else:
         estimator = make_estimator(
             learning.estimator, mission.m, mission.n, prior=prior_matrix(mission), seed=seed, **dict(learning.options)
         )
+    note = None if learnable(mission.m, mission.n) else (
+        f"learning needs m, n ≥ 2 (this mission has {mission.m} class{'es' if mission.m != 1 else ''} × "
+        f"{mission.n} drone{'s' if mission.n != 1 else ''}): planning with the prior value matrix, not learning "
+        f"from ratings")
     session_id = store.start_session(
         mission=mission.name, mission_sha256=mission_digest(mission.path), estimator=estimator.name, m=mission.m,
         n=mission.n, seed=seed, resumed_from=resumed_from, config=config, initial_state=estimator.state(),
     )
-    return Session(store, session_id, estimator, first_cycle, resumed_from, ratings_before)
+    return Session(store, session_id, estimator, first_cycle, resumed_from, ratings_before, note)
 
 
 def simulated_operator(mission: Any, seed: int) -> Any:
@@ -155,6 +168,7 @@ async def _gcs(
     console: Console | None,
 ) -> int:
     from link import GroundLink
+    from link.streams import StreamKeeper
     from swarm_alloc.station.clock import RealTimeDriver
     from swarm_alloc.station.operators import CliOperator, SimOperator
     from swarm_alloc.station.shell import Station
@@ -167,7 +181,7 @@ async def _gcs(
         operator = SimOperator(model)
     else:
         operator = CliOperator()
-    async with GroundLink(args.connect, sign_key=sign_key, tlog=args.tlog) as link:
+    async with GroundLink(args.connect, sign_key=sign_key, tlog=args.tlog) as link, StreamKeeper(link):
         session = open_session(
             store, mission, seed=seed, resume=bool(args.resume),
             config={"connect": args.connect, "operator": args.operator, "speedup": args.speedup},
@@ -175,6 +189,8 @@ async def _gcs(
         port = link.local_port
         where = args.connect.rsplit(":", 1)[0]
         _say(f"listening on {where}:{port}" if port is not None else f"connected {args.connect}")
+        if session.note is not None:
+            _say(session.note)
         if session.resumed_from is not None:
             _say(f"resumed session {session.resumed_from}: {session.ratings_before} ratings so far, "
                  f"going on at cycle {session.first_cycle}")

@@ -35,6 +35,7 @@ from swarm_alloc.errors import StationError
 from swarm_alloc.learning.estimators import Estimator
 from swarm_alloc.learning.scores import HeldOut, held_out_situations
 from swarm_alloc.mission import Mission, WorkUnit, work_units
+from swarm_alloc.planning.blockers import why_nothing
 from swarm_alloc.planning.decision import (
     Answer,
     Decision,
@@ -45,7 +46,7 @@ from swarm_alloc.planning.decision import (
     TriggerSettings,
 )
 from swarm_alloc.planning.routes import DroneMission, MissionPlan
-from swarm_alloc.planning.situation import SituationBuilder, snapshot_of_homes
+from swarm_alloc.planning.situation import Situation, SituationBuilder, snapshot_of_homes
 from swarm_alloc.station.clock import TimeDriver
 from swarm_alloc.station.flight import FleetLink, Flight, UploadOutcome, build_missions
 from swarm_alloc.station.operators import Operator
@@ -112,6 +113,8 @@ class StationSettings:
     warmup_s: float = 5.0
     #: upload attempts per drone per cycle (the link retries packets itself; this retries whole uploads)
     upload_attempts: int = 2
+    #: station-clock seconds the warm-up waits at most for vehicles whose autopilot is not ready yet
+    ready_patience_s: float = 120.0
 
 
 class Truth(Protocol):
@@ -214,7 +217,7 @@ class Station:
         self.tracks = self.fleet.tracks
         self.flight = Flight(
             link, attempts=self.settings.upload_attempts, paused=self._paused, event=self._event,
-            now=driver.now,
+            now=driver.now, log=self.log,
         )
         self.situations = SituationBuilder(mission)
         self._snapshot = snapshot_of_homes(mission)
@@ -228,6 +231,7 @@ class Station:
         self._questions: asyncio.Queue[tuple[_Cycle, PlanReview]] = asyncio.Queue()
         self._asking: asyncio.Task[None] | None = None
         self._pending: list[int] = []
+        self._blocked: str | None = None
 
     @property
     def done_by(self) -> dict[int, int]:
@@ -253,6 +257,7 @@ class Station:
         finally:
             if self._asking is not None and not self._asking.done():
                 self._asking.cancel()
+            await self.flight.stop()
         return self.records
 
     async def replan(self, trigger: str) -> CycleRecord:
@@ -279,12 +284,15 @@ class Station:
 
     async def _warm_up(self) -> None:
         """Take telemetry in for ``warmup_s`` before the first plan (counted from now: building the station may
-        have taken a while of a real fleet's time), longer while some class has never been read."""
+        have taken a while of a real fleet's time), longer while some class that has no known open site has never
+        been read, or some heard vehicle's autopilot is not ready (``ready_patience_s`` at most)."""
         start = self.driver.now()
         self.look()
         end = min(self.duration_s, start + self.settings.warmup_s)
         patience = min(self.duration_s, start + 4 * self.settings.warmup_s)
-        while self.driver.now() < end - 1e-9 or (self._unread_classes() and self.driver.now() < patience):
+        ready_by = min(self.duration_s, start + self.settings.ready_patience_s)
+        while (self.driver.now() < end - 1e-9 or (self._unread_classes() and self.driver.now() < patience)
+               or (self._unready() and self.driver.now() < ready_by)):
             await self.driver.advance(self.settings.step_s)
             self.look()
             self.on_step(self.driver.now())
@@ -326,12 +334,41 @@ class Station:
         return np.asarray(self.series[-1][2]) if self.series else np.zeros(self.m)
 
     def _flyable(self) -> bool:
-        situation = self.situations.situation(self._snapshot)
+        situation = self._situation()
         return bool(situation.demand.sum() and situation.supply.sum())
 
+    def _situation(self) -> Situation:
+        """The situation {a, b} now: sensed demand where classes were sensed, the known open units elsewhere."""
+        known = np.zeros(self.m, dtype=np.int64)
+        for unit in self.fleet.open_units(self.driver.now()):
+            known[unit.class_index] += 1
+        return self.situations.situation(self._snapshot, known=known.tolist())
+
     def _unread_classes(self) -> bool:
-        """Whether some class has no smoothed level yet (never read by any drone)."""
-        return bool(np.isnan(self.situations.smoother.levels()).any())
+        """Whether some class has no smoothed level yet (never read by any drone) and no known open unit."""
+        unread = np.isnan(self.situations.smoother.levels())
+        if not unread.any():
+            return False
+        known = {u.class_index for u in self.fleet.open_units(self.driver.now())}
+        return any(bool(unread[i]) and i not in known for i in range(self.m))
+
+    def _unready(self) -> bool:
+        """Whether some vehicle that is heard and not lost says it is not ready to fly."""
+        return any(t.not_ready and not t.lost for t in self.tracks.values())
+
+    def _explain(self, situation: Situation, units: int, now: float) -> None:
+        """When nothing can be planned, say why (per class and per drone) in the log and as a station event, once
+        per change of the reasons."""
+        sensed = [bool(v) for v in ~np.isnan(self.situations.smoother.levels())]
+        blockers = None if units else why_nothing(self.mission, situation, sensed)
+        line = None if blockers is None else blockers.line()
+        if line == self._blocked:
+            return
+        self._blocked = line
+        if blockers is not None and line is not None:
+            self.log(f"t={now:7.1f} s  {line}")
+            self._event(now, "nothing_planned", None, {"classes": blockers.classes,
+                                                       "drones": {str(k): v for k, v in blockers.drones.items()}})
 
     def _event(self, t: float, kind: str, sysid: int | None, detail: dict[str, Any]) -> None:
         self.events.append({"t": t, "kind": kind, "sysid": sysid, "detail": detail})
@@ -346,7 +383,7 @@ class Station:
     async def _start_cycle(self, trigger: str) -> None:
         wall = time.perf_counter()
         now = self.driver.now()
-        situation = self.situations.situation(self._snapshot)
+        situation = self._situation()
         self._available_wh = situation.available_wh
         decision = self.core.decide(
             situation.supply.astype(np.int64), situation.demand.astype(np.int64), t=now, trigger=trigger
@@ -373,6 +410,7 @@ class Station:
         record.replan_wall_s = time.perf_counter() - wall
         self._current = _Cycle(decision, record, plan_id, np.zeros((self.m, self.n), dtype=np.int64))
         self.rule.planned(now, self._levels(), decision.units)
+        self._explain(situation, decision.units, now)
         self.log(
             f"t={now:7.1f} s  cycle {decision.cycle:3d} ({trigger}): a={record.supply} b={record.demand}"
             f" → {decision.units} units planned, {sum(o.ok for o in outcomes)}/{len(outcomes)} uploads ok"
@@ -459,7 +497,7 @@ class Station:
 
     def _held_out(self, true: np.ndarray) -> HeldOut | None:
         """The held-out situations with C*'s optimal plans (cached per true matrix), or None if unscored."""
-        if self.settings.held_out <= 0 or 9 * self.m < self.n:
+        if self.settings.held_out <= 0 or 9 * self.m < self.n or min(self.m, self.n) < 2:
             return None
         key = true.tobytes()
         cached = self._held_out_cache.get(key)

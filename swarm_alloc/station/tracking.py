@@ -8,6 +8,10 @@ One :meth:`FleetTracker.look` per station step takes in what every vehicle repor
     progress     MISSION_ITEM_REACHED comes on arrival at an item; a work unit is done once its hold is over,
                  i.e. once the vehicle has gone on to a later item
     demand       each new ``demand.<k>`` NAMED_VALUE_FLOAT reading, stamped with the station time it was first seen
+    readiness    (ArduPilot) a drone whose pre-arm checks fail (the SYS_STATUS bit) is not ready, with
+                 the vehicle's own reason (its latest warning STATUSTEXT); each new warning is told once
+                 (event ``vehicle_says``); returning home and landing are noticed (``vehicle_rtl``,
+                 ``vehicle_landed``)
 
 and returns a :class:`Look`: the fleet snapshot (:class:`~swarm_alloc.planning.situation.FleetSnapshot`), the
 units completed per class, and what fired (``vehicle_lost``, ``battery``) for the trigger rule.
@@ -21,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
+from pymavlink.dialects.v20.ardupilotmega import MAV_AUTOPILOT_ARDUPILOTMEGA
 
 from swarm_alloc.mission import Mission, WorkUnit
 from swarm_alloc.planning.situation import DemandReading, DroneSnapshot, FleetSnapshot, parse_demand_name
@@ -69,6 +74,11 @@ class DroneTrack:
     #: per demand name: (time_boot_ms of the last reading taken, station time it was first seen)
     reading_stamp: dict[str, tuple[int, float]] = field(default_factory=dict)
     route: list[tuple[float, float]] = field(default_factory=list)
+    #: why the vehicle would not fly now, in its own words ('' when ready)
+    not_ready: str = ""
+    #: the last warning text of the vehicle's that was told
+    told: str | None = None
+    mode: str = ""
 
     def new_mission(self, seq_units: Mapping[int, int], *, replaced: bool) -> None:
         """A mission with ``seq_units`` is on the vehicle now; ``replaced``: a different one than before (its
@@ -143,15 +153,18 @@ class FleetTracker:
             if view is None:
                 drones.append(DroneSnapshot(sysid, math.nan, math.nan, math.nan, math.nan, lost=track.lost))
                 continue
+            was_armed = track.armed
             if self._battery(track, view, now):
                 fired.add("battery")
+            self._autopilot(track, view, now, was_armed)
             self._position(track, view)
             for unit_class in self._progress(track, view):
                 done_now[unit_class, track.index] += 1
             readings = [] if track.lost else self._readings(track, view, now)
             lat, lon, alt = track.position if track.position is not None else (math.nan, math.nan, math.nan)
             battery = track.battery_pct if track.battery_pct is not None else math.nan
-            drones.append(DroneSnapshot(sysid, lat, lon, alt, battery, lost=track.lost, demand=tuple(readings)))
+            drones.append(DroneSnapshot(sysid, lat, lon, alt, battery, lost=track.lost, demand=tuple(readings),
+                                        not_ready=track.not_ready))
         return Look(FleetSnapshot(now, tuple(drones)), done_now, frozenset(fired))
 
     def open_units(self, now: float) -> list[WorkUnit]:
@@ -182,6 +195,29 @@ class FleetTracker:
             self.event(now, "battery_low", track.sysid, {"pct": pct})
         track.low_battery = low
         return crossed
+
+    def _autopilot(self, track: DroneTrack, view: TelemetryView, now: float, was_armed: bool) -> None:
+        """Readiness, the vehicle's warnings, RTL and landing (module docstring); ArduPilot vehicles only (a PX4
+        one flies when armed and tells its own story)."""
+        if getattr(view, "autopilot", None) != MAV_AUTOPILOT_ARDUPILOTMEGA:
+            return
+        warning = getattr(view, "warning_text", None)
+        if warning and warning != track.told:
+            track.told = warning
+            self.event(now, "vehicle_says", track.sysid, {"text": warning})
+            self.log(f"t={now:7.1f} s  drone {track.sysid} says: {warning}")
+        prearm_ok = getattr(view, "prearm_ok", None)
+        if prearm_ok is False and not view.armed:
+            track.not_ready = warning if warning and "arm" in warning.lower() else "pre-arm checks failing"
+        else:
+            track.not_ready = ""
+        mode = getattr(view, "mode", "") or ""
+        if mode != track.mode:
+            if mode.upper() in ("RTL", "AUTO.RTL", "RETURN") and track.mode:
+                self.event(now, "vehicle_rtl", track.sysid, {"from": track.mode})
+            track.mode = mode
+        if was_armed and not view.armed:
+            self.event(now, "vehicle_landed", track.sysid, {"landed_state": getattr(view, "landed_state", None)})
 
     @staticmethod
     def _position(track: DroneTrack, view: TelemetryView) -> None:

@@ -1,0 +1,67 @@
+"""A value matrix that learns nothing: what the station plans with when the fleet is too small to learn.
+
+The inverse TP identifies C only through its reduced vector, of (m − 1)(n − 1) components (DESIGN §2): with one
+task class or one drone there is nothing a rating could teach — every feasible plan of a 1 × n or m × 1 problem
+is the only one. :class:`FixedEstimator` keeps the prior matrix, plans with it, counts the ratings it was given
+and ignores them. It has the estimator protocol's methods (``observe``, ``matrix``, ``direction``, ``choose``,
+``state``, ``from_state``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.learning.estimators.base import Floats, Ints
+from swarm_alloc.tp import solve_transport
+
+
+class FixedEstimator:
+    """The prior C (m, n), kept as it is (module docstring)."""
+
+    name = "fixed"
+
+    def __init__(self, m: int, n: int, *, prior: ArrayLike, seed: int = 0) -> None:
+        matrix = np.array(prior, dtype=np.float64)
+        if matrix.shape != (m, n):
+            raise InvalidProblemError(f"prior: expected shape ({m}, {n}), got {matrix.shape}")
+        self.m, self.n = m, n
+        self._matrix = matrix
+        self.seed = seed
+        #: ratings given and ignored
+        self.ignored = 0
+
+    def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
+        self.ignored += 1
+
+    def matrix(self) -> Floats:
+        return self._matrix.copy()
+
+    def direction(self) -> Floats:
+        return np.zeros((self.m - 1) * (self.n - 1), dtype=np.float64)
+
+    def choose(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, Ints]:
+        supply, demand = candidates[0]
+        return 0, np.asarray(solve_transport(self._matrix, supply, demand).flows, dtype=np.int64)
+
+    def state(self) -> dict[str, Any]:
+        return {"name": self.name, "m": self.m, "n": self.n, "matrix": self._matrix.tolist(), "seed": self.seed,
+                "ignored": self.ignored}
+
+    @classmethod
+    def from_state(cls, state: dict[str, Any]) -> FixedEstimator:
+        estimator = cls(int(state["m"]), int(state["n"]), prior=state["matrix"], seed=int(state.get("seed", 0)))
+        estimator.ignored = int(state.get("ignored", 0))
+        return estimator
+
+
+def learnable(m: int, n: int) -> bool:
+    """Whether ratings can teach anything about an m × n value matrix (m, n ≥ 2)."""
+    return m >= 2 and n >= 2
+
+
+__all__ = ["FixedEstimator", "learnable"]
