@@ -1,4 +1,6 @@
-"""``python -m sitl_mock`` / ``swarm-alloc sim``: run a simulated fleet until Ctrl-C, SIGTERM or ``--duration``.
+"""``python -m sitl_mock`` / ``swarm-alloc sim``: run a simulated fleet until Ctrl-C, SIGTERM or ``--duration``
+— or, with ``--exit-with-stdin``, until its stdin reaches end of file (the launcher's pipe: the fleet ends with
+the station that started it, even one killed with SIGKILL).
 
 On start it prints one JSON line to stdout, ``{"event": "ready", "vehicles": [{"sysid": 1, "port": P}, …], …}``
 (the launcher in :mod:`sitl_mock.process` waits for it); a status line goes to stderr every ``--status-s``
@@ -9,6 +11,7 @@ seconds; on exit it writes ``--summary`` (JSON: truth over time, units done and 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from collections.abc import Sequence
 from typing import Any
@@ -69,6 +72,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     out.add_argument("--ardupilot-ready-s", type=float, default=3.0, metavar="S",
                      help="ArduPilot flavor: uploads are refused (NO_SPACE) for this long after start, wall s")
     out.add_argument("--mission-capacity", type=int, default=None, metavar="N", help="mission store size, items")
+    out.add_argument("--exit-with-stdin", action="store_true",
+                     help="stop when stdin reaches end of file or the parent process changes (a launcher pipes "
+                          "stdin: the fleet ends with the process that started it, however that one ended)")
 
 
 # ---------------------------------------------------------------------------------------------------- parsing
@@ -254,8 +260,10 @@ def build(args: argparse.Namespace) -> tuple[Any, Any, Any]:
         raise _fail("--mission-capacity", "an integer in [1, 65534]", args.mission_capacity)
     options = FleetOptions(lockstep=args.lockstep, position_rate_hz=args.rate,
                            ardupilot_ready_s=args.ardupilot_ready_s, mission_capacity=args.mission_capacity)
+    lifeline = sys.stdin.fileno() if args.exit_with_stdin and sys.stdin is not None else None
     config = RunConfig(gcs=gcs, listen=listen, shared_socket=args.shared_socket, speedup=args.speedup,
-                       duration_s=args.duration, sign_key=key, status_s=args.status_s, keepalive_s=args.keepalive_s)
+                       duration_s=args.duration, sign_key=key, status_s=args.status_s, keepalive_s=args.keepalive_s,
+                       lifeline=lifeline)
     return scenario, options, config
 
 
@@ -282,8 +290,7 @@ def run(args: argparse.Namespace) -> int:
         for signum in (signal.SIGTERM, signal.SIGINT):
             previous[signum] = signal.signal(signum, lambda *_: runner.stop())
     try:
-        sys.stdout.write(json.dumps(runner.ready_info()) + "\n")
-        sys.stdout.flush()
+        _say(sys.stdout, json.dumps(runner.ready_info()))
         runner.run()
     finally:
         for number, handler in previous.items():
@@ -291,10 +298,24 @@ def run(args: argparse.Namespace) -> int:
         runner.close()
         if args.summary:
             runner.write_summary(args.summary)
-        sys.stderr.write(runner.status_line() + "\n")
-        sys.stdout.write(json.dumps({"event": "stopped", "virtual_time_s": fleet.t, "cpu_s": runner.cpu_s}) + "\n")
-        sys.stdout.flush()
+        if runner.orphaned is not None:
+            _say(sys.stderr, f"sitl_mock: stopping: {runner.orphaned}")
+        _say(sys.stderr, runner.status_line())
+        _say(sys.stdout, json.dumps({"event": "stopped", "virtual_time_s": fleet.t, "cpu_s": runner.cpu_s,
+                                     "orphaned": runner.orphaned}))
     return 0
+
+
+def _say(stream: Any, line: str) -> None:
+    """One line, flushed; a reader that went away (the station died) silences the stream instead of raising."""
+    import os
+
+    try:
+        stream.write(line + "\n")
+        stream.flush()
+    except (BrokenPipeError, ValueError):  # ValueError: the stream was closed
+        with contextlib.suppress(OSError, ValueError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), stream.fileno())
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -8,10 +8,17 @@
 :func:`start_fleet` runs ``python -m sitl_mock ARGS`` and waits for its ready line; it raises
 :class:`~sitl_mock.errors.FleetStartError` (with the exit status and the tail of stderr) if the process exits
 or stays silent first. Its stdout and stderr are drained by background threads, so a chatty fleet never blocks.
+
+The fleet never outlives the process that started it: its stdin is a pipe whose write end only this process
+holds (``--exit-with-stdin``), and the kernel closes that end when this process ends — however it ends, SIGKILL
+included — so the fleet sees end of file and stops by itself. (A pipe works on every POSIX system and cannot
+fire early; ``prctl(PR_SET_PDEATHSIG)`` is Linux-only and fires when the *thread* that started the child ends,
+which in a thread pool — a Dask worker's — is not the process ending.)
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -101,6 +108,9 @@ class FleetProcess:
             if status is None:
                 self.popen.kill()
                 self.popen.wait()
+            if self.popen.stdin is not None:
+                with contextlib.suppress(OSError):
+                    self.popen.stdin.close()
             tail = "\n".join(list(self.stderr_tail)[-20:])
             raise FleetStartError(f"sitl_mock {' '.join(self.args)} was not ready "
                                   f"(exit status {self.popen.returncode}):\n{tail}")
@@ -118,6 +128,9 @@ class FleetProcess:
                 self.popen.wait()
         for thread in self._threads:
             thread.join(timeout=2.0)
+        if self.popen.stdin is not None:
+            with contextlib.suppress(OSError):
+                self.popen.stdin.close()  # the lifeline (the fleet has ended: nobody reads it)
         self.returncode = self.popen.returncode
         return self.returncode
 
@@ -130,14 +143,16 @@ class FleetProcess:
 
 
 def start_fleet(args: Sequence[str], *, timeout: float = READY_TIMEOUT_S, command: Sequence[str] | None = None,
-                env: dict[str, str] | None = None, cwd: str | None = None) -> FleetProcess:
+                env: dict[str, str] | None = None, cwd: str | None = None, lifeline: bool = True) -> FleetProcess:
     """Run ``python -m sitl_mock *args`` and return once it is ready (its sockets are bound).
 
-    ``command`` replaces ``[sys.executable, "-m", "sitl_mock"]``, e.g. ``["swarm-alloc", "sim"]``.
+    ``command`` replaces ``[sys.executable, "-m", "sitl_mock"]``, e.g. ``["swarm-alloc", "sim"]``. ``lifeline``:
+    the fleet ends when this process does (module docstring); False for a fleet meant to outlive it.
     """
-    command = [*(command or [sys.executable, "-m", "sitl_mock"]), *args]
-    popen = subprocess.Popen(command, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                             text=True, bufsize=1, env={**os.environ, **(env or {})}, cwd=cwd)
+    command = [*(command or [sys.executable, "-m", "sitl_mock"]), *(["--exit-with-stdin"] if lifeline else []), *args]
+    popen = subprocess.Popen(command, stdin=subprocess.PIPE if lifeline else subprocess.DEVNULL,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, bufsize=1,
+                             env={**os.environ, **(env or {})}, cwd=cwd)
     fleet = FleetProcess(popen, args)
     started = time.monotonic()
     fleet.wait_ready(max(0.0, timeout - (time.monotonic() - started)))

@@ -7,6 +7,12 @@ station may also connect *to* a vehicle's port, as MAVSDK's ``udpout://`` does).
 or stands still until advanced (lockstep, see :mod:`sitl_mock.fleet`). Malformed datagrams are counted and
 dropped; with a signing key, unsigned and wrongly signed packets are counted and dropped, and every packet
 sent is signed.
+
+A fleet started by a station ends when its station does, however that one ended (``kill -9`` included):
+given a ``lifeline`` (the read end of a pipe whose write end only the station holds, e.g. the fleet's stdin),
+the loop stops when the pipe reaches end of file — the kernel closes the write end when its holder dies — or
+when the process's parent changes (the station died and the fleet was re-parented, in case a child of the
+station inherited the write end and keeps the pipe open).
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ import contextlib
 import errno
 import json
 import math
+import os
 import selectors
 import socket
 import threading
@@ -65,6 +72,8 @@ class RunConfig:
     sign_key: bytes | None = None
     status_s: float = 5.0
     keepalive_s: float = 0.0
+    #: a file descriptor to watch (the fleet's stdin piped from its station): end of file stops the fleet
+    lifeline: int | None = None
 
 
 @dataclass
@@ -129,6 +138,9 @@ class FleetRunner:
         self.lag_s = 0.0
         self.cpu_s = 0.0
         self._last_load = (clock(), time.process_time())
+        #: why run() returned early: "lifeline" when the station that started the fleet is gone, else None
+        self.orphaned: str | None = None
+        self._parent = os.getppid()
 
     # ------------------------------------------------------------------------------------------------ setup
 
@@ -174,6 +186,9 @@ class FleetRunner:
         for sysid in self.fleet.sysids:
             self.by_sysid[sysid] = self.endpoints[0] if self.config.shared_socket else \
                 next(e for e in self.endpoints if e.sysid == sysid)
+        if self.config.lifeline is not None:
+            os.set_blocking(self.config.lifeline, False)
+            self.selector.register(self.config.lifeline, selectors.EVENT_READ, None)
 
     def ready_info(self) -> dict[str, Any]:
         """What a launcher needs: the vehicles and their local ports."""
@@ -195,6 +210,9 @@ class FleetRunner:
             with contextlib.suppress(KeyError, ValueError):
                 self.selector.unregister(endpoint.sock)
             endpoint.sock.close()
+        if self.config.lifeline is not None:
+            with contextlib.suppress(KeyError, ValueError):
+                self.selector.unregister(self.config.lifeline)
         self.selector.close()
 
     # ------------------------------------------------------------------------------------------------ output
@@ -362,8 +380,36 @@ class FleetRunner:
                         wake.append(d)
             timeout = max(0.0, min(wake) - self.clock())
             for key, _ in self.selector.select(timeout):
-                self._read(key.data, self.clock())
+                if key.data is None:
+                    self._check_lifeline()
+                else:
+                    self._read(key.data, self.clock())
+            if self.config.lifeline is not None and os.getppid() != self._parent:
+                self._orphan("the process that started the fleet is gone (its parent changed)")
         self.cpu_s = time.process_time() - cpu0
+
+    def _check_lifeline(self) -> None:
+        """The lifeline is readable: bytes are ignored, end of file (or an error) means the station is gone."""
+        fd = self.config.lifeline
+        if fd is None:
+            return
+        try:
+            while os.read(fd, 4096):
+                pass
+        except BlockingIOError:
+            return  # bytes only, no end of file yet
+        except OSError as error:
+            self._orphan(f"its lifeline failed ({error.strerror})")
+            return
+        self._orphan("its lifeline reached end of file: the station that started the fleet is gone")
+
+    def _orphan(self, why: str) -> None:
+        if self.orphaned is None:
+            self.orphaned = why
+            if self.config.lifeline is not None:
+                with contextlib.suppress(KeyError, ValueError):
+                    self.selector.unregister(self.config.lifeline)
+        self.stop()
 
     def _reached_duration(self) -> bool:
         duration = self.config.duration_s

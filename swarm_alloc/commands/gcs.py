@@ -40,8 +40,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from swarm_alloc.commands.termination import terminated_as_interrupted
     from swarm_alloc.station.session import run_gcs
     from swarm_alloc.web.options import console_of
 
     operator, console = console_of(args, lambda line: print(line, flush=True))
-    return run_gcs(args, operator=operator, console=console)
+    with terminated_as_interrupted():  # SIGTERM as Ctrl-C: the run unwinds, the link and the store close
+        return run_gcs(args, operator=operator, console=console)

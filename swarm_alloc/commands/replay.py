@@ -29,11 +29,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from swarm_alloc.commands.termination import terminated_as_interrupted
     from swarm_alloc.station.replay import print_summary, run_replay
     from swarm_alloc.web.options import console_of
 
     operator, console = console_of(args, lambda line: print(line, flush=True))
-    result = run_replay(args.mission, seed=args.seed, out_dir=Path(args.out), duration=args.duration,
-                        progress=not args.no_progress, operator=operator, console=console)
+    with terminated_as_interrupted():  # SIGTERM as Ctrl-C: the run unwinds and stops its fleet
+        result = run_replay(args.mission, seed=args.seed, out_dir=Path(args.out), duration=args.duration,
+                            progress=not args.no_progress, operator=operator, console=console)
     print_summary(result)
     return 0
