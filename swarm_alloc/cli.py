@@ -20,6 +20,7 @@ from swarm_alloc.errors import SwarmAllocError
 COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("swarm_alloc.commands.bench", "run a benchmark side by side with its peers"),
     "plot": ("swarm_alloc.commands.plot", "draw figures: the 2×3 reduced LPP's feasible region (rof)"),
+    "fleet": ("swarm_alloc.commands.fleet", "start a mission's fleet of ArduCopter SITL vehicles, one per drone"),
     "sim": ("swarm_alloc.commands.sim", "run a simulated MAVLink fleet (PX4/ArduPilot flavors, faults, lockstep)"),
     "solve": ("swarm_alloc.commands.solve", "solve a transportation problem from a TOML file and print the plan"),
     "gcs": ("swarm_alloc.commands.gcs", "run the ground station against a fleet (learns from the operator's ratings)"),

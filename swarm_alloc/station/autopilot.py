@@ -134,13 +134,19 @@ async def _arm_until(
 
 
 async def _climb(view: Callable[[], Any | None], now: Callable[[], float], s: StartSettings, until: float) -> str:
-    """Wait for the takeoff: ``"airborne"``, ``"disarmed"`` (it disarmed on the ground) or ``"stalled"``."""
+    """Wait for the takeoff: ``"airborne"``, ``"disarmed"`` (it was seen armed, then disarmed on the ground) or
+    ``"stalled"``. The telemetry shows the arming with the vehicle's next HEARTBEAT: until then a disarmed view
+    is the old news, not a disarm."""
+    seen_armed = False
     while True:
         current = view()
         if _airborne(current, s):
             return "airborne"
-        if current is not None and not current.armed:
-            return "disarmed"
+        if current is not None:
+            if current.armed:
+                seen_armed = True
+            elif seen_armed:
+                return "disarmed"
         if now() >= until:
             return "stalled"
         await asyncio.sleep(s.poll_s)

@@ -59,8 +59,19 @@ def run_replay(
     log: Callable[[str], None] | None = None,
     operator: Any | None = None,
     console: Console | None = None,
+    fleet: str = "sitl_mock",
+    arducopter: str | None = None,
+    speedup: float = 10.0,
+    first_instance: int = 0,
+    chaos: Any | None = None,
 ) -> ReplayResult:
-    """Replay the mission (a path or a built-in name) with ``seed`` into ``out_dir``; see the module docstring."""
+    """Replay the mission (a path or a built-in name) with ``seed`` into ``out_dir``; see the module docstring.
+
+    ``fleet``: ``"sitl_mock"`` (lockstep, repeatable) or ``"arducopter"`` — ArduCopter SITL vehicles
+    (``arducopter``: the binary, default from ``SWARM_ALLOC_ARDUCOPTER``) at ``speedup`` × real time, instances
+    from ``first_instance`` (:mod:`swarm_alloc.station.real_replay` says what that changes)."""
+    if fleet not in ("sitl_mock", "arducopter"):
+        raise InputFileError("--fleet", "", "sitl_mock or arducopter", fleet)
     mission = resolve_mission(mission_ref)
     seed = mission.seed if seed is None else int(seed)
     if out_dir.exists() and not out_dir.is_dir():
@@ -69,9 +80,17 @@ def run_replay(
     for stale in ("station.db", "station.db-wal", "station.db-shm", "session.tlog", "fleet-summary.json"):
         (out_dir / stale).unlink(missing_ok=True)
     started = time.perf_counter()
-    run = asyncio.run(
-        _replay(mission, seed, out_dir, duration, progress, settings, log, operator=operator, console=console)
-    )
+    if fleet == "arducopter":
+        from swarm_alloc.station.real_replay import replay_arducopter
+
+        run = asyncio.run(replay_arducopter(
+            mission, seed, out_dir, duration, progress, settings, log, arducopter=arducopter, speedup=speedup,
+            first_instance=first_instance, operator=operator, console=console, chaos=chaos,
+        ))
+    else:
+        run = asyncio.run(
+            _replay(mission, seed, out_dir, duration, progress, settings, log, operator=operator, console=console)
+        )
     wall = time.perf_counter() - started
     report = build_report(mission, seed, run, wall)
     from swarm_alloc.station.report import write_report
@@ -92,6 +111,8 @@ class _Run:
     lockstep_steps: int
     sim_s: float
     loop_wall_s: float
+    #: a real-autopilot fleet's description (None: the lockstep sitl_mock fleet)
+    fleet: dict[str, Any] | None = None
 
 
 async def _replay(
@@ -298,7 +319,7 @@ def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str,
     sites = [{"class": u.class_index, "lat": u.position.lat, "lon": u.position.lon,
               "done_by": station.done_by.get(u.uid)} for u in station.units.values()]
     routes = {sysid: track.route for sysid, track in station.tracks.items()}
-    return {
+    report: dict[str, Any] = {
         "mission": {
             "name": mission.name, "sha256": _sha(mission.path), "seed": seed, "m": mission.m, "n": mission.n,
             "class_names": [c.name for c in mission.classes], "sysids": [d.sysid for d in mission.drones],
@@ -311,6 +332,9 @@ def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str,
         "events": station.events,
         "timing": timing,
     }
+    if run.fleet is not None:
+        report["fleet"] = run.fleet
+    return report
 
 
 def _sha(path: str) -> str:
