@@ -21,14 +21,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--operator", choices=("sim", "web"), default="sim",
                         help="who rates the plans: the mission file's simulated operator, or you in the browser "
                              "console (its URL is printed; the fleet's virtual time waits for your answers)")
+    from swarm_alloc.commands.fleet_options import add_fleet_arguments
     from swarm_alloc.web.options import add_arguments as add_web_arguments
 
+    add_fleet_arguments(parser)
     add_web_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    from swarm_alloc.commands.fleet_options import fleet_kwargs
     from swarm_alloc.commands.termination import terminated_as_interrupted
     from swarm_alloc.station.replay import print_summary, run_replay
     from swarm_alloc.web.options import console_of
@@ -36,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
     operator, console = console_of(args, lambda line: print(line, flush=True))
     with terminated_as_interrupted():  # SIGTERM as Ctrl-C: the run unwinds and stops its fleet
         result = run_replay(args.mission, seed=args.seed, out_dir=Path(args.out), duration=args.duration,
-                            progress=not args.no_progress, operator=operator, console=console)
+                            progress=not args.no_progress, operator=operator, console=console,
+                            **fleet_kwargs(args))
     print_summary(result)
     return 0
