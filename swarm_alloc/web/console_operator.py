@@ -37,26 +37,28 @@ def check_override(review: PlanReview, flows: Any, capabilities: list[tuple[int,
     m, n = len(review.supply), len(review.demand)
     try:
         x = np.asarray(flows, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # OverflowError: an integer beyond float (10**400)
         raise PlanEditError("plan: expected a table of whole numbers") from None
     if x.shape != (m, n):
         raise PlanEditError(f"plan: expected {m} rows (classes) × {n} columns (drones), got shape {x.shape}")
     if not np.all(np.isfinite(x)) or (x < 0).any() or not np.array_equal(x, np.rint(x)):
         raise PlanEditError("plan: every cell must be a whole number ≥ 0")
-    plan = x.astype(np.int64)
     a = np.asarray(review.supply, dtype=np.int64)
     b = np.asarray(review.demand, dtype=np.int64)
+    # sums in float64 before any cast: a cell of 2⁶³ would wrap in int64 (two of them sum to 0); in float64 a sum
+    # of cells ≥ 0 is at least its largest cell, so every too-big cell fails its row's check
+    rows, columns = x.sum(axis=1), x.sum(axis=0)
     for i in range(m):
-        if plan[i].sum() > a[i]:
+        if rows[i] > a[i]:
             raise PlanEditError(
-                f"class {review.class_names[i]}: {int(plan[i].sum())} units planned, only {int(a[i])} open (a)", row=i
+                f"class {review.class_names[i]}: {rows[i]:.0f} units planned, only {int(a[i])} open (a)", row=i
             )
     for j in range(n):
-        if plan[:, j].sum() > b[j]:
+        if columns[j] > b[j]:
             raise PlanEditError(
-                f"drone {review.sysids[j]}: {int(plan[:, j].sum())} units planned, it can take {int(b[j])} (b)",
-                column=j,
+                f"drone {review.sysids[j]}: {columns[j]:.0f} units planned, it can take {int(b[j])} (b)", column=j
             )
+    plan = x.astype(np.int64)  # every cell ≤ its row's a_i now: exact
     for i in range(m):
         for j in range(n):
             if plan[i, j] and i not in capabilities[j]:

@@ -7,6 +7,10 @@ so the station plans nothing new while paused. Resuming continues those drones' 
 (``MAV_CMD_DO_PAUSE_CONTINUE`` param1 = 1, or ``MAV_CMD_MISSION_START`` with first item 0 = "from the current
 item") and lets the clock run again; a cycle whose decision period ran out during the pause ends at the next
 step and is re-planned from the fleet's situation then.
+
+Pauses and resumes are serialized: one runs to its end (every command answered or given up) before the next
+starts, so a resume clicked while a pause is still commanding the drones continues exactly the drones that pause
+held — the console never says "running" while drones hover, nor "paused" while they fly on.
 """
 
 from __future__ import annotations
@@ -75,12 +79,28 @@ class FleetPause:
         self.station = station
         self.driver = driver
         self._held: list[int] = []
+        self._turn = asyncio.Lock()  # one pause or resume at a time, in the order they were asked
+
+    @property
+    def changing(self) -> bool:
+        """A pause or resume is under way (its commands are in flight)."""
+        return self._turn.locked()
 
     @property
     def paused(self) -> bool:
         return self.driver.paused
 
     async def pause(self) -> PauseResult:
+        """Hold every flying drone of this station's missions and stop the station's clock (already paused: no-op)."""
+        async with self._turn:
+            return await self._pause()
+
+    async def resume(self) -> PauseResult:
+        """Continue the drones the pause held and let the clock run again (not paused: no-op)."""
+        async with self._turn:
+            return await self._resume()
+
+    async def _pause(self) -> PauseResult:
         if self.paused:
             return PauseResult(True)
         self.driver.pause()
@@ -111,7 +131,7 @@ class FleetPause:
             return False
         return bool(view.armed) and (view.rel_alt_m or 0.0) > AIRBORNE_ALT_M
 
-    async def resume(self) -> PauseResult:
+    async def _resume(self) -> PauseResult:
         if not self.paused:
             return PauseResult(False)
         result = PauseResult(False)

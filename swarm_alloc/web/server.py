@@ -201,12 +201,17 @@ class ConsoleServer:
     # -- actions -----------------------------------------------------------------------------------------
 
     async def _body(self, request: web.Request) -> dict[str, Any]:
+        """The request's JSON object, or 400 saying why not (never a 500 for what a client sends)."""
         try:
-            body = await request.json()
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise web.HTTPBadRequest(text="expected a JSON body") from None
+            body = json.loads(await request.text())
+        except RecursionError:
+            raise _bad_request(f"expected a JSON object nested at most {MAX_NESTING} deep") from None
+        except ValueError as error:  # JSONDecodeError, and an integer of more than 4300 digits
+            raise _bad_request(f"expected a JSON body ({error})") from None
         if not isinstance(body, dict):
-            raise web.HTTPBadRequest(text="expected a JSON object")
+            raise _bad_request("expected a JSON object")
+        if _depth(body) > MAX_NESTING:
+            raise _bad_request(f"expected a JSON object nested at most {MAX_NESTING} deep")
         return body
 
     @staticmethod
@@ -246,6 +251,22 @@ class ConsoleServer:
         self.view.add_event(self.driver.now(), "resumed", None, result.as_json())
         self.notify()
         return web.json_response(result.as_json())
+
+
+#: the deepest nesting a request body may have (a plan is an object holding a list of lists: 3)
+MAX_NESTING = 8
+
+
+def _depth(value: Any, limit: int = MAX_NESTING + 1) -> int:
+    """How deeply ``value`` nests lists and objects (stops counting past ``limit``)."""
+    if limit <= 0 or not isinstance(value, list | dict):
+        return 0
+    items = value.values() if isinstance(value, dict) else value
+    return 1 + max((_depth(item, limit - 1) for item in items), default=0)
+
+
+def _bad_request(problem: str) -> web.HTTPBadRequest:
+    return web.HTTPBadRequest(text=json.dumps({"error": problem}), content_type="application/json")
 
 
 def _dumps(value: Any) -> str:
