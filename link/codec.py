@@ -7,6 +7,8 @@ prefix, bad CRC, bad length, wrong or missing signature, truncated) are counted 
 
 from __future__ import annotations
 
+import hashlib
+import hmac
 import struct
 import time
 from collections.abc import Callable
@@ -28,10 +30,46 @@ SIGNING_EPOCH_S = 1420070400
 _BAD_DATA = mavlink.MAVLink_bad_data
 _UNKNOWN = mavlink.MAVLink_unknown
 
+#: how far behind our signing clock the first timestamp of a stream may be, in 10 µs units: one minute, the
+#: MAVLink 2 signing specification's rule for a stream not seen before (e.g. by a link that just restarted)
+NEW_STREAM_WINDOW = 60 * 100_000
+_SIGN_TIMESTAMP = struct.Struct("<IH")
+
 
 def signing_timestamp(unix_time_s: float) -> int:
     """The MAVLink 2 signing timestamp (units of 10 µs since 2015-01-01) of a Unix time in seconds."""
     return int((unix_time_s - SIGNING_EPOCH_S) * 100_000)
+
+
+class _SignatureFirst(mavlink.MAVLink):  # type: ignore[misc]  # pymavlink ships no type information
+    """pymavlink's parser with the signing check in the order the specification gives: signature, then time.
+
+    pymavlink 2.4.50's ``check_signature`` stores a stream's timestamp *before* it compares the signature, so
+    one frame with any signature and a timestamp near 2⁴⁸ makes every later genuine frame of that
+    (link id, system, component) stream look like a replay. Here a frame changes no state unless its
+    signature is right: only then does its timestamp become the stream's and move our signing clock.
+    """
+
+    def check_signature(self, msgbuf: bytearray, srcSystem: int, srcComponent: int) -> bool:
+        signing = self.signing
+        key: bytes = signing.secret_key
+        # the signature block: link id (1 byte), timestamp (6 bytes, little-endian), signature (6 bytes)
+        low, high = _SIGN_TIMESTAMP.unpack_from(msgbuf, len(msgbuf) - 12)
+        timestamp: int = low | (high << 32)
+        stream = (msgbuf[-13], srcSystem, srcComponent)
+        last = signing.stream_timestamps.get(stream)
+        if last is not None:
+            if timestamp <= last:  # a replay, or older than what this stream already sent
+                return False
+        elif timestamp + NEW_STREAM_WINDOW < signing.timestamp:  # a new stream more than a minute behind us
+            return False
+        # signature = the first 48 bits of sha256(secret key + the packet up to and with the timestamp)
+        if not hmac.compare_digest(hashlib.sha256(key + msgbuf[:-6]).digest()[:6], msgbuf[-6:]):
+            return False
+        signing.stream_timestamps[stream] = timestamp
+        if timestamp > signing.timestamp:  # the clock we sign with follows the newest authentic frame
+            signing.timestamp = timestamp
+        return True
 
 
 @dataclass(frozen=True)
@@ -40,9 +78,11 @@ class CodecStats:
 
     ``packets_in``: valid packets decoded; ``packets_out``: packets encoded; ``bad_packets``: framed packets that
     failed (CRC, length, flags, signature); ``bad_bytes``: bytes dropped in all (bad packets, junk between
-    packets, truncated tails); ``bad_signatures``: packets rejected for their signature (unsigned, wrong key,
-    replayed or stale timestamp) — included in ``bad_packets``; ``unknown_packets``: valid framing but a
-    message id this dialect does not know (dropped).
+    packets, truncated tails, packets of unknown ids); ``bad_signatures``: packets rejected for their signature
+    (unsigned, wrong key, replayed or stale timestamp) — included in ``bad_packets``; ``unknown_packets``:
+    framing of a message id this dialect does not know (dropped: without the id's CRC extra nothing of it can
+    be checked); ``bytes_in``: bytes of the valid packets. Every byte given to the decoder is in ``bytes_in``
+    or in ``bad_bytes``, once a datagram ends (a stream's partial packet waits for the rest).
     """
 
     packets_in: int
@@ -51,6 +91,7 @@ class CodecStats:
     bad_bytes: int
     bad_signatures: int
     unknown_packets: int
+    bytes_in: int
 
 
 class MavCodec:
@@ -58,7 +99,9 @@ class MavCodec:
 
     ``sign_key`` (32 bytes), when given, signs every outgoing packet and rejects incoming packets that are
     unsigned, signed with another key, or carry a timestamp not newer than the last one seen from that stream
-    (a replay). ``wall_time`` (Unix seconds) seeds the signing timestamp.
+    (a replay), or — the first of a stream — more than a minute (``NEW_STREAM_WINDOW``) behind our signing
+    clock. The signature is checked before the timestamp is taken: a frame without the key changes nothing.
+    ``wall_time`` (Unix seconds) seeds the signing timestamp.
     """
 
     def __init__(
@@ -74,7 +117,7 @@ class MavCodec:
             raise InvalidSetting("system_id", "1..255", system_id)
         if not 0 <= component_id <= 255:
             raise InvalidSetting("component_id", "0..255", component_id)
-        self._mav = mavlink.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self._mav = _SignatureFirst(None, srcSystem=system_id, srcComponent=component_id)
         self._mav.robust_parsing = True
         self._wall_time = wall_time
         self.system_id = system_id
@@ -85,6 +128,7 @@ class MavCodec:
         self._bad_bytes = 0
         self._bad_signatures = 0
         self._unknown = 0
+        self._bytes_in = 0
         if sign_key is not None:
             if len(sign_key) != 32:
                 raise InvalidSetting("sign_key length", "32 bytes (a MAVLink 2 signing key)", len(sign_key))
@@ -101,7 +145,13 @@ class MavCodec:
 
     def stats(self) -> CodecStats:
         return CodecStats(
-            self._packets_in, self._packets_out, self._bad_packets, self._bad_bytes, self._bad_signatures, self._unknown
+            self._packets_in,
+            self._packets_out,
+            self._bad_packets,
+            self._bad_bytes,
+            self._bad_signatures,
+            self._unknown,
+            self._bytes_in,
         )
 
     def tick_signing_clock(self) -> None:
@@ -153,6 +203,7 @@ class MavCodec:
         if not parsed:
             return []
         good: list[Message] = []
+        size = 0
         for message in parsed:
             kind = type(message)
             if kind is _BAD_DATA:
@@ -162,9 +213,12 @@ class MavCodec:
                     self._bad_signatures += 1
             elif kind is _UNKNOWN:
                 self._unknown += 1
+                self._bad_bytes += len(message.data)
             else:
                 good.append(message)
+                size += len(message.get_msgbuf())
         self._packets_in += len(good)
+        self._bytes_in += size
         return good
 
 

@@ -89,6 +89,13 @@ _NO_AUTOPILOT = mavlink.MAV_AUTOPILOT_INVALID
 _FORCE_ARM_DISARM = 21196
 #: a transfer's timer never fires sooner than this after it was armed, s (no busy loop on a past deadline)
 _MIN_TIMER_S = 0.005
+#: peers (source addresses of valid packets) a ``udpin`` link keeps sending its HEARTBEAT to, at most; beyond
+#: that a new address is not kept (a vehicle's own address still is, in place of the longest-silent peer)
+MAX_PEERS = 256
+#: a peer heard from for this long is forgotten (it is remembered again with its next valid packet), s
+PEER_SILENT_S = 30.0
+#: other addresses tracked per system id while its vehicle is heard from its own (the longest-silent goes)
+MAX_RIVAL_SOURCES = 8
 
 
 class _Machine(Protocol):
@@ -193,6 +200,17 @@ class _Subscription:
         self.wakeup.set()
 
 
+class _Rival:
+    """Another address sending with a vehicle's system id: when it was ``last`` heard, and whether the vehicle's
+    own address was heard after it appeared (``both``: two senders, not a vehicle back on a new port)."""
+
+    __slots__ = ("both", "last")
+
+    def __init__(self, now: float) -> None:
+        self.last = now
+        self.both = False
+
+
 class EventStream:
     """An async iterator over the link's events from the moment it was made; ends when the link closes.
 
@@ -248,6 +266,14 @@ class GroundLink:
     or binary file to record all traffic to. ``system_id``/``component_id``: our identity (255/190, a ground
     station). ``heartbeat_period_s``: our HEARTBEAT period. ``lost_after_s``: silence after which a vehicle is
     reported lost. A bad setting raises ``InvalidSetting``.
+
+    One source per vehicle: a vehicle is bound to the address its first HEARTBEAT came from. Packets with its
+    system id from any other address are not taken in (no telemetry, no acks: ``rival_packets`` counts them),
+    and commands keep going to the bound address, until that address has sent no HEARTBEAT for
+    ``lost_after_s``; then a HEARTBEAT from the new address moves the vehicle there (reported lost, then found
+    again). Both addresses heard at once — the first still heard after the second appeared — is reported as
+    one ``DuplicateSystemId`` per change of the set of addresses. Without signing this is all a link can do
+    against a sender that spoofs a system id; with signing such packets never get this far.
     """
 
     def __init__(
@@ -281,7 +307,9 @@ class GroundLink:
         self._event_queue_size = event_queue_size
         self._transport: Transport | None = None
         self._states: dict[int, VehicleState] = {}
-        self._addresses: dict[int, dict[Address, list[float]]] = {}  # sysid → address → [first, last] heard
+        self._rivals: dict[int, dict[Address, _Rival]] = {}  # sysid → another address sending with it
+        self._peers: dict[Address, float] = {}  # udpin: peer → when last heard (its HEARTBEAT goes there)
+        self._pinned: set[Address] = set()  # peers of add_peer: never forgotten
         self._identities: dict[int, dict[tuple[int, int], float]] = {}
         self._duplicates_reported: dict[int, frozenset[str]] = {}
         self._locks: dict[int, asyncio.Lock] = {}
@@ -300,6 +328,10 @@ class GroundLink:
         self.transport_error: Exception | None = None
         #: messages whose handling raised (logged and skipped; the link goes on)
         self.handler_errors = 0
+        #: messages with a known vehicle's system id from another address than the vehicle's (not taken in)
+        self.rival_packets = 0
+        #: new peers not kept because ``MAX_PEERS`` were kept already
+        self.peers_refused = 0
 
     # ------------------------------------------------------------------ lifecycle
 
@@ -374,8 +406,14 @@ class GroundLink:
         and every period, and answers to it. Only for ``udpin`` links (the others have their one peer)."""
         if self._transport is None or self._transport.endpoint.kind != "udpin":
             raise LocalProtocolError(f"add_peer needs an open udpin link, not {self.url!r}")
+        self._pinned.add((host, port))
         self._transport.remember((host, port))
         self._send_heartbeat((host, port))
+
+    def peers(self) -> tuple[Address, ...]:
+        """Where our HEARTBEAT goes: the peers of ``add_peer`` and (``udpin``) up to ``MAX_PEERS`` addresses that
+        sent valid packets in the last ``PEER_SILENT_S``; the fixed peer of the other transports."""
+        return () if self._transport is None else self._transport.peers()
 
     def events(self) -> EventStream:
         """Subscribe to the event stream (``async for event in link.events(): …``)."""
@@ -448,7 +486,7 @@ class GroundLink:
         if mission_type == MissionType.MISSION and result.opaque_id:
             state.mission_opaque_id = result.opaque_id  # what the vehicle's next MISSION_CURRENT will say
         if mission_type == MissionType.MISSION:
-            state.items_reached.clear()
+            state.reset_reached()
         if verify:
             downloaded = await self.download_mission(sysid, mission_type)
             # ArduPilot keeps home in item 0 of the mission and returns that instead of what was uploaded
@@ -617,9 +655,11 @@ class GroundLink:
             subscription.put(event)
 
     def _on_heartbeat_timer(self) -> None:
-        """Every ``heartbeat_period_s`` (1 Hz): our HEARTBEAT to every peer; the signing clock moves; tlog flush."""
+        """Every ``heartbeat_period_s`` (1 Hz): peers silent for ``PEER_SILENT_S`` are forgotten; our HEARTBEAT
+        to every peer; the signing clock moves; tlog flush."""
         now = self._clock.now()
         self._heartbeat_timer = self._clock.call_at(now + self.heartbeat_period_s, self._on_heartbeat_timer)
+        self._forget_silent_peers(now)
         self._codec.tick_signing_clock()
         self._send_heartbeat()
         if self._tlog is not None:
@@ -646,7 +686,11 @@ class GroundLink:
         now = self._clock.now()
         messages = self._codec.decode_datagram(data)
         if messages and self._transport is not None:
-            self._transport.remember(address)
+            peers = self._peers
+            if address in peers:
+                peers[address] = now
+            else:
+                self._new_peer(address, now, vehicle=False)
         dispatch = self._dispatch
         for message in messages:
             try:
@@ -694,6 +738,9 @@ class GroundLink:
         state = self._states.get(sysid)
         if state is None:
             return
+        if address != state.address:  # a second source for this system id: noticed, never taken in
+            self._rival(sysid, state, address, now)
+            return
         if msg_id in _MISSION_IDS:
             driver = self._active.get(sysid)
             if driver is not None:
@@ -725,10 +772,20 @@ class GroundLink:
         state = self._states.get(sysid)
         if state is None:
             state = self._states[sysid] = VehicleState(sysid, now)
-        self._check_duplicate(message, sysid, address, now)
+            self._bind(state, address, now)
+        elif address != state.address:
+            if now - state.last_heartbeat < self.lost_after_s:
+                self._rival(sysid, state, address, now)  # the vehicle's own address is alive: it stays
+                return
+            self._rebind(state, address, now)
         state.component = component
-        state.address = address
         previous_mode, mode, previous_armed = state.heartbeat(message, now)
+        if address is None:
+            self._check_identities(message, sysid, now)
+        elif sysid in self._rivals:  # the vehicle's own address, heard after the others appeared
+            for rival in self._rivals[sysid].values():
+                rival.both = True
+            self._check_rivals(sysid, state, now)
         if not state.connected:
             state.connected = True
             self._emit(VehicleFound(sysid, now, component, message.autopilot, message.type, address, state.seen))
@@ -742,31 +799,95 @@ class GroundLink:
         if state.armed != previous_armed:
             self._emit(ArmedChanged(sysid, now, state.armed))
 
-    def _check_duplicate(self, message: Message, sysid: int, address: Address | None, now: float) -> None:
-        window = self.lost_after_s
-        if address is not None:
-            seen = self._addresses.setdefault(sysid, {})
-            span = seen.setdefault(address, [now, now])
-            span[1] = now
-            for old in [a for a, (_, last) in seen.items() if now - last >= window]:
-                del seen[old]
-            # two senders at once, not a vehicle that came back on a new port: the older address is still heard
-            # after the newest one appeared
-            newest_first = max(first for first, _ in seen.values())
-            names = frozenset(f"{host}:{port}" for (host, port) in seen)
-            if not any(last > newest_first for first, last in seen.values() if first < newest_first):
-                names = frozenset()
+    # ------------------------------------------------------------------ sources: peers, one address per vehicle
+
+    def _new_peer(self, address: Address, now: float, *, vehicle: bool) -> None:
+        """Remember a peer that sent valid packets (``udpin`` answers each); at most ``MAX_PEERS``, but a
+        ``vehicle``'s address takes the place of the longest-silent peer that is no vehicle's."""
+        peers = self._peers
+        if len(peers) >= MAX_PEERS:
+            if not vehicle:
+                self.peers_refused += 1
+                return
+            bound = {state.address for state in self._states.values()}
+            others = [(last, peer) for peer, last in peers.items() if peer not in bound and peer not in self._pinned]
+            if not others:
+                self.peers_refused += 1
+                return
+            self._forget_peer(min(others)[1])
+        peers[address] = now
+        if self._transport is not None:
+            self._transport.remember(address)
+
+    def _forget_peer(self, address: Address) -> None:
+        del self._peers[address]
+        if self._transport is not None and address not in self._pinned:
+            self._transport.forget(address)
+
+    def _forget_silent_peers(self, now: float) -> None:
+        for peer in [p for p, last in self._peers.items() if now - last >= PEER_SILENT_S]:
+            self._forget_peer(peer)
+
+    def _bind(self, state: VehicleState, address: Address | None, now: float) -> None:
+        state.address = address
+        if address is not None and self._transport is not None and address not in self._peers:
+            self._new_peer(address, now, vehicle=True)
+
+    def _rebind(self, state: VehicleState, address: Address | None, now: float) -> None:
+        """The vehicle's address sent no HEARTBEAT for ``lost_after_s``: it is heard from ``address`` now."""
+        if state.connected:  # silent that long, even if the liveness tick has not said so yet
+            state.connected = False
+            self._emit(VehicleLost(state.sysid, now, now - state.last_heartbeat))
+        self._rivals.pop(state.sysid, None)
+        self._duplicates_reported.pop(state.sysid, None)
+        self._bind(state, address, now)
+
+    def _rival(self, sysid: int, state: VehicleState, address: Address | None, now: float) -> None:
+        """A packet with ``sysid`` from ``address``, which is not the vehicle's: counted, its source tracked."""
+        self.rival_packets += 1
+        if address is None:
+            return
+        rivals = self._rivals.setdefault(sysid, {})
+        rival = rivals.get(address)
+        if rival is None:
+            if len(rivals) >= MAX_RIVAL_SOURCES:
+                del rivals[min(rivals, key=lambda a: rivals[a].last)]
+            rivals[address] = _Rival(now)
         else:
-            identities = self._identities.setdefault(sysid, {})
-            identities[(message.autopilot, message.type)] = now
-            names = frozenset(f"autopilot {a} type {t}" for (a, t), when in identities.items() if now - when < window)
-        if len(names) < 2:
+            rival.last = now
+        self._check_rivals(sysid, state, now)
+
+    def _check_rivals(self, sysid: int, state: VehicleState, now: float) -> None:
+        """Report a duplicate system id when another address is heard while the vehicle's own still is: its
+        HEARTBEAT came after the other address appeared (not a vehicle that came back on a new port)."""
+        window = self.lost_after_s
+        rivals = self._rivals[sysid]
+        for old in [a for a, rival in rivals.items() if now - rival.last >= window]:
+            del rivals[old]
+        if not rivals:
+            del self._rivals[sysid]
+        both = [a for a, rival in rivals.items() if rival.both]
+        if not both or now - state.last_heartbeat >= window or state.address is None:
             self._duplicates_reported.pop(sysid, None)
             return
+        self._report_duplicate(sysid, now, frozenset(f"{host}:{port}" for host, port in (state.address, *both)))
+
+    def _check_identities(self, message: Message, sysid: int, now: float) -> None:
+        """On a stream (one peer, no addresses): two autopilot identities with one system id in the window."""
+        window = self.lost_after_s
+        identities = self._identities.setdefault(sysid, {})
+        identities[(message.autopilot, message.type)] = now
+        for old in [key for key, when in identities.items() if now - when >= window]:
+            del identities[old]
+        if len(identities) < 2:
+            self._duplicates_reported.pop(sysid, None)
+            return
+        self._report_duplicate(sysid, now, frozenset(f"autopilot {a} type {t}" for (a, t) in identities))
+
+    def _report_duplicate(self, sysid: int, now: float, names: frozenset[str]) -> None:
         if self._duplicates_reported.get(sysid) != names:
             self._duplicates_reported[sysid] = names
             self._emit(DuplicateSystemId(sysid, now, tuple(sorted(names))))
-
 
 def _same(a: Sequence[MissionItem], b: Sequence[MissionItem]) -> bool:
     return len(a) == len(b) and all(items_equivalent(x, y) for x, y in zip(a, b, strict=True))

@@ -6,6 +6,7 @@ small handler that stores fields; snapshots (``VehicleTelemetry``) are built onl
 
 from __future__ import annotations
 
+import collections
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -18,6 +19,11 @@ __all__ = ["NamedValue", "VehicleState", "VehicleTelemetry"]
 _ARMED = mavlink.MAV_MODE_FLAG_SAFETY_ARMED
 #: byte offset of MISSION_CURRENT.mission_id (an extension pymavlink 2.4.50 lacks)
 _MISSION_ID_OFFSET = 6
+#: NAMED_VALUE_FLOAT names kept per vehicle: beyond that the least recently updated name goes (counted in
+#: ``named_values_dropped``), so a flood of distinct names cannot grow the station's memory
+MAX_NAMED_VALUES = 64
+#: MISSION_ITEM_REACHED entries kept per vehicle (the newest; ``items_reached_count`` counts them all)
+ITEMS_REACHED_KEPT = 1024
 #: SYS_STATUS sensor bit of the autopilot's pre-arm checks (ArduPilot: healthy once they pass)
 _PREARM_CHECK = mavlink.MAV_SYS_STATUS_PREARM_CHECK
 
@@ -39,8 +45,11 @@ class VehicleTelemetry:
     Position: ``lat_deg``, ``lon_deg`` (degrees), ``rel_alt_m`` (above home, m), ``alt_msl_m`` (m),
     ``heading_deg``, ``ground_speed_m_s``; battery: ``battery_remaining_pct`` (0–100), ``battery_voltage_v``;
     ``mode`` (name), ``armed``, ``system_status`` (MAV_STATE); mission: ``mission_seq`` (current item),
-    ``mission_total``, ``items_reached`` (seqs reached since the last upload, in order), ``mission_opaque_id``;
-    ``last_heartbeat`` (link clock, s); ``connected`` (False once lost); ``named_values`` by name.
+    ``mission_total``, ``items_reached`` (seqs reached since the last upload, in order: the newest
+    ``ITEMS_REACHED_KEPT`` of them), ``items_reached_count`` (how many were reached since the last upload, the
+    ones no longer kept included: a reader that took ``k`` takes ``count − k`` from the end), ``mission_opaque_id``;
+    ``last_heartbeat`` (link clock, s); ``connected`` (False once lost); ``named_values`` by name (the
+    ``MAX_NAMED_VALUES`` most recently updated; ``named_values_dropped`` counts the names that had to go).
     Readiness (ArduPilot): ``prearm_ok`` from SYS_STATUS's pre-arm check bit (None when the vehicle reports no such
     check); ``landed_state`` (MAV_LANDED_STATE of EXTENDED_SYS_STATE, None until one came); ``status_text`` the
     latest STATUSTEXT and ``warning_text`` the latest of severity WARNING or worse (a refusal's reason), with the
@@ -70,8 +79,10 @@ class VehicleTelemetry:
     mission_total: int | None
     mission_opaque_id: int
     items_reached: tuple[int, ...]
+    items_reached_count: int
     last_item_reached: int | None
     named_values: Mapping[str, NamedValue]
+    named_values_dropped: int
     messages_received: int
     prearm_ok: bool | None = None
     landed_state: int | None = None
@@ -110,8 +121,11 @@ class VehicleState:
         self.mission_total: int | None = None
         self.mission_opaque_id = 0
         self.last_current_seq: int | None = None
-        self.items_reached: list[int] = []
+        self.items_reached: collections.deque[int] = collections.deque(maxlen=ITEMS_REACHED_KEPT)
+        self.items_reached_count = 0
+        #: name → (value, arrival time, time_boot_ms), least recently updated first
         self.named: dict[str, tuple[float, float, int]] = {}
+        self.named_dropped = 0
         self.messages_received = 0
         self.prearm_ok: bool | None = None
         self.landed_state: int | None = None
@@ -195,7 +209,11 @@ class VehicleState:
         name = m.name
         if isinstance(name, bytes):
             name = name.decode("ascii", "replace")
-        self.named[name] = (m.value, now, m.time_boot_ms)
+        named = self.named
+        if named.pop(name, None) is None and len(named) >= MAX_NAMED_VALUES:
+            del named[next(iter(named))]  # the least recently updated name
+            self.named_dropped += 1
+        named[name] = (m.value, now, m.time_boot_ms)
 
     def _mission_current(self, m: Message, now: float) -> None:
         self.mission_seq = m.seq
@@ -205,6 +223,12 @@ class VehicleState:
 
     def item_reached(self, seq: int) -> None:
         self.items_reached.append(seq)
+        self.items_reached_count += 1
+
+    def reset_reached(self) -> None:
+        """A new mission: nothing of it reached yet."""
+        self.items_reached.clear()
+        self.items_reached_count = 0
 
     def snapshot(self) -> VehicleTelemetry:
         """A frozen copy of the current state."""
@@ -233,8 +257,10 @@ class VehicleState:
             mission_total=self.mission_total,
             mission_opaque_id=self.mission_opaque_id,
             items_reached=tuple(self.items_reached),
+            items_reached_count=self.items_reached_count,
             last_item_reached=self.items_reached[-1] if self.items_reached else None,
             named_values=MappingProxyType(named),
+            named_values_dropped=self.named_dropped,
             messages_received=self.messages_received,
             prearm_ok=self.prearm_ok,
             landed_state=self.landed_state,

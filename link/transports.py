@@ -108,6 +108,9 @@ class Transport:
     def remember(self, address: Address) -> None:
         """Add a peer that sent valid packets (udpin answers every such peer); others ignore it."""
 
+    def forget(self, address: Address) -> None:
+        """Stop sending to a peer ``remember`` added (udpin; others ignore it)."""
+
     def close(self) -> None:
         raise NotImplementedError
 
@@ -135,8 +138,12 @@ class _UdpTransport(Transport):
             self._peers[(endpoint.host, endpoint.port)] = None
 
     def remember(self, address: Address) -> None:
-        if address not in self._peers:
+        if self.endpoint.kind == "udpin" and address not in self._peers:  # udpout has its one peer
             self._peers[address] = None
+
+    def forget(self, address: Address) -> None:
+        if self.endpoint.kind == "udpin":
+            self._peers.pop(address, None)
 
     async def open(self, receiver: Receiver) -> None:
         loop = asyncio.get_running_loop()
