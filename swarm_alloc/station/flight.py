@@ -115,6 +115,8 @@ class Flight:
         self.now = now
         self.log = log or (lambda _line: None)
         self.start_settings = start_settings or StartSettings()
+        #: station seconds of HEARTBEAT silence after which an ArduPilot vehicle is not sent a mission
+        self.silent_s = 10.0
         #: sysid → the ArduPilot start sequence running for its latest mission
         self.starts: dict[int, asyncio.Task[None]] = {}
 
@@ -133,7 +135,7 @@ class Flight:
         for drone_mission in plan.missions:
             given.add(drone_mission.sysid)
             track = tracks[drone_mission.sysid]
-            if not track.lost:
+            if not track.lost and not self._silent(track, drone_mission):
                 jobs.append(self._upload(track, drone_mission))
         outcomes = list(await asyncio.gather(*jobs))
         idle = [t for t in tracks.values() if not t.lost and t.sysid not in given and t.seq_units]
@@ -167,6 +169,15 @@ class Flight:
                 error = str(failure)
         return UploadOutcome(track.sysid, len(items), False, self.attempts, time.perf_counter() - started,
                              error, resent)
+
+    def _silent(self, track: DroneTrack, drone_mission: DroneMission) -> bool:
+        """An ArduPilot vehicle whose HEARTBEATs stopped more than ``silent_s`` ago (not lost yet) is not sent
+        its mission: on a real-time fleet an upload to a dead vehicle holds the cycle for the link's timeouts."""
+        silent = self.now() - track.last_heartbeat_t
+        if drone_mission.flavor != "ardupilot" or silent <= self.silent_s:
+            return False
+        self.event(self.now(), "upload_skipped", track.sysid, {"silent_s": round(silent, 3)})
+        return True
 
     def _start_ardupilot(self, sysid: int, drone_mission: DroneMission) -> None:
         """Run the ArduPilot start sequence for the mission just uploaded, instead of the one still running."""
