@@ -32,8 +32,10 @@ class VehicleLost:
 
 @dataclass(frozen=True, slots=True)
 class DuplicateSystemId:
-    """Two vehicles send with the same system id: heard from both ``addresses`` (or with two autopilot
-    identities on one link) within the liveness window."""
+    """Two senders with one system id: the vehicle's own address and others sending as its component, both
+    heard within the liveness window (or two autopilot identities on one stream link). ``addresses``: all of
+    them, sorted ("host:port"); the vehicle stays on the address it was found at (``VehicleTelemetry.address``).
+    Reported once per change of that set."""
 
     sysid: int
     time: float

@@ -271,9 +271,10 @@ class GroundLink:
     system id from any other address are not taken in (no telemetry, no acks: ``rival_packets`` counts them),
     and commands keep going to the bound address, until that address has sent no HEARTBEAT for
     ``lost_after_s``; then a HEARTBEAT from the new address moves the vehicle there (reported lost, then found
-    again). Both addresses heard at once — the first still heard after the second appeared — is reported as
-    one ``DuplicateSystemId`` per change of the set of addresses. Without signing this is all a link can do
-    against a sender that spoofs a system id; with signing such packets never get this far.
+    again). Another address sending as the vehicle's own component while the bound one is heard — still heard
+    after the other appeared — is reported as one ``DuplicateSystemId`` per change of the set of addresses.
+    Without signing this is all a link can do against a sender that spoofs a system id; with signing such
+    packets never get this far.
     """
 
     def __init__(
@@ -739,7 +740,7 @@ class GroundLink:
         if state is None:
             return
         if address != state.address:  # a second source for this system id: noticed, never taken in
-            self._rival(sysid, state, address, now)
+            self._rival(sysid, header.srcComponent, state, address, now)
             return
         if msg_id in _MISSION_IDS:
             driver = self._active.get(sysid)
@@ -775,7 +776,7 @@ class GroundLink:
             self._bind(state, address, now)
         elif address != state.address:
             if now - state.last_heartbeat < self.lost_after_s:
-                self._rival(sysid, state, address, now)  # the vehicle's own address is alive: it stays
+                self._rival(sysid, component, state, address, now)  # the vehicle's own address is alive: it stays
                 return
             self._rebind(state, address, now)
         state.component = component
@@ -842,10 +843,11 @@ class GroundLink:
         self._duplicates_reported.pop(state.sysid, None)
         self._bind(state, address, now)
 
-    def _rival(self, sysid: int, state: VehicleState, address: Address | None, now: float) -> None:
-        """A packet with ``sysid`` from ``address``, which is not the vehicle's: counted, its source tracked."""
+    def _rival(self, sysid: int, component: int, state: VehicleState, address: Address | None, now: float) -> None:
+        """A packet with ``sysid`` from ``address``, which is not the vehicle's: counted; its source tracked if it
+        claims the vehicle's own component (another component of the vehicle may have a socket of its own)."""
         self.rival_packets += 1
-        if address is None:
+        if address is None or component != state.component:
             return
         rivals = self._rivals.setdefault(sysid, {})
         rival = rivals.get(address)

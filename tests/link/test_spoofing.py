@@ -145,3 +145,22 @@ async def test_a_third_address_is_a_new_duplicate_report(udp_peer: Any, wait_unt
         clock.advance(1.0)
         real.heartbeat()
         await wait_until(lambda: len(duplicates(events.pending())) == 1, timeout=5)
+
+
+async def test_another_component_of_the_vehicle_on_a_socket_of_its_own_is_no_duplicate_and_not_taken_in(
+    udp_peer: Any, wait_until: Any
+) -> None:
+    clock = FakeClock(0.0)
+    async with GroundLink("udpin:127.0.0.1:0", clock=clock) as gl, udp_peer(gl.local_port, 5) as autopilot, \
+            udp_peer(gl.local_port, 5, compid=mavlink.MAV_COMP_ID_CAMERA) as camera:
+        events = gl.events()
+        autopilot.heartbeat()
+        await gl.wait_vehicle(5, 5)
+        for second in range(1, 4):
+            clock.advance(1.0)
+            camera.heartbeat(autopilot=mavlink.MAV_AUTOPILOT_INVALID)
+            camera.send(position(10.0))
+            autopilot.heartbeat()
+            await wait_until(lambda: gl.stats().packets_in == 1 + 3 * second)  # noqa: B023 - awaited here
+        assert not duplicates(events.pending())
+        assert gl.rival_packets == 3 and gl.telemetry(5).lat_deg is None
