@@ -16,6 +16,9 @@ from swarm_alloc.errors import InvalidProblemError
 
 #: totals above this cannot be carried exactly by float64 flows
 MAX_TOTAL = 2**52
+#: values (and dummy values) must lie in [−MAX_VALUE, MAX_VALUE]: beyond, HiGHS takes a cost spread of ~1e18 for
+#: infinite, float64 no longer tells values 1 apart (2⁵³ ≈ 9e15), and near 1.7e308 the shift to costs ≥ 0 overflows
+MAX_VALUE = 1e15
 
 Floats = NDArray[np.float64]
 
@@ -42,7 +45,18 @@ def checked_value(value: ArrayLike, name: str = "value") -> tuple[Floats, float,
     if not (math.isfinite(high) and math.isfinite(low)):
         i, j = np.argwhere(~np.isfinite(array))[0]
         raise InvalidProblemError(f"{name}[{i}, {j}]: expected a finite number, got {array[i, j]}")
+    if high > MAX_VALUE or low < -MAX_VALUE:
+        _out_of_range(array, name)
     return array, low, high
+
+
+def _out_of_range(array: Floats, name: str) -> None:
+    """Raise for the first entry of ``array`` outside [−MAX_VALUE, MAX_VALUE] (the slow path of a failed check)."""
+    index = tuple(int(k) for k in np.argwhere(np.abs(array) > MAX_VALUE)[0]) if array.ndim else ()
+    where = f"[{', '.join(map(str, index))}]" if index else ""
+    raise InvalidProblemError(
+        f"{name}{where}: expected a number in [-{MAX_VALUE:g}, {MAX_VALUE:g}], got {float(array[index]):g}"
+    )
 
 
 def checked_amounts(amounts: ArrayLike, name: str, length: int | None) -> tuple[Floats, float, bool]:
@@ -82,7 +96,7 @@ def _name_bad_amount(array: Floats, name: str) -> None:
 
 def check_dummy_value(dummy: ArrayLike, name: str, length: int) -> Floats | float:
     """A dummy value: a finite number (returned as a float) or a finite (length,) float64 vector."""
-    if isinstance(dummy, float | int) and math.isfinite(dummy):
+    if isinstance(dummy, float | int) and -MAX_VALUE <= dummy <= MAX_VALUE:
         return float(dummy)
     try:
         array = np.asarray(dummy, dtype=np.float64)
@@ -91,12 +105,16 @@ def check_dummy_value(dummy: ArrayLike, name: str, length: int) -> Floats | floa
     if array.ndim == 0:
         if not math.isfinite(float(array)):
             raise InvalidProblemError(f"{name}: expected a finite number, got {float(array)}")
+        if abs(float(array)) > MAX_VALUE:
+            _out_of_range(array, name)
         return float(array)
     if array.shape != (length,):
         raise InvalidProblemError(f"{name}: expected a number or shape ({length},), got shape {array.shape}")
     if not np.isfinite(array).all():
         k = int(np.argmax(~np.isfinite(array)))
         raise InvalidProblemError(f"{name}[{k}]: expected a finite number, got {array[k]}")
+    if (np.abs(array) > MAX_VALUE).any():
+        _out_of_range(array, name)
     return array
 
 
