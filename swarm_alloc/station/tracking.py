@@ -20,7 +20,7 @@ units completed per class, and what fired (``vehicle_lost``, ``battery``) for th
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -47,7 +47,8 @@ class TelemetryView(Protocol):
     battery_remaining_pct: float | None
     mission_seq: int | None
     last_item_reached: int | None
-    items_reached: list[int]
+    items_reached: Sequence[int]
+    items_reached_count: int
     named_values: Mapping[str, Any]
 
 
@@ -67,7 +68,7 @@ class DroneTrack:
     position: tuple[float, float, float] | None = None
     #: seq → work-unit uid of the mission now on the vehicle
     seq_units: dict[int, int] = field(default_factory=dict)
-    #: how many entries of the link's ``items_reached`` have been taken (reset on upload)
+    #: how many of the link's ``items_reached_count`` have been taken (reset on upload)
     reached_taken: int = 0
     #: the seqs of the current mission the vehicle has arrived at
     arrived: set[int] = field(default_factory=set)
@@ -230,11 +231,12 @@ class FleetTracker:
 
     def _progress(self, track: DroneTrack, view: TelemetryView) -> list[int]:
         """The classes of the units this vehicle finished since the last look (one entry per unit)."""
-        reached = view.items_reached
-        if len(reached) < track.reached_taken:  # the link cleared it on a new upload
+        reached, count = view.items_reached, view.items_reached_count
+        if count < track.reached_taken:  # the link started over on a new upload
             track.reached_taken = 0
-        track.arrived.update(reached[track.reached_taken:])
-        track.reached_taken = len(reached)
+        new = count - track.reached_taken  # since the last look; the link keeps only the newest of them
+        track.arrived.update(reached[len(reached) - min(new, len(reached)):])
+        track.reached_taken = count
         passed = max([view.mission_seq or 0, *track.arrived]) if track.arrived else -1
         finished = []
         for seq in sorted(track.arrived):
