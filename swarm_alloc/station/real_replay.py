@@ -11,6 +11,9 @@ What changes against the ``sitl_mock`` replay (:mod:`swarm_alloc.station.replay`
   are null).
 - **units done** — counted as the station saw them (MISSION_ITEM_REACHED and the vehicle passing on), as there
   is no fleet summary to check them against.
+- **faults** — of the mission's ``[faults]`` only ``loss`` applies: a :class:`LossyRelay` between the vehicles
+  and the station loses that share of the datagrams each way; the others (duplicates, reordering, delays,
+  vehicles lost, blackouts, sensor failures) are the simulated fleet's and are not applied.
 
 The mission's drones are flown as ArduPilot vehicles (``flavor = "ardupilot"``: item 0 home, the GUIDED → arm →
 takeoff → AUTO start) whatever their flavor in the file.
@@ -26,7 +29,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from swarm_alloc.station.arducopter_fleet import ArduCopterFleet, find_arducopter
+from swarm_alloc.station.arducopter_fleet import ArduCopterFleet, LossyRelay, find_arducopter
 
 #: what a test may do to the fleet at each station step (kill a vehicle, …): (station time, fleet)
 Chaos = Callable[[float, ArduCopterFleet], None]
@@ -87,8 +90,14 @@ async def replay_arducopter(
             port = link.local_port
             if port is None:  # pragma: no cover - a udpin link always has a port
                 raise StationError("the station's link has no port")
-            with ArduCopterFleet(binary, mission, ("127.0.0.1", port), speedup=speedup,
-                                 first_instance=first_instance) as fleet:
+            loss = float(mission.faults.loss)
+            relay = LossyRelay(("127.0.0.1", port), loss, seed) if loss > 0 else None
+            gcs_port = port if relay is None else relay.port
+            with contextlib.ExitStack() as stack, ArduCopterFleet(
+                binary, mission, ("127.0.0.1", gcs_port), speedup=speedup, first_instance=first_instance
+            ) as fleet:
+                if relay is not None:
+                    stack.callback(relay.close)
                 sysids = [d.sysid for d in mission.drones]
                 found = await asyncio.gather(*(link.wait_vehicle(s, timeout=30.0) for s in sysids),
                                              return_exceptions=True)
@@ -130,6 +139,8 @@ async def replay_arducopter(
         "sensed_demand": "none (the vehicles report no demand.k): the mission's sites are the work",
         "units_done_from": "the station's view (MISSION_ITEM_REACHED and passing on); no fleet summary",
         "vehicles_heard": heard, "exit_status": {str(k): v for k, v in statuses.items()},
+        "link_loss": loss,
+        "relay": None if relay is None else {"passed": dict(relay.passed), "dropped": dict(relay.dropped)},
         "notes": [n for n in (session.note,) if n],
     }
     return _Run(station, records, {"units": units}, mission_files, 0, 0, end, loop_wall, fleet=fleet_info)

@@ -107,3 +107,21 @@ def test_gcs_flies_arducopter_vehicles_someone_else_started(tmp_path: Path) -> N
     assert fleet is not None and fleet.popen.returncode == 0
     reached = items_reached(tlog)
     assert all(reached.get(sysid) for sysid in (1, 2, 3)), reached
+
+
+def test_the_station_flies_arducopter_vehicles_over_a_link_losing_ten_percent(tmp_path: Path) -> None:
+    binary = arducopter_binary()
+    mission = ardupilot_demo(tmp_path, 3)
+    mission.write_text(mission.read_text() + "\n[faults]\nloss = 0.1\n")
+    result = run_replay(str(mission), seed=3, out_dir=tmp_path / "out", duration=200.0, progress=False,
+                        fleet="arducopter", arducopter=str(binary), speedup=SPEEDUP, first_instance=100)
+    report = result.report
+    relay = report["fleet"]["relay"]
+    for direction in ("up", "down"):  # about one datagram in ten was lost each way
+        share = relay["dropped"][direction] / (relay["dropped"][direction] + relay["passed"][direction])
+        assert 0.05 < share < 0.15, relay
+    summary = report["summary"]
+    assert summary["uploads"] >= 3 and summary["failed_uploads"] <= 1, summary
+    reached = items_reached(tmp_path / "out" / "session.tlog")
+    assert len([s for s in (1, 2, 3) if reached.get(s)]) >= 2, reached
+    assert summary["units_done_fleet"] >= 1
