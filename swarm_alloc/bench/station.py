@@ -2,17 +2,21 @@
 
 Two measurements, each against a ``sitl_mock`` fleet running as a subprocess on loopback:
 
-1. **Cycle latency** at ``--drones`` (50) drones: a mission like ``survey-10`` widened to that many drones
-   (and work), its fleet in lockstep so virtual time stands still while one cycle is timed. One cycle =
+1. **Cycle latency** at ``--drones`` (50) drones × ``--classes`` (4) task classes: a mission like ``survey-10``
+   widened to that many drones (and work) and classes (copies of its four, in other places), its fleet in
+   lockstep so virtual time stands still while one cycle is timed. One cycle =
    telemetry snapshot → situation {a, b} → DTP under the estimate (experiment mode: the estimator's choice) →
    per-drone missions → every drone's upload acknowledged and its mission started. Between two timed cycles
    the fleet flies ``--gap`` virtual seconds so that each cycle has new positions and new missions.
-   p50 / p95 / max over ``--cycles`` cycles, and the share spent in planning vs. the link.
+   p50 / p95 / max over ``--cycles`` cycles, and how much of a cycle planned the new one and uploaded it
+   (situation, decision, missions, uploads) and how much learned the last answer and stored it.
 2. **Replay speed** of ``survey-10`` (10 drones): ``--replay-s`` seconds of mission time replayed end to end
    (fleet, station, simulated operator, store, report), as simulated seconds per wall second.
 
-Goals (issue 6): cycle p95 < 1 s at 50 drones; replay ≥ 60× real time at 10 drones. The machine is shared:
-run it twice and compare.
+Goals: cycle p95 < 0.25 s at 50 drones and < 1 s at 200 drones (issue 14; also at 10 classes); replay ≥ 60×
+real time at 10 drones (issue 6). In experiment mode the estimator's choice runs within its budget: the figures
+say how much of the candidates it scored, on how many particles, and in how many cycles the budget cut the work.
+The machine is shared: run it twice and compare.
 """
 
 from __future__ import annotations
@@ -32,6 +36,8 @@ import numpy as np
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drones", type=int, default=50, help="drones in the latency fleet (default: %(default)s)")
+    parser.add_argument("--classes", type=int, default=4,
+                        help="task classes (≥ 4: survey-10's four and copies of them; default: %(default)s)")
     parser.add_argument("--cycles", type=int, default=20, help="timed cycles (default: %(default)s)")
     parser.add_argument("--gap", type=float, default=15.0, metavar="S",
                         help="virtual seconds flown between two timed cycles (default: %(default)s)")
@@ -40,12 +46,16 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
-def widened_mission_text(base: str, drones: int) -> str:
-    """``survey-10``'s text with ``drones`` drones (its ten kinds repeated on rings around the station) and
-    ``drones / 10`` times its initial work."""
+def widened_mission_text(base: str, drones: int, classes: int | None = None) -> str:
+    """``survey-10``'s text with ``drones`` drones (its ten kinds repeated on rings around the station),
+    ``drones / 10`` times its initial work and, if ``classes`` exceeds its own count, copies of its classes
+    (``survey-2``, …: the same kind of work in an area turned about the station, served and sensed by the drones
+    that serve and sense the original)."""
     blocks = re.split(r"(?m)^(?=\[\[fleet\.drones\]\])", base.split("[[classes]]", 1)[0])
     head, kinds = blocks[0], blocks[1:]
     rest = "[[classes]]" + base.split("[[classes]]", 1)[1]
+    if classes is not None:
+        kinds, rest = _more_classes(kinds, rest, classes)
     out = [head]
     for k in range(drones):
         block = kinds[k % len(kinds)]
@@ -59,6 +69,39 @@ def widened_mission_text(base: str, drones: int) -> str:
     scale = max(1, drones // 10)
     rest = re.sub(r"(?m)^initial_units = (\d+)", lambda m: f"initial_units = {int(m.group(1)) * scale}", rest)
     return "".join(out) + rest
+
+
+def _more_classes(kinds: list[str], rest: str, classes: int) -> tuple[list[str], str]:
+    """The drone blocks and the class part of a mission with its classes copied up to ``classes``."""
+    parts = re.split(r"(?m)^(?=\[)", rest)
+    own = [p for p in parts if p.startswith("[[classes]]")]
+    tail = "".join(p for p in parts if not p.startswith("[[classes]]"))
+    if classes < len(own):
+        raise ValueError(f"classes: expected at least {len(own)} (the mission's own), got {classes}")
+    names = [re.search(r'(?m)^name = "(.*)"', block).group(1) for block in own]  # type: ignore[union-attr]
+    copies: dict[str, list[str]] = {name: [] for name in names}
+    added = []
+    for k in range(len(own), classes):
+        block, name = own[k % len(own)], names[k % len(own)]
+        copy = f"{name}-{k // len(own) + 1}"
+        copies[name].append(copy)
+        turn = 2 * math.pi * k / classes
+
+        def turned(match: re.Match[str], turn: float = turn) -> str:
+            east, north = float(match.group(1)), float(match.group(2))
+            east, north = east * math.cos(turn) - north * math.sin(turn), east * math.sin(turn) + north * math.cos(turn)
+            return f"area = {{ east_m = {east:.1f}, north_m = {north:.1f},"
+
+        block = re.sub(r'(?m)^name = ".*"', f'name = "{copy}"', block)
+        added.append(re.sub(r"(?m)^area = \{ east_m = (-?[\d.]+), north_m = (-?[\d.]+),", turned, block))
+
+    def widen(match: re.Match[str]) -> str:
+        listed = re.findall(r'"([^"]+)"', match.group(2))
+        listed += [copy for name in listed for copy in copies.get(name, [])]
+        return match.group(1) + "[" + ", ".join(f'"{name}"' for name in listed) + "]"
+
+    kinds = [re.sub(r"(?m)^(capabilities = |senses = )\[(.*)\]", widen, block) for block in kinds]
+    return kinds, "".join(own) + "".join(added) + tail
 
 
 async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdir: Path) -> dict[str, Any]:
@@ -88,16 +131,22 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                     station.look()
                 await station.replan("start")
                 wall: list[float] = []
+                planning: list[float] = []
                 units: list[int] = []
                 uploads: list[int] = []
+                choices: list[dict[str, Any]] = []
                 for _ in range(cycles):
                     await driver.advance(gap)  # one request: the fleet flies the whole gap
                     station.look()
                     started = time.perf_counter()
                     record = await station.replan("bench")
                     wall.append(time.perf_counter() - started)
+                    planning.append(record.replan_wall_s or 0.0)
                     units.append(record.units_planned)
                     uploads.append(sum(not u["skipped"] for u in record.uploads))
+                    choice = getattr(session.estimator, "last_choice", None)
+                    if choice is not None and hasattr(choice, "as_dict"):
+                        choices.append(choice.as_dict())
                 fleet.stop()
     seconds = np.array(wall)
     return {
@@ -105,6 +154,10 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
         "p50_s": float(np.percentile(seconds, 50)), "p95_s": float(np.percentile(seconds, 95)),
         "max_s": float(seconds.max()), "mean_units_planned": float(np.mean(units)),
         "mean_missions_uploaded": float(np.mean(uploads)),
+        # the new cycle (situation → plan → uploads started) and, before it, learning the last answer and storing it
+        "plan_and_upload_p50_s": float(np.percentile(planning, 50)),
+        "learn_and_store_p50_s": float(np.percentile(seconds - np.array(planning), 50)),
+        "choices": choices,
     }
 
 
@@ -138,8 +191,8 @@ def run(args: argparse.Namespace) -> int:
     figures: dict[str, Any] = {}
     with tempfile.TemporaryDirectory(prefix="bench-station-") as tmp:
         workdir = Path(tmp)
-        text = widened_mission_text(find_mission("survey-10").read_text(), args.drones)
-        path = workdir / f"survey-{args.drones}.toml"
+        text = widened_mission_text(find_mission("survey-10").read_text(), args.drones, args.classes)
+        path = workdir / f"survey-{args.drones}x{args.classes}.toml"
         path.write_text(text)
         mission = parse_mission(text, str(path))
         note = None
@@ -175,8 +228,16 @@ def run(args: argparse.Namespace) -> int:
     table.add_column("goal", justify="right")
     table.add_row(f"decision cycle, {cycle['drones']} drones × {cycle['classes']} classes, p50",
                   f"{cycle['p50_s']:.3f} s", "")
-    table.add_row("decision cycle p95", f"{cycle['p95_s']:.3f} s", "< 1 s")
+    table.add_row("decision cycle p95", f"{cycle['p95_s']:.3f} s", "< 0.25 s" if cycle["drones"] <= 50 else "< 1 s")
     table.add_row("decision cycle max", f"{cycle['max_s']:.3f} s", "")
+    table.add_row("… p50 of: plan + uploads / learn the last answer + store it",
+                  f"{cycle['plan_and_upload_p50_s']:.3f} / {cycle['learn_and_store_p50_s']:.3f} s", "")
+    if cycle["choices"]:
+        picks = cycle["choices"]
+        hit = sum(c["budget_hit"] for c in picks)
+        table.add_row("experiment choice p50 (plans scored × particles; budget hit)",
+                      f"{np.median([c['wall_s'] for c in picks]):.3f} s ({picks[-1]['plans_evaluated']}/"
+                      f"{picks[-1]['plans']} × {picks[-1]['particles']}; {hit}/{len(picks)})", "")
     table.add_row("units planned / missions uploaded per cycle",
                   f"{cycle['mean_units_planned']:.0f} / {cycle['mean_missions_uploaded']:.0f}", "")
     for key in ("replay", "replay_normal_mode"):

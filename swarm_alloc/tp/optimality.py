@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -31,6 +32,10 @@ Bools = NDArray[np.bool_]
 
 #: slack, in units of a unit-length direction, below which a reduced cost counts as zero (rounding)
 NUMERIC_SLACK = 1e-9
+#: elements per temporary array of the batched test (directions are taken in chunks to stay below it)
+CHUNK_ELEMENTS = 1_000_000
+#: constraint rows per plan that screen the directions of a later chunk before a plan is tested in full
+SCREEN_ROWS = 8
 
 
 def reduced_dimension(m: int, n: int) -> int:
@@ -129,23 +134,32 @@ def plan_normals(plan: ArrayLike) -> Floats:
 
 @dataclass(frozen=True, eq=False)
 class PlanCertificate:
-    """The optimality certificate of one plan as a linear map of the direction.
+    """The optimality certificate of one plan: the spanning forest of its support, rooted in each component.
+
+    Nodes are rows 0..m − 1 and columns m..m + n − 1.  Potentials rooted at 0 in every component follow the forest
+    (u_i = c_ij − v_j for a row below column j, v_j = c_ij − u_i for a column below row i), so the reduced cost
+    r_ij = c_ij − ũ_i − ṽ_j of every cell is a linear map of the direction (:attr:`reduced_costs`).
 
     Attributes:
         shape: (m, n).
-        reduced_costs: float64 (m·n, d); row i·n + j maps a direction c̃ (d,) to r_ij = c_ij − ũ_i − ṽ_j, for the
-            representative with zero first row and column and potentials rooted at 0 in every component.
         group: int64 (m·n,); for a cell that constrains the shifts, P·p + Q (row i in component P, column j in
             component Q; the constraint is s_P − s_Q ≥ r_ij); −1 for a tree cell of the support (r = 0 there).
         equality: bool (m·n,); support cells that close a cycle (X is not a vertex): they also need r_ij ≥ 0.
         components: p, the number of connected components of the support graph.
+        component: int64 (m + n,), each node's component.
+        parent: int64 (m + n,), the node each node's potential is taken from (−1: its component's root).
+        parent_cell: int64 (m + n,), the cell i·n + j linking a node to its parent (−1 for a root).
+        depth: int64 (m + n,), each node's depth in the forest (0 for a root).
     """
 
     shape: tuple[int, int]
-    reduced_costs: Floats
     group: Ints
     equality: Bools
     components: int
+    component: Ints
+    parent: Ints
+    parent_cell: Ints
+    depth: Ints
 
     @classmethod
     def of(cls, plan: ArrayLike) -> PlanCertificate:
@@ -156,16 +170,19 @@ class PlanCertificate:
         if (x < 0).any():
             raise InvalidProblemError("plan: expected nonnegative flows")
         m, n = x.shape
-        mn = m * n
         support = x > 0
-        # potentials as linear maps of the full matrix c (m·n,): u_i = U[i] @ c, v_j = V[j] @ c
-        u_map = np.zeros((m, mn))
-        v_map = np.zeros((n, mn))
-        comp = np.full(m + n, -1, dtype=np.int64)
-        tree = np.zeros((m, n), dtype=bool)
+        rows_of: list[list[int]] = [[] for _ in range(m)]
+        cols_of: list[list[int]] = [[] for _ in range(n)]
+        for i, j in zip(*np.nonzero(support), strict=True):
+            rows_of[int(i)].append(int(j))
+            cols_of[int(j)].append(int(i))
+        comp = [-1] * (m + n)
+        parent = [-1] * (m + n)
+        parent_cell = [-1] * (m + n)
+        depth = [0] * (m + n)
+        tree = np.zeros(m * n, dtype=bool)
         p = 0
-        rows_of = [np.flatnonzero(support[i]) for i in range(m)]
-        cols_of = [np.flatnonzero(support[:, j]) for j in range(n)]
+        # breadth first from every unvisited node in order: rows in column order, columns in row order
         for start in range(m + n):
             if comp[start] >= 0:
                 continue
@@ -174,39 +191,53 @@ class PlanCertificate:
             while queue:
                 node = queue.popleft()
                 if node < m:
-                    i = node
-                    for j in rows_of[i]:
+                    for j in rows_of[node]:
                         if comp[m + j] < 0:
-                            comp[m + j] = p
-                            tree[i, j] = True
-                            # v_j = c_ij − u_i
-                            v_map[j] = -u_map[i]
-                            v_map[j, i * n + j] += 1.0
-                            queue.append(m + int(j))
+                            comp[m + j], parent[m + j], depth[m + j] = p, node, depth[node] + 1
+                            parent_cell[m + j] = node * n + j
+                            queue.append(m + j)
                 else:
-                    j = node - m
-                    for i in cols_of[j]:
+                    for i in cols_of[node - m]:
                         if comp[i] < 0:
-                            comp[i] = p
-                            tree[i, j] = True
-                            # u_i = c_ij − v_j
-                            u_map[i] = -v_map[j]
-                            u_map[i, i * n + j] += 1.0
-                            queue.append(int(i))
+                            comp[i], parent[i], depth[i] = p, node, depth[node] + 1
+                            parent_cell[i] = i * n + node - m
+                            queue.append(i)
             p += 1
+        component = np.array(comp, dtype=np.int64)
+        cell_parent = np.array(parent_cell, dtype=np.int64)
+        tree[cell_parent[cell_parent >= 0]] = True
+        group = (component[:m, None] * p + component[None, m:]).ravel()
+        group[tree] = -1
+        equality = support.ravel() & ~tree
+        return cls((m, n), group, equality, p, component, np.array(parent, dtype=np.int64), cell_parent,
+                   np.array(depth, dtype=np.int64))
+
+    @cached_property
+    def reduced_costs(self) -> Floats:
+        """float64 (m·n, d); row i·n + j maps a direction c̃ (d,) to r_ij = c_ij − ũ_i − ṽ_j, for the
+        representative with zero first row and column."""
+        m, n = self.shape
+        mn = m * n
+        # potentials as linear maps of the full matrix c (m·n,): pot[node] = e_cell − pot[parent] down the forest
+        pot = np.zeros((m + n, mn))
+        for node in np.argsort(self.depth, kind="stable"):
+            if self.parent[node] >= 0:
+                pot[node] = -pot[self.parent[node]]
+                pot[node, self.parent_cell[node]] += 1.0
         # r_ij = c_ij − u_i − v_j
-        full = -(u_map[:, None, :] + v_map[None, :, :]).reshape(mn, mn)
+        full = -(pot[:m, None, :] + pot[None, m:, :]).reshape(mn, mn)
         full[np.arange(mn), np.arange(mn)] += 1.0
         free = (np.arange(1, m)[:, None] * n + np.arange(1, n)[None, :]).ravel()
-        reduced_costs = np.ascontiguousarray(full[:, free])
-        group = (comp[:m, None] * p + comp[None, m:]).ravel().astype(np.int64)
-        group[tree.ravel()] = -1
-        equality = (support & ~tree).ravel()
-        return cls((m, n), reduced_costs, group, equality, p)
+        return np.ascontiguousarray(full[:, free])
 
 
 class CertificateStack:
     """Many plans' certificates, stacked for one batched test against many directions.
+
+    The test computes, per direction, the potentials of every plan down its forest and the reduced costs of the
+    cells that constrain it, all plans at once.  A node without support (a zero row or column) is a component of
+    its own whose arcs all point one way (a pure source or sink of the shift graph): it lies on no cycle, so its
+    cells are left out — the answer is the same, and a swarm's idle drones cost nothing.
 
     >>> import numpy as np
     >>> x = np.array([[2, 0, 0], [0, 1, 1]])
@@ -224,31 +255,62 @@ class CertificateStack:
             raise InvalidProblemError(f"plans: expected plans of one shape, got {sorted(shapes)}")
         self.shape: tuple[int, int] = certificates[0].shape
         self.size = len(certificates)
-        self.components: Ints = np.array([c.components for c in certificates], dtype=np.int64)
-        rows: list[Floats] = []
-        signs: list[Floats] = []
-        seg_plan: list[Ints] = []
-        seg_group: list[Ints] = []
-        seg_len: list[Ints] = []
-        for s, cert in enumerate(certificates):
-            # constraint rows grouped by shift-graph arc; a cycle-closing support cell also needs r ≥ 0 (sign −1)
-            cells = np.flatnonzero(cert.group >= 0)
-            extra = np.flatnonzero(cert.equality & (cert.group >= 0))
-            groups = np.concatenate([cert.group[cells], cert.group[extra]])
-            order = np.argsort(groups, kind="stable")
-            all_cells = np.concatenate([cells, extra])[order]
-            rows.append(cert.reduced_costs[all_cells])
-            signs.append(np.concatenate([np.ones(cells.size), -np.ones(extra.size)])[order])
-            unique, counts = np.unique(groups[order], return_counts=True)
-            seg_plan.append(np.full(unique.size, s, dtype=np.int64))
-            seg_group.append(unique.astype(np.int64))
-            seg_len.append(counts.astype(np.int64))
-        self._rows: Floats = np.ascontiguousarray(np.concatenate(rows))
-        self._signs: Floats = np.concatenate(signs)
-        lengths = np.concatenate(seg_len)
-        self._starts: Ints = np.concatenate([[0], np.cumsum(lengths)[:-1]]).astype(np.int64)
-        self._seg_plan: Ints = np.concatenate(seg_plan)
-        self._seg_group: Ints = np.concatenate(seg_group)
+        m, n = self.shape
+        nodes = m + n
+        self.dimension = reduced_dimension(m, n)
+        # a cell's index in the direction, or d (a zero appended) for the first row and column
+        free = np.full((m, n), self.dimension, dtype=np.int64)
+        free[1:, 1:] = np.arange(self.dimension).reshape(m - 1, n - 1)
+        free_of_cell = free.ravel()
+        comp = np.stack([c.component for c in certificates])  # (S, m + n)
+        sizes = np.stack([np.bincount(c.component, minlength=nodes) for c in certificates])  # (S, m + n)
+        live_comp = sizes >= 2
+        # renumber the components with support 0..p'−1 per plan
+        new_id = np.cumsum(live_comp, axis=1) - 1
+        self.live_components: Ints = live_comp.sum(axis=1).astype(np.int64)
+        node_comp = np.take_along_axis(new_id, comp, axis=1)  # (S, m + n)
+        node_live = np.take_along_axis(live_comp, comp, axis=1)
+        # potentials: per depth level, (node, parent) as flat indices s·(m + n) + node, and the linking cell
+        parent = np.stack([c.parent for c in certificates])
+        depth = np.stack([c.depth for c in certificates])
+        cell = np.stack([c.parent_cell for c in certificates])
+        below = (parent >= 0) & node_live
+        self._levels: list[tuple[Ints, Ints, Ints]] = []
+        for level in range(1, int(depth.max(initial=0)) + 1):
+            s, node = np.nonzero(below & (depth == level))
+            self._levels.append(
+                (s * nodes + node, s * nodes + parent[s, node], free_of_cell[cell[s, node]])
+            )
+        # the constraint rows: cells between live nodes (not tree cells), and the cycle-closing cells again (r ≥ 0)
+        groups = np.stack([c.group for c in certificates])  # (S, m·n)
+        equality = np.stack([c.equality for c in certificates])
+        live_cell = (node_live[:, :m, None] & node_live[:, None, m:]).reshape(self.size, m * n)
+        p_live = self.live_components[:, None]
+        regroup = (node_comp[:, :m, None] * p_live[:, :, None] + node_comp[:, None, m:]).reshape(self.size, m * n)
+        s1, c1 = np.nonzero(live_cell & (groups >= 0))
+        s2, c2 = np.nonzero(live_cell & equality & (groups >= 0))
+        plan_of = np.concatenate([s1, s2])
+        cells = np.concatenate([c1, c2])
+        signs = np.concatenate([np.ones(s1.size), -np.ones(s2.size)])
+        key = regroup[plan_of, cells]
+        order = np.lexsort((key, plan_of))  # stable: by plan, then by arc
+        plan_of, cells, signs, key = plan_of[order], cells[order], signs[order], key[order]
+        self._row_free: Ints = free_of_cell[cells]
+        self._row_u: Ints = plan_of * nodes + cells // n
+        self._row_v: Ints = plan_of * nodes + m + cells % n
+        self._signs: Floats = signs
+        first = np.ones(plan_of.size, dtype=bool)
+        first[1:] = (plan_of[1:] != plan_of[:-1]) | (key[1:] != key[:-1])
+        self._starts: Ints = np.flatnonzero(first).astype(np.int64)
+        self._seg_plan: Ints = plan_of[self._starts]
+        self._seg_group: Ints = key[self._starts]
+        # a row of an arc from a component to itself decides alone: slack − sign · r < 0 there is a negative cycle
+        p_row = self.live_components[plan_of]
+        self._self_arc: Bools = key // np.maximum(p_row, 1) == key % np.maximum(p_row, 1)
+        self._plan_rows: Ints = np.searchsorted(plan_of, np.arange(self.size + 1)).astype(np.int64)
+        self._plan_segs: Ints = np.searchsorted(self._seg_plan, np.arange(self.size + 1)).astype(np.int64)
+        self._row_plan: Ints = plan_of
+        self.rows = int(plan_of.size)
 
     def optimal(self, directions: ArrayLike, tolerance: float = 0.0) -> Bools:
         """(S, K) bool: plan s is optimal (within ``tolerance``) for direction k; ``directions`` (K, d) or (d,).
@@ -256,32 +318,147 @@ class CertificateStack:
         With ``tolerance`` τ > 0 the test asks for potentials with u_i + v_j ≥ c_ij − τ (an indifference band:
         the plan then loses at most τ per unit of work against the optimum).
         """
+        out: Bools = self.optimal_levels(directions, [tolerance])[0]
+        return out
+
+    def optimal_levels(self, directions: ArrayLike, tolerances: ArrayLike) -> Bools:
+        """(L, S, K) bool: :meth:`optimal` at each of L tolerances, the reduced costs computed once.
+
+        Directions are taken in chunks.  The first chunk computes every constraint row; it also picks, per plan,
+        the :data:`SCREEN_ROWS` rows of its self-arcs most often violated there.  Each later chunk computes those
+        rows first and only the plans that survive them in full: exact (a violated self-arc row is a negative
+        cycle at every tolerance up to the largest), and cheap when most plans are optimal for few directions.
+        """
         d = np.asarray(directions, dtype=np.float64)
         if d.ndim == 1:
             d = d[None, :]
+        taus = np.atleast_1d(np.asarray(tolerances, dtype=np.float64))
         k = d.shape[0]
-        chunk = max(1, 2_000_000 // max(1, self._rows.shape[0]))
-        if k > chunk:
-            return np.concatenate([self.optimal(d[s : s + chunk], tolerance) for s in range(0, k, chunk)], axis=1)
-        slack = tolerance + NUMERIC_SLACK * np.abs(d).max(axis=1)
-        # arc weight of each constraint row: τ − r (a shortest-path arc P → Q of the shift graph)
-        weights = slack[None, :] - (self._rows @ d.T) * self._signs[:, None]
-        seg_min = np.minimum.reduceat(weights, self._starts, axis=0)
-        out = np.ones((self.size, k), dtype=bool)
-        for p in np.unique(self.components):
-            plans = np.flatnonzero(self.components == p)
-            local = np.full(self.size, -1, dtype=np.int64)
-            local[plans] = np.arange(plans.size)
-            segs = np.flatnonzero(self.components[self._seg_plan] == p)
+        out = np.ones((taus.size, self.size, k), dtype=bool)
+        if self.rows == 0 or k == 0 or taus.size == 0:
+            return out
+        top = float(taus.max())
+        chunk = max(1, CHUNK_ELEMENTS // max(self.rows, self.size * sum(self.shape)))
+        screen: Ints | None = None
+        for s in range(0, k, chunk):
+            part = d[s : s + chunk]
+            values, pot, slack = self._potentials(part)
+            if screen is None:
+                weights = self._weights(values, pot, slack, None)
+                seg_min = np.minimum.reduceat(weights, self._starts, axis=0)
+                for level, tau in enumerate(taus):
+                    out[level, :, s : s + chunk] = self._decide(seg_min + tau, None)
+                screen = self._screen_rows(weights, top)
+                continue
+            alive = self._survivors(values, pot, slack, screen, top)
+            out[:, :, s : s + chunk] = False
+            out[:, self._plan_rows[1:] == self._plan_rows[:-1], s : s + chunk] = True  # no constraint rows
+            if alive.size == 0:
+                continue
+            rows = _ranges(self._plan_rows, alive)
+            weights = self._weights(values, pot, slack, rows)
+            segs = _ranges(self._plan_segs, alive)
+            # the alive plans' segments start where their rows do, in the compacted order of the rows
+            lengths = self._plan_rows[alive + 1] - self._plan_rows[alive]
+            shift = np.repeat(np.cumsum(lengths) - lengths - self._plan_rows[alive], np.diff(self._plan_segs)[alive])
+            seg_min = np.minimum.reduceat(weights, self._starts[segs] + shift, axis=0)
+            for level, tau in enumerate(taus):
+                out[level, alive, s : s + chunk] = self._decide(seg_min + tau, (alive, segs))
+        return out
+
+    def _potentials(self, d: Floats) -> tuple[Floats, Floats, Floats]:
+        """(values (d + 1, K): the directions with a zero appended for the first row and column; pot (S·(m + n), K):
+        every plan's potentials; slack (K,))."""
+        k = d.shape[0]
+        m, n = self.shape
+        values = np.zeros((self.dimension + 1, k))
+        values[: self.dimension] = d.T
+        pot = np.zeros((self.size * (m + n), k))
+        for node, parent, free in self._levels:
+            # u_i = c_ij − v_j (a row below column j), v_j = c_ij − u_i (a column below row i)
+            pot[node] = np.take(values, free, axis=0) - np.take(pot, parent, axis=0)
+        return values, pot, NUMERIC_SLACK * np.abs(d).max(axis=1)
+
+    def _weights(self, values: Floats, pot: Floats, slack: Floats, rows: Ints | None) -> Floats:
+        """(rows, K): the arc weight slack − sign · r of the constraint rows ``rows`` (None: all)."""
+        free, u, v = self._row_free, self._row_u, self._row_v
+        signs = self._signs
+        if rows is not None:
+            free, u, v, signs = free[rows], u[rows], v[rows], signs[rows]
+        # r_ij = c_ij − u_i − v_j
+        r = np.take(values, free, axis=0)
+        other = np.take(pot, u, axis=0)
+        r -= other
+        np.take(pot, v, axis=0, out=other)
+        r -= other
+        r[signs < 0] *= -1.0
+        # arc weight of each constraint row: slack − sign · r (a shortest-path arc P → Q of the shift graph)
+        np.subtract(slack[None, :], r, out=r)
+        return r
+
+    def _screen_rows(self, weights: Floats, top: float) -> Ints:
+        """Per plan, the :data:`SCREEN_ROWS` self-arc rows most often violated (at tolerance ``top``) by the
+        directions of ``weights`` (all rows, K), the most violated first; sorted by plan."""
+        count = (weights + top < 0.0).sum(axis=1)
+        depth = weights.min(axis=1)
+        eligible = np.flatnonzero(self._self_arc)
+        plans = self._row_plan[eligible]
+        order = eligible[np.lexsort((depth[eligible], -count[eligible], plans))]
+        plans = self._row_plan[order]
+        first = np.searchsorted(plans, plans)  # each row's position's first index of its plan
+        rank = np.arange(order.size) - first
+        return order[rank < SCREEN_ROWS]
+
+    def _survivors(self, values: Floats, pot: Floats, slack: Floats, screen: Ints, top: float) -> Ints:
+        """The plans with constraint rows that some direction leaves alive after the screening rows."""
+        has_rows = np.flatnonzero(self._plan_rows[1:] > self._plan_rows[:-1])
+        if screen.size == 0:
+            return has_rows
+        weights = self._weights(values, pot, slack, screen)
+        plans = self._row_plan[screen]
+        starts = np.flatnonzero(np.concatenate([[True], plans[1:] != plans[:-1]]))
+        dead = np.zeros(self.size, dtype=bool)
+        dead[plans[starts]] = (np.minimum.reduceat(weights, starts, axis=0) + top < 0.0).all(axis=1)
+        return has_rows[~dead[has_rows]]
+
+    def _decide(self, seg_min: Floats, subset: tuple[Ints, Ints] | None) -> Bools:
+        """(plans, K): no negative cycle in each plan's shift graph of arc weights ``seg_min`` (segments, K) —
+        every plan's, or those of ``subset`` = (plans, their segments)."""
+        k = seg_min.shape[1]
+        plans_in, segs_in = (np.arange(self.size), np.arange(self._seg_plan.size)) if subset is None else subset
+        local = np.full(self.size, -1, dtype=np.int64)
+        local[plans_in] = np.arange(plans_in.size)
+        seg_plan = local[self._seg_plan[segs_in]]
+        seg_group = self._seg_group[segs_in]
+        p_plan = self.live_components[plans_in]
+        p_of_seg = p_plan[seg_plan]
+        out = np.ones((plans_in.size, k), dtype=bool)
+        single = np.flatnonzero(p_of_seg == 1)
+        # one component: a single arc, from it to itself
+        out[seg_plan[single]] = seg_min[single] >= 0.0
+        for p in np.unique(p_of_seg[p_of_seg > 1]):
+            plans = np.flatnonzero(p_plan == p)
+            index = np.full(plans_in.size, -1, dtype=np.int64)
+            index[plans] = np.arange(plans.size)
+            segs = np.flatnonzero(p_of_seg == p)
             graph = np.full((plans.size, p, p, k), np.inf)
-            g = self._seg_group[segs]
-            graph[local[self._seg_plan[segs]], g // p, g % p] = seg_min[segs]
+            g = seg_group[segs]
+            graph[index[seg_plan[segs]], g // p, g % p] = seg_min[segs]
             # Floyd–Warshall: a negative cycle (some D_PP < 0) means no shifts satisfy the constraints
-            for via in range(p if p > 1 else 0):
+            for via in range(p):
                 graph = np.minimum(graph, graph[:, :, via : via + 1, :] + graph[:, via : via + 1, :, :])
             diag = graph[:, np.arange(p), np.arange(p), :]
             out[plans] = (diag >= 0.0).all(axis=1)
         return out
+
+
+def _ranges(bounds: Ints, which: Ints) -> Ints:
+    """The concatenated index ranges bounds[w] .. bounds[w + 1] − 1 for w in ``which``."""
+    lengths = bounds[which + 1] - bounds[which]
+    total = int(lengths.sum())
+    offsets = np.repeat(bounds[which] - (np.cumsum(lengths) - lengths), lengths)
+    out: Ints = np.arange(total, dtype=np.int64) + offsets
+    return out
 
 
 def is_optimal(plan: ArrayLike, value: ArrayLike, tolerance: float = 0.0) -> bool:

@@ -143,3 +143,78 @@ def test_observe_rejects_malformed_input() -> None:
         est.observe([2, -2], [2, 1, 1], [[2, 0, 0], [0, 1, 1]], True)
     with pytest.raises(InvalidProblemError, match="candidates"):
         est.choose([])
+
+
+def offered(rng: np.random.Generator, m: int, n: int, count: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    return [(a, b) for a, b in situations(rng, m, n, count)]
+
+
+def test_bayes_choice_reports_what_it_evaluated_within_no_budget() -> None:
+    est = BayesEstimator(3, 4, seed=2)
+    assert est.last_choice is None
+    k, _plan = est.choose(offered(np.random.default_rng(2), 3, 4, 6))
+    report = est.last_choice
+    assert report is not None and report.chosen == k and not report.budget_hit
+    assert report.candidates == report.candidates_planned == 6 and report.plans_evaluated == report.plans >= 6
+    assert report.particles == 500 and report.evaluated == report.plans * 500
+    assert report.cells == report.evaluated * 12 and json.loads(json.dumps(report.as_dict())) == report.as_dict()
+
+
+def test_bayes_choice_within_a_work_budget_tests_fewer_particles_then_fewer_plans_and_says_so() -> None:
+    candidates = offered(np.random.default_rng(3), 3, 4, 8)
+    full = BayesEstimator(3, 4, seed=3)
+    full.choose(candidates)
+    assert full.last_choice is not None
+    plans = full.last_choice.plans
+    fewer_particles = BayesEstimator(3, 4, seed=3, choose_budget=12 * plans * 200)
+    fewer_particles.choose(candidates)
+    report = fewer_particles.last_choice
+    assert report is not None and report.budget_hit
+    assert (report.particles, report.plans_evaluated) == (200, plans)
+    fewer_plans = BayesEstimator(3, 4, seed=3, choose_budget=12 * 100 * 3)
+    k, plan = fewer_plans.choose(candidates)
+    report = fewer_plans.last_choice
+    assert report is not None and report.budget_hit and (report.particles, report.plans_evaluated) == (100, 3)
+    assert report.cells <= 12 * 100 * 3
+    a, b = candidates[k]
+    assert (plan.sum(axis=1) == a).all() and (plan.sum(axis=0) == b).all()
+    # a work budget is deterministic: the same seed chooses the same again
+    again = BayesEstimator(3, 4, seed=3, choose_budget=12 * 100 * 3)
+    k2, plan2 = again.choose(candidates)
+    assert k2 == k and np.array_equal(plan2, plan)
+
+
+def test_bayes_choice_within_a_time_budget_still_answers_with_a_feasible_plan() -> None:
+    candidates = offered(np.random.default_rng(4), 3, 4, 30)
+    est = BayesEstimator(3, 4, seed=4, choose_budget_s=1e-9)
+    k, plan = est.choose(candidates)
+    report = est.last_choice
+    assert report is not None and report.budget_hit and report.candidates_planned < report.candidates == 30
+    a, b = candidates[k]
+    assert (plan.sum(axis=1) == a).all() and (plan.sum(axis=0) == b).all()
+
+
+def test_bayes_rejects_bad_budgets() -> None:
+    for key, value in (("choose_budget", 0), ("choose_budget", float("nan")), ("choose_budget_s", -1.0)):
+        with pytest.raises(InvalidProblemError, match=key):
+            make_estimator("bayes", 3, 4, **{key: value})
+
+
+def test_bayes_state_packs_its_particles_and_reads_a_version_1_state() -> None:
+    rng = np.random.default_rng(6)
+    true = true_matrix(rng, 3, 4)
+    est = BayesEstimator(3, 4, prior=true + rng.normal(0, 3, (3, 4)), seed=6)
+    for a, b in situations(rng, 3, 4, 6):
+        plan = est.choose([(a, b)])[1]
+        est.observe(a, b, plan, bool(rng.uniform() < 0.5))
+    state = est.state()
+    assert state["version"] == 2 and "fresh" not in state and set(state["particles"]) == {"float64", "base64"}
+    # the format before: every array a nested list, the fresh prior draws stored
+    old = dict(state, version=1)
+    for key, array in (("particles", est._particles), ("counts", est._counts), ("logml_ref", est._logml_ref),
+                       ("fresh", est._fresh)):
+        old[key] = array.tolist()
+    for copy in (restore(json.loads(json.dumps(state))), restore(json.loads(json.dumps(old)))):
+        assert isinstance(copy, BayesEstimator)
+        assert np.array_equal(copy._fresh, est._fresh) and np.array_equal(copy._particles, est._particles)
+        assert copy.state() == state

@@ -28,3 +28,16 @@ def test_bench_station_times_cycles_that_upload_missions(capsys: pytest.CaptureF
     assert cycle["drones"] == 12 and cycle["cycles"] == 2
     assert 0 < cycle["p50_s"] <= cycle["p95_s"] <= cycle["max_s"]
     assert cycle["mean_units_planned"] > 0 and cycle["mean_missions_uploaded"] > 0
+
+
+def test_the_widened_mission_copies_classes_and_who_serves_them() -> None:
+    base = find_mission("survey-10").read_text()
+    mission = parse_mission(widened_mission_text(base, 20, 10), "widened.toml")
+    names = [c.name for c in mission.classes]
+    assert mission.m == 10 and names[:4] == ["survey", "inspect", "map", "sample"] and names[4] == "survey-2"
+    assert len({(c.area.center.lat, c.area.center.lon) for c in mission.classes}) == 10
+    scout = mission.drones[0]  # serves survey and map only: their copies too
+    assert [names[i] for i in scout.capabilities] == ["survey", "map", "survey-2", "map-2", "survey-3"]
+    assert widened_mission_text(base, 20, 4) == widened_mission_text(base, 20)
+    with pytest.raises(ValueError, match="classes"):
+        widened_mission_text(base, 20, 3)

@@ -110,3 +110,56 @@ def test_rejects_malformed_plans() -> None:
         PlanCertificate.of(np.array([[1, -1], [0, 1]]))
     with pytest.raises(InvalidProblemError):
         CertificateStack([np.ones((2, 3)), np.ones((3, 3))])
+
+
+def zero_heavy_plans(rng: np.random.Generator, m: int, n: int, count: int) -> tuple[list[np.ndarray], np.ndarray]:
+    """Optimal plans of seeded problems with idle rows and columns (a swarm's idle drones), and the values."""
+    plans, values = [], []
+    for _ in range(count):
+        a = rng.integers(0, 4, m)
+        b = np.where(rng.uniform(size=n) < 0.5, rng.integers(1, 4, n), 0)
+        c = rng.uniform(0, 10, (m, n))
+        plans.append(solve_transport(c, a, b).flows)
+        values.append(c)
+    return plans, np.array(values)
+
+
+def test_idle_rows_and_columns_are_left_out_and_the_answer_is_the_solvers() -> None:
+    rng = np.random.default_rng(21)
+    m, n = 3, 9
+    plans, values = zero_heavy_plans(rng, m, n, 8)
+    # directions near each plan's own values, so that every plan is optimal for some of them
+    near = np.concatenate([v + rng.normal(0, 0.4, (10, m, n)) for v in values])
+    got = CertificateStack(plans).optimal(reduced_batch(near))
+    for s, x in enumerate(plans):
+        for k, v in enumerate(near):
+            best = solve_transport(v, x.sum(axis=1), x.sum(axis=0)).objective
+            assert got[s, k] == ((v * x).sum() >= best - 1e-7), (s, k)
+    assert got.any() and not got.all()
+    assert CertificateStack(plans).rows < sum(int((x.sum(axis=1) > 0).sum()) * n for x in plans)
+
+
+def test_screening_later_chunks_changes_no_answer(monkeypatch: pytest.MonkeyPatch) -> None:
+    rng = np.random.default_rng(4)
+    plans, values = zero_heavy_plans(rng, 4, 7, 12)
+    near = reduced_batch(np.concatenate([v + rng.normal(0, 0.5, (20, 4, 7)) for v in values]))
+    taus = [0.0, 0.02, 0.1]
+    whole = CertificateStack(plans).optimal_levels(near, taus)
+    monkeypatch.setattr("swarm_alloc.tp.optimality.CHUNK_ELEMENTS", 1)  # one direction per chunk
+    chunked = CertificateStack(plans).optimal_levels(near, taus)
+    assert np.array_equal(whole, chunked)
+    for level, tau in enumerate(taus):
+        assert np.array_equal(whole[level], CertificateStack(plans).optimal(near, tau))
+    assert whole[0].sum() < whole[2].sum()  # a wider band accepts more
+
+
+def test_reduced_costs_map_directions_to_the_certificates_reduced_costs() -> None:
+    rng = np.random.default_rng(8)
+    cert = None
+    while cert is None or cert.components != 1:  # a vertex with a spanning-tree support: no shifts to find
+        c = rng.uniform(0, 10, (3, 4))
+        x = solve_transport(c, *situation(rng, 3, 4)).flows
+        cert = PlanCertificate.of(x)
+    r = cert.reduced_costs @ reduced_vector(c)
+    assert r.shape == (12,) and np.all(r <= 1e-9)
+    assert np.allclose(r[(x > 0).ravel()], 0.0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import base64
 from collections.abc import Sequence
 from typing import Any, Protocol, runtime_checkable
 
@@ -98,3 +99,19 @@ def rng_from_state(state: dict[str, Any]) -> np.random.Generator:
     bit = getattr(np.random, state["bit_generator"])()
     bit.state = state
     return np.random.Generator(bit)
+
+
+def pack_array(array: ArrayLike) -> dict[str, Any]:
+    """A float64 array as JSON: ``{"float64": shape, "base64": its little-endian bytes}`` (exact, and far smaller
+    and faster to write than a list of floats)."""
+    a = np.ascontiguousarray(array, dtype="<f8")
+    return {"float64": list(a.shape), "base64": base64.b64encode(a.tobytes()).decode("ascii")}
+
+
+def unpack_array(value: Any) -> Floats:
+    """The float64 array :func:`pack_array` packed (a plain nested list is read as well)."""
+    if isinstance(value, dict):
+        raw = np.frombuffer(base64.b64decode(value["base64"]), dtype="<f8")
+        out: Floats = raw.reshape([int(k) for k in value["float64"]]).astype(np.float64)
+        return out
+    return np.array(value, dtype=np.float64)

@@ -23,13 +23,20 @@ rebuilt from the prior and the recent ratings.
 
 Experiment mode.  For every candidate situation, the plans of the posterior mean and of a few posterior samples
 are candidate plans; the one shown maximizes the expected information of its rating (the mutual information of the
-binary rating and c, with the learned error rates).
+binary rating and c, with the learned error rates), P(acceptable) estimated on an equally weighted resample of the
+particles.  The work is bounded: ``choose_budget`` caps the reduced costs computed (cells of the candidate plans ×
+particles tested: deterministic, so a seeded replay stays reproducible on any machine), ``choose_budget_s`` the
+wall-clock seconds (off by default: a live station may set it, a replay then depends on the machine).  Over a
+budget, fewer particles are tested per plan first (down to :data:`MIN_CHOOSE_PARTICLES`), then fewer plans (the
+first candidates' first); :attr:`BayesEstimator.last_choice` says what was evaluated and whether a budget was hit.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -45,8 +52,10 @@ from swarm_alloc.learning.estimators.base import (
     check_plan,
     check_situation,
     dtp_plan,
+    pack_array,
     rng_from_state,
     rng_state,
+    unpack_array,
 )
 from swarm_alloc.learning.estimators.cone_fit import fit_cones
 from swarm_alloc.learning.estimators.directions import (
@@ -84,9 +93,41 @@ SURPRISE = 0.05
 GUIDE_PLANS = 80
 #: particles (an equally weighted resample) on which :meth:`BayesEstimator.choose` scores candidate plans
 CHOOSE_PARTICLES = 500
+#: the fewest particles a budget leaves per scored plan before it drops plans instead
+MIN_CHOOSE_PARTICLES = 100
+#: the default ``choose_budget``: reduced costs (candidate plans' cells × particles) one choice may compute
+CHOOSE_BUDGET = 40_000_000
 
 # the four outcome counts kept per particle and tolerance level
 _OK_GOOD, _OK_BAD, _NO_GOOD, _NO_BAD = 0, 1, 2, 3
+
+
+@dataclass(frozen=True)
+class ChoiceReport:
+    """What one :meth:`BayesEstimator.choose` evaluated.
+
+    ``candidates`` situations offered, ``candidates_planned`` of them given plans (fewer only when the time budget
+    ran out first); ``plans`` distinct candidate plans made, ``plans_evaluated`` of them scored (the first ones,
+    in candidate order); ``particles`` tested per scored plan (:data:`CHOOSE_PARTICLES` unless a
+    budget cut it); ``evaluated`` = plans_evaluated × particles; ``cells`` the reduced costs that takes (the
+    budget's unit); ``budget_hit`` whether ``choose_budget`` or ``choose_budget_s`` cut the work; ``wall_s`` the
+    seconds the choice took; ``chosen`` the index of the candidate shown.
+    """
+
+    candidates: int
+    candidates_planned: int
+    plans: int
+    plans_evaluated: int
+    particles: int
+    evaluated: int
+    cells: int
+    budget_hit: bool
+    wall_s: float
+    chosen: int
+
+    def as_dict(self) -> dict[str, Any]:
+        """The report as a JSON-serializable dict."""
+        return asdict(self)
 
 
 def _entropy(p: Floats | float) -> Floats:
@@ -112,6 +153,10 @@ class BayesEstimator:
         prior_trust: the vMF share of the prior mixture (the rest is uniform).
         samples_per_candidate: posterior samples whose plans are candidates in :meth:`choose` (12, or 4 if d > 12).
         move_steps: Metropolis–Hastings steps per rejuvenation (3, or 2 if d > 12).
+        choose_budget: reduced costs (cells × particles) one :meth:`choose` may compute (default
+            :data:`CHOOSE_BUDGET`; None: no cap); deterministic.
+        choose_budget_s: wall-clock seconds one :meth:`choose` may take (None: no cap, the default); machine
+            dependent — a replay that must be reproducible leaves it off.
     """
 
     name = "bayes"
@@ -133,6 +178,8 @@ class BayesEstimator:
         prior_trust: float = 0.8,
         samples_per_candidate: int | None = None,
         move_steps: int | None = None,
+        choose_budget: float | None = CHOOSE_BUDGET,
+        choose_budget_s: float | None = None,
     ) -> None:
         if m < 2 or n < 2:
             raise InvalidProblemError(f"shape: expected m, n ≥ 2, got ({m}, {n})")
@@ -152,6 +199,8 @@ class BayesEstimator:
             if samples_per_candidate is not None
             else (12 if d <= 12 else 4),
             "move_steps": int(move_steps) if move_steps is not None else (3 if d <= 12 else 2),
+            "choose_budget": None if choose_budget is None else float(choose_budget),
+            "choose_budget_s": None if choose_budget_s is None else float(choose_budget_s),
         }
         self._check_options()
         self._base: Floats | None = None
@@ -179,12 +228,15 @@ class BayesEstimator:
         self._good: list[bool] = []
         self._times: list[int] = []
         self._stack: CertificateStack | None = None
+        self._certificates: dict[bytes, PlanCertificate] = {}
         self._guide_cache: tuple[tuple[int, int, int], Floats | None] | None = None
         self.observations = 0
         self._cusum = 0.0
         self._window_start = 0
         self.changes: list[int] = []
         self.moves = 0
+        #: what the last :meth:`choose` evaluated (None before the first)
+        self.last_choice: ChoiceReport | None = None
 
     # -- set-up --------------------------------------------------------------------------------------------------
 
@@ -205,6 +257,10 @@ class BayesEstimator:
             raise InvalidProblemError(f"prior_trust: expected a share in (0, 1), got {o['prior_trust']!r}")
         if o["samples_per_candidate"] < 0 or o["move_steps"] < 1:
             raise InvalidProblemError("samples_per_candidate ≥ 0 and move_steps ≥ 1 expected")
+        for key in ("choose_budget", "choose_budget_s"):
+            v = o[key]
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise InvalidProblemError(f"{key}: expected a positive number or None, got {v!r}")
 
     def _setup_grids(self) -> None:
         o = self.options
@@ -298,11 +354,17 @@ class BayesEstimator:
 
     def _acceptable(self, stack: CertificateStack, directions: Floats) -> Floats:
         """(L, S, K) bool as float: plan s acceptable for direction k at tolerance τ_l."""
-        return np.stack([stack.optimal(directions, float(tau)) for tau in self._taus]).astype(np.float64)
+        return stack.optimal_levels(directions, self._taus).astype(np.float64)
 
     def _history_stack(self) -> CertificateStack | None:
         if self._stack is None and self._plans:
-            self._stack = CertificateStack([PlanCertificate.of(x) for x in self._plans])
+            # certificates outlive the stack (rebuilt after every rating): keep those of the remembered plans
+            known = self._certificates
+            self._certificates = {}
+            for x in self._plans:
+                key = x.tobytes()
+                self._certificates[key] = known.get(key) or PlanCertificate.of(x)
+            self._stack = CertificateStack([self._certificates[x.tobytes()] for x in self._plans])
         return self._stack
 
     def _history_counts(self, directions: Floats) -> Floats:
@@ -326,7 +388,9 @@ class BayesEstimator:
         check_situation(self.m, self.n, supply, demand)
         x = check_plan(self.m, self.n, plan)
         good = bool(good)
-        stack = CertificateStack([PlanCertificate.of(x)])
+        certificate = PlanCertificate.of(x)
+        self._certificates[x.tobytes()] = certificate
+        stack = CertificateStack([certificate])
         ok = self._acceptable(stack, self._particles)[:, 0, :].T  # (K, L)
         fresh_ok = self._acceptable(stack, self._fresh)[:, 0, :].T
         # forgetting: every count fades by λ per rating
@@ -474,15 +538,23 @@ class BayesEstimator:
         return np.array(rows)
 
     def choose(self, candidates: Sequence[Situation]) -> tuple[int, Ints]:
-        """The candidate situation and plan whose rating is expected to be most informative."""
+        """The candidate situation and plan whose rating is expected to be most informative, within the budgets
+        (module docstring); :attr:`last_choice` reports the work done."""
+        started = time.perf_counter()
         checked = check_candidates(self.m, self.n, candidates)
         directions = self._sample_directions(self.options["samples_per_candidate"])
+        values = [matrix_from_reduced(c, self.m, self.n, self._base) for c in directions]
+        budget_s = self.options["choose_budget_s"]
         plans: list[Ints] = []
         owner: list[int] = []
+        timed_out = False
         for k, (a, b) in enumerate(checked):
+            if budget_s is not None and plans and time.perf_counter() - started > 0.5 * budget_s:
+                timed_out = True  # half the time is for scoring: the candidates left are not offered
+                break
             seen: set[bytes] = set()
-            for c in directions:
-                x = dtp_plan(matrix_from_reduced(c, self.m, self.n, self._base), a, b)
+            for value in values:
+                x = dtp_plan(value, a, b)
                 key = x.tobytes()
                 if key not in seen:
                     seen.add(key)
@@ -490,35 +562,62 @@ class BayesEstimator:
                     owner.append(k)
         hyper = self._hyper_posterior()
         tau_weight = hyper.sum(axis=1)
-        # P(acceptable) per candidate plan, on an equally weighted resample of at most CHOOSE_PARTICLES particles
         w = self._weights()
+        # the budget: fewer particles first, then fewer plans (the first candidates' first)
+        cells = self.m * self.n
         size = min(CHOOSE_PARTICLES, w.size)
+        count = len(plans)
+        budget = self.options["choose_budget"]
+        if budget is not None and cells * count * size > budget:
+            size = max(min(MIN_CHOOSE_PARTICLES, size), int(budget // (cells * count)))
+            count = max(1, min(count, int(budget // (cells * size))))
+        # P(acceptable) per candidate plan, on an equally weighted resample of ``size`` particles
         index = np.minimum(np.searchsorted(np.cumsum(w), (self._rng.uniform() + np.arange(size)) / size), w.size - 1)
-        ok = self._acceptable(CertificateStack(plans), self._particles[index])  # (L, S, size)
-        p_ok = np.einsum("lsk,l->s", ok, tau_weight) / size
+        sample = self._particles[index]
+        p_ok = np.full(len(plans), -1.0)
+        block = count if budget_s is None else max(1, min(count, 16))
+        done = 0
+        while done < count:
+            if budget_s is not None and done and time.perf_counter() - started > budget_s:
+                timed_out = True
+                break
+            stop = min(count, done + block)
+            ok = self._acceptable(CertificateStack(plans[done:stop]), sample)  # (L, S, size)
+            p_ok[done:stop] = np.einsum("lsk,l->s", ok, tau_weight) / size
+            done = stop
+        scored = p_ok[:done]
         e1, e2 = float(hyper.sum(axis=0) @ self._e1), float(hyper.sum(axis=0) @ self._e2)
-        p_good = p_ok * (1.0 - e2) + (1.0 - p_ok) * e1
+        p_good = scored * (1.0 - e2) + (1.0 - scored) * e1
         # mutual information of the rating and c: H(q) − E_c H(q | c)
-        gain = _entropy(p_good) - (p_ok * _entropy(e2) + (1.0 - p_ok) * _entropy(e1))
+        gain = _entropy(p_good) - (scored * _entropy(e2) + (1.0 - scored) * _entropy(e1))
         best = int(np.argmax(gain))
+        self.last_choice = ChoiceReport(
+            candidates=len(checked), candidates_planned=owner[-1] + 1, plans=len(plans), plans_evaluated=done,
+            particles=size, evaluated=done * size, cells=done * size * cells,
+            budget_hit=timed_out or done < len(plans) or size < min(CHOOSE_PARTICLES, w.size),
+            wall_s=time.perf_counter() - started, chosen=owner[best],
+        )
         return owner[best], plans[best]
 
     # -- persistence ---------------------------------------------------------------------------------------------
 
     def state(self) -> dict[str, Any]:
-        """JSON-serializable state; :meth:`from_state` restores it exactly (the same future outputs)."""
+        """JSON-serializable state; :meth:`from_state` restores it exactly (the same future outputs).
+
+        Version 2: the particle arrays are packed (:func:`~swarm_alloc.learning.estimators.base.pack_array`: a
+        swarm's state holds millions of floats), and the fresh prior draws are left out (the seed redraws them).
+        """
         return {
             "name": self.name,
-            "version": 1,
+            "version": 2,
             "m": self.m,
             "n": self.n,
             "seed": self.seed,
             "options": dict(self.options),
             "base": None if self._base is None else self._base.tolist(),
-            "particles": self._particles.tolist(),
-            "counts": self._counts.tolist(),
-            "logml_ref": self._logml_ref.tolist(),
-            "fresh": self._fresh.tolist(),
+            "particles": pack_array(self._particles),
+            "counts": pack_array(self._counts),
+            "logml_ref": pack_array(self._logml_ref),
             "step": self._step,
             "plans": [x.tolist() for x in self._plans],
             "good": list(self._good),
@@ -533,13 +632,15 @@ class BayesEstimator:
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> BayesEstimator:
-        """The estimator :meth:`state` described."""
+        """The estimator :meth:`state` described (version 1 or 2)."""
         options = dict(state["options"])
+        # the constructor draws the particles and then the fresh prior draws from the seed, as it did first
         est = cls(int(state["m"]), int(state["n"]), prior=state["base"], seed=int(state["seed"]), **options)
-        est._particles = np.array(state["particles"], dtype=np.float64)
-        est._counts = np.array(state["counts"], dtype=np.float64).reshape(est._particles.shape[0], -1, 4)
-        est._logml_ref = np.array(state["logml_ref"], dtype=np.float64)
-        est._fresh = np.array(state["fresh"], dtype=np.float64)
+        est._particles = unpack_array(state["particles"])
+        est._counts = unpack_array(state["counts"]).reshape(est._particles.shape[0], -1, 4)
+        est._logml_ref = unpack_array(state["logml_ref"])
+        if "fresh" in state:
+            est._fresh = unpack_array(state["fresh"])
         est._step = float(state["step"])
         est._plans = [np.array(x, dtype=np.int64) for x in state["plans"]]
         est._good = [bool(g) for g in state["good"]]
