@@ -1,6 +1,7 @@
 """From telemetry to a plan and back: the decision core and what it stands on (pure core: no I/O).
 
     situation   fleet snapshots → the situation {a, b} (capacities with their reasons)
+    blockers    why nothing can be planned, per class and per drone
     smoothing   Kalman filters of the sensed demand
     routes      a plan → one waypoint mission per drone (nearest open units, NN + 2-opt)
     decision    the decision core: situation in, plan and review out, answer in, estimate out, and the one

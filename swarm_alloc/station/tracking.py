@@ -25,8 +25,8 @@ from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from pymavlink.dialects.v20.ardupilotmega import MAV_AUTOPILOT_ARDUPILOTMEGA
 
+from link import mavlink
 from swarm_alloc.mission import Mission, WorkUnit
 from swarm_alloc.planning.situation import DemandReading, DroneSnapshot, FleetSnapshot, parse_demand_name
 
@@ -200,7 +200,7 @@ class FleetTracker:
     def _autopilot(self, track: DroneTrack, view: TelemetryView, now: float, was_armed: bool) -> None:
         """Readiness, the vehicle's warnings, RTL and landing (module docstring); ArduPilot vehicles only (a PX4
         one flies when armed and tells its own story)."""
-        if getattr(view, "autopilot", None) != MAV_AUTOPILOT_ARDUPILOTMEGA:
+        if getattr(view, "autopilot", None) != mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA:
             return
         warning = getattr(view, "warning_text", None)
         if warning and warning != track.told:

@@ -3,6 +3,9 @@
     make_estimator("seed", m, n, prior=C0, seed=1)     # eq. (14) of the seed paper (SeedEstimator)
     make_estimator("bayes", m, n, prior=C0, seed=1)    # the posterior learner (BayesEstimator)
 
+Both need m, n ≥ 2; with one class or one drone there is nothing to learn, and the station plans with
+``fixed.FixedEstimator`` (the prior, kept).
+
 Every estimator has ``observe(supply, demand, plan, good)``, ``matrix()``, ``direction()``,
 ``choose(candidates) -> (index, plan)`` and ``state()``; :func:`restore` rebuilds one from its state exactly.
 """
