@@ -10,8 +10,8 @@ home: the resume starts them.
 
 How a mission is started depends on the drone's autopilot (``drone.flavor`` of the mission file): PX4 — arm,
 MISSION_START, awaited in the cycle; ArduPilot — GUIDED, arm (retried while its pre-arm checks refuse),
-NAV_TAKEOFF, MISSION_START (:mod:`swarm_alloc.station.autopilot`), a task of its own per drone beside the
-cycle (it waits for the vehicle), replaced by the drone's next upload.
+NAV_TAKEOFF, MISSION_START (:mod:`swarm_alloc.station.autopilot`): its first step in the cycle, the next ones
+at each of the station's steps (:meth:`Flight.step_starts`) until it flies, replaced by the drone's next upload.
 """
 
 from __future__ import annotations
@@ -27,9 +27,10 @@ import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from link import LinkError, MissionItem
+from swarm_alloc.errors import StartFailed
 from swarm_alloc.mission import GeoPoint, Mission, WorkUnit
 from swarm_alloc.planning.routes import AIRBORNE_ALT_M, DroneMission, MissionPlan, plan_missions
-from swarm_alloc.station.autopilot import StartFailed, StartSettings, start_ardupilot
+from swarm_alloc.station.autopilot import ArduPilotStart, StartSettings
 from swarm_alloc.station.tracking import DroneTrack, EventSink
 
 
@@ -117,8 +118,8 @@ class Flight:
         self.start_settings = start_settings or StartSettings()
         #: station seconds of HEARTBEAT silence after which an ArduPilot vehicle is not sent a mission
         self.silent_s = 10.0
-        #: sysid → the ArduPilot start sequence running for its latest mission
-        self.starts: dict[int, asyncio.Task[None]] = {}
+        #: sysid → the ArduPilot start sequence under way for its latest mission
+        self.starts: dict[int, ArduPilotStart] = {}
 
     def telemetry(self, sysid: int) -> Any | None:
         """The link's telemetry view of ``sysid``, or None if the vehicle was never heard."""
@@ -138,6 +139,7 @@ class Flight:
             if not track.lost and not self._silent(track, drone_mission):
                 jobs.append(self._upload(track, drone_mission))
         outcomes = list(await asyncio.gather(*jobs))
+        await self.step_starts()  # the ArduPilot starts of this cycle's uploads: their first step, drone by drone
         idle = [t for t in tracks.values() if not t.lost and t.sysid not in given and t.seq_units]
         await asyncio.gather(*(self._send_home(t) for t in idle))
         return outcomes
@@ -180,8 +182,8 @@ class Flight:
         return True
 
     def _start_ardupilot(self, sysid: int, drone_mission: DroneMission) -> None:
-        """Run the ArduPilot start sequence for the mission just uploaded, instead of the one still running."""
-        self._cancel_start(sysid)
+        """The ArduPilot start sequence for the mission just uploaded (instead of one still under way); its first
+        step comes once every upload of the cycle is done."""
         units = drone_mission.units
         alt = units[0].altitude_m if units else AIRBORNE_ALT_M * 2
 
@@ -191,32 +193,38 @@ class Flight:
             said = kind.replace("_", " ") + (f": {words}" if words else "")
             self.log(f"t={self.now():7.1f} s  drone {sysid}: {said}")
 
-        async def run() -> None:
-            try:
-                how = await start_ardupilot(
-                    self.link, sysid, takeoff_alt_m=alt, view=lambda: self.telemetry(sysid), now=self.now, say=say,
-                    settings=self.start_settings,
-                )
-                self.event(self.now(), "mission_started", sysid, {"how": how})
-            except StartFailed as failure:
-                say("start_failed", {"reason": failure.reason})
-            except LinkError as failure:
-                say("start_failed", {"reason": str(failure)})
+        self.starts[sysid] = ArduPilotStart(
+            self.link, sysid, takeoff_alt_m=alt, view=lambda: self.telemetry(sysid), say=say,
+            settings=self.start_settings,
+        )
 
-        self.starts[sysid] = asyncio.create_task(run(), name=f"start of drone {sysid}")
+    async def step_starts(self) -> None:
+        """One step of every ArduPilot start sequence under way (the station calls it once per look), drone by
+        drone in system-id order (what they tell the station comes in the same order every run)."""
+        for sysid in sorted(self.starts):
+            await self._step_start(sysid)
+
+    async def _step_start(self, sysid: int) -> None:
+        start = self.starts.get(sysid)
+        if start is None or self.paused():
+            return
+        try:
+            await start.step(self.now())
+        except (StartFailed, LinkError) as failure:
+            reason = failure.reason if isinstance(failure, StartFailed) else str(failure)
+            self.starts.pop(sysid, None)
+            start.say("start_failed", {"reason": reason})
+            return
+        if start.done:
+            self.starts.pop(sysid, None)
+            self.event(self.now(), "mission_started", sysid, {"how": start.how})
 
     def _cancel_start(self, sysid: int) -> None:
-        task = self.starts.pop(sysid, None)
-        if task is not None and not task.done():
-            task.cancel()
+        self.starts.pop(sysid, None)
 
     async def stop(self) -> None:
-        """Cancel the start sequences still running (the station is done)."""
-        tasks = list(self.starts.values())
+        """Forget the start sequences still under way (the station is done)."""
         self.starts.clear()
-        for task in tasks:
-            task.cancel()
-        await asyncio.gather(*tasks, return_exceptions=True)
 
     async def _send_home(self, track: DroneTrack) -> None:
         """A drone with no work this cycle: return to launch (best effort; its old work is re-planned)."""

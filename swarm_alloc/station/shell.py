@@ -249,6 +249,7 @@ class Station:
             while self.driver.now() < self.duration_s - 1e-9:
                 await self.driver.advance(min(self.settings.step_s, self.duration_s - self.driver.now()))
                 trigger = self._step()
+                await self.flight.step_starts()
                 if trigger is not None and self.driver.now() < self.duration_s - 1e-9:
                     await self._finish_cycle()
                     await self._start_cycle(trigger)
