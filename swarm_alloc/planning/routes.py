@@ -38,9 +38,11 @@ from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.mission import Drone, GeoPoint, Mission, MissionItem, WorkUnit
+from swarm_alloc.mission.geodesy import EARTH_RADIUS_M
 from swarm_alloc.mission.model import (
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
@@ -58,6 +60,8 @@ FRAMES = frozenset({MAV_FRAME_GLOBAL, MAV_FRAME_MISSION, MAV_FRAME_GLOBAL_RELATI
 COMMANDS = frozenset({MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF})
 #: a drone this high above home (m) is airborne: its mission gets no takeoff
 AIRBORNE_ALT_M = 1.0
+
+Floats = NDArray[np.float64]
 
 
 @dataclass(frozen=True)
@@ -96,6 +100,24 @@ class MissionPlan:
 # --------------------------------------------------------------------------------------------- routing
 
 
+def distances_m(lat1: ArrayLike, lon1: ArrayLike, lat2: ArrayLike, lon2: ArrayLike) -> Floats:
+    """Great-circle distances in m between points given in degrees, elementwise with broadcasting: the haversine
+    of :func:`~swarm_alloc.mission.geodesy.haversine_m` in its order of operations, so the same numbers bit for
+    bit (the squares by libm's ``pow``, as Python's ``**`` takes them, not by x·x)."""
+    phi1, phi2 = np.radians(np.asarray(lat1, dtype=np.float64)), np.radians(np.asarray(lat2, dtype=np.float64))
+    dphi = phi2 - phi1
+    dlmb = np.radians(np.asarray(lon2, dtype=np.float64) - np.asarray(lon1, dtype=np.float64))
+    dphi, dlmb, phi1, phi2 = np.broadcast_arrays(dphi, dlmb, phi1, phi2)
+    two = np.full(dphi.shape, 2.0)  # an array exponent: numpy's power then calls pow for every element
+    h = np.power(np.sin(dphi / 2), two) + np.cos(phi1) * np.cos(phi2) * np.power(np.sin(dlmb / 2), two)
+    out: Floats = 2 * EARTH_RADIUS_M * np.arcsin(np.minimum(1.0, np.sqrt(h)))
+    return out
+
+
+def _coordinates(points: Sequence[GeoPoint]) -> tuple[Floats, Floats]:
+    return (np.array([p.lat for p in points], dtype=np.float64), np.array([p.lon for p in points], dtype=np.float64))
+
+
 def assign_units(
     flows: np.ndarray,
     open_units: Sequence[WorkUnit],
@@ -104,26 +126,40 @@ def assign_units(
     taken: Collection[int] = (),
 ) -> tuple[list[list[WorkUnit]], list[int]]:
     """Concrete units for each drone: per class i, drone j gets ``flows[i, j]`` of the open units of class i,
-    the nearest (drone, unit) pairs first. Returns (units per drone, shortfall per class)."""
+    the nearest (drone, unit) pairs first (ties: the lower drone index, unit uid, then unit order). Returns
+    (units per drone, shortfall per class)."""
     m, n = flows.shape
     if len(positions) != n:
         raise InvalidProblemError(f"positions: expected {n} (one per drone), got {len(positions)}")
     chosen: list[list[WorkUnit]] = [[] for _ in range(n)]
     shortfall = [0] * m
+    excluded = set(taken)
+    drone_lat, drone_lon = _coordinates(positions)
     for i in range(m):
         quota = {j: int(flows[i, j]) for j in range(n) if flows[i, j] > 0}
         if not quota:
             continue
-        free = [u for u in open_units if u.class_index == i and u.uid not in taken]
-        pairs = sorted(
-            (positions[j].distance_to(u.position), j, u.uid, k) for j in quota for k, u in enumerate(free)
-        )
-        used: set[int] = set()
-        for _distance, j, uid, k in pairs:
-            if quota[j] > 0 and uid not in used:
-                chosen[j].append(free[k])
-                used.add(uid)
-                quota[j] -= 1
+        free = [u for u in open_units if u.class_index == i and u.uid not in excluded]
+        wanted = sum(quota.values())
+        if free:
+            drones = np.array(list(quota), dtype=np.int64)
+            unit_lat, unit_lon = _coordinates([u.position for u in free])
+            # (drone, unit) distances, then the pairs in the order of (distance, drone, uid, unit index)
+            dist = distances_m(drone_lat[drones, None], drone_lon[drones, None], unit_lat[None, :], unit_lon[None, :])
+            uids = np.array([u.uid for u in free], dtype=np.int64)
+            rows, cols = np.indices(dist.shape)
+            order = np.lexsort((cols.ravel(), uids[cols.ravel()], drones[rows.ravel()], dist.ravel()))
+            used: set[int] = set()
+            for pair in order.tolist():
+                j, k = int(drones[pair // len(free)]), pair % len(free)
+                uid = free[k].uid
+                if quota[j] > 0 and uid not in used:
+                    chosen[j].append(free[k])
+                    used.add(uid)
+                    quota[j] -= 1
+                    wanted -= 1
+                    if wanted == 0:
+                        break
         shortfall[i] = sum(quota.values())
     return chosen, shortfall
 
@@ -134,13 +170,14 @@ def order_route(start: GeoPoint, units: Sequence[WorkUnit], end: GeoPoint) -> li
         return list(units)
     points = [start, *(u.position for u in units), end]
     count = len(points)
-    dist = np.array([[p.distance_to(q) for q in points] for p in points])
+    lat, lon = _coordinates(points)
+    dist = distances_m(lat[:, None], lon[:, None], lat[None, :], lon[None, :]).tolist()
     # nearest neighbour from the start (node 0); the end is node count − 1
     order = [0]
     left = set(range(1, count - 1))
     while left:
         here = order[-1]
-        nearest = min(left, key=lambda k: (dist[here, k], k))
+        nearest = min(left, key=lambda k: (dist[here][k], k))
         order.append(nearest)
         left.remove(nearest)
     order.append(count - 1)
@@ -150,8 +187,8 @@ def order_route(start: GeoPoint, units: Sequence[WorkUnit], end: GeoPoint) -> li
         improved = False
         for a in range(1, count - 2):
             for b in range(a + 1, count - 1):
-                before = dist[order[a - 1], order[a]] + dist[order[b], order[b + 1]]
-                after = dist[order[a - 1], order[b]] + dist[order[a], order[b + 1]]
+                before = dist[order[a - 1]][order[a]] + dist[order[b]][order[b + 1]]
+                after = dist[order[a - 1]][order[b]] + dist[order[a]][order[b + 1]]
                 if after < before - 1e-9:
                     order[a : b + 1] = reversed(order[a : b + 1])
                     improved = True

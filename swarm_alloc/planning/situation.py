@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.value_model import sortie_units, unit_energy_wh
 from swarm_alloc.mission import GeoPoint, Mission
+from swarm_alloc.planning.routes import distances_m
 from swarm_alloc.planning.smoothing import DemandSmoother, Reading, raw_levels
 
 #: the NAMED_VALUE_FLOAT name of sensed demand: ``demand.<k>``, k the 0-based class index (≤ 10 characters)
@@ -153,7 +154,8 @@ def drone_capacity(
     snapshot: DroneSnapshot,
     supply: NDArray[np.int64],
 ) -> tuple[int, float, float, str]:
-    """b_j, W_j (Wh), Ē_j (Wh per unit) and the reason, by the module's formula."""
+    """b_j, W_j (Wh), Ē_j (Wh per unit) and the reason, by the module's formula — one drone at a time (the
+    reference that :func:`fleet_capacity`, which the builder uses, computes for the whole fleet at once)."""
     drone = mission.drones[j]
     if snapshot.lost:
         return 0, 0.0, math.nan, "lost"
@@ -183,6 +185,85 @@ def drone_capacity(
     if doable == 0:
         return 0, available, mean_energy, "no work it can do"
     return max(0, min(units, doable)), available, mean_energy, "ok"
+
+
+def unit_energies(mission: Mission, lat: NDArray[np.float64], lon: NDArray[np.float64]) -> NDArray[np.float64]:
+    """E (n, m), Wh per unit: :func:`~swarm_alloc.learning.value_model.unit_energy_wh` of every drone at
+    (``lat``, ``lon``) (n,) for every class, in its order of operations (the same numbers bit for bit)."""
+    k = max(1, sortie_units(mission))
+    centre_lat = np.array([c.area.center.lat for c in mission.classes], dtype=np.float64)
+    centre_lon = np.array([c.area.center.lon for c in mission.classes], dtype=np.float64)
+    radius = np.array([c.area.radius_m for c in mission.classes], dtype=np.float64)
+    hold = np.array([c.hold_s for c in mission.classes], dtype=np.float64)
+    wh_per_m = np.array([d.wh_per_m for d in mission.drones], dtype=np.float64)[:, None]
+    wh_per_hover_s = np.array([d.wh_per_hover_s for d in mission.drones], dtype=np.float64)[:, None]
+    speed = np.array([d.speed_mps for d in mission.drones], dtype=np.float64)[:, None]
+    distance = distances_m(lat[:, None], lon[:, None], centre_lat[None, :], centre_lon[None, :])
+    travel = 2.0 * distance / k + radius[None, :]
+    out: NDArray[np.float64] = wh_per_m * travel + wh_per_hover_s * (travel / speed + hold[None, :])
+    return out
+
+
+def fleet_capacity(
+    mission: Mission, snapshots: Sequence[DroneSnapshot | None], supply: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.float64], NDArray[np.float64], tuple[str, ...]]:
+    """(b (n,), W (n,) Wh, Ē (n,) Wh per unit, reasons) of every drone by the module's formula, the fleet at once;
+    ``snapshots[j]`` is drone j's (None: not heard, so lost). The same numbers as :func:`drone_capacity` per
+    drone: the weighted mean Ē_j is taken over the drones of one capability set together, as for one drone."""
+    n = mission.n
+    drones = mission.drones
+    seen = [s is not None for s in snapshots]
+    lost = np.array([s is None or s.lost for s in snapshots], dtype=bool)
+    busy = np.array([s is not None and s.busy for s in snapshots], dtype=bool)
+    battery = np.array([math.nan if s is None else s.battery_pct for s in snapshots], dtype=np.float64)
+    lat = np.array([d.home.lat for d in drones], dtype=np.float64)
+    lon = np.array([d.home.lon for d in drones], dtype=np.float64)
+    for j, snap in enumerate(snapshots):
+        if snap is not None and math.isfinite(snap.lat) and math.isfinite(snap.lon):
+            lat[j], lon[j] = snap.lat, snap.lon
+    battery_wh = np.array([d.battery_wh for d in drones], dtype=np.float64)
+    reserve = np.array([d.reserve_pct for d in drones], dtype=np.float64)
+    with np.errstate(invalid="ignore"):
+        available = battery_wh * (battery - reserve) / 100.0
+        low = battery < mission.situation.low_battery_pct
+    no_data = ~np.isfinite(battery)
+    # the first reason that holds, in the formula's order
+    reasons = np.select(
+        [lost, busy, no_data, low, available <= 0], ["lost", "busy", "no battery data", "low battery", "reserve"], "ok"
+    ).astype(object)
+    out_w = np.where(lost | busy | no_data | low, 0.0, available)
+    out_w[~np.array(seen, dtype=bool)] = 0.0
+    out_e = np.full(n, math.nan)
+    out_b = np.zeros(n, dtype=np.int64)
+    candidates = np.flatnonzero(reasons == "ok")
+    if candidates.size:
+        energy = unit_energies(mission, lat, lon)
+        work_all = supply.astype(np.float64)
+        cap = mission.situation.max_units_per_drone
+        groups: dict[tuple[int, ...], list[int]] = {}
+        for j in candidates.tolist():
+            groups.setdefault(drones[j].capabilities, []).append(j)
+        for classes, members in groups.items():
+            rows = np.array(members, dtype=np.int64)
+            cols = np.array(classes, dtype=np.int64)
+            if cols.size == 0:
+                reasons[rows] = "no work it can do"
+                continue
+            e = energy[np.ix_(rows, cols)]  # (drones, their classes), one row a drone's energies as per drone
+            work = np.broadcast_to(work_all[cols], e.shape)
+            total = work[0].sum()
+            mean = np.average(e, weights=work, axis=1) if total > 0 else e.mean(axis=1)
+            doable = int(total)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                units = np.where(mean > 0, np.floor(available[rows] / mean), doable)
+            if cap > 0:
+                units = np.minimum(units, cap)
+            out_e[rows] = mean
+            if doable == 0:
+                reasons[rows] = "no work it can do"
+                continue
+            out_b[rows] = np.maximum(0, np.minimum(units, doable)).astype(np.int64)
+    return out_b, out_w, out_e, tuple(str(r) for r in reasons)
 
 
 class SituationBuilder:
@@ -245,28 +326,20 @@ class SituationBuilder:
         work = np.where(np.isnan(levels), unsensed, levels)
         supply = np.maximum(0, np.rint(work).astype(np.int64) - in_flight)
         by_sysid = {d.sysid: d for d in snapshot.drones}
-        capacities, available, energies, reasons = [], [], [], []
-        for j, drone in enumerate(self.mission.drones):
-            seen = by_sysid.get(drone.sysid)
-            if seen is None:
-                b, w, e, why = 0, 0.0, math.nan, "lost"
-            else:
-                b, w, e, why = drone_capacity(self.mission, j, seen, supply)
-            capacities.append(b)
-            available.append(w)
-            energies.append(e)
-            reasons.append(why)
+        capacities, available, energies, reasons = fleet_capacity(
+            self.mission, [by_sysid.get(drone.sysid) for drone in self.mission.drones], supply
+        )
         return Situation(
             time_s=snapshot.time_s,
             supply=supply,
-            demand=np.array(capacities, dtype=np.int64),
+            demand=capacities,
             smoothed=levels,
             sigma=self.smoother.sigmas(),
             raw=raw_levels(readings, m),
             committed=in_flight,
-            available_wh=np.array(available, dtype=np.float64),
-            unit_energy_wh=np.array(energies, dtype=np.float64),
-            reasons=tuple(reasons),
+            available_wh=available,
+            unit_energy_wh=energies,
+            reasons=reasons,
             sysids=self._sysids,
         )
 

@@ -19,6 +19,11 @@ MISSION_ITEM_REACHED), so the filter need not learn the drops it caused itself. 
 
 Readings are fused in time order, each instant's after a prediction to it; the k readings of a class at one
 instant enter as one reading of their mean with variance σ_z²/k (the same posterior as k sequential updates).
+A class is predicted only when it is read and at the end of a step: the "level" model keeps the predictions
+it owes (the q²·dt of each instant passed, and the completions) and applies them in order when the class is
+next needed, with its scalar equations in plain floats in filterpy's order — the same numbers, bit for bit,
+as a filterpy predict of every class at every instant, at a fraction of the cost when a swarm's readings
+arrive at hundreds of instants per step; the other models predict every class at every instant.
 Each reading is first gated: one whose innovation exceeds ``gate_sigma``·√S is rejected as an outlier
 (counted) — unless ``gate_reset`` readings in a row are rejected on the same side and agree with each other
 (within ``gate_sigma``·σ_z of their mean), which means the demand jumped (a burst of new work, a failed
@@ -192,6 +197,10 @@ class DemandSmoother:
                 kf.R = np.array([[self.measurement_sigma**2]])
                 kf.B = np.eye(dim, 1)
         self._known = [False] * n_classes
+        # the "level" model's owed predictions: (q²·dt, −done) per instant passed in this step, and per class
+        # the index in it from which its predictions are owed
+        self._owed: list[tuple[float, Sequence[float] | None]] = []
+        self._owed_from = [0] * n_classes
         self._rejected: list[list[float]] = [[] for _ in range(n_classes)]
         self._time: float | None = None
         self._last_seen: dict[tuple[int, int], float] = {}
@@ -225,12 +234,35 @@ class DemandSmoother:
         kf.predict(u=np.array([[-done]]), F=f, Q=q)
 
     def _advance(self, t: float, done: Sequence[float]) -> None:
-        """Predict every known class from the present to ``t``, applying the completions ``done``."""
+        """Predict every known class from the present to ``t``, applying the completions ``done`` (the "level"
+        model: owe it, :meth:`_settle` applies it)."""
         dt = 0.0 if self._time is None else max(0.0, t - self._time)
+        if self.model == "level":
+            if dt > 0 or any(v != 0 for v in done):
+                # dt = 0: only the classes with completions are predicted, with Q = 0 (the others: x + 0, P + 0)
+                self._owed.append((self.process_sigma**2 * dt, None if not any(done) else [-float(v) for v in done]))
+            self._time = t
+            return
         for i, kf in enumerate(self._filters):
             if self._known[i] and (dt > 0 or done[i] != 0):
                 self._predict(kf, dt, float(done[i]))
         self._time = t
+
+    def _settle(self, i: int) -> None:
+        """Apply the predictions class i is owed ("level" model): x ← x + u, P ← P + q²·dt per instant, in order —
+        filterpy's ``x = F x + B u``, ``P = α² F P Fᵀ + Q`` with F = B = α = 1 evaluate exactly to these."""
+        start = self._owed_from[i]
+        self._owed_from[i] = len(self._owed)
+        if not self._known[i] or start >= len(self._owed):
+            return
+        kf = self._filters[i]
+        x, p = float(kf.x[0, 0]), float(kf.P[0, 0])
+        for q, u in self._owed[start:]:
+            if u is not None:
+                x = x + u[i]
+            p = p + q
+        kf.x[0, 0] = x
+        kf.P[0, 0] = p
 
     def step(
         self, time_s: float, readings: Iterable[Reading] = (), *, done: Sequence[float] | None = None
@@ -264,12 +296,18 @@ class DemandSmoother:
                 read.add(i)
         self._advance(time_s if self._time is None else max(time_s, self._time), pending)
         for i, kf in enumerate(self._filters):
-            if self.model != "count" and self._known[i] and i not in read:
+            if self.model == "level":
+                self._settle(i)
+            elif self.model == "trend" and self._known[i] and i not in read:
                 kf.update(None)  # no reading: the prior carries through
+        self._owed.clear()
+        self._owed_from = [0] * self.n_classes
         return self.levels()
 
     def _fuse(self, i: int, values: list[float]) -> None:
         """Fuse class i's readings of one instant."""
+        if self.model == "level":
+            self._settle(i)
         kf = self._filters[i]
         if self.model == "count":
             for value in values:
@@ -307,14 +345,35 @@ class DemandSmoother:
             accepted.append(value)
         if accepted:
             # k independent readings z_1..z_k of one instant ≡ one reading of their mean with R = σ_z²/k
-            kf.update(np.array([[float(np.mean(accepted))]]), R=np.array([[self.measurement_sigma**2 / len(accepted)]]))
+            # (np.mean of one value is that value)
+            z = accepted[0] if len(accepted) == 1 else float(np.mean(accepted))
+            r = self.measurement_sigma**2 / len(accepted)
+            if self.model == "level":
+                self._update_level(kf, z, r)
+            else:
+                kf.update(np.array([[z]]), R=np.array([[r]]))
             # project onto ℓ ≥ 0
             kf.x[0, 0] = max(0.0, float(kf.x[0, 0]))
             self.fused += len(accepted)
 
+    @staticmethod
+    def _update_level(kf: Any, z: float, r: float) -> None:
+        """filterpy's update for one state and one reading (H = 1), in plain floats in its order of operations
+        (Joseph form): the same numbers bit for bit."""
+        x, p = float(kf.x[0, 0]), float(kf.P[0, 0])
+        # y = z − H x,  S = H P Hᵀ + R,  K = P Hᵀ S⁻¹
+        y = z - x
+        gain = p * (1.0 / (p + r))
+        # x ← x + K y,  P ← (I − K H) P (I − K H)ᵀ + K R Kᵀ
+        x = x + gain * y
+        keep = 1.0 - gain
+        kf.x[0, 0] = x
+        kf.P[0, 0] = keep * p * keep + gain * r * gain
+
     def _initialize(self, i: int, values: list[float]) -> None:
         """Start class i's level at the mean of ``values`` with variance σ_init²/k (rate 0, uncertain)."""
         kf = self._filters[i]
+        self._owed_from[i] = len(self._owed)  # a level initialized now owes no earlier prediction
         kf.x = np.zeros((kf.dim_x, 1))
         kf.x[0, 0] = max(0.0, float(np.mean(values)))
         kf.P = np.diag([self.initial_sigma**2 / len(values)] + [INITIAL_RATE_SIGMA**2] * (kf.dim_x - 1))

@@ -235,3 +235,15 @@ def test_any_plan_gives_valid_missions_using_each_unit_once() -> None:
             assert all(u.class_index in drone.capabilities for u in dm.units)
 
     check()
+
+
+def test_distances_are_the_geodesys_bit_for_bit() -> None:
+    from swarm_alloc.mission.geodesy import haversine_m
+    from swarm_alloc.planning.routes import distances_m
+
+    rng = np.random.default_rng(5)
+    lat1, lon1, lat2, lon2 = (47.4 + rng.normal(0, 0.03, 2000) for _ in range(4))
+    lat2[:10] = lat1[:10]  # zero distances too
+    expected = [haversine_m(*p) for p in zip(lat1.tolist(), lon1.tolist(), lat2.tolist(), lon2.tolist(), strict=True)]
+    assert distances_m(lat1, lon1, lat2, lon2).tolist() == expected
+    assert distances_m(lat1[:3, None], lon1[:3, None], lat2[None, :4], lon2[None, :4]).shape == (3, 4)

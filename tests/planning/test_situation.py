@@ -143,3 +143,31 @@ def test_before_any_reading_there_is_no_demand() -> None:
     situation = SituationBuilder(mission).situation(snapshot_of_homes(mission))
     assert situation.supply.tolist() == [0, 0]
     assert np.all(np.isnan(situation.smoothed))
+
+
+def test_the_fleet_at_once_has_every_drones_numbers_bit_for_bit() -> None:
+    from swarm_alloc.bench.station import widened_mission_text
+    from swarm_alloc.mission import find_mission
+    from swarm_alloc.planning.situation import drone_capacity, fleet_capacity, unit_energies
+
+    # ten classes: a general drone's mean energy over ten of them is a pairwise sum, a scout's over five is not
+    mission = parse_mission(widened_mission_text(find_mission("survey-10").read_text(), 30, 10), "wide.toml")
+    rng = np.random.default_rng(12)
+    snaps: list[DroneSnapshot | None] = []
+    for d in mission.drones:
+        lat = math.nan if rng.uniform() < 0.2 else d.home.lat + rng.normal(0, 2e-3)
+        pct = float(rng.choice([math.nan, rng.uniform(0, 100), 24.0, 100.0]))
+        snaps.append(None if rng.uniform() < 0.1 else DroneSnapshot(d.sysid, lat, d.home.lon, 30.0, pct,
+                                                                   busy=bool(rng.uniform() < 0.2)))
+    supply = rng.integers(0, 12, mission.m)
+    supply[3] = 0
+    b, w, e, reasons = fleet_capacity(mission, snaps, supply)
+    for j, snap in enumerate(snaps):
+        one = (0, 0.0, math.nan, "lost") if snap is None else drone_capacity(mission, j, snap, supply)
+        assert (int(b[j]), reasons[j]) == (one[0], one[3])
+        assert float(w[j]) == one[1] and (float(e[j]) == one[2] or (math.isnan(one[2]) and math.isnan(e[j])))
+    assert {"ok", "lost", "busy", "no battery data"} <= set(reasons)
+    lat = np.array([d.home.lat for d in mission.drones])
+    lon = np.array([d.home.lon for d in mission.drones])
+    energies = unit_energies(mission, lat, lon)
+    assert energies.tolist() == [[unit_energy_wh(d, c, d.home, 5) for c in mission.classes] for d in mission.drones]

@@ -129,3 +129,45 @@ def test_the_count_model_shifts_by_known_completions_and_shrugs_off_an_outlier()
     smoother.step(61.0, [Reading(7, 0, 40.0, 61.0)])
     assert smoother.rejected == 1 and smoother.levels()[0] == pytest.approx(before, abs=0.1)
     assert 0.0 <= smoother.step(62.0, [], done=[10.0])[0] < 0.05  # never below zero
+
+
+def test_the_level_model_predicts_a_class_when_needed_with_the_numbers_of_filters_predicted_at_every_instant() -> None:
+    from filterpy.kalman import KalmanFilter
+
+    sigma, q = 1.5, 0.2
+    smoother = DemandSmoother(2, measurement_sigma=sigma, process_sigma=q, gate_sigma=0.0)
+    # the reference: one filterpy filter per class, predicted to every instant of the step, updated when read
+    filters = []
+    for _ in range(2):
+        kf = KalmanFilter(dim_x=1, dim_z=1)
+        kf.H, kf.R, kf.B = np.eye(1), np.array([[sigma**2]]), np.eye(1)
+        filters.append(kf)
+    rng = np.random.default_rng(3)
+    smoother.step(0.0, [Reading(1, 0, 10.0, 0.0), Reading(1, 1, 20.0, 0.0)])
+    for kf, x in zip(filters, (10.0, 20.0), strict=True):
+        kf.x, kf.P = np.array([[x]]), np.array([[sigma**2]])
+    now = 0.0
+    for step in range(1, 30):
+        done = [float(rng.integers(0, 2)), 0.0]
+        # class 0 is read at many instants of the step, class 1 only at some steps' last instant
+        instants = sorted(now + rng.uniform(0.0, 1.0, 5))
+        readings = [Reading(2, 0, 10.0 + rng.normal(0, sigma), t) for t in instants]
+        if step % 3 == 0:
+            readings.append(Reading(2, 1, 20.0 + rng.normal(0, sigma), instants[-1]))
+        now += 1.0
+        levels = smoother.step(now, readings, done=done)
+        pending = list(done)
+        previous = now - 1.0
+        for t in [*instants, now]:
+            for i, kf in enumerate(filters):
+                dt = t - previous
+                if dt > 0 or pending[i] != 0:
+                    kf.predict(u=np.array([[-pending[i]]]), F=np.array([[1.0]]), Q=np.array([[q**2 * dt]]))
+            pending = [0.0, 0.0]
+            previous = t
+            for r in readings:
+                if r.time_s == t and t != now:
+                    filters[r.class_index].update(np.array([[r.value]]), R=np.array([[sigma**2]]))
+                    filters[r.class_index].x[0, 0] = max(0.0, float(filters[r.class_index].x[0, 0]))
+        assert levels.tolist() == [max(0.0, float(kf.x[0, 0])) for kf in filters]
+        assert smoother.sigmas().tolist() == [math.sqrt(float(kf.P[0, 0])) for kf in filters]
