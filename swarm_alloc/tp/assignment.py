@@ -31,7 +31,7 @@ def solve_assignment(
         r, c = linear_sum_assignment(cost)  # square, all ones: the matrix itself
         flows = np.zeros(cost.shape, dtype=np.int64)
         flows[r, c] = 1
-        total = float(cost[r, c].sum())
+        total = float(np.add.reduce(cost[r, c]))
     else:
         rows = np.flatnonzero(problem.supply[:m])
         cols = np.flatnonzero(problem.demand[:n])

@@ -61,6 +61,11 @@ def _out_of_range(array: Floats, name: str) -> None:
 
 def checked_amounts(amounts: ArrayLike, name: str, length: int | None) -> tuple[Floats, float, bool]:
     """``amounts`` as a float64 vector of non-negative integers, with its total and whether all are positive."""
+    return _amounts(amounts, name, length)[:3]
+
+
+def _amounts(amounts: ArrayLike, name: str, length: int | None) -> tuple[Floats, float, bool, bool]:
+    """:func:`checked_amounts` and whether every amount is 0 or 1; all ones (an assignment) is checked first."""
     try:
         array = np.asarray(amounts, dtype=np.float64)
     except (TypeError, ValueError) as error:
@@ -69,20 +74,28 @@ def checked_amounts(amounts: ArrayLike, name: str, length: int | None) -> tuple[
         raise InvalidProblemError(f"{name}: expected a 1-D array, got shape {array.shape}")
     if length is not None and array.shape[0] != length:
         raise InvalidProblemError(f"{name}: expected length {length} to match value's shape, got {array.shape[0]}")
-    if array.shape[0] <= 64:
-        items = array.tolist()
+    size = array.shape[0]
+    items = array.tolist() if size <= 256 else []
+    if size <= 256 and items.count(1.0) == size:  # all ones (an assignment): a list's count is the cheapest test
+        return array, float(size), True, True
+    if size <= 64:
         if not all(x >= 0.0 and x.is_integer() for x in items):  # NaN and inf fail both
             _name_bad_amount(array, name)
         total = float(sum(items))
         positive = 0.0 not in items
+        unit = total <= size and max(items, default=0.0) <= 1.0
     else:
-        if not (array.min() >= 0.0 and (np.floor(array) == array).all()):
+        low, high = np.minimum.reduce(array), np.maximum.reduce(array)
+        if low == high == 1.0:  # all ones
+            return array, float(size), True, True
+        if not (low >= 0.0 and (np.floor(array) == array).all()):
             _name_bad_amount(array, name)
         total = float(array.sum())
-        positive = bool(array.all())
+        positive = bool(low > 0.0)
+        unit = bool(high <= 1.0)
     if total > MAX_TOTAL:
         raise InvalidProblemError(f"{name}: expected a total of at most 2**52 units, got {total:.6g}")
-    return array, total, positive
+    return array, total, positive, unit
 
 
 def _name_bad_amount(array: Floats, name: str) -> None:
@@ -155,13 +168,12 @@ def balance(
     """Check a problem and close it with a dummy column (excess supply) or row (excess demand)."""
     c, low, high = checked_value(value)
     m, n = c.shape
-    a, total_supply, a_positive = checked_amounts(supply, "supply", m)
-    b, total_demand, b_positive = checked_amounts(demand, "demand", n)
+    a, total_supply, a_positive, a_unit = _amounts(supply, "supply", m)
+    b, total_demand, b_positive, b_unit = _amounts(demand, "demand", n)
     unserved = check_dummy_value(unserved_value, "unserved_value", m)
     unmet = check_dummy_value(unmet_value, "unmet_value", n)
     excess = total_supply - total_demand
-    # Σa ≤ m is necessary for 0/1 amounts and cheap; only then look at the largest
-    small = total_supply <= m and total_demand <= n and a.max(initial=0.0) <= 1.0 and b.max(initial=0.0) <= 1.0
+    small = a_unit and b_unit
     if excess == 0:
         if maximize:
             cost, shift = np.subtract(high, c), -high

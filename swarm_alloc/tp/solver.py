@@ -86,12 +86,11 @@ def solve_transport(
 def solve_balanced(problem: BalancedProblem, method: str = "auto") -> TransportPlan:
     """Solve a checked, balanced problem by an exact ``method`` (not fictitious play)."""
     m, n = problem.m, problem.n
-    if method == "network-simplex" or (method == "auto" and not problem.unit):
-        return _solve_network_simplex(problem, None, None)
-    if m == 0 or n == 0 or not problem.supply.any():
-        return _empty_plan(problem)
-    real_supply, real_demand = problem.supply[:m], problem.demand[:n]
     unit = problem.unit
+    if method == "network-simplex" or (method == "auto" and not unit):
+        return _solve_network_simplex(problem, None, None)
+    if m == 0 or n == 0 or (problem.total == 0 and not problem.supply.any()):
+        return _empty_plan(problem)
     if method == "auto":
         method = "assignment"  # "auto" gets here only for a unit problem: any other went to the network simplex
     if method == "highs":
@@ -101,6 +100,7 @@ def solve_balanced(problem: BalancedProblem, method: str = "auto") -> TransportP
         return _plan(problem, np.rint(flows), total, alpha, beta, "highs")
     if method == "assignment":
         if not unit:
+            real_supply, real_demand = problem.supply[:m], problem.demand[:n]
             name, amounts = ("supply", real_supply) if (real_supply > 1).any() else ("demand", real_demand)
             k = int(np.argmax(amounts > 1))
             raise InvalidProblemError(

@@ -357,3 +357,26 @@ def test_solver_keeps_its_start_across_a_new_value_matrix() -> None:
         assert plan.objective == pytest.approx(solve_transport(value, supply, demand, method="highs").objective)
     with pytest.raises(InvalidProblemError, match=r"value: expected shape \(15, 20\), got \(15, 21\)"):
         solver.set_value(np.zeros((15, 21)))
+
+
+@pytest.mark.parametrize("size", [5, 100, 300])  # the three ways amounts are read: a list, a list's count, numpy
+def test_amounts_of_every_length_are_checked_and_0_1_amounts_found(size: int) -> None:
+    from swarm_alloc.tp.problem import balance
+
+    value = np.random.default_rng(size).uniform(0, 10, (size, size))
+    ones = np.ones(size)
+    assert balance(value, ones, ones).unit and balance(value, ones, ones).live
+    some = ones.copy()
+    some[size // 2] = 0.0
+    problem = balance(value, some, ones)
+    assert problem.unit and not problem.live and problem.total == size
+    more = ones.copy()
+    more[size - 1] = 2.0
+    assert not balance(value, more, more).unit
+    assert solve_transport(value, more, more).method == "network-simplex"
+    for bad, message in ((np.nan, "a non-negative integer, got nan"), (-1.0, "a non-negative integer, got -1"),
+                         (0.5, "an integer, got 0.5")):
+        wrong = ones.copy()
+        wrong[size - 2] = bad
+        with pytest.raises(InvalidProblemError, match=rf"demand\[{size - 2}\]: expected {message}"):
+            solve_transport(value, ones, wrong)
