@@ -88,6 +88,17 @@ class LinkStation:
         await self.gl.close()
 
 
+def quiet_mavsdk() -> None:
+    """Keep MAVSDK's own log to warnings and errors: its library writes a debug and an info line to stderr per
+    system found, component discovered and mission changed, which would bury the benchmark's table."""
+    from mavsdk import LogLevel, log_subscribe
+
+    def keep(level: LogLevel, message: str, file: str | None, line: int) -> bool:
+        return bool(level < LogLevel.WARN)  # True: this message is handled (dropped); False: MAVSDK prints it
+
+    log_subscribe(keep)
+
+
 class MavsdkStation:
     """The MAVSDK native binding as ground station: ``udpin://`` for a fleet that sends to it, one
     ``udpout://`` per vehicle for a fleet that listens."""
@@ -97,6 +108,7 @@ class MavsdkStation:
 
         from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
 
+        quiet_mavsdk()
         loop = asyncio.get_running_loop()
         loop.set_default_executor(ThreadPoolExecutor(max_workers=32))  # its calls block in executor threads
         self.drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))

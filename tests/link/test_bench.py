@@ -11,15 +11,17 @@ import pytest
 pytestmark = pytest.mark.timeout(180)
 
 
-def _bench(*args: str) -> dict[str, object]:
-    out = subprocess.run([sys.executable, "-m", "swarm_alloc", "bench", *args, "--json"], capture_output=True,
-                         text=True, timeout=170, check=True).stdout
-    result: dict[str, object] = json.loads(out[out.index("{"):])
+def _bench(*args: str, quiet: bool = False) -> dict[str, object]:
+    done = subprocess.run([sys.executable, "-m", "swarm_alloc", "bench", *args, "--json"], capture_output=True,
+                          text=True, timeout=170, check=True)
+    if quiet:  # what a user reads is the figures: no peer's debug or info log beside them
+        assert not [line for line in done.stderr.splitlines() if "Debug]" in line or "Info ]" in line], done.stderr
+    result: dict[str, object] = json.loads(done.stdout[done.stdout.index("{"):])
     return result
 
 
 def test_bench_upload_times_all_three_stations_on_every_case() -> None:
-    result = _bench("upload", "--reps", "1", "--vehicles", "2")
+    result = _bench("upload", "--reps", "1", "--vehicles", "2", quiet=True)
     medians = result["median_s"]
     assert isinstance(medians, dict) and set(medians) == {"link", "mavsdk", "pymavlink"}
     for times in medians.values():
