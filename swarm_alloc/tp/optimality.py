@@ -15,6 +15,7 @@ p ≤ m + n components).  Everything is vectorized over many directions and many
 
 from __future__ import annotations
 
+import itertools
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -35,7 +36,9 @@ NUMERIC_SLACK = 1e-9
 #: elements per temporary array of the batched test (directions are taken in chunks to stay below it)
 CHUNK_ELEMENTS = 1_000_000
 #: constraint rows per plan that screen the directions of a later chunk before a plan is tested in full
-SCREEN_ROWS = 8
+SCREEN_ROWS = 24
+#: directions of the first chunk, whose every row is computed to pick the screening rows
+PROBE_DIRECTIONS = 16
 
 
 def reduced_dimension(m: int, n: int) -> int:
@@ -339,20 +342,22 @@ class CertificateStack:
             return out
         top = float(taus.max())
         chunk = max(1, CHUNK_ELEMENTS // max(self.rows, self.size * sum(self.shape)))
+        # the first chunk (every row computed) is kept short: it only has to show which rows screen best
+        bounds = [0, *range(min(chunk, PROBE_DIRECTIONS), k, chunk), k]
         screen: Ints | None = None
-        for s in range(0, k, chunk):
-            part = d[s : s + chunk]
+        for s, stop in itertools.pairwise(bounds):
+            part = d[s:stop]
             values, pot, slack = self._potentials(part)
             if screen is None:
                 weights = self._weights(values, pot, slack, None)
                 seg_min = np.minimum.reduceat(weights, self._starts, axis=0)
                 for level, tau in enumerate(taus):
-                    out[level, :, s : s + chunk] = self._decide(seg_min + tau, None)
+                    out[level, :, s:stop] = self._decide(seg_min + tau, None)
                 screen = self._screen_rows(weights, top)
                 continue
             alive = self._survivors(values, pot, slack, screen, top)
-            out[:, :, s : s + chunk] = False
-            out[:, self._plan_rows[1:] == self._plan_rows[:-1], s : s + chunk] = True  # no constraint rows
+            out[:, :, s:stop] = False
+            out[:, self._plan_rows[1:] == self._plan_rows[:-1], s:stop] = True  # no constraint rows
             if alive.size == 0:
                 continue
             rows = _ranges(self._plan_rows, alive)
@@ -363,7 +368,7 @@ class CertificateStack:
             shift = np.repeat(np.cumsum(lengths) - lengths - self._plan_rows[alive], np.diff(self._plan_segs)[alive])
             seg_min = np.minimum.reduceat(weights, self._starts[segs] + shift, axis=0)
             for level, tau in enumerate(taus):
-                out[level, alive, s : s + chunk] = self._decide(seg_min + tau, (alive, segs))
+                out[level, alive, s:stop] = self._decide(seg_min + tau, (alive, segs))
         return out
 
     def _potentials(self, d: Floats) -> tuple[Floats, Floats, Floats]:
