@@ -190,6 +190,9 @@ class PlanCertificate:
             if comp[start] >= 0:
                 continue
             comp[start] = p
+            if not (rows_of[start] if start < m else cols_of[start - m]):
+                p += 1  # a zero row or column: a component of its own (a swarm's idle drones)
+                continue
             queue = deque([start])
             while queue:
                 node = queue.popleft()
