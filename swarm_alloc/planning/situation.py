@@ -215,6 +215,7 @@ def fleet_capacity(
     seen = [s is not None for s in snapshots]
     lost = np.array([s is None or s.lost for s in snapshots], dtype=bool)
     busy = np.array([s is not None and s.busy for s in snapshots], dtype=bool)
+    not_ready = np.array([s is not None and bool(s.not_ready) for s in snapshots], dtype=bool)
     battery = np.array([math.nan if s is None else s.battery_pct for s in snapshots], dtype=np.float64)
     lat = np.array([d.home.lat for d in drones], dtype=np.float64)
     lon = np.array([d.home.lon for d in drones], dtype=np.float64)
@@ -229,9 +230,14 @@ def fleet_capacity(
     no_data = ~np.isfinite(battery)
     # the first reason that holds, in the formula's order
     reasons = np.select(
-        [lost, busy, no_data, low, available <= 0], ["lost", "busy", "no battery data", "low battery", "reserve"], "ok"
+        [lost, busy, not_ready, no_data, low, available <= 0],
+        ["lost", "busy", "not ready", "no battery data", "low battery", "reserve"], "ok",
     ).astype(object)
-    out_w = np.where(lost | busy | no_data | low, 0.0, available)
+    for k in np.flatnonzero(not_ready & ~lost & ~busy).tolist():
+        unready = snapshots[k]
+        if unready is not None:
+            reasons[k] = f"not ready: {unready.not_ready}"
+    out_w = np.where(lost | busy | not_ready | no_data | low, 0.0, available)
     out_w[~np.array(seen, dtype=bool)] = 0.0
     out_e = np.full(n, math.nan)
     out_b = np.zeros(n, dtype=np.int64)
