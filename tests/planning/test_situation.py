@@ -157,8 +157,10 @@ def test_the_fleet_at_once_has_every_drones_numbers_bit_for_bit() -> None:
     for d in mission.drones:
         lat = math.nan if rng.uniform() < 0.2 else d.home.lat + rng.normal(0, 2e-3)
         pct = float(rng.choice([math.nan, rng.uniform(0, 100), 24.0, 100.0]))
+        why = "PreArm: Need Position Estimate" if rng.uniform() < 0.1 else ""
         snaps.append(None if rng.uniform() < 0.1 else DroneSnapshot(d.sysid, lat, d.home.lon, 30.0, pct,
-                                                                   busy=bool(rng.uniform() < 0.2)))
+                                                                   lost=bool(rng.uniform() < 0.05),
+                                                                   busy=bool(rng.uniform() < 0.2), not_ready=why))
     supply = rng.integers(0, 12, mission.m)
     supply[3] = 0
     b, w, e, reasons = fleet_capacity(mission, snaps, supply)
@@ -166,7 +168,7 @@ def test_the_fleet_at_once_has_every_drones_numbers_bit_for_bit() -> None:
         one = (0, 0.0, math.nan, "lost") if snap is None else drone_capacity(mission, j, snap, supply)
         assert (int(b[j]), reasons[j]) == (one[0], one[3])
         assert float(w[j]) == one[1] and (float(e[j]) == one[2] or (math.isnan(one[2]) and math.isnan(e[j])))
-    assert {"ok", "lost", "busy", "no battery data"} <= set(reasons)
+    assert {"ok", "lost", "busy", "no battery data", "not ready: PreArm: Need Position Estimate"} <= set(reasons)
     lat = np.array([d.home.lat for d in mission.drones])
     lon = np.array([d.home.lon for d in mission.drones])
     energies = unit_energies(mission, lat, lon)
