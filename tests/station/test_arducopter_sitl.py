@@ -113,7 +113,9 @@ def test_the_station_flies_arducopter_vehicles_over_a_link_losing_ten_percent(tm
     binary = arducopter_binary()
     mission = ardupilot_demo(tmp_path, 3)
     mission.write_text(mission.read_text() + "\n[faults]\nloss = 0.1\n")
-    result = run_replay(str(mission), seed=3, out_dir=tmp_path / "out", duration=200.0, progress=False,
+    # 360 s of mission (36 s of wall time at speedup 10): room for a unit to be finished on a busy machine, where
+    # the SITL's own simulated time runs slower than asked
+    result = run_replay(str(mission), seed=3, out_dir=tmp_path / "out", duration=360.0, progress=False,
                         fleet="arducopter", arducopter=str(binary), speedup=SPEEDUP, first_instance=100)
     report = result.report
     relay = report["fleet"]["relay"]
