@@ -15,7 +15,6 @@ all in a test without waiting.
 from __future__ import annotations
 
 import asyncio
-import collections
 import contextlib
 import logging
 import os
@@ -23,7 +22,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from types import TracebackType
-from typing import BinaryIO, Protocol
+from typing import BinaryIO
 
 from link.clock import Clock, MonotonicClock, Timer
 from link.codec import CodecStats, MavCodec, Message, mavlink, mode_command_params
@@ -38,11 +37,11 @@ from link.errors import (
     TransportError,
     UnknownVehicle,
 )
+from link.event_stream import EventStream, Subscription
 from link.events import (
     ArmedChanged,
     DuplicateSystemId,
     Event,
-    EventsDropped,
     MissionCurrentChanged,
     MissionItemReached,
     ModeChanged,
@@ -56,11 +55,11 @@ from link.mission_transfer import (
     MissionClear,
     MissionDownload,
     MissionUpload,
-    Step,
     UploadResult,
 )
 from link.telemetry import VehicleState, VehicleTelemetry
 from link.tlog import TlogWriter
+from link.transfer_driver import TransferDriver, TransferMachine
 from link.transports import Address, Transport, open_transport
 
 __all__ = ["EventStream", "GroundLink"]
@@ -87,8 +86,6 @@ _NO_AUTOPILOT = mavlink.MAV_AUTOPILOT_INVALID
 #: MAV_CMD_COMPONENT_ARM_DISARM param2 that forces arming/disarming past the safety checks (the dialect's
 #: description of the command gives the value; it has no constant for it)
 _FORCE_ARM_DISARM = 21196
-#: a transfer's timer never fires sooner than this after it was armed, s (no busy loop on a past deadline)
-_MIN_TIMER_S = 0.005
 #: peers (source addresses of valid packets) a ``udpin`` link keeps sending its HEARTBEAT to, at most; beyond
 #: that a new address is not kept (a vehicle's own address still is, in place of the longest-silent peer)
 MAX_PEERS = 256
@@ -96,108 +93,6 @@ MAX_PEERS = 256
 PEER_SILENT_S = 30.0
 #: other addresses tracked per system id while its vehicle is heard from its own (the longest-silent goes)
 MAX_RIVAL_SOURCES = 8
-
-
-class _Machine(Protocol):
-    error: LinkError | None
-
-    @property
-    def done(self) -> bool: ...
-
-    def start(self, now: float) -> Step: ...
-
-    def handle(self, message: Message, now: float) -> Step: ...
-
-    def poll(self, now: float) -> Step: ...
-
-    def cancel(self, now: float) -> Step: ...
-
-
-class _Driver:
-    """Runs one state machine: sends what it asks (``send(sysid, message)``), wakes it at its deadline on
-    ``clock``, resolves ``future`` when done. Its owner, ``GroundLink``, hands it those two."""
-
-    def __init__(
-        self, machine: _Machine, sysid: int, clock: Clock, send: Callable[[int, Message], None]
-    ) -> None:
-        self.machine = machine
-        self.sysid = sysid
-        self.clock = clock
-        self._send = send
-        self.future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
-        self._timer: Timer | None = None
-        self._deadline: float | None = None
-
-    def apply(self, step: Step) -> None:
-        send, sysid = self._send, self.sysid
-        for message in step.send:
-            send(sysid, message)
-        if self.machine.done:
-            self.stop()
-            if not self.future.done():
-                self.future.set_result(None)
-            return
-        deadline = step.deadline
-        if deadline is None:
-            self.stop()
-            self._deadline = None
-        elif self._timer is None or self._deadline is None or deadline < self._deadline:
-            # a later deadline keeps the armed timer: it fires early, polls, and re-arms (no churn per packet)
-            if self._timer is not None:
-                self._timer.cancel()
-            self._deadline = deadline
-            self._timer = self.clock.call_at(max(deadline, self.clock.now() + _MIN_TIMER_S), self._on_timer)
-
-    def _on_timer(self) -> None:
-        self._timer = None
-        self._deadline = None
-        self.apply(self.machine.poll(self.clock.now()))
-
-    def feed(self, message: Message, now: float) -> None:
-        self.apply(self.machine.handle(message, now))
-
-    def cancel(self) -> None:
-        if not self.machine.done:
-            self.apply(self.machine.cancel(self.clock.now()))
-
-    def fail(self, error: LinkError) -> None:
-        self.stop()
-        if not self.future.done():
-            self.future.set_exception(error)
-
-    def stop(self) -> None:
-        if self._timer is not None:
-            self._timer.cancel()
-            self._timer = None
-
-
-class _Subscription:
-    """The link's end of one subscriber's queue: ``GroundLink`` puts events in, its ``EventStream`` takes them.
-
-    Holds at most ``maxlen`` events; beyond that the oldest go and ``dropped`` counts them.
-    """
-
-    __slots__ = ("closed", "dropped", "events", "maxlen", "wakeup")
-
-    def __init__(self, maxlen: int) -> None:
-        self.events: collections.deque[Event] = collections.deque()
-        self.maxlen = maxlen
-        self.dropped = 0
-        self.wakeup = asyncio.Event()
-        self.closed = False
-
-    def put(self, event: Event) -> None:
-        events = self.events
-        if len(events) >= self.maxlen:
-            events.popleft()
-            self.dropped += 1
-        events.append(event)
-        self.wakeup.set()
-
-    def end(self) -> None:
-        """No more events: the stream ends once its queue is empty."""
-        self.closed = True
-        self.wakeup.set()
 
 
 class _Rival:
@@ -209,52 +104,6 @@ class _Rival:
     def __init__(self, now: float) -> None:
         self.last = now
         self.both = False
-
-
-class EventStream:
-    """An async iterator over the link's events from the moment it was made; ends when the link closes.
-
-    A subscriber that falls more than ``maxlen`` events behind loses the oldest ones and gets one
-    ``EventsDropped`` saying how many. Made by ``GroundLink.events()``.
-    """
-
-    def __init__(self, subscription: _Subscription, clock: Clock, unsubscribe: Callable[[], None]) -> None:
-        self._subscription = subscription
-        self._clock = clock
-        self._unsubscribe = unsubscribe
-
-    def __aiter__(self) -> EventStream:
-        return self
-
-    async def __anext__(self) -> Event:
-        sub = self._subscription
-        while True:
-            if sub.dropped:
-                count, sub.dropped = sub.dropped, 0
-                return EventsDropped(0, self._clock.now(), count)
-            if sub.events:
-                return sub.events.popleft()
-            if sub.closed:
-                raise StopAsyncIteration
-            sub.wakeup.clear()
-            await sub.wakeup.wait()
-
-    def pending(self) -> list[Event]:
-        """Take every event already queued, without waiting."""
-        events = list(self._subscription.events)
-        self._subscription.events.clear()
-        return events
-
-    def close(self) -> None:
-        """Unsubscribe."""
-        self._unsubscribe()
-        self._subscription.end()
-
-    def __enter__(self) -> EventStream:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 class GroundLink:
@@ -314,11 +163,11 @@ class GroundLink:
         self._identities: dict[int, dict[tuple[int, int], float]] = {}
         self._duplicates_reported: dict[int, frozenset[str]] = {}
         self._locks: dict[int, asyncio.Lock] = {}
-        self._active: dict[int, _Driver] = {}
-        self._commands: dict[tuple[int, int], _Driver] = {}
+        self._active: dict[int, TransferDriver] = {}
+        self._commands: dict[tuple[int, int], TransferDriver] = {}
         self._waiters: dict[int, list[asyncio.Future[None]]] = {}
         self._uploaded: dict[tuple[int, int], tuple[tuple[MissionItem, ...], int]] = {}
-        self._subscriptions: set[_Subscription] = set()
+        self._subscriptions: set[Subscription] = set()
         self._tick_s = min(0.1, heartbeat_period_s / 4)
         self._heartbeat_timer: Timer | None = None
         self._liveness_timer: Timer | None = None
@@ -418,7 +267,7 @@ class GroundLink:
 
     def events(self) -> EventStream:
         """Subscribe to the event stream (``async for event in link.events(): …``)."""
-        subscription = _Subscription(self._event_queue_size)
+        subscription = Subscription(self._event_queue_size)
         self._subscriptions.add(subscription)
         if self._closed:
             subscription.end()
@@ -549,7 +398,7 @@ class GroundLink:
             target_system=sysid,
             target_component=state.component if component is None else component,
         )
-        driver = _Driver(machine, sysid, self._clock, self._send_to)
+        driver = TransferDriver(machine, sysid, self._clock, self._send_to)
         self._commands[key] = driver
         try:
             await self._drive(driver)
@@ -607,12 +456,12 @@ class GroundLink:
 
     # ------------------------------------------------------------------ driver
 
-    async def _run_transfer(self, sysid: int, machine: _Machine) -> None:
+    async def _run_transfer(self, sysid: int, machine: TransferMachine) -> None:
         lock = self._locks.setdefault(sysid, asyncio.Lock())
         async with lock:
             if self._closed:
                 raise TransferCancelled(sysid, "transfer (link closed)")
-            driver = _Driver(machine, sysid, self._clock, self._send_to)
+            driver = TransferDriver(machine, sysid, self._clock, self._send_to)
             self._active[sysid] = driver
             try:
                 await self._drive(driver)
@@ -620,7 +469,7 @@ class GroundLink:
                 if self._active.get(sysid) is driver:
                     del self._active[sysid]
 
-    async def _drive(self, driver: _Driver) -> None:
+    async def _drive(self, driver: TransferDriver) -> None:
         try:
             driver.apply(driver.machine.start(self._clock.now()))
             await driver.future
