@@ -274,16 +274,17 @@ class FleetState:
 
     ``events``: what fired at this look (``"vehicle_lost"``, ``"battery"``); ``levels`` (m,) the smoothed open
     work; ``done_since`` (m,) units of each class the fleet completed since the cycle was planned;
-    ``plan_done``: every unit of the plan is done; ``open_work``: open units remain; ``flyable``: called only
-    when nothing was planned — whether a plan with work would come out now.
+    ``plan_done``: every unit of the plan is done; ``open_work``: open units remain; ``flyable``: whether a
+    plan with work would come out now. The three are called only when the rule gets to them (they walk the units
+    or build a situation, so a step does not pay for them on every look).
     """
 
     t: float
     events: frozenset[str]
     levels: Floats
     done_since: Floats
-    plan_done: bool
-    open_work: bool
+    plan_done: Callable[[], bool]
+    open_work: Callable[[], bool]
     flyable: Callable[[], bool]
 
 
@@ -322,7 +323,7 @@ class TriggerRule:
         moved = np.abs(np.asarray(state.levels) + np.asarray(state.done_since) - self.planned_levels)
         if np.max(moved, initial=0.0) > s.demand_threshold:
             return self._take("demand")
-        if self.planned_units and state.done_since.sum() and state.plan_done and state.open_work:
+        if self.planned_units and state.done_since.sum() and state.plan_done() and state.open_work():
             return self._take("idle")
         if not self.planned_units and state.flyable():
             return self._take("work")

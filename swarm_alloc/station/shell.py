@@ -308,7 +308,7 @@ class Station:
         done = np.zeros((self.m, self.n), np.int64) if current is None else current.done
         state = FleetState(
             t=self.driver.now(), events=fired, levels=self._levels(), done_since=done.sum(axis=1),
-            plan_done=self.fleet.plan_done(), open_work=bool(self.fleet.open_units(self.driver.now())),
+            plan_done=self.fleet.plan_done, open_work=lambda: bool(self.fleet.open_units(self.driver.now())),
             flyable=self._flyable,
         )
         return self.rule.check(state)

@@ -29,8 +29,8 @@ def core(mode: str = "normal", prior: np.ndarray | None = C, seed: int = 1) -> D
 def state(t: float, *, events: frozenset[str] = frozenset(), levels: tuple[float, ...] = (5.0, 5.0, 5.0),
           done: tuple[float, ...] = (0.0, 0.0, 0.0), plan_done: bool = False, open_work: bool = True,
           flyable: bool = False) -> FleetState:
-    return FleetState(t=t, events=events, levels=np.array(levels), done_since=np.array(done), plan_done=plan_done,
-                      open_work=open_work, flyable=lambda: flyable)
+    return FleetState(t=t, events=events, levels=np.array(levels), done_since=np.array(done),
+                      plan_done=lambda: plan_done, open_work=lambda: open_work, flyable=lambda: flyable)
 
 
 def test_normal_mode_plans_the_dtp_of_the_estimate_and_shows_the_balanced_situation_it_serves() -> None:
