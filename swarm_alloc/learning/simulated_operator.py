@@ -1,14 +1,30 @@
-"""A simulated operator (decision-maker) who rates plans good or bad against a hidden true matrix.
+"""A simulated operator (decision-maker) who answers about plans against a hidden true matrix.
 
-The rating of a plan X for the situation {a, b} (DESIGN §5)::
+Three kinds of answer (DESIGN §5), each about the situation {a, b} and L*(X) = Σ c*_ij x_ij, X* optimal under C*:
 
-    acceptable = L*(X) ≥ L*(X*) − tolerance·|L*(X*)|        L*(X) = Σ c*_ij x_ij, X* optimal under C*
+*Rating* of a plan X (:meth:`SimulatedOperator.rate`)::
+
+    acceptable = L*(X) ≥ L*(X*) − tolerance·|L*(X*)|
     good       = acceptable, flipped to bad with probability type_two (a good plan rated bad)
                  or, if not acceptable, to good with probability type_one (a bad plan rated good)
     delivered  = the rating, or None with probability ``loss`` (lost on the feedback channel)
 
-The true matrix drifts on a schedule of :class:`Drift` events keyed by the round, i.e. the number of ``rate``
-calls so far.  Every random draw comes from the operator's own seeded Generator, a fixed number per call.
+*Comparison* of plans A and B (:meth:`SimulatedOperator.compare`), with the relative value gap
+g = (L*(A) − L*(B)) / |L*(X*)|::
+
+    P(A preferred) = 1 / (1 + exp(−g / comparison_noise))      (comparison_noise = 0: A iff g > 0; a tie is a coin)
+    then flipped with probability comparison_error, lost with probability ``loss``
+
+*Correction* of a shown plan (:meth:`SimulatedOperator.correct`): the operator's own plan — the optimal plan
+X* under C*, or, with ``correction_sigma`` > 0, the optimal plan under C* + N(0, (correction_sigma·s)²) entrywise
+(s = the standard deviation of C*'s entries) when that plan is within the tolerance (else X*); lost with
+probability ``loss``.
+
+Rounds.  A round is one question: ``rate`` and ``compare`` each advance the round by one; ``correct`` does not —
+a correction follows the rating of its round and answers with the C* that rating was given under.  The true
+matrix drifts on a schedule of :class:`Drift` events keyed by the round.  Every random draw comes from the
+operator's own seeded Generator, a fixed number per call (rate: 2 uniforms; compare: 3 uniforms; correct: m·n
+normals and 1 uniform), so runs reproduce whatever the answers.
 """
 
 from __future__ import annotations
@@ -53,8 +69,11 @@ class SimulatedOperator:
         type_one: P(good | not acceptable).
         type_two: P(bad | acceptable).
         drift: the schedule of preference changes.
-        loss: probability that a rating is lost on the way (``rate`` returns None).
-        seed: seeds the flips, the losses and the drifts.
+        loss: probability that an answer is lost on the way (``rate``, ``compare``, ``correct`` return None).
+        comparison_error: P(a comparison is flipped) (default: ``error``).
+        comparison_noise: the logistic scale of comparisons in relative value gap (0: exact comparisons).
+        correction_sigma: spread of the operator's own plans within the tolerance (0: always X*).
+        seed: seeds the flips, the losses, the corrections' spread and the drifts.
     """
 
     def __init__(
@@ -67,6 +86,9 @@ class SimulatedOperator:
         type_two: float | None = None,
         drift: Sequence[Drift] = (),
         loss: float = 0.0,
+        comparison_error: float | None = None,
+        comparison_noise: float = 0.0,
+        correction_sigma: float = 0.0,
         seed: int = 0,
     ) -> None:
         c = np.asarray(true, dtype=np.float64)
@@ -74,11 +96,23 @@ class SimulatedOperator:
             raise InvalidProblemError(f"true: expected a finite (m, n) matrix, got shape {c.shape}")
         self.type_one = float(error if type_one is None else type_one)
         self.type_two = float(error if type_two is None else type_two)
-        for name, p in (("type_one", self.type_one), ("type_two", self.type_two), ("loss", loss)):
+        self.comparison_error = float(error if comparison_error is None else comparison_error)
+        probabilities = (
+            ("type_one", self.type_one),
+            ("type_two", self.type_two),
+            ("loss", loss),
+            ("comparison_error", self.comparison_error),
+        )
+        for name, p in probabilities:
             if not 0.0 <= p <= 1.0:
                 raise InvalidProblemError(f"{name}: expected a probability in [0, 1], got {p!r}")
         if not tolerance >= 0.0:
             raise InvalidProblemError(f"tolerance: expected a number ≥ 0, got {tolerance!r}")
+        for name, v in (("comparison_noise", comparison_noise), ("correction_sigma", correction_sigma)):
+            if not (math.isfinite(v) and v >= 0.0):
+                raise InvalidProblemError(f"{name}: expected a finite number ≥ 0, got {v!r}")
+        self.comparison_noise = float(comparison_noise)
+        self.correction_sigma = float(correction_sigma)
         for k, event in enumerate(drift):
             if event.kind not in ("replace", "rotate"):
                 raise InvalidProblemError(f"drift[{k}].kind: expected 'replace' or 'rotate', got {event.kind!r}")
@@ -89,7 +123,11 @@ class SimulatedOperator:
         self._rng = np.random.default_rng(seed)
         self._true = c.copy()
         self._applied = 0
+        #: C* the last question (rating or comparison) was answered under; corrections use it
+        self._answered: Floats | None = None
         self.ratings = 0
+        self.comparisons = 0
+        self.corrections = 0
         self.lost = 0
 
     @property
@@ -134,15 +172,21 @@ class SimulatedOperator:
         self._apply_drift()
         return solve_transport(self._true, supply, demand).flows
 
-    def acceptable(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike) -> bool:
-        """Whether the plan is within the tolerance of the optimum under the current C* (no errors, no loss)."""
-        self._apply_drift()
+    def _check_plan(self, name: str, plan: ArrayLike) -> Ints:
         x = np.asarray(plan)
         m, n = self._true.shape
         if x.shape != (m, n) or (x < 0).any():
-            raise InvalidProblemError(f"plan: expected non-negative flows of shape ({m}, {n}), got {x.shape}")
-        best = solve_transport(self._true, supply, demand)
-        value = float((self._true * x).sum())
+            raise InvalidProblemError(f"{name}: expected non-negative flows of shape ({m}, {n}), got {x.shape}")
+        return x.astype(np.int64)
+
+    def acceptable(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike) -> bool:
+        """Whether the plan is within the tolerance of the optimum under the current C* (no errors, no loss)."""
+        self._apply_drift()
+        return self._within(self._true, supply, demand, self._check_plan("plan", plan))
+
+    def _within(self, true: Floats, supply: ArrayLike, demand: ArrayLike, x: Ints) -> bool:
+        best = solve_transport(true, supply, demand)
+        value = float((true * x).sum())
         slack = 1e-9 * max(1.0, abs(best.objective))
         return value >= best.objective - self.tolerance * abs(best.objective) - slack
 
@@ -150,6 +194,7 @@ class SimulatedOperator:
         """Rate one plan (module docstring); None if the rating is lost.  Advances the round by one."""
         ok = self.acceptable(supply, demand, plan)
         flip, lose = self._rng.uniform(size=2)
+        self._answered = self._true.copy()
         self.round += 1
         self.ratings += 1
         good = (flip >= self.type_two) if ok else (flip < self.type_one)
@@ -157,3 +202,53 @@ class SimulatedOperator:
             self.lost += 1
             return None
         return bool(good)
+
+    def compare(self, supply: ArrayLike, demand: ArrayLike, plan_a: ArrayLike, plan_b: ArrayLike) -> bool | None:
+        """Which of two plans for one situation is better (module docstring): True if A is preferred, False if
+        B, None if the answer is lost.  Advances the round by one."""
+        self._apply_drift()
+        a = self._check_plan("plan_a", plan_a)
+        b = self._check_plan("plan_b", plan_b)
+        best = solve_transport(self._true, supply, demand).objective
+        # g = (L*(A) − L*(B)) / |L*(X*)|
+        gap = float((self._true * (a - b)).sum()) / max(abs(best), 1e-12)
+        pick, flip, lose = self._rng.uniform(size=3)
+        self._answered = self._true.copy()
+        self.round += 1
+        self.comparisons += 1
+        if self.comparison_noise > 0.0:
+            # P(A) = σ(g / s), computed without overflow
+            z = gap / self.comparison_noise
+            p_a = 1.0 / (1.0 + math.exp(-z)) if z >= 0 else math.exp(z) / (1.0 + math.exp(z))
+        else:
+            tie = abs(gap) <= 1e-12
+            p_a = 0.5 if tie else float(gap > 0)
+        prefers_a = pick < p_a
+        if flip < self.comparison_error:
+            prefers_a = not prefers_a
+        if lose < self.loss:
+            self.lost += 1
+            return None
+        return bool(prefers_a)
+
+    def correct(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike) -> Ints | None:
+        """The operator's own plan (m, n) for the situation in place of ``shown`` (module docstring), or None if
+        lost.  Does not advance the round: it answers under the C* of the last rating or comparison."""
+        self._check_plan("shown", shown)
+        if self._answered is None:
+            self._apply_drift()
+        true = self._true if self._answered is None else self._answered
+        m, n = true.shape
+        noise = self._rng.normal(size=(m, n))
+        (lose,) = self._rng.uniform(size=1)
+        self.corrections += 1
+        plan = solve_transport(true, supply, demand).flows
+        if self.correction_sigma > 0.0:
+            spread = float(np.std(true)) or 1.0
+            other = solve_transport(true + self.correction_sigma * spread * noise, supply, demand).flows
+            if self._within(true, supply, demand, other):
+                plan = other
+        if lose < self.loss:
+            self.lost += 1
+            return None
+        return np.asarray(plan, dtype=np.int64)
