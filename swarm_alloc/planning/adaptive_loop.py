@@ -1,4 +1,4 @@
-"""The adaptive loop of the ATP: situation → plan → the operator's rating → the estimator, round after round.
+"""The adaptive loop of the ATP: situation → plan → the operator's answer → the estimator, round after round.
 
 The rounds drive the station's own decision core (:class:`~swarm_alloc.planning.decision.DecisionCore`): the plan
 and what is learned from an answer come from the code that flies. One round (:meth:`AdaptiveLoop.step`)::
@@ -12,10 +12,25 @@ and what is learned from an answer come from the code that flies. One round (:me
     learning          the core learns the answer for the decision (perceived situation, shown plan) — it cannot
                       know better
 
-Lost ratings.  A lost rating leaves the estimate as it was: the record says how many rounds the model has gone
-without a rating (``rounds_since_rating``) and flags it ``stale`` past ``stale_after`` rounds; in experiment mode
-the unanswered experiment is shown again in the next round (at most ``max_repeats`` times), because it was
-chosen as the most informative one and nothing was learned from it.
+Answer kinds (``answer``), one question to the operator per round:
+
+    rating       the operator rates the executed plan good or bad (above)
+    comparison   the estimator's ``choose_comparison`` picks, among the candidate situations (one in normal mode),
+                 a situation and two plans A, B for it; the operator says which is better (on the situation
+                 shown); the estimator learns ``observe_comparison(a, b, preferred, other)``; the preferred plan
+                 is the one flown (``executed``)
+    correction   the executed plan is rated; a plan rated bad comes back with the operator's own plan for the
+                 situation shown, learned with ``observe_correction(a', b', shown, corrected)`` (a lost
+                 correction leaves the bad rating, learned as one); a good rating is learned as in ``rating``
+
+An estimator without the methods a kind needs is refused at construction (:func:`unsupported` says why).
+Comparisons and corrections go through the small functions :func:`compare`, :func:`learn_comparison` and
+:func:`learn_correction` (the decision core does not plan comparisons yet).
+
+Lost answers.  A lost answer leaves the estimate as it was: the record says how many rounds the model has gone
+without an answer (``rounds_since_rating``) and flags it ``stale`` past ``stale_after`` rounds; in experiment
+mode the unanswered experiment (rated plan or compared pair) is shown again in the next round (at most
+``max_repeats`` times), because it was chosen as the most informative one and nothing was learned from it.
 
 Scores (fast coincidence and angle, :mod:`swarm_alloc.learning.scores`) are taken on held-out situations every
 ``score_every`` rounds and exactly (DTP solved, regret too) at the ``exact_at`` rounds; when the operator's
@@ -26,8 +41,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol, cast, runtime_checkable
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.estimators.base import Estimator
@@ -41,20 +58,96 @@ from swarm_alloc.tp.optimality import angle_between
 
 #: draws one situation from a Generator
 SituationSource = Callable[[np.random.Generator], SupplyDemand]
+#: what the operator is asked each round
+ANSWER_KINDS = ("rating", "comparison", "correction")
+
+
+@runtime_checkable
+class ComparisonLearner(Protocol):
+    """An estimator that plans and learns comparisons."""
+
+    def choose_comparison(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, Ints, Ints]:
+        """(the candidate's index, plan A (m, n), plan B (m, n)) to ask which is better."""
+        ...
+
+    def observe_comparison(self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike, other: ArrayLike) -> None:
+        """Learn that ``preferred`` (m, n) was judged better than ``other`` (m, n) for {a, b}."""
+        ...
+
+
+@runtime_checkable
+class CorrectionLearner(Protocol):
+    """An estimator that learns from the operator's own plans."""
+
+    def observe_correction(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike, corrected: ArrayLike) -> None:
+        """Learn that the operator replaced ``shown`` (m, n) by ``corrected`` (m, n) for {a, b}."""
+        ...
+
+
+def unsupported(estimator: object, answer: str) -> str | None:
+    """Why ``estimator`` cannot take answers of kind ``answer`` (None: it can)."""
+    if answer == "comparison" and not isinstance(estimator, ComparisonLearner):
+        return f"{getattr(estimator, 'name', type(estimator).__name__)} has no choose_comparison/observe_comparison"
+    if answer == "correction" and not isinstance(estimator, CorrectionLearner):
+        return f"{getattr(estimator, 'name', type(estimator).__name__)} has no observe_correction"
+    return None
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Two plans (m, n) for one balanced situation {a (m,), b (n,)}, to ask which is better; ``index`` is the
+    chosen candidate situation's."""
+
+    index: int
+    supply: Ints
+    demand: Ints
+    plan_a: Ints
+    plan_b: Ints
+    t: float
+
+
+def compare(estimator: ComparisonLearner, candidates: Sequence[SupplyDemand], *, t: float) -> Comparison:
+    """The comparison the estimator expects to teach most among ``candidates`` situations."""
+    index, plan_a, plan_b = estimator.choose_comparison(candidates)
+    a, b = candidates[index]
+    return Comparison(int(index), a, b, np.asarray(plan_a, np.int64), np.asarray(plan_b, np.int64), t)
+
+
+def learn_comparison(estimator: ComparisonLearner, comparison: Comparison, preferred_first: bool) -> None:
+    """The operator preferred plan A (``preferred_first``) or plan B of ``comparison``."""
+    c = comparison
+    preferred, other = (c.plan_a, c.plan_b) if preferred_first else (c.plan_b, c.plan_a)
+    estimator.observe_comparison(c.supply, c.demand, preferred, other)
+
+
+def learn_correction(estimator: CorrectionLearner, decision: Decision, corrected: Ints) -> bool:
+    """The operator's own plan ``corrected`` (m, n) for the decision's situation in place of its plan.  False
+    (nothing learned) when it is the decision's plan itself or not a plan for that situation."""
+    rows_ok = np.array_equal(corrected.sum(axis=1), decision.supply)
+    if not rows_ok or not np.array_equal(corrected.sum(axis=0), decision.demand):
+        return False
+    if np.array_equal(corrected, decision.flows):
+        return False
+    estimator.observe_correction(decision.supply, decision.demand, decision.flows, corrected)
+    return True
 
 
 @dataclass(frozen=True)
 class RoundRecord:
     """What happened in one round.
 
-    ``supply``/``demand`` are the true situation, ``perceived`` what the station saw; ``plan`` the plan shown,
-    ``executed`` what was done; ``rating`` the operator's answer (None: lost); ``estimate`` the unit reduced
+    ``supply``/``demand`` are the true situation, ``perceived`` what the station saw; ``plan`` the plan shown
+    (plan A of a comparison), ``executed`` what was done; ``rating`` the operator's rating (None: lost, or not
+    asked — a comparison round); ``other`` plan B of a comparison, ``preferred_first`` the operator's choice
+    (None: lost or not a comparison); ``corrected`` the operator's own plan after a bad rating (None: none or
+    lost); ``answered``: an answer arrived; ``estimate`` the unit reduced
     direction after the round; ``coincidence``/``angle`` the fast held-out scores (None when not scored this
     round); ``exact`` the exact scores at the ``exact_at`` rounds.
     """
 
     round: int
     mode: str
+    answer: str
     supply: Ints
     demand: Ints
     perceived: SupplyDemand
@@ -68,6 +161,29 @@ class RoundRecord:
     coincidence: float | None
     angle: float | None
     exact: Scores | None
+    other: Ints | None = None
+    preferred_first: bool | None = None
+    corrected: Ints | None = None
+
+    @property
+    def answered(self) -> bool:
+        """Whether the operator's answer of this round arrived."""
+        return self.rating is not None or self.preferred_first is not None
+
+
+@dataclass(frozen=True)
+class _Asked:
+    """What one question and its answer were (the round's record without the scores)."""
+
+    true: SupplyDemand
+    perceived: SupplyDemand
+    plan: Ints
+    executed: Ints
+    rating: bool | None
+    repeated: bool
+    other: Ints | None = None
+    preferred_first: bool | None = None
+    corrected: Ints | None = None
 
 
 def protocol_source(m: int, n: int) -> SituationSource:
@@ -98,6 +214,7 @@ class AdaptiveLoop:
         operator: rates plans against its hidden matrix.
         source: draws situations (default: the benchmark protocol's for the estimator's shape).
         mode: ``"normal"`` or ``"experiment"``.
+        answer: ``"rating"``, ``"comparison"`` or ``"correction"`` (module docstring).
         candidates: situations offered to ``choose`` per experiment round.
         held_out: held-out situations for the scores (None: no scores).
         score_every: fast scores every this many rounds (1: every round).
@@ -116,6 +233,7 @@ class AdaptiveLoop:
         *,
         source: SituationSource | None = None,
         mode: str = "experiment",
+        answer: str = "rating",
         candidates: int = 30,
         held_out: Sequence[SupplyDemand] | None = None,
         score_every: int = 1,
@@ -128,6 +246,11 @@ class AdaptiveLoop:
     ) -> None:
         if mode not in MODES:
             raise InvalidProblemError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
+        if answer not in ANSWER_KINDS:
+            raise InvalidProblemError(f"answer: expected one of {', '.join(ANSWER_KINDS)}, got {answer!r}")
+        reason = unsupported(estimator, answer)
+        if reason is not None:
+            raise InvalidProblemError(f"estimator: cannot take {answer}s ({reason})")
         if candidates < 1 or score_every < 1:
             raise InvalidProblemError("candidates and score_every: expected at least 1")
         if operator.shape != (estimator.m, estimator.n):
@@ -140,6 +263,7 @@ class AdaptiveLoop:
         self.operator = operator
         self.source = source or protocol_source(estimator.m, estimator.n)
         self.mode = mode
+        self.answer = answer
         self.candidates = candidates
         self.score_every = score_every
         self.exact_at = frozenset(int(r) for r in exact_at)
@@ -152,6 +276,7 @@ class AdaptiveLoop:
         self._held: HeldOut | None = None
         self.core = DecisionCore(estimator, mode=mode, candidates=candidates, rng=self._rng)
         self._pending: tuple[SupplyDemand, Decision, int] | None = None
+        self._pending_comparison: tuple[SupplyDemand, Comparison, int] | None = None
         self.rounds = 0
         self.rounds_since_rating = 0
         self.records: list[RoundRecord] = []
@@ -190,21 +315,58 @@ class AdaptiveLoop:
             executed = executed - self._rng.binomial(executed, self.unit_loss)
         return executed
 
-    def step(self) -> RoundRecord:
-        """Run one round and return its record."""
+    def _next_comparison(self) -> tuple[SupplyDemand, Comparison, int]:
+        """(true situation, the comparison asked on the perceived one, how often it was asked unanswered before)."""
+        if self._pending_comparison is not None:
+            pending = self._pending_comparison
+            self._pending_comparison = None
+            return pending
+        count = 1 if self.mode == "normal" else self.candidates
+        trues = [self.source(self._rng) for _ in range(count)]
+        seens = [self._perceive(s) for s in trues]
+        comparison = compare(cast(ComparisonLearner, self.estimator), seens, t=float(self.rounds))
+        return trues[comparison.index], comparison, 0
+
+    def _ask_comparison(self) -> _Asked:
+        true, comparison, repeats = self._next_comparison()
+        c = comparison
+        preferred = self.operator.compare(c.supply, c.demand, c.plan_a, c.plan_b)
+        if preferred is None:
+            if self.mode == "experiment" and repeats < self.max_repeats:
+                self._pending_comparison = (true, comparison, repeats + 1)
+        else:
+            learn_comparison(cast(ComparisonLearner, self.estimator), comparison, preferred)
+        flown = c.plan_b if preferred is False else c.plan_a
+        return _Asked(
+            true, (c.supply, c.demand), c.plan_a, self._execute(flown, true), None, repeats > 0,
+            other=c.plan_b, preferred_first=preferred,
+        )
+
+    def _ask_rating(self) -> _Asked:
         true, decision, repeats = self._next_plan()
         plan = decision.flows
         executed = self._execute(plan, true)
         rating = self.operator.rate(true[0], true[1], executed)
-        answer: Answer = "lost" if rating is None else ("good" if rating else "bad")
-        self.rounds += 1
-        if rating is None:
-            self.rounds_since_rating += 1
-            if self.mode == "experiment" and repeats < self.max_repeats:
-                self._pending = (true, decision, repeats + 1)
+        if rating is None and self.mode == "experiment" and repeats < self.max_repeats:
+            self._pending = (true, decision, repeats + 1)
+        corrected = None
+        if rating is False and self.answer == "correction" and decision.units > 0:
+            corrected = self.operator.correct(decision.supply, decision.demand, plan)
+        if corrected is not None:
+            learn_correction(cast(CorrectionLearner, self.estimator), decision, corrected)
         else:
-            self.rounds_since_rating = 0
-        self.core.learn(decision, answer)
+            answer: Answer = "lost" if rating is None else ("good" if rating else "bad")
+            self.core.learn(decision, answer)
+        return _Asked(
+            true, (decision.supply, decision.demand), plan, executed, rating, repeats > 0, corrected=corrected
+        )
+
+    def step(self) -> RoundRecord:
+        """Run one round and return its record."""
+        asked = self._ask_comparison() if self.answer == "comparison" else self._ask_rating()
+        self.rounds += 1
+        answered = asked.rating is not None or asked.preferred_first is not None
+        self.rounds_since_rating = 0 if answered else self.rounds_since_rating + 1
         direction = self.estimator.direction()
         held = self._held_out()
         coincidence = angle = None
@@ -217,19 +379,23 @@ class AdaptiveLoop:
         record = RoundRecord(
             round=self.rounds,
             mode=self.mode,
-            supply=true[0],
-            demand=true[1],
-            perceived=(decision.supply, decision.demand),
-            plan=plan,
-            executed=executed,
-            rating=rating,
-            repeated=repeats > 0,
+            answer=self.answer,
+            supply=asked.true[0],
+            demand=asked.true[1],
+            perceived=asked.perceived,
+            plan=asked.plan,
+            executed=asked.executed,
+            rating=asked.rating,
+            repeated=asked.repeated,
             rounds_since_rating=self.rounds_since_rating,
             stale=self.rounds_since_rating >= self.stale_after,
             estimate=direction,
             coincidence=coincidence,
             angle=angle,
             exact=exact,
+            other=asked.other,
+            preferred_first=asked.preferred_first,
+            corrected=asked.corrected,
         )
         self.records.append(record)
         return record

@@ -1,18 +1,97 @@
-"""The adaptive loop: both modes learn, lost ratings leave a stale model and repeat the experiment."""
+"""The adaptive loop: both modes learn, lost ratings leave a stale model and repeat the experiment; comparisons and
+corrections reach the estimator (a small stand-in learner here) and teach it."""
 
 from __future__ import annotations
 
 import itertools
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import pytest
+from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.estimators import make_estimator
 from swarm_alloc.learning.protocol import true_matrix
 from swarm_alloc.learning.scores import held_out_situations
 from swarm_alloc.learning.simulated_operator import SimulatedOperator
-from swarm_alloc.planning.adaptive_loop import AdaptiveLoop, fit_to_situation
+from swarm_alloc.planning.adaptive_loop import AdaptiveLoop, fit_to_situation, unsupported
+from swarm_alloc.tp import solve_transport
+from swarm_alloc.tp.optimality import matrix_from_reduced
+
+
+class HalfSpaces:
+    """A stand-in comparison learner: particles on the sphere, down-weighted outside each answer's half-space
+    c̃ · (x̃_preferred − x̃_other) > 0 (a correction: the operator's plan preferred to the shown one)."""
+
+    name = "half-spaces"
+
+    def __init__(self, m: int, n: int, seed: int = 0, particles: int = 3000) -> None:
+        self.m, self.n = m, n
+        self.rng = np.random.default_rng(seed)
+        p = self.rng.normal(size=(particles, (m - 1) * (n - 1)))
+        self.particles = p / np.linalg.norm(p, axis=1, keepdims=True)
+        self.weights = np.full(particles, 1.0 / particles)
+        self.calls: list[str] = []
+
+    def _cut(self, preferred: ArrayLike, other: ArrayLike) -> None:
+        diff = (np.asarray(preferred) - np.asarray(other))[1:, 1:].ravel().astype(np.float64)
+        self.weights *= np.where(self.particles @ diff > 0, 0.9, 0.1) if diff.any() else 1.0
+        self.weights /= self.weights.sum()
+
+    def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
+        self.calls.append("rating")
+
+    def observe_comparison(self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike, other: ArrayLike) -> None:
+        self.calls.append("comparison")
+        self._cut(preferred, other)
+
+    def observe_correction(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike, corrected: ArrayLike) -> None:
+        self.calls.append("correction")
+        self._cut(corrected, shown)
+
+    def direction(self) -> np.ndarray:
+        v = self.weights @ self.particles
+        out: np.ndarray = v / np.linalg.norm(v)
+        return out
+
+    def matrix(self) -> np.ndarray:
+        return matrix_from_reduced(self.direction(), self.m, self.n)
+
+    def choose(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, np.ndarray]:
+        a, b = candidates[0]
+        return 0, solve_transport(self.matrix(), a, b).flows
+
+    def choose_comparison(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, Any, Any]:
+        plans = []
+        for k, (a, b) in enumerate(candidates):
+            i, j = self.rng.choice(len(self.weights), size=2, p=self.weights)
+            values = [matrix_from_reduced(self.particles[t], self.m, self.n) for t in (i, j)]
+            plans = [solve_transport(v, a, b).flows for v in values]
+            if not np.array_equal(*plans):
+                return k, plans[0], plans[1]
+        return len(candidates) - 1, plans[0], plans[1]
+
+    def state(self) -> dict[str, Any]:
+        return {}
+
+
+def stand_in_loop(answer: str, seed: int = 0, mode: str = "experiment", **options: Any) -> AdaptiveLoop:
+    rng = np.random.default_rng(seed)
+    true = true_matrix(rng, 3, 4)
+    operator = SimulatedOperator(true, error=0.05, loss=float(options.pop("loss", 0.0)), seed=seed)
+    return AdaptiveLoop(
+        HalfSpaces(3, 4, seed),  # type: ignore[arg-type]
+        operator,
+        mode=mode,
+        answer=answer,
+        held_out=held_out_situations(3, 4, seed, 60),
+        exact_at=[1, 30],
+        seed=seed,
+        candidates=10,
+        **options,
+    )
 
 
 def make_loop(mode: str, seed: int = 0, **options: float) -> AdaptiveLoop:
@@ -97,3 +176,72 @@ def test_rejects_a_mismatched_operator_and_unknown_mode() -> None:
         AdaptiveLoop(est, SimulatedOperator(np.ones((3, 3))))
     with pytest.raises(InvalidProblemError, match="mode"):
         AdaptiveLoop(est, SimulatedOperator(np.ones((2, 3))), mode="dream")
+
+
+@pytest.mark.parametrize("mode", ["normal", "experiment"])
+def test_comparisons_reach_the_estimator_and_teach_it(mode: str) -> None:
+    loop = stand_in_loop("comparison", seed=1, mode=mode)
+    records = loop.run(30)
+    est = loop.estimator
+    assert isinstance(est, HalfSpaces) and est.calls == ["comparison"] * 30
+    assert loop.operator.comparisons == 30 and loop.operator.ratings == 0
+    first, last = records[0].exact, records[-1].exact
+    assert first is not None and last is not None and last.regret < 0.5 * first.regret
+    for r in records:
+        assert r.answer == "comparison" and r.rating is None and r.other is not None and r.preferred_first is not None
+        a, b = r.perceived
+        for plan in (r.plan, r.other):
+            assert (plan.sum(axis=1) == a).all() and (plan.sum(axis=0) == b).all()
+        flown = r.plan if r.preferred_first else r.other
+        assert np.array_equal(r.executed, fit_to_situation(flown, r.supply, r.demand))
+
+
+def test_bad_ratings_come_back_corrected_and_the_correction_is_learned() -> None:
+    loop = stand_in_loop("correction", seed=2, mode="normal")
+    records = loop.run(30)
+    est = loop.estimator
+    assert isinstance(est, HalfSpaces)
+    bad = [r for r in records if r.rating is False]
+    assert bad, "a fresh learner's plans must be rated bad sometimes"
+    # a good plan rated bad (type II) comes back unchanged: nothing to learn from it
+    changed = [r for r in bad if r.corrected is not None and not np.array_equal(r.corrected, r.plan)]
+    assert est.calls.count("correction") == len(changed) > 0 and est.calls.count("rating") == 30 - len(bad)
+    for r in records:
+        if r.rating is False:
+            assert r.corrected is not None
+            best = loop.operator.best_plan(r.supply, r.demand)
+            assert (r.corrected.sum(axis=1) == r.supply).all() and (r.corrected.sum(axis=0) == r.demand).all()
+            assert np.isclose((loop.operator.true_matrix * r.corrected).sum(), (loop.operator.true_matrix * best).sum())
+        else:
+            assert r.corrected is None
+    assert loop.operator.ratings == 30 and loop.operator.corrections == len(bad)
+    first, last = records[0].exact, records[-1].exact
+    assert first is not None and last is not None and last.regret < 0.5 * first.regret
+
+
+def test_lost_comparisons_are_asked_again_and_teach_nothing() -> None:
+    loop = stand_in_loop("comparison", seed=1, loss=0.5, max_repeats=2, stale_after=2)
+    records = loop.run(30)
+    est = loop.estimator
+    assert isinstance(est, HalfSpaces)
+    answered = [r for r in records if r.preferred_first is not None]
+    assert len(est.calls) == len(answered) < 30
+    for before, after in itertools.pairwise(records):
+        if after.repeated:
+            assert before.preferred_first is None
+            assert np.array_equal(after.plan, before.plan) and np.array_equal(after.other, before.other)
+        if after.preferred_first is None:
+            assert np.array_equal(after.estimate, before.estimate)
+            assert after.rounds_since_rating == before.rounds_since_rating + 1
+    assert any(r.repeated for r in records) and any(r.stale for r in records)
+
+
+def test_an_estimator_without_comparisons_is_refused_with_the_reason() -> None:
+    seed = make_estimator("seed", 2, 3)
+    reason = unsupported(seed, "comparison")
+    assert reason is not None and "choose_comparison" in reason
+    assert unsupported(HalfSpaces(2, 3), "comparison") is None and unsupported(seed, "rating") is None
+    with pytest.raises(InvalidProblemError, match="cannot take comparisons"):
+        AdaptiveLoop(seed, SimulatedOperator(np.ones((2, 3))), answer="comparison")
+    with pytest.raises(InvalidProblemError, match="answer"):
+        AdaptiveLoop(seed, SimulatedOperator(np.ones((2, 3))), answer="gesture")
