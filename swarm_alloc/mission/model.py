@@ -167,12 +167,20 @@ class TaskClass:
 @dataclass(frozen=True)
 class LearningSpec:
     """The estimator (``make_estimator(estimator, m, n, **options)``), the mode, the prior and, in experiment
-    mode, how many candidate plans the estimator may choose among per cycle."""
+    mode, how many candidate plans the estimator may choose among per cycle; ``experiment_budget``: the expected
+    regret (a share) up to which an experiment is flown, beyond it the experiment is asked about, not flown;
+    ``questions_per_hour``: the operator-time budget for questions about plans not flown (station clock);
+    ``questions``: their kinds, asked in turn (``"rating"``, ``"comparison"``); ``corrections``: the operator
+    may reject a new plan and give their own, which is flown (the simulated operator does when it rates it bad)."""
 
     estimator: str = "bayes"
     mode: str = "normal"
     prior: str = "value-model"
     candidates: int = 20
+    experiment_budget: float = 0.02
+    questions_per_hour: float = 60.0
+    questions: tuple[str, ...] = ("rating",)
+    corrections: bool = False
     options: Mapping[str, Any] = field(default_factory=dict)
 
 

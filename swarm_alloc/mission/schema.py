@@ -63,6 +63,7 @@ Name = Annotated[str, Meta(min_length=1)]
 Flavor = Literal["px4", "ardupilot"]
 SmoothingModel = Literal["level", "trend", "count"]
 Mode = Literal["normal", "experiment"]
+QuestionKind = Literal["rating", "comparison"]
 Prior = Literal["value-model", "none"]
 #: the names of ``swarm_alloc.learning.estimators.ESTIMATORS`` (this layer is below learning; a test keeps them equal)
 Estimator = Literal["seed", "bayes", "posterior"]
@@ -161,13 +162,18 @@ class ValueModelTable(Table, kw_only=True, frozen=True):
 
 
 class LearningTable(Table, kw_only=True, frozen=True):
-    """The estimator, the mode, the prior, the candidate plans per cycle in experiment mode, the estimator's
-    options (passed as they are)."""
+    """The estimator, the mode, the prior, the candidate plans per cycle in experiment mode, the expected regret
+    up to which an experiment is flown, the operator-time budget and kinds of questions about plans not flown,
+    whether the operator corrects flown plans, the estimator's options (passed as they are)."""
 
     estimator: Estimator = "bayes"
     mode: Mode = "normal"
     prior: Prior = "value-model"
     candidates: Annotated[int, Meta(ge=1)] = 20
+    experiment_budget: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.02
+    questions_per_hour: Annotated[float, Meta(ge=0.0)] = 60.0
+    questions: list[QuestionKind] = msgspec.field(default_factory=lambda: ["rating"])
+    corrections: bool = False
     options: dict[str, Any] = msgspec.field(default_factory=dict)
 
 

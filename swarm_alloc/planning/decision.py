@@ -10,12 +10,25 @@ One cycle::
     review(decision)      → the PlanReview the operator is shown (X, its effect L(X) = Σ ĉ_ij x_ij under Ĉ now)
     learn(decision, q)    the operator's Answer → the estimator (good / bad); skip and lost teach nothing
 
-``decide``.  The field's {a, b} is rarely balanced. The DTP under Ĉ (a dummy row/column worth 0) decides how much
-of each class is served and by whom; what ratings can teach is the *direction* of Ĉ (DESIGN §2), which decides the
-latter only. So the situation shown and learned is the balanced one the plan serves: a' = X·1, b' = Xᵀ·1.
-Normal mode: X = DTP(Ĉ; a, b). Experiment mode: the estimator's ``choose`` picks, among ``[{a', b'}, *variants]``,
-the situation and plan whose rating it expects to teach most; the variants default to balanced sub-situations
-of {a, b} (:func:`sub_situations`), and a benchmark passes its own.
+``decide``.  The field's {a, b} is rarely balanced. With ``whole_decision`` (the station) the estimator learns the
+whole decision on the extended problem (:mod:`swarm_alloc.planning.whole_decision`): the plan is the extended
+problem's optimum under Ĉ — which work is done by whom, and which is left undone — and it is shown, rated and
+learned on the field's {a, b}. Without it (the DESIGN §5 benchmark, whose situations are balanced) the DTP under Ĉ
+closes {a, b} with a dummy worth 0 and the situation shown and learned is the balanced one the plan serves:
+a' = X·1, b' = Xᵀ·1.
+
+Normal mode: X = the best plan under Ĉ. Experiment mode (the seed's time-sharing mode): the estimator's ``choose``
+picks, among ``[{a, b} (or {a', b'}), *variants]``, the situation and plan whose rating it expects to teach most
+(the variants default to sub-situations of {a, b}, :func:`sub_situations`; a benchmark passes its own). It is flown
+only when its expected regret under the posterior — E_c[(L_c(X*_c) − L_c(X)) / |L_c(X*_c)|] over
+``regret_samples`` draws of the estimator, on the field's {a, b} — is within ``experiment_budget`` (None: always,
+the benchmark's protocol); otherwise the best plan flies and the experiment becomes ``Decision.question``, a
+question about a plan that is not flown ("would this plan be good here?"), which the station asks within the
+operator's time budget.
+
+Richer answers (:meth:`DecisionCore.compare`, :meth:`~DecisionCore.learn_comparison`,
+:meth:`~DecisionCore.learn_correction`): a comparison of two plans for one situation, and a correction — the
+operator's own plan for a decision's situation, which is then flown.
 
 When to decide again (:class:`TriggerRule`, the one rule the station uses; first that holds wins)::
 
@@ -34,13 +47,14 @@ Events seen while a cycle is younger than min_cycle_s stay pending until it is o
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.planning.whole_decision import WholeDecision, whole_plan
 from swarm_alloc.tp import solve_transport
 from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
 
@@ -50,7 +64,14 @@ Variants = Callable[[Ints, Ints], Sequence[SupplyDemand]]
 #: what an operator may answer about a plan; only good and bad reach the estimator
 Answer = Literal["good", "bad", "skip", "lost"]
 ANSWERS: tuple[Answer, ...] = ("good", "bad", "skip", "lost")
+#: what an operator may answer to a comparison: the first plan is better, the second, or no answer
+ComparisonAnswer = Literal["first", "second", "skip", "lost"]
+COMPARISON_ANSWERS: tuple[ComparisonAnswer, ...] = ("first", "second", "skip", "lost")
+#: the kinds of :class:`Question` about plans that are not flown
+QUESTION_KINDS = ("rating", "comparison")
 MODES = ("normal", "experiment")
+#: posterior draws that estimate an experiment's expected regret
+REGRET_SAMPLES = 32
 #: what may start a new cycle (``Decision.trigger``), besides the first ("start") and a resumed session's
 TRIGGERS = ("vehicle_lost", "period", "battery", "demand", "idle", "work")
 
@@ -63,9 +84,38 @@ class Learner(Protocol):
 
     def matrix(self) -> Floats: ...
 
+    def sample_matrices(self, count: int) -> Floats: ...
+
     def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None: ...
 
+    def observe_comparison(self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike,
+                           other: ArrayLike) -> None: ...
+
+    def observe_correction(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike,
+                           corrected: ArrayLike) -> None: ...
+
     def choose(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, Ints]: ...
+
+    def choose_comparison(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, Ints, Ints]: ...
+
+
+@dataclass(frozen=True)
+class Question:
+    """A question about plans that are not flown, for the situation ``supply`` (m,) / ``demand`` (n,).
+
+    ``kind`` ``"rating"``: "would plan ``plans[0]`` be good here?" (answered good / bad / skip / lost);
+    ``"comparison"``: "which of ``plans[0]`` and ``plans[1]`` is better here?" (first / second / skip / lost).
+    ``cycle`` the cycle it was asked in, ``t`` station-clock s; ``expected_regret`` of a rating question's plan
+    under the posterior (why it was not flown), None if not estimated.
+    """
+
+    kind: str
+    cycle: int
+    t: float
+    supply: Ints
+    demand: Ints
+    plans: tuple[Ints, ...]
+    expected_regret: float | None = None
 
 
 @dataclass(frozen=True)
@@ -75,8 +125,10 @@ class Decision:
     ``field_supply`` (m,) / ``field_demand`` (n,): the situation {a, b} as sensed; ``supply`` (m,) / ``demand``
     (n,): the balanced situation the plan serves (rows and columns of ``flows``), shown, rated and learned;
     ``flows`` (m, n) X in units; ``estimate`` (m, n) Ĉ it was planned with; ``objective`` L(X) under Ĉ;
-    ``unserved`` (m,) the field's work the plan leaves; ``t`` station-clock s; ``choice``: in experiment mode
-    the index of the chosen candidate (0: the situation the DTP serves, k ≥ 1: the k-th variant), else None.
+    ``unserved`` (m,) the field's work the plan leaves; ``t`` station-clock s; ``choice``: when an experiment
+    flies, the index of the chosen candidate (0: the decision's own situation, k ≥ 1: the k-th variant), else
+    None; ``expected_regret`` the flown plan's expected regret under the posterior (experiment mode with a
+    budget; else None); ``question``: the experiment that was over the budget, to ask about instead of flying.
     """
 
     cycle: int
@@ -92,6 +144,8 @@ class Decision:
     objective: float
     unserved: Ints
     choice: int | None = None
+    expected_regret: float | None = None
+    question: Question | None = None
 
     @property
     def units(self) -> int:
@@ -131,12 +185,12 @@ class PlanReview:
 
 
 def sub_situations(
-    rng: np.random.Generator, supply: Ints, demand: Ints, served_a: Ints, count: int
+    rng: np.random.Generator, supply: Ints, demand: Ints, units: int, count: int
 ) -> list[SupplyDemand]:
-    """``count`` balanced situations the fleet could fly now: as many units as the DTP serves (Σ a'), spread
-    differently over the classes (a' ≤ a drawn without replacement from the open units) and over the drones
+    """``count`` balanced situations the fleet could fly now: as many units as the best plan serves (``units``),
+    spread differently over the classes (a' ≤ a drawn without replacement from the open units) and over the drones
     (b' ≤ b likewise) — every third one with up to a third fewer units."""
-    total = int(served_a.sum())
+    total = int(units)
     found: list[SupplyDemand] = []
     for k in range(count):
         units = total if k % 3 else max(1, total - int(rng.integers(0, max(1, total // 3) + 1)))
@@ -149,34 +203,69 @@ def sub_situations(
 class DecisionCore:
     """Plans, reviews and learns for one m × n problem (see the module docstring).
 
-    ``estimator``: the learner; ``mode``: ``"normal"`` or ``"experiment"``; ``candidates``: situations offered
-    to the estimator's ``choose`` per experiment (the DTP's own included); ``rng``: draws the default variants;
-    ``first_cycle``: the number of the first decision (a resumed session goes on counting).
+    ``estimator``: the learner — with ``whole_decision`` an (m + 1) × (n + 1) estimator of the extended problem
+    (wrapped in :class:`~swarm_alloc.planning.whole_decision.WholeDecision`), else an m × n one; ``mode``:
+    ``"normal"`` or ``"experiment"``; ``candidates``: situations offered to the estimator's ``choose`` per
+    experiment (the decision's own included); ``experiment_budget``: the expected regret (a share) up to which an
+    experiment is flown (None: always); ``regret_samples``: posterior draws for that estimate; ``rng``: draws the
+    default variants; ``first_cycle``: the number of the first decision (a resumed session goes on counting).
     """
 
     def __init__(
         self,
-        estimator: Learner,
+        estimator: Any,
         *,
         mode: str = "normal",
         candidates: int = 30,
         rng: np.random.Generator | None = None,
         first_cycle: int = 0,
+        whole_decision: bool = False,
+        experiment_budget: float | None = None,
+        regret_samples: int = REGRET_SAMPLES,
     ) -> None:
         if mode not in MODES:
             raise InvalidProblemError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
         if candidates < 1:
             raise InvalidProblemError(f"candidates: expected at least 1, got {candidates}")
+        if experiment_budget is not None and not experiment_budget >= 0.0:
+            raise InvalidProblemError(f"experiment_budget: expected a share ≥ 0 or None, got {experiment_budget!r}")
+        if regret_samples < 1:
+            raise InvalidProblemError(f"regret_samples: expected at least 1, got {regret_samples}")
         self.estimator = estimator
-        self.m, self.n = estimator.m, estimator.n
+        self.whole_decision = whole_decision
+        self.learner: Learner = WholeDecision(estimator) if whole_decision else estimator
+        self.m, self.n = self.learner.m, self.learner.n
         self.mode = mode
         self.candidates = candidates
+        self.experiment_budget = experiment_budget
+        self.regret_samples = regret_samples
         self.rng = rng if rng is not None else np.random.default_rng()
         self.next_cycle = first_cycle
 
     def estimate(self) -> Floats:
         """Ĉ (m, n) now."""
-        return np.asarray(self.estimator.matrix(), dtype=np.float64)
+        return np.asarray(self.learner.matrix(), dtype=np.float64)
+
+    def best_plan(self, value: ArrayLike, supply: ArrayLike, demand: ArrayLike) -> Ints:
+        """The best plan (m, n) under ``value`` for {a, b}: the extended problem's with ``whole_decision``, else
+        the DTP's (the smaller side shipped in full)."""
+        if self.whole_decision:
+            return whole_plan(value, supply, demand)
+        return np.asarray(solve_transport(value, supply, demand).flows, dtype=np.int64)
+
+    def expected_regret(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike) -> float:
+        """E_c[(L_c(X*_c) − L_c(X)) / |L_c(X*_c)|] for plan X (m, n) on {a, b}, over ``regret_samples`` draws of
+        the learner's posterior (X*_c: the best plan under draw c; a draw with L_c(X*_c) = 0 counts 0)."""
+        x = np.asarray(plan, dtype=np.float64)
+        sample = getattr(self.learner, "sample_matrices", None)  # TODO(lead): every estimator has it, then drop
+        draws = (np.asarray(sample(self.regret_samples), dtype=np.float64) if sample is not None
+                 else self.estimate()[None])
+        total = 0.0
+        for c in draws:
+            best = float((c * self.best_plan(c, supply, demand)).sum())
+            if best != 0.0:
+                total += max(0.0, best - float((c * x).sum())) / abs(best)
+        return total / len(draws)
 
     def decide(
         self, supply: ArrayLike, demand: ArrayLike, *, t: float, trigger: str, variants: Variants | None = None
@@ -189,41 +278,136 @@ class DecisionCore:
                 f"situation: expected shapes ({self.m},) and ({self.n},), got {a.shape} and {b.shape}"
             )
         estimate = self.estimate()
-        flows, shown_a, shown_b, choice = self._plan(estimate, a, b, variants)
+        cycle = self.next_cycle
+        flows, shown_a, shown_b = self._best(estimate, a, b)
+        choice: int | None = None
+        regret: float | None = None
+        question: Question | None = None
+        experiment = self._experiment(a, b, shown_a, shown_b, variants) if self.mode == "experiment" else None
+        if experiment is not None:
+            index, plan, exp_a, exp_b = experiment
+            if self.experiment_budget is None:
+                flows, shown_a, shown_b, choice = plan, exp_a, exp_b, index
+            else:
+                regret = self.expected_regret(a, b, plan)
+                if regret <= self.experiment_budget:
+                    flows, shown_a, shown_b, choice = plan, exp_a, exp_b, index
+                else:
+                    question = Question(kind="rating", cycle=cycle, t=t, supply=exp_a, demand=exp_b, plans=(plan,),
+                                        expected_regret=regret)
+                    regret = None
         decision = Decision(
-            cycle=self.next_cycle, t=t, trigger=trigger, mode=self.mode, field_supply=a, field_demand=b,
+            cycle=cycle, t=t, trigger=trigger, mode=self.mode, field_supply=a, field_demand=b,
             supply=shown_a, demand=shown_b, flows=flows, estimate=estimate,
             objective=float((estimate * flows).sum()), unserved=(a - flows.sum(axis=1)).astype(np.int64),
-            choice=choice,
+            choice=choice, expected_regret=regret, question=question,
         )
         self.next_cycle += 1
         return decision
 
-    def _plan(
-        self, estimate: Floats, a: Ints, b: Ints, variants: Variants | None
-    ) -> tuple[Ints, Ints, Ints, int | None]:
-        """(X, a', b', the chosen candidate's index in experiment mode)."""
+    def _best(self, estimate: Floats, a: Ints, b: Ints) -> tuple[Ints, Ints, Ints]:
+        """(X, the situation it is shown and learned on): the field's with ``whole_decision``, else the balanced
+        one X serves."""
         if a.sum() == 0 or b.sum() == 0:
             zero = np.zeros((self.m, self.n), dtype=np.int64)
-            return zero, np.zeros(self.m, np.int64), np.zeros(self.n, np.int64), None
-        flows = np.asarray(solve_transport(estimate, a, b).flows, dtype=np.int64)
-        served_a, served_b = flows.sum(axis=1), flows.sum(axis=0)
-        if self.mode == "experiment" and served_a.sum() > 0:
-            if variants is None:
-                offered = sub_situations(self.rng, a, b, served_a, self.candidates - 1)
-            else:
-                offered = list(variants(served_a, served_b))
-            candidates = [(served_a.copy(), served_b.copy()), *offered]
-            index, plan = self.estimator.choose(candidates)
-            chosen = np.asarray(plan, dtype=np.int64)
-            shown_a, shown_b = candidates[index]
-            if (
-                chosen.shape == (self.m, self.n)
-                and (chosen.sum(axis=1) == shown_a).all()
-                and (chosen.sum(axis=0) == shown_b).all()
-            ):
-                return chosen, shown_a, shown_b, int(index)
-        return flows, served_a, served_b, None
+            return zero, (a if self.whole_decision else np.zeros(self.m, np.int64)), (
+                b if self.whole_decision else np.zeros(self.n, np.int64))
+        flows = self.best_plan(estimate, a, b)
+        if self.whole_decision:
+            return flows, a, b
+        return flows, flows.sum(axis=1).astype(np.int64), flows.sum(axis=0).astype(np.int64)
+
+    def _offered(self, a: Ints, b: Ints, shown_a: Ints, shown_b: Ints, variants: Variants | None) -> list[SupplyDemand]:
+        """The candidate situations of an experiment or a comparison: the decision's own first."""
+        if variants is None:
+            units = int(self.best_plan(self.estimate(), a, b).sum()) if self.whole_decision else int(shown_a.sum())
+            offered = sub_situations(self.rng, a, b, max(1, units), self.candidates - 1)
+        else:
+            offered = list(variants(shown_a, shown_b))
+        return [(shown_a.copy(), shown_b.copy()), *offered]
+
+    def _experiment(
+        self, a: Ints, b: Ints, shown_a: Ints, shown_b: Ints, variants: Variants | None
+    ) -> tuple[int, Ints, Ints, Ints] | None:
+        """The estimator's experiment (candidate index, plan, its situation), or None when there is nothing to
+        plan or the estimator's plan does not fit its situation."""
+        if shown_a.sum() == 0 or shown_b.sum() == 0 or a.sum() == 0 or b.sum() == 0:
+            return None
+        candidates = self._offered(a, b, shown_a, shown_b, variants)
+        index, plan = self.learner.choose(candidates)
+        chosen = np.asarray(plan, dtype=np.int64)
+        exp_a, exp_b = candidates[index]
+        if chosen.shape != (self.m, self.n) or not self._fits(chosen, exp_a, exp_b):
+            return None
+        return int(index), chosen, exp_a, exp_b
+
+    def _fits(self, plan: Ints, a: Ints, b: Ints) -> bool:
+        """Whether the plan is one for {a, b}: rows and columns within it (whole decision), or equal to it."""
+        rows, cols = plan.sum(axis=1), plan.sum(axis=0)
+        if self.whole_decision:
+            return bool((plan >= 0).all() and (rows <= a).all() and (cols <= b).all())
+        return bool((rows == a).all() and (cols == b).all())
+
+    def compare(
+        self, supply: ArrayLike, demand: ArrayLike, *, t: float, variants: Variants | None = None
+    ) -> Question | None:
+        """A comparison question for the field's {a, b}: the situation and the two plans the estimator expects
+        to teach most (``choose_comparison``), or None when nothing can be planned or the two plans are equal."""
+        a = np.asarray(supply, dtype=np.int64)
+        b = np.asarray(demand, dtype=np.int64)
+        _, shown_a, shown_b = self._best(self.estimate(), a, b)
+        if shown_a.sum() == 0 or shown_b.sum() == 0:
+            return None
+        candidates = self._offered(a, b, shown_a, shown_b, variants)
+        index, first, second = self.learner.choose_comparison(candidates)
+        x1, x2 = np.asarray(first, dtype=np.int64), np.asarray(second, dtype=np.int64)
+        ca, cb = candidates[index]
+        if np.array_equal(x1, x2) or not (self._fits(x1, ca, cb) and self._fits(x2, ca, cb)):
+            return None
+        return Question(kind="comparison", cycle=self.next_cycle - 1, t=t, supply=ca, demand=cb, plans=(x1, x2))
+
+    def learn_question(self, question: Question, answer: str) -> bool:
+        """Apply the answer to a question about plans not flown: good / bad for a rating, first / second for a
+        comparison; skip and lost teach nothing. True if the estimate moved."""
+        if question.kind == "rating":
+            if answer not in ANSWERS:
+                raise InvalidProblemError(f"answer: expected one of {', '.join(ANSWERS)}, got {answer!r}")
+            if answer not in ("good", "bad") or not question.plans[0].sum():
+                return False
+            self.learner.observe(question.supply, question.demand, question.plans[0], answer == "good")
+            return True
+        if question.kind != "comparison":
+            raise InvalidProblemError(f"question.kind: expected one of {', '.join(QUESTION_KINDS)}, "
+                                      f"got {question.kind!r}")
+        if answer not in COMPARISON_ANSWERS:
+            raise InvalidProblemError(f"answer: expected one of {', '.join(COMPARISON_ANSWERS)}, got {answer!r}")
+        if answer not in ("first", "second"):
+            return False
+        preferred, other = question.plans if answer == "first" else question.plans[::-1]
+        self.learner.observe_comparison(question.supply, question.demand, preferred, other)
+        return True
+
+    def learn_comparison(self, question: Question, preferred_first: bool) -> bool:
+        """The operator prefers ``question.plans[0]`` (``preferred_first``) or ``plans[1]``."""
+        return self.learn_question(question, "first" if preferred_first else "second")
+
+    def learn_correction(self, decision: Decision, corrected: ArrayLike) -> Decision:
+        """The operator rejected ``decision``'s plan and gave ``corrected`` (m, n), their own plan for its
+        situation: learned (``observe_correction``) and returned as the decision to fly, same cycle."""
+        x = np.asarray(corrected, dtype=np.int64)
+        if x.shape != (self.m, self.n) or (x < 0).any():
+            raise InvalidProblemError(f"corrected: expected a non-negative ({self.m}, {self.n}) integer plan")
+        if not self._fits(x, decision.supply, decision.demand):
+            raise InvalidProblemError(
+                "corrected: expected a plan for the decision's situation (rows "
+                + ("≤" if self.whole_decision else "=") + " supply, columns "
+                + ("≤" if self.whole_decision else "=") + " demand)")
+        if not np.array_equal(x, decision.flows):
+            self.learner.observe_correction(decision.supply, decision.demand, decision.flows, x)
+        estimate = decision.estimate
+        return replace(decision, flows=x, objective=float((estimate * x).sum()),
+                       unserved=(decision.field_supply - x.sum(axis=1)).astype(np.int64), choice=None,
+                       expected_regret=None)
 
     def review(
         self,
@@ -254,7 +438,7 @@ class DecisionCore:
             raise InvalidProblemError(f"answer: expected one of {', '.join(ANSWERS)}, got {answer!r}")
         if answer not in ("good", "bad") or decision.units == 0:
             return False
-        self.estimator.observe(decision.supply, decision.demand, decision.flows, answer == "good")
+        self.learner.observe(decision.supply, decision.demand, decision.flows, answer == "good")
         return True
 
 

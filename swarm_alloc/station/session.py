@@ -86,8 +86,13 @@ def open_session(store: Store, mission: Any, *, seed: int, resume: bool, config:
         estimator = FixedEstimator(mission.m, mission.n, prior=value_matrix(mission) if prior is None else prior,
                                    seed=seed)
     else:
+        # the whole decision (planning.whole_decision): an estimator of the extended (m + 1) × (n + 1) problem
+        from swarm_alloc.planning.whole_decision import extend_matrix
+
+        prior = prior_matrix(mission)
         estimator = make_estimator(
-            learning.estimator, mission.m, mission.n, prior=prior_matrix(mission), seed=seed, **dict(learning.options)
+            learning.estimator, mission.m + 1, mission.n + 1, prior=None if prior is None else extend_matrix(prior),
+            seed=seed, **dict(learning.options)
         )
     note = None if learnable(mission.m, mission.n) else (
         f"learning needs m, n ≥ 2 (this mission has {mission.m} class{'es' if mission.m != 1 else ''} × "
@@ -180,7 +185,7 @@ async def _gcs(
         model, truth = simulated_operator(mission, seed)
         operator = SimOperator(model)
     else:
-        operator = CliOperator()
+        operator = CliOperator(class_names=[c.name for c in mission.classes], sysids=[d.sysid for d in mission.drones])
     async with GroundLink(args.connect, sign_key=sign_key, tlog=args.tlog) as link, StreamKeeper(link):
         session = open_session(
             store, mission, seed=seed, resume=bool(args.resume),

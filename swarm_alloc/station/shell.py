@@ -42,6 +42,7 @@ from swarm_alloc.planning.decision import (
     DecisionCore,
     FleetState,
     PlanReview,
+    Question,
     TriggerRule,
     TriggerSettings,
 )
@@ -50,9 +51,9 @@ from swarm_alloc.planning.situation import Situation, SituationBuilder, snapshot
 from swarm_alloc.station.clock import TimeDriver
 from swarm_alloc.station.flight import FleetLink, Flight, UploadOutcome, build_missions
 from swarm_alloc.station.operators import Operator
+from swarm_alloc.station.questions import QuestionBudget, QuestionPicker, QuestionRecord
 from swarm_alloc.station.store import Store
 from swarm_alloc.station.tracking import DroneTrack, FleetTracker
-from swarm_alloc.tp import solve_transport
 from swarm_alloc.tp.optimality import angle_between
 
 __all__ = ["CycleRecord", "Station", "StationSettings", "StationSnapshot"]
@@ -89,12 +90,22 @@ class CycleRecord:
     demand_raw: list[float | None] = field(default_factory=list)
     demand_smoothed: list[float] = field(default_factory=list)
     replan_wall_s: float | None = None
-    #: the field's situation {a, b} (unbalanced); ``supply``/``demand`` are the balanced one X serves
+    #: the field's situation {a, b}; ``supply``/``demand`` are the one X is rated and learned on (the field's
+    #: when the station learns the whole decision, else the balanced one X serves)
     field_supply: list[int] = field(default_factory=list)
     field_demand: list[int] = field(default_factory=list)
+    #: the flown plan is an experiment (within the experiment budget); its expected regret under the posterior
+    experiment: bool = False
+    expected_regret: float | None = None
+    #: the plan the operator rejected and replaced with their own (``flows``), if they did
+    corrected_from: list[list[int]] | None = None
+    #: questions about plans not flown, asked in this cycle
+    questions: list[QuestionRecord] = field(default_factory=list)
 
     def as_json(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+        out = dict(self.__dict__)
+        out["questions"] = [q.as_json() for q in self.questions]
+        return out
 
 
 @dataclass
@@ -201,10 +212,15 @@ class Station:
         self.on_step = on_step or (lambda _t: None)
         self.m, self.n = mission.m, mission.n
         self.sysids = [d.sysid for d in mission.drones]
+        learning = mission.learning
         self.core = DecisionCore(
-            estimator, mode=mission.learning.mode, candidates=max(1, int(mission.learning.candidates)),
+            estimator, mode=learning.mode, candidates=max(1, int(learning.candidates)),
             rng=np.random.default_rng([seed, 6]), first_cycle=first_cycle,
+            whole_decision=(estimator.m, estimator.n) == (self.m + 1, self.n + 1),
+            experiment_budget=learning.experiment_budget,
         )
+        self.picker = QuestionPicker(self.core, learning.questions,
+                                     QuestionBudget(learning.questions_per_hour, driver.now()))
         self.rule = TriggerRule(TriggerSettings(
             decision_period_s=mission.timing.decision_period_s, min_cycle_s=self.settings.min_cycle_s,
             demand_threshold=mission.situation.demand_threshold,
@@ -228,7 +244,7 @@ class Station:
         self._current: _Cycle | None = None
         self.last_plan: MissionPlan | None = None
         self.last_missions: dict[int, DroneMission] = {}
-        self._questions: asyncio.Queue[tuple[_Cycle, PlanReview]] = asyncio.Queue()
+        self._questions: asyncio.Queue[tuple[_Cycle, PlanReview | Question]] = asyncio.Queue()
         self._asking: asyncio.Task[None] | None = None
         self._pending: list[int] = []
         self._blocked: str | None = None
@@ -260,6 +276,38 @@ class Station:
                 self._asking.cancel()
             await self.flight.stop()
         return self.records
+
+    async def correct(self, cycle: int, corrected: Any) -> CycleRecord:
+        """The operator rejects the plan of the running ``cycle`` and gives their own (m, n): learned as a
+        correction (:meth:`~swarm_alloc.planning.decision.DecisionCore.learn_correction`) and flown — every drone's
+        mission is uploaded again and started. Raises ``InvalidProblemError`` for a plan that does not fit the
+        cycle's situation and ``StationError`` when ``cycle`` is not the running one."""
+        current = self._current
+        if current is None or current.record.cycle != cycle:
+            running = None if current is None else current.record.cycle
+            raise StationError(f"cycle {cycle} is not the running cycle ({running}): only a plan that is flying "
+                               "can be corrected")
+        now = self.driver.now()
+        shown = current.decision.flows
+        decision = self.core.learn_correction(current.decision, np.asarray(corrected, dtype=np.int64))
+        record = current.record
+        record.corrected_from = shown.tolist()
+        record.flows = decision.flows.tolist()
+        record.objective = decision.objective
+        record.unserved = decision.unserved.tolist()
+        record.units_planned = decision.units
+        current.decision = decision
+        self._event(now, "correction", None, {"cycle": cycle, "shown": shown.tolist(),
+                                              "corrected": decision.flows.tolist()})
+        plan = build_missions(self.mission, decision.flows, self.tracks, self.fleet.open_units(now),
+                              self._available_wh)
+        self.last_plan = plan
+        self.last_missions.update({m.sysid: m for m in plan.missions})
+        outcomes = await self.flight.fly(plan, self.tracks)
+        self._record_uploads(record, current.plan_id, outcomes, now)
+        self.rule.planned(now, self._levels(), decision.units)
+        self.log(f"t={now:7.1f} s  cycle {cycle}: the operator's own plan flies ({decision.units} units)")
+        return record
 
     async def replan(self, trigger: str) -> CycleRecord:
         """End the running cycle (its review is put to the operator) and plan a new one now; returns the new
@@ -389,12 +437,16 @@ class Station:
         decision = self.core.decide(
             situation.supply.astype(np.int64), situation.demand.astype(np.int64), t=now, trigger=trigger
         )
+        shown = decision.flows
+        decision = await self._corrected(decision, now)
         record = CycleRecord(
             cycle=decision.cycle, t_start=now, trigger=trigger, mode=decision.mode,
             supply=decision.supply.tolist(), demand=decision.demand.tolist(), flows=decision.flows.tolist(),
             objective=decision.objective, unserved=decision.unserved.tolist(),
             lost=[t.sysid for t in self.tracks.values() if t.lost], units_planned=decision.units,
             field_supply=decision.field_supply.tolist(), field_demand=decision.field_demand.tolist(),
+            experiment=decision.choice is not None, expected_regret=decision.expected_regret,
+            corrected_from=None if decision.flows is shown else shown.tolist(),
         )
         plan_id = self.store.record_plan(
             self.session_id, cycle=decision.cycle, t=now, trigger=trigger, mode=decision.mode,
@@ -409,8 +461,12 @@ class Station:
         outcomes = await self.flight.fly(plan, self.tracks)
         self._record_uploads(record, plan_id, outcomes, now)
         record.replan_wall_s = time.perf_counter() - wall
-        self._current = _Cycle(decision, record, plan_id, np.zeros((self.m, self.n), dtype=np.int64))
+        cycle = _Cycle(decision, record, plan_id, np.zeros((self.m, self.n), dtype=np.int64))
+        self._current = cycle
         self.rule.planned(now, self._levels(), decision.units)
+        question = self.picker.pick(decision, now)
+        if question is not None:
+            await self._put(cycle, question)
         self._explain(situation, decision.units, now)
         self.log(
             f"t={now:7.1f} s  cycle {decision.cycle:3d} ({trigger}): a={record.supply} b={record.demand}"
@@ -448,26 +504,66 @@ class Station:
         )
         record.effect = review.effect
         if self.truth is not None:
-            self._score(record, review.estimate, cycle.decision)
+            self._score(record, cycle.decision.estimate, cycle.decision)
         self.records.append(record)
         if record.units_planned == 0:
             self._answered(cycle, review, "skip")  # nothing was planned: there is nothing to rate
-        elif not self.operator.interactive:
-            self._answered(cycle, review, await self.operator.rate(review))
+        elif record.corrected_from is not None:
+            self._answered(cycle, review, "skip")  # the operator flew their own plan: learned as a correction
         else:
-            self._pending.append(record.cycle)
-            self._questions.put_nowait((cycle, review))
-            if self._asking is None:
-                self._asking = asyncio.create_task(self._ask(), name="station questions")
+            await self._put(cycle, review)
+
+    async def _put(self, cycle: _Cycle, item: PlanReview | Question) -> None:
+        """Ask about a flown plan (its review) or a plan not flown (a question): a simulated operator answers now,
+        a person in turn while the station goes on."""
+        if not self.operator.interactive:
+            await self._answer(cycle, item)
+            return
+        if isinstance(item, PlanReview):
+            self._pending.append(cycle.record.cycle)
+        self._questions.put_nowait((cycle, item))
+        if self._asking is None:
+            self._asking = asyncio.create_task(self._ask(), name="station questions")
+
+    async def _answer(self, cycle: _Cycle, item: PlanReview | Question) -> None:
+        if isinstance(item, PlanReview):
+            self._answered(cycle, item, await self.operator.rate(item))
+        else:
+            record = QuestionRecord.of(item)
+            cycle.record.questions.append(record)
+            if self.truth is not None:
+                self._score_question(record, item)
+            self._question_answered(cycle, item, record, await self.operator.ask(item))
 
     async def _ask(self) -> None:
-        """Put the questions to a person one at a time, in cycle order, while the station goes on."""
+        """Put the questions to a person one at a time, in order, while the station goes on."""
         while True:
-            cycle, review = await self._questions.get()
+            cycle, item = await self._questions.get()
             try:
-                self._answered(cycle, review, await self.operator.rate(review))
+                await self._answer(cycle, item)
             finally:
                 self._questions.task_done()
+
+    async def _corrected(self, decision: Decision, now: float) -> Decision:
+        """With ``[learning] corrections``, a simulated operator sees the new plan first and, where it would rate
+        it bad, gives its own plan, which flies instead (a person corrects from the console)."""
+        if not self.mission.learning.corrections or self.operator.interactive or not decision.units:
+            return decision
+        review = self.core.review(decision, t=now, done=np.zeros((self.m, self.n), np.int64),
+                                  class_names=[c.name for c in self.mission.classes], sysids=self.sysids)
+        corrected = await self.operator.correct(review)
+        if corrected is None:
+            return decision
+        self.log(f"t={now:7.1f} s  cycle {decision.cycle}: the operator corrected the plan")
+        return self.core.learn_correction(decision, corrected)
+
+    def _question_answered(self, cycle: _Cycle, question: Question, record: QuestionRecord, answer: str) -> None:
+        """Learn the answer to a question about plans not flown; stored as an event with the estimator's state."""
+        now = self.driver.now()
+        self.core.learn_question(question, answer)
+        record.answer, record.t_answered = answer, now
+        self._event(now, "question", None, {"cycle": cycle.record.cycle, **record.as_json()})
+        self.log(f"t={now:7.1f} s  question ({question.kind}, not flown) in cycle {cycle.record.cycle}: {answer}")
 
     async def _answers_in(self) -> None:
         """Wait for the answers still pending (the mission is over, nothing else to do)."""
@@ -509,8 +605,9 @@ class Station:
         return cached
 
     def _score(self, record: CycleRecord, estimate: np.ndarray, decision: Decision) -> None:
-        """Coincidence and regret on held-out situations, the angle, and this plan's own regret, against the
-        operator's true matrix in force at this cycle."""
+        """Coincidence and regret on held-out situations and the angle of the estimate the plan was made with,
+        and the flown plan's own regret on the field's situation, against the operator's true matrix in force at
+        this cycle."""
         assert self.truth is not None
         true = np.asarray(self.truth.at_cycle(record.cycle), dtype=np.float64)
         held_out = self._held_out(true)
@@ -521,6 +618,17 @@ class Station:
         if self.m > 1 and self.n > 1:
             record.angle_deg = float(angle_between(estimate, true))
         if record.units_planned:
-            best = solve_transport(true, decision.supply, decision.demand).objective
-            got = float((true * decision.flows).sum())
-            record.plan_regret = float((best - got) / abs(best)) if best else 0.0
+            record.plan_regret = self._plan_regret(true, decision.field_supply, decision.field_demand,
+                                                   decision.flows)
+
+    def _plan_regret(self, true: np.ndarray, supply: np.ndarray, demand: np.ndarray, plan: np.ndarray) -> float:
+        """(L*(X*) − L*(X)) / |L*(X*)| of plan X on {a, b} under the truth (X* its best plan there)."""
+        best = float((true * self.core.best_plan(true, supply, demand)).sum())
+        got = float((true * np.asarray(plan)).sum())
+        return float((best - got) / abs(best)) if best else 0.0
+
+    def _score_question(self, record: QuestionRecord, question: Question) -> None:
+        """The regret of each plan of a question under the truth in force at its cycle."""
+        assert self.truth is not None
+        true = np.asarray(self.truth.at_cycle(question.cycle), dtype=np.float64)
+        record.plan_regrets = [self._plan_regret(true, question.supply, question.demand, x) for x in question.plans]

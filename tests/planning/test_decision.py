@@ -119,7 +119,7 @@ def test_truthful_answers_through_the_core_teach_the_estimator() -> None:
 def test_sub_situations_are_balanced_and_within_the_field() -> None:
     rng = np.random.default_rng(0)
     a, b = np.array([4, 0, 6]), np.array([1, 5, 2, 2])
-    for sa, sb in sub_situations(rng, a, b, np.array([3, 0, 5]), 12):
+    for sa, sb in sub_situations(rng, a, b, 8, 12):
         assert sa.sum() == sb.sum() and 1 <= sa.sum() <= 8
         assert (sa <= a).all() and (sb <= b).all()
 
