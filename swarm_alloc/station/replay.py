@@ -23,7 +23,7 @@ import contextlib
 import json
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -33,6 +33,7 @@ import numpy as np
 from swarm_alloc.errors import InputFileError
 from swarm_alloc.station.operators import SimOperator
 from swarm_alloc.station.session import Console, open_session, resolve_mission, simulated_operator
+from swarm_alloc.station.shell import CycleRecord
 from swarm_alloc.station.store import Store
 
 
@@ -304,6 +305,7 @@ def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str,
         "demand_rmse_smoothed": _rmse(smoothed, truth),
         "triggers": {k: sum(r.trigger == k for r in run.records) for k in sorted({r.trigger for r in run.records})},
         "mission_time_s": run.sim_s,
+        **learning_summary(run.records),
     }
     replans = [r.replan_wall_s for r in run.records if r.replan_wall_s is not None]
     timing = {
@@ -335,6 +337,29 @@ def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str,
     if run.fleet is not None:
         report["fleet"] = run.fleet
     return report
+
+
+def learning_summary(records: Sequence[CycleRecord]) -> dict[str, Any]:
+    """How learning went, from the cycle records: held-out regret of the prior (the first cycle's estimate), at
+    the end and the worst on the way; the mean regret of the plans flown (weighted by their units, on the field's
+    situation); experiments flown, questions about plans not flown (by answer), corrections."""
+    held = [r.regret for r in records if r.regret is not None]
+    flown = [(r.plan_regret, r.units_planned) for r in records if r.plan_regret is not None and r.units_planned]
+    units = sum(u for _, u in flown)
+    answers: dict[str, int] = {}
+    for record in records:
+        for question in record.questions:
+            key = f"{question.kind}:{question.answer}"
+            answers[key] = answers.get(key, 0) + 1
+    return {
+        "prior_regret": held[0] if held else None,
+        "worst_regret": max(held) if held else None,
+        "mean_flown_regret": sum(p * u for p, u in flown) / units if units else None,
+        "experiments_flown": sum(r.experiment for r in records),
+        "questions": sum(len(r.questions) for r in records),
+        "question_answers": dict(sorted(answers.items())),
+        "corrections": sum(r.corrected_from is not None for r in records),
+    }
 
 
 def _sha(path: str) -> str:
@@ -376,7 +401,11 @@ def print_summary(result: ReplayResult) -> None:
         ("ratings good / bad / skip / lost",
          " / ".join(str(summary[f"ratings_{k}"]) for k in ("good", "bad", "skip", "lost"))),
         ("coincidence first → final", f"{fmt(summary['first_coincidence'])} → {fmt(summary['final_coincidence'])}"),
-        ("final regret", fmt(summary["final_regret"])),
+        ("held-out regret prior → final (worst)", f"{fmt(summary['prior_regret'])} → {fmt(summary['final_regret'])}"
+                                                  f" ({fmt(summary['worst_regret'])})"),
+        ("mean regret of the plans flown", fmt(summary["mean_flown_regret"])),
+        ("experiments flown · questions (not flown) · corrections",
+         f"{summary['experiments_flown']} · {summary['questions']} · {summary['corrections']}"),
         ("final angle to the true matrix", f"{fmt(summary['final_angle_deg'], '.1f')}°"),
         ("work units done (fleet) / total", f"{summary['units_done_fleet']} / {summary['units_total']}"),
         ("uploads (retries, failed)",

@@ -65,7 +65,9 @@ def _convergence(plt: Any, report: dict[str, Any]) -> Any:
     figure, left = plt.subplots(figsize=(8, 3.2))
     x = [c["cycle"] for c in cycles]
     left.plot(x, _none_to_nan([c.get("coincidence") for c in cycles]), label="coincidence", color="tab:green")
-    left.plot(x, _none_to_nan([c.get("regret") for c in cycles]), label="regret", color="tab:red")
+    left.plot(x, _none_to_nan([c.get("regret") for c in cycles]), label="held-out regret", color="tab:red")
+    left.plot(x, _none_to_nan([c.get("plan_regret") for c in cycles]), label="regret of the plan flown",
+              color="tab:orange", ls=":", marker=".")
     left.set_xlabel("decision cycle")
     left.set_ylim(-0.02, 1.02)
     right = left.twinx()
@@ -181,8 +183,8 @@ def render_html(report: dict[str, Any]) -> str:
     summary = report.get("summary", {})
     esc = html.escape
     rows = "".join(f"<tr><th>{esc(str(k))}</th><td>{esc(_fmt(v))}</td></tr>" for k, v in summary.items())
-    head_cols = ["cycle", "t_start", "trigger", "mode", "rating", "coincidence", "regret", "angle_deg",
-                 "units_planned", "units_done", "retries", "lost"]
+    head_cols = ["cycle", "t_start", "trigger", "mode", "rating", "coincidence", "regret", "plan_regret", "experiment",
+                 "angle_deg", "units_planned", "units_done", "retries", "lost"]
     cycle_rows = "".join(
         "<tr>" + "".join(f"<td>{esc(_fmt(c.get(k)))}</td>" for k in head_cols) + "</tr>"
         for c in report.get("cycles", [])
