@@ -3,9 +3,10 @@
 ``GroundLink`` is the whole station-side API: transports from a URL, telemetry per vehicle, an event stream,
 mission upload/download/clear, commands, signing and tlog recording, with all its time and timers on one
 ``Clock`` (``link.clock``). The mission-transfer protocol lives in ``link.mission_transfer`` as state machines
-with no I/O; ``link.codec`` wraps pymavlink's generated dialect; ``link.streams`` asks the vehicles that send
-telemetry only on request (ArduPilot) for what the station reads, again whenever one comes back. Everything link
-raises on purpose is a ``LinkError`` (the tree is drawn in ``link.errors``).
+with no I/O; ``link.codec`` wraps pymavlink's generated dialect (decoding with a frame loop of its own, on the
+per-message tables of ``link.frames``); ``link.streams`` asks the vehicles that send telemetry only on request
+(ArduPilot) for what the station reads, again whenever one comes back. Everything link raises on purpose is a
+``LinkError`` (the tree is drawn in ``link.errors``).
 """
 
 from link.clock import Clock, FakeClock, MonotonicClock, Timer
