@@ -105,8 +105,9 @@ class Question:
 
     ``kind`` ``"rating"``: "would plan ``plans[0]`` be good here?" (answered good / bad / skip / lost);
     ``"comparison"``: "which of ``plans[0]`` and ``plans[1]`` is better here?" (first / second / skip / lost).
-    ``cycle`` the cycle it was asked in, ``t`` station-clock s; ``expected_regret`` of a rating question's plan
-    under the posterior (why it was not flown), None if not estimated.
+    ``cycle`` the cycle it was asked in, ``t`` station-clock s; ``expected_regret``: for a rating question, a
+    lower bound of its plan's expected regret under the posterior, above the experiment budget (why it was not
+    flown), None if not estimated.
     """
 
     kind: str
@@ -253,9 +254,13 @@ class DecisionCore:
             return whole_plan(value, supply, demand)
         return np.asarray(solve_transport(value, supply, demand).flows, dtype=np.int64)
 
-    def expected_regret(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike) -> float:
+    def expected_regret(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike,
+                        above: float | None = None) -> float:
         """E_c[(L_c(X*_c) − L_c(X)) / |L_c(X*_c)|] for plan X (m, n) on {a, b}, over ``regret_samples`` draws of
-        the learner's posterior (X*_c: the best plan under draw c; a draw with L_c(X*_c) = 0 counts 0)."""
+        the learner's posterior (X*_c: the best plan under draw c; a draw with L_c(X*_c) = 0 counts 0).
+
+        With ``above``, the draws stop as soon as the mean must exceed it (every term is ≥ 0): the result is then
+        a lower bound, and > ``above`` — the same verdict at a fraction of the solves for a plan far off."""
         x = np.asarray(plan, dtype=np.float64)
         sample = getattr(self.learner, "sample_matrices", None)  # TODO(lead): every estimator has it, then drop
         draws = (np.asarray(sample(self.regret_samples), dtype=np.float64) if sample is not None
@@ -265,6 +270,8 @@ class DecisionCore:
             best = float((c * self.best_plan(c, supply, demand)).sum())
             if best != 0.0:
                 total += max(0.0, best - float((c * x).sum())) / abs(best)
+            if above is not None and total > above * len(draws):
+                break
         return total / len(draws)
 
     def decide(
@@ -289,7 +296,7 @@ class DecisionCore:
             if self.experiment_budget is None:
                 flows, shown_a, shown_b, choice = plan, exp_a, exp_b, index
             else:
-                regret = self.expected_regret(a, b, plan)
+                regret = self.expected_regret(a, b, plan, above=self.experiment_budget)
                 if regret <= self.experiment_budget:
                     flows, shown_a, shown_b, choice = plan, exp_a, exp_b, index
                 else:

@@ -224,7 +224,7 @@ def render_question(question: Question, class_names: Sequence[str] = (), sysids:
         body = _plan_table("plan (not flown)", np.asarray(question.plans[0]), names, ids)
     lines = [head, body]
     if question.expected_regret is not None:
-        lines.append(f"[dim]not flown: its expected regret under the current estimate is "
+        lines.append(f"[dim]not flown: its expected regret under the current estimate is at least "
                      f"{100 * question.expected_regret:.1f} %[/dim]")
     return Group(*lines)
 
