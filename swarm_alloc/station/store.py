@@ -11,6 +11,8 @@ What is kept (one database file, any number of sessions):
                        {a, b} and plan X it was given on, the effect L(X) shown, who rated
     estimator_states   the estimator's ``state()`` (JSON) after each rating, and the one a session starts from
     events             anything else worth a line: vehicle found/lost, triggers, upload failures, …
+    models             game matrices C (m, n) sessions learned, per operator and mission: the presets a later
+                       session may start from or switch back to (:mod:`~swarm_alloc.station.stored_models`)
 
 Durability contract: :meth:`Store.record_rating` writes the rating *and* the estimator state after it in one
 transaction and returns only after that transaction has committed (``synchronous=FULL``: the WAL is synced to
@@ -53,10 +55,18 @@ from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import StoreError as StoreError  # defined in errors; still importable from here
 from swarm_alloc.station.jsonable import jsonable
+from swarm_alloc.station.stored_models import (
+    SCHEMA_V2,
+    ModelRecord,
+    check_listing,
+    check_model,
+    model_from_row,
+    newest_per_lineage,
+)
 from swarm_alloc.station.wal_check import check_wal
 
 #: the schema version written into ``PRAGMA user_version``
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 #: answers a rating may carry; ``lost`` = the operator's answer never arrived (feedback channel lost it)
 Answer = Literal["good", "bad", "skip", "lost"]
@@ -135,7 +145,7 @@ CREATE INDEX events_by_session ON events(session_id, t);
 """
 
 #: migrations: version reached → the SQL that gets there from the version before it
-_MIGRATIONS: dict[int, str] = {1: _SCHEMA_V1}
+_MIGRATIONS: dict[int, str] = {1: _SCHEMA_V1, 2: SCHEMA_V2}
 
 
 @dataclass(frozen=True)
@@ -494,6 +504,74 @@ class Store:
             raise StoreError(self.path, f"the latest estimator state is damaged (a JSON {type(state).__name__}, "
                                         "expected an object): start from a backup or a new file")
         return str(row["estimator"]), state
+
+    # -- models: presets for later sessions ----------------------------------------------------------------
+
+    def save_model(
+        self, session_id: int, *, operator: str, matrix: ArrayLike, answers: int, t: float,
+        label: str | None = None, final: bool = False,
+    ) -> int:
+        """Keep the matrix C (m, n) session ``session_id`` learned for ``operator`` (on the session's mission) from
+        ``answers`` answers, at station-clock ``t`` s; ``final``: the session's last estimate, else a periodic
+        one; ``label`` defaults to "operator · mission · session N · K answers". One committed transaction,
+        checkpointed like a rating; returns the model id. Bad input: one StoreError naming the field."""
+        if isinstance(session_id, bool) or not isinstance(session_id, int):
+            raise StoreError(self.path, f"model.session_id: expected a session id, got {session_id!r}")
+        if not isinstance(final, bool):
+            raise StoreError(self.path, f"model.final: expected True or False, got {final!r}")
+        record = self.session(session_id)
+        try:
+            rows, text = check_model(record, operator=operator, matrix=matrix, answers=answers, t=t, label=label)
+        except ValueError as error:
+            raise StoreError(self.path, str(error)) from None
+        with self._transaction():
+            cursor = self._db.execute(
+                "INSERT INTO models (session_id, operator, mission, m, n, matrix_json, answers, t, created, label,"
+                " final) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (session_id, operator, record.mission, record.m, record.n, _dumps(rows), int(answers), float(t),
+                 time.time(), text, int(final)),
+            )
+            model_id = int(cursor.lastrowid or 0)
+        self.checkpoint()
+        return model_id
+
+    def models(
+        self, operator: str, mission: str, *, shape: tuple[int, int] | None = None, limit: int = 20,
+        every: bool = False,
+    ) -> list[ModelRecord]:
+        """The models kept for ``operator`` on ``mission`` (of ``shape`` (m, n) if given), most recent first, at
+        most ``limit`` (1 … 1000). By default one per lineage of sessions: each session's newest model (its final
+        one once it ended), a session left out when a later session that resumed it has one; ``every``: all."""
+        try:
+            check_listing(operator, mission, limit, shape)
+        except ValueError as error:
+            raise StoreError(self.path, str(error)) from None
+        where = "operator = ? AND mission = ?"
+        args: list[object] = [operator, mission]
+        if shape is not None:
+            where, args = where + " AND m = ? AND n = ?", [*args, shape[0], shape[1]]
+        if every:
+            ids = [int(r["id"]) for r in self._db.execute(
+                f"SELECT id FROM models WHERE {where} ORDER BY id DESC LIMIT ?", (*args, limit))]
+        else:
+            newest = [(int(r["id"]), int(r["session_id"])) for r in self._db.execute(
+                f"SELECT MAX(id) AS id, session_id FROM models WHERE {where} GROUP BY session_id ORDER BY id DESC",
+                tuple(args))]
+            sessions = self._db.execute("SELECT id, resumed_from FROM sessions")
+            parents = {int(r["id"]): r["resumed_from"] for r in sessions}
+            ids = newest_per_lineage(newest, parents)[:limit]
+        return [self.model(model_id) for model_id in ids]
+
+    def model(self, model_id: int) -> ModelRecord:
+        """One kept model (StoreError if there is none, or if its matrix is damaged)."""
+        row = self._db.execute("SELECT * FROM models WHERE id = ?", (model_id,)).fetchone()
+        if row is None:
+            raise StoreError(self.path, f"no model {model_id}")
+        try:
+            return model_from_row(row)
+        except (TypeError, ValueError) as error:  # bytes damaged inside a page: quick_check sees pages only
+            raise StoreError(self.path, f"model {model_id} is damaged ({error}): save it again, or use a backup"
+                             ) from None
 
     # -- reading back --------------------------------------------------------------------------------------
 
