@@ -24,7 +24,7 @@ from fastcrc import crc16
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from link.errors import InvalidSetting
-from link.frames import Decoder, decoders
+from link.frames import Decoder, decoders, encoders
 
 __all__ = ["CodecStats", "MavCodec", "Message", "mavlink", "signing_timestamp"]
 
@@ -57,6 +57,9 @@ _crc16: Callable[[bytes, int], int] = crc16.mcrf4xx
 #: MAVLink 2 signing specification's rule for a stream not seen before (e.g. by a link that just restarted)
 NEW_STREAM_WINDOW = 60 * 100_000
 _SIGN_TIMESTAMP = struct.Struct("<IH")
+#: a packet's CRC (little-endian); the signature block's link id and timestamp (the first 7 of these 9 bytes)
+_CRC = struct.Struct("<H")
+_SIGN_BLOCK = struct.Struct("<BQ")
 
 
 def signing_timestamp(unix_time_s: float) -> int:
@@ -153,9 +156,27 @@ class MavCodec:
             self._mav.signing.timestamp = max(self._mav.signing.timestamp, signing_timestamp(self._wall_time()))
 
     def encode(self, message: Message) -> bytes:
-        """The wire bytes of ``message`` from our identity (next sequence number, signed if signing)."""
+        """The wire bytes of ``message`` from our identity (next sequence number, signed if signing).
+
+        The bytes pymavlink's ``pack`` makes; a message of scalar fields only (most of what the link sends) is
+        framed here (``link.frames.encoders``) without pymavlink's per-packet objects, and is left unchanged.
+        """
         mav = self._mav
-        data: bytes = message.pack(mav)
+        encoder = _ENCODERS.get(type(message))
+        if encoder is None:
+            data: bytes = message.pack(mav)
+        else:
+            payload = encoder.payload(message).rstrip(b"\x00") or b"\x00"  # MAVLink 2 trims trailing zeros
+            signing = mav.signing
+            msg_id = encoder.msg_id
+            head = _HEADER_V2.pack(_MAGIC_V2, len(payload), _SIGNED if signing.sign_outgoing else 0, 0, mav.seq,
+                                   mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)
+            data = head + payload
+            data += _CRC.pack(_crc16(data[1:] + encoder.extra, 0xFFFF))
+            if signing.sign_outgoing:  # link id, timestamp (6 bytes), first 6 bytes of sha256(key + all before)
+                data += _SIGN_BLOCK.pack(signing.link_id, signing.timestamp)[:7]
+                data += hashlib.sha256(signing.secret_key + data).digest()[:6]
+                signing.timestamp += 1
         mav.seq = (mav.seq + 1) & 0xFF
         self._packets_out += 1
         return data
@@ -308,6 +329,7 @@ class MavCodec:
 
 #: every message id's decoding table, built once (it depends on the dialect only)
 _DECODERS = decoders(mavlink.mavlink_map)
+_ENCODERS = encoders(mavlink.mavlink_map)
 
 _EXTENSION_U32 = struct.Struct("<I")
 _HEADER_LEN = mavlink.HEADER_LEN_V2

@@ -179,3 +179,34 @@ def test_what_the_decoder_drops_is_counted_as_pymavlink_would() -> None:
         assert [_state(m) for m in ours] == [_state(m) for m in theirs], bytes(data)
         assert (stats.bad_packets, stats.bad_bytes, stats.unknown_packets, stats.bytes_in) == counts, bytes(data)
         assert stats.bytes_in + stats.bad_bytes == len(data)
+
+
+def test_what_the_codec_frames_itself_is_byte_for_byte_what_pymavlink_packs() -> None:
+    """Every message class the codec frames without pymavlink's ``pack`` (scalar fields only), with random field
+    values, from a few identities, signed and not: the same bytes as pymavlink's ``pack``, the message left as
+    it was; the sequence numbers and the signing clock go on alike."""
+    from link.codec import _ENCODERS
+
+    rng = np.random.default_rng(17)
+    key = bytes(range(1, 33))
+    reader = MavCodec()
+    framed = set(_ENCODERS)
+    assert {mavlink.MAVLink_mission_item_int_message, mavlink.MAVLink_mission_count_message,
+            mavlink.MAVLink_heartbeat_message, mavlink.MAVLink_command_long_message} <= framed
+    assert mavlink.MAVLink_statustext_message not in framed and mavlink.MAVLink_battery_status_message not in framed
+    for sysid, compid, sign_key in ((255, 190, None), (250, 0, key), (1, 1, key)):
+        ours = MavCodec(sysid, compid, sign_key=sign_key, link_id=3, wall_time=lambda: 1.7e9)
+        theirs = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        if sign_key is not None:
+            theirs.signing.secret_key, theirs.signing.sign_outgoing = sign_key, True
+            theirs.signing.link_id, theirs.signing.timestamp = 3, ours._mav.signing.timestamp
+        for msg_id, cls in sorted(mavlink.mavlink_map.items()):
+            if cls not in framed:
+                continue
+            for length in (0, cls.unpacker.size // 2, cls.unpacker.size):
+                message = reader.decode_datagram(_frame(msg_id, rng.bytes(length)))[0]
+                before = _state(message)
+                data = ours.encode(message)
+                assert _state(message) == before, cls.msgname
+                assert data == message.pack(theirs), (cls.msgname, length, sysid)
+                theirs.seq = (theirs.seq + 1) % 256
