@@ -112,13 +112,20 @@ def plan_normals(plan: ArrayLike) -> Floats:
     One normal per zero cell of the full plan: x_11 = 0 → all entries −1/√d (constraint 10); x_i1 = 0 → row i − 1
     all +1/√(n − 1) (11); x_1j = 0 → column j − 1 all +1/√(m − 1) (12); x_ij = 0 (i, j ≥ 2) → −1 at (i − 1, j − 1).
     Rows are in row-major order of the zero cells.
+
+    The cells of a zero row or column (no supply, or no capacity: an idle drone, an empty class) are left out:
+    there every cell is zero whatever the values, their constraints hold with both signs (the feasible set is flat
+    along them) and their normals span directions the plan says nothing about — summed, they would pull the
+    seed's estimate and the cone fit's reference towards negative values in that row or column.
     """
     x = np.asarray(plan)
     m, n = x.shape
+    live_row = (x != 0).any(axis=1)
+    live_col = (x != 0).any(axis=0)
     normals: list[Floats] = []
     for i in range(m):
         for j in range(n):
-            if x[i, j] != 0:
+            if x[i, j] != 0 or not live_row[i] or not live_col[j]:
                 continue
             v = np.zeros((m - 1, n - 1))
             if i == 0 and j == 0:

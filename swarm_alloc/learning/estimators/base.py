@@ -40,6 +40,11 @@ class Estimator(Protocol):
         """The current estimate as a unit reduced vector, ((m − 1)(n − 1),)."""
         ...
 
+    def sample_matrices(self, count: int) -> Floats:
+        """(count, m, n) draws of C from the posterior (an estimator without one repeats its estimate);
+        deterministic from the estimator's own rng, which is part of its state."""
+        ...
+
     def choose(self, candidates: Sequence[Situation]) -> tuple[int, Ints]:
         """Experiment mode: which candidate situation to show, and an (m, n) plan feasible for it to show."""
         ...

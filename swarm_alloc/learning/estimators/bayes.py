@@ -325,21 +325,54 @@ class BayesEstimator:
         return mean / norm
 
     def direction(self) -> Floats:
-        """The point estimate (unit length): the posterior mean, or the cone fit if that explains the ratings better.
+        """The point estimate (unit length): of the posterior mean, the cone fit (:meth:`_guide`) and the prior's
+        own direction, the one of highest posterior density.
 
-        Both are scored by the forgetting-weighted share of remembered ratings they explain (acceptable ⇔ good);
-        in high dimension the particles cannot find the narrow intersection of the good plans' cones from a few
-        ratings, and the cone fit (:meth:`_guide`) wins; with bad ratings to learn from, the posterior mean does.
+        Each candidate c is scored by log P(ratings | c) + log π(c): the forgetting-weighted likelihood of every
+        remembered answer (error rates and tolerance marginalized, as for the particles) plus the prior's log
+        density. The prior's direction is always a candidate, so the estimate that plans explains the history
+        at least as well as the prior does (its likelihood is at least the prior's: the prior density is highest
+        there). In high dimension the particles cannot find the narrow intersection of the good plans' cones
+        from a few ratings, and the cone fit wins — but only once it explains enough more to pay for its
+        distance from the prior (a fit to one or two cones is far from everything and used to flip the
+        estimate after a single good rating).
         """
+        candidates = self._point_candidates()
+        if len(candidates) == 1:
+            return candidates[0]
+        scores = self.log_posterior(np.stack(candidates))
+        return candidates[int(np.argmax(scores))]
+
+    def _point_candidates(self) -> list[Floats]:
+        """The posterior mean, then the cone fit and the prior's direction when there are (and ratings)."""
         mean = self.posterior_mean()
+        if self.observations == 0 or self._history_stack() is None:
+            return [mean]
+        out = [mean]
         guide = self._guide()
-        stack = self._history_stack()
-        if guide is None or stack is None:
-            return mean
-        ok = stack.optimal(np.stack([mean, guide]))  # (S, 2)
-        weight = self._lambda ** (self.observations - 1 - np.array(self._times, dtype=np.float64))
-        explained = weight @ (ok == np.array(self._good)[:, None])
-        return guide if explained[1] > explained[0] else mean
+        if guide is not None:
+            out.append(guide)
+        if self._prior.mean is not None:
+            out.append(self._prior.mean)
+        return out
+
+    def log_posterior(self, directions: ArrayLike) -> Floats:
+        """log P(remembered answers | c) + log π(c), up to one constant, for unit directions (K, d) → (K,)."""
+        c = np.atleast_2d(np.asarray(directions, dtype=np.float64))
+        out: Floats = self._log_ml(self._history_counts(c)) + self._prior.log_density(c)
+        return out
+
+    def sample_matrices(self, count: int) -> Floats:
+        """``count`` draws of C from the posterior, (count, m, n): particles drawn by weight (from the estimator's own
+        rng), each as a matrix like :meth:`matrix` (the prior's first row, column and units)."""
+        if count < 0:
+            raise InvalidProblemError(f"count: expected a non-negative number of samples, got {count!r}")
+        w = self._weights()
+        picks = self._rng.choice(w.size, size=int(count), p=w)
+        out = np.zeros((int(count), self.m, self.n))
+        for k, i in enumerate(picks):
+            out[k] = matrix_from_reduced(self._particles[i], self.m, self.n, self._base)
+        return out
 
     def matrix(self) -> Floats:
         """A representative of :meth:`direction` (the prior's first row, column and units when there is one)."""
@@ -426,8 +459,8 @@ class BayesEstimator:
         """The centre of the guided proposals: a direction inside (nearly) all cones of the recent good plans.
 
         The soft-margin LP of :mod:`~swarm_alloc.learning.estimators.cone_fit` over the last :data:`GUIDE_PLANS` good
-        plans, scaled along eq. (14)'s direction of them; eq. (14)'s direction itself if the LP fails; None
-        without any good plan.
+        plans — with a prior, the prior direction's projection onto their cones; without, scaled along eq. (14)'s
+        direction of them — ; eq. (14)'s direction itself if the LP fails; None without any good plan.
         """
         good_times = [t for t, good in zip(self._times, self._good, strict=True) if good][-GUIDE_PLANS:]
         key = (len(good_times), good_times[0] if good_times else -1, good_times[-1] if good_times else -1)
@@ -440,10 +473,17 @@ class BayesEstimator:
             norm = float(np.linalg.norm(total))
             if norm > 0.0:
                 reference = total / norm
-                fitted = fit_cones(goods, reference)
+                fitted = fit_cones(goods, reference, self._prior.mean)
                 guide = reference if fitted is None else fitted
         self._guide_cache = (key, guide)
         return guide
+
+    def _certificate(self, x: Ints) -> PlanCertificate:
+        key = x.tobytes()
+        found = self._certificates.get(key)
+        if found is None:
+            found = self._certificates[key] = PlanCertificate.of(x)
+        return found
 
     def _forget_faded(self) -> None:
         """Drop remembered ratings whose weight has faded below 10⁻³ (their counts are negligible)."""

@@ -9,6 +9,14 @@ entries in [−1, 1], scaled by g·c̃ = 1 for a reference direction g (eq. 14's
 
 finds a direction in as many cones as it can, as deep inside as it can.  The Bayesian learner uses it to centre
 its guided proposals: in high dimension the intersection of the cones is far too small to be found by chance.
+
+With an ``anchor`` a (a unit direction: the prior's), the fit is the anchor's projection onto the cones instead:
+scaled by a·c̃ = 1, with a fixed small margin ANCHOR_MARGIN/√d and
+
+    minimize Σ_t ξ_t + ANCHOR_WEIGHT · ||c̃ − a||₁,
+
+the direction inside (nearly) all cones that is closest to the anchor.  Deep inside one or two wide cones is far
+from everything else; the projection moves the prior only as far as the good plans demand.
 """
 
 from __future__ import annotations
@@ -24,19 +32,37 @@ Floats = NDArray[np.float64]
 
 #: the weight of the common margin μ against the slacks in the objective
 MARGIN_WEIGHT = 0.5
+#: with an anchor: the weight of the L1 distance to it against the slacks
+ANCHOR_WEIGHT = 0.05
+#: with an anchor: the margin every cone constraint keeps, times 1/√d
+ANCHOR_MARGIN = 0.02
 
 
-def fit_cones(plans: Sequence[NDArray[np.int64]], reference: Floats) -> Floats | None:
-    """A unit reduced direction in (nearly) all the plans' cones, or None if the LP fails."""
+def fit_cones(
+    plans: Sequence[NDArray[np.int64]],
+    reference: Floats,
+    anchor: Floats | None = None,
+    cuts: Floats | None = None,
+) -> Floats | None:
+    """A unit reduced direction in (nearly) all the plans' cones (the anchor's projection onto them when an anchor
+    is given), or None if the LP fails.
+
+    ``cuts`` (k, d): half-spaces g·c̃ ≥ margin the direction should keep too (each with a slack of its own, weight
+    1): a bad-rated plan's cone is left by making one of its reduced costs positive (:func:`exclusion_cut`).
+    """
     if not plans:
         return None
     m, n = plans[0].shape
     d = (m - 1) * (n - 1)
-    T = len(plans)
-    # variables: c̃ (d) | per plan: u (m), v (n) | ξ (T) | μ
+    k_cuts = 0 if cuts is None else int(np.asarray(cuts).shape[0])
+    P = len(plans)
+    T = P + k_cuts
+    if anchor is not None:
+        reference = np.asarray(anchor, dtype=np.float64) / float(np.linalg.norm(anchor))
+    # variables: c̃ (d) | per plan: u (m), v (n) | ξ (T) | μ | with an anchor: the L1 distance's parts (d)
     per = m + n
-    n_var = d + T * per + T + 1
-    mu = n_var - 1
+    n_var = d + P * per + T + 1 + (d if anchor is not None else 0)
+    mu = d + P * per + T
     rows_eq: list[int] = []
     cols_eq: list[int] = []
     vals_eq: list[float] = []
@@ -63,13 +89,32 @@ def fit_cones(plans: Sequence[NDArray[np.int64]], reference: Floats) -> Floats |
                 else:
                     # −u_i − v_j + c_ij + μ − ξ_t ≤ 0
                     rows_ub += [r_ub, r_ub, r_ub, r_ub]
-                    cols_ub += [base + i, base + m + j, mu, d + T * per + t]
+                    cols_ub += [base + i, base + m + j, mu, d + P * per + t]
                     vals_ub += [-1.0, -1.0, 1.0, -1.0]
                     if cell >= 0:
                         rows_ub.append(r_ub)
                         cols_ub.append(cell)
                         vals_ub.append(1.0)
                     r_ub += 1
+    b_ub_list = [0.0] * r_ub
+    if cuts is not None:
+        margin_cut = ANCHOR_MARGIN / float(np.sqrt(d))
+        for k, g in enumerate(np.asarray(cuts, dtype=np.float64)):
+            # −g·c̃ − ξ ≤ −margin
+            nz = np.flatnonzero(g)
+            rows_ub += [r_ub] * (nz.size + 1)
+            cols_ub += [int(c) for c in nz] + [d + P * per + P + k]
+            vals_ub += [-float(g[c]) for c in nz] + [-1.0]
+            b_ub_list.append(-margin_cut)
+            r_ub += 1
+    if anchor is not None:
+        # |c̃_k − a_k| ≤ δ_k:  c̃_k − δ_k ≤ a_k,  −c̃_k − δ_k ≤ −a_k
+        for k in range(d):
+            rows_ub += [r_ub, r_ub, r_ub + 1, r_ub + 1]
+            cols_ub += [k, mu + 1 + k, k, mu + 1 + k]
+            vals_ub += [1.0, -1.0, -1.0, -1.0]
+            b_ub_list += [float(reference[k]), -float(reference[k])]
+            r_ub += 2
     # g · c̃ = 1
     rows_eq += [r_eq] * d
     cols_eq += list(range(d))
@@ -80,13 +125,24 @@ def fit_cones(plans: Sequence[NDArray[np.int64]], reference: Floats) -> Floats |
     b_eq[-1] = 1.0
     a_ub = coo_matrix((vals_ub, (rows_ub, cols_ub)), shape=(max(r_ub, 1), n_var)).tocsr()
     b_ub = np.zeros(max(r_ub, 1))
+    b_ub[: len(b_ub_list)] = b_ub_list
     cost = np.zeros(n_var)
-    cost[d + T * per : d + T * per + T] = 1.0
-    cost[mu] = -MARGIN_WEIGHT
-    bounds = [(-1.0, 1.0)] * d + [(None, None)] * (T * per) + [(0.0, None)] * T + [(0.0, 1.0)]
+    cost[d + P * per : d + P * per + T] = 1.0
+    if anchor is None:
+        cost[mu] = -MARGIN_WEIGHT
+        margin_bounds = (0.0, 1.0)
+    else:
+        # the margin is fixed; the distance to the anchor is what the fit pays for
+        cost[mu + 1 :] = ANCHOR_WEIGHT
+        margin = ANCHOR_MARGIN / float(np.sqrt(d))
+        margin_bounds = (margin, margin)
+    bounds = [(-1.0, 1.0)] * d + [(None, None)] * (P * per) + [(0.0, None)] * T + [margin_bounds]
+    if anchor is not None:
+        bounds += [(0.0, None)] * d
     result = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs")
     if result.status != 0 or result.x is None:
         return None
     c = np.asarray(result.x[:d], dtype=np.float64)
     norm = float(np.linalg.norm(c))
     return c / norm if norm > 0.0 else None
+

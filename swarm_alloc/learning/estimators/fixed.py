@@ -41,6 +41,12 @@ class FixedEstimator:
     def matrix(self) -> Floats:
         return self._matrix.copy()
 
+    def sample_matrices(self, count: int) -> Floats:
+        """The kept matrix repeated ``count`` times, (count, m, n)."""
+        if count < 0:
+            raise InvalidProblemError(f"count: expected a non-negative number of samples, got {count!r}")
+        return np.repeat(self._matrix[None], int(count), axis=0)
+
     def direction(self) -> Floats:
         return np.zeros((self.m - 1) * (self.n - 1), dtype=np.float64)
 

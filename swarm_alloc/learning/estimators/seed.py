@@ -119,6 +119,12 @@ class SeedEstimator:
             return np.full(self.d, 1.0 / np.sqrt(self.d))
         return self._sum / norm
 
+    def sample_matrices(self, count: int) -> Floats:
+        """The estimate :meth:`matrix` repeated ``count`` times, (count, m, n): eq. (14) has no posterior."""
+        if count < 0:
+            raise InvalidProblemError(f"count: expected a non-negative number of samples, got {count!r}")
+        return np.repeat(self.matrix()[None], int(count), axis=0)
+
     def matrix(self) -> Floats:
         """A representative of ĉ: the prior's first row and column and units when there is a prior."""
         return matrix_from_reduced(self.direction(), self.m, self.n, self._base)
