@@ -73,14 +73,17 @@ class FaultyLink:
         return self.due(now)
 
     def submit_in_order(self, packet: Any, now: float) -> list[Any]:
-        """Pass a packet that must not be lost (simulation control): no loss or duplicate, and released no earlier
-        than any packet already held, so it never overtakes what was sent before it."""
+        """Pass a packet that must not be lost (simulation control): no loss or duplicate, and it never overtakes
+        what was sent before it — every packet still held goes first, in release order, at once.
+
+        (Holding the control packet until the last of them was due instead costs a lockstep fleet one delay of
+        wall time per step — 20–40 ms at ``delay_ms`` 20 with reordering — and changes nothing the receiver
+        sees: the same packets in the same order, since no virtual time passes in between.)"""
         if not self._queue:
             return [packet]
-        self._order += 1
-        release = max(item[0] for item in self._queue)
-        heapq.heappush(self._queue, (release, self._order, packet))
-        return self.due(now)
+        held = [heapq.heappop(self._queue)[2] for _ in range(len(self._queue))]
+        held.append(packet)
+        return held
 
     def due(self, now: float) -> list[Any]:
         """The held packets whose release time has come, in release order."""

@@ -45,6 +45,8 @@ MAX_SLEEP_S = 0.2
 MAX_PEERS = 8
 #: receive buffer asked for each socket, bytes
 RECEIVE_BUFFER_BYTES = 1 << 20
+#: the most bytes of packets joined into one outgoing datagram (within an Ethernet MTU: 1500 − IP and UDP headers)
+MAX_DATAGRAM_BYTES = 1472
 #: wall-paced traffic of a ground station (and our answers): its own fault stream, not in the summary's counts
 PERIODIC_TYPES = frozenset({"HEARTBEAT", "TIMESYNC", "SYSTEM_TIME", "PING", "RADIO_STATUS"})
 
@@ -53,7 +55,7 @@ Address = tuple[str, int]
 
 def is_clock_control(message: Any) -> bool:
     """A lockstep advance or its ACK: simulation control, not radio traffic, so never lost, duplicated or
-    reordered; it waits only for what the link still holds (it never overtakes a delayed packet).
+    reordered; what the link still holds goes just before it (it never overtakes a delayed packet).
     Blackouts and dead vehicles still silence it."""
     kind = message.get_type()
     return kind in ("COMMAND_LONG", "COMMAND_INT", "COMMAND_ACK") and message.command == MAV_CMD_ADVANCE
@@ -222,7 +224,10 @@ class FleetRunner:
 
         ``wall_paced`` output (mission-protocol re-requests and repeats, timed by the wall clock) and answers to
         TIMESYNC draw their faults from the periodic stream, so they cannot shift the fate of the rest.
+        Each packet's fate is drawn on its own; the packets that pass, in order, leave in as few datagrams as
+        :meth:`_send_packets` can put them.
         """
+        passing: list[tuple[Endpoint, list[bytes]]] = []
         for sysid, message in outs:
             endpoint = self.by_sysid[sysid]
             encoder = self.encoders[sysid]
@@ -233,8 +238,31 @@ class FleetRunner:
             else:
                 periodic = wall_paced or message.get_type() == "TIMESYNC"
                 passed = endpoint.downlink.submit(data, now, periodic)
-            for datagram in passed:
-                self._sendto(endpoint, datagram)
+            if passed:
+                passing.append((endpoint, passed))
+        self._send_packets(passing)
+
+    def _send_packets(self, passing: list[tuple[Endpoint, list[bytes]]]) -> None:
+        """Send packets in order, consecutive ones of one endpoint joined into datagrams of at most
+        :data:`MAX_DATAGRAM_BYTES` (a real autopilot's UDP link does the same: a receiver parses a datagram
+        packet by packet). Order is kept across endpoints, so a receiver sees the packets as if sent one by one."""
+        current: Endpoint | None = None
+        chunk: list[bytes] = []
+        size = 0
+        for endpoint, packets in passing:
+            if endpoint is not current:
+                if current is not None and chunk:
+                    self._sendto(current, b"".join(chunk))
+                    chunk, size = [], 0
+                current = endpoint
+            for packet in packets:
+                if chunk and size + len(packet) > MAX_DATAGRAM_BYTES:
+                    self._sendto(endpoint, b"".join(chunk))
+                    chunk, size = [], 0
+                chunk.append(packet)
+                size += len(packet)
+        if current is not None and chunk:
+            self._sendto(current, chunk[0] if len(chunk) == 1 else b"".join(chunk))
 
     def _sendto(self, endpoint: Endpoint, datagram: bytes) -> None:
         for peer in endpoint.peers:
@@ -356,8 +384,7 @@ class FleetRunner:
                 self.send(fleet.poll(now), now, wall_paced=True)
             for endpoint in self.endpoints:  # held (delayed, reordered) packets whose time has come
                 if (d := endpoint.downlink.deadline()) is not None and d <= now:
-                    for datagram in endpoint.downlink.due(now):
-                        self._sendto(endpoint, datagram)
+                    self._send_packets([(endpoint, endpoint.downlink.due(now))])
                 if (d := endpoint.uplink.deadline()) is not None and d <= now:
                     for message in endpoint.uplink.due(now):
                         self._dispatch(endpoint, message, now)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import os
+import socket
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -12,11 +13,11 @@ from typing import Any
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from sitl_mock.fleet import MAV_CMD_ADVANCE, FleetOptions
+from sitl_mock.fleet import MAV_CMD_ADVANCE, Fleet, FleetOptions
 from sitl_mock.geo import offset
 from sitl_mock.link_faults import FaultyLink
 from sitl_mock.mavext import extension_u32
-from sitl_mock.runner import RunConfig
+from sitl_mock.runner import MAX_DATAGRAM_BYTES, RunConfig
 from sitl_mock.scenario import (
     Blackout,
     Faults,
@@ -312,3 +313,41 @@ def test_reposition_flies_to_the_point_and_holds(fleet_factory: Callable[..., An
     assert abs(last.lat - round(lat * 1e7)) <= 38 and abs(last.lon - round(lon * 1e7)) <= 38
     assert abs(positions[0].lat - round(47.397742 * 1e7)) < 20_000  # it flew there
     assert last.relative_alt == pytest.approx(10_000, abs=500)
+
+
+def test_a_span_leaves_in_few_datagrams_of_whole_packets_in_the_order_the_fleet_made_them(
+        fleet_factory: Callable[..., Any]) -> None:
+    config = RunConfig(gcs=None, listen=None, shared_socket=True, status_s=0)
+    vehicles = default_vehicles([1, 2, 3, 4, 5, 6])
+    running = fleet_factory(scenario(vehicles=vehicles, classes=4), config=config, options=LOCKSTEP)
+    (port,) = set(running.ports.values())
+    reference = Fleet(scenario(vehicles=vehicles, classes=4), LOCKSTEP)  # the same fleet, no sockets
+    reference.start()
+    expected = [(s, m.get_type()) for s, m in reference.advance(3.0)] + [(1, "COMMAND_ACK")]
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(5.0)
+    mav, parser = M.MAVLink(None, srcSystem=255, srcComponent=190), M.MAVLink(None)
+    try:
+        sock.sendto(M.MAVLink_command_long_message(1, 1, MAV_CMD_ADVANCE, 0, 3.0, 0, 0, 0, 0, 0, 0).pack(mav),
+                    ("127.0.0.1", port))
+        got: list[Any] = []
+        sizes: list[int] = []
+        while not got or got[-1].get_type() != "COMMAND_ACK":
+            data = sock.recv(65535)
+            sizes.append(len(data))
+            got.extend(parser.parse_buffer(data) or [])
+            assert parser.buf_len() == 0  # no packet runs on into the next datagram
+    finally:
+        sock.close()
+    assert [(m.get_srcSystem(), m.get_type()) for m in got] == expected
+    assert max(sizes) <= MAX_DATAGRAM_BYTES and len(sizes) * 5 < len(got)
+
+
+def test_a_control_packet_releases_what_the_link_holds_first_in_order_without_waiting() -> None:
+    link = FaultyLink(LinkFaults(delay_ms=20.0, reorder=0.5), 3, 1, 3)
+    held = [p for i in range(20) for p in link.submit(i, now=1.0)]
+    assert held == [] and link.deadline() is not None
+    out = link.submit_in_order("ack", now=1.0)  # no wall time has passed
+    assert out[-1] == "ack" and sorted(out[:-1]) == list(range(20)) and out[:-1] != list(range(20))
+    assert link.deadline() is None and link.submit_in_order("next", now=1.0) == ["next"]
