@@ -17,6 +17,10 @@ assignments, scipy ``linear_sum_assignment``.  Each timed call includes building
 (C, a, b) and reading its flows back.  A solver is skipped at a size when its projected time for one call (from
 the size before, scaled by the growth in cells) exceeds ``--max-seconds``.
 
+- **assignment ÷ scipy (the goal)**: issue 14's figure — ``solve_transport`` (``auto``) against scipy
+  ``linear_sum_assignment`` on n×n all-ones problems, minimize and maximize, every call on arrays no call has
+  seen before (each solver its own copies), batches interleaved; the ratio of the medians beside the goal ≤ 1.1.
+
 Reported: per workload, size and solver the median time of one call over instances × repeats, and its ratio
 to the fastest peer; every exact solver's objective is checked against the best found (``WRONG`` otherwise).
 Fictitious play reports its relative gap (rigorous bound) and the raw game solution's infeasibility.
@@ -36,6 +40,10 @@ from typing import Any
 DEFAULT_SIZES = "3x4,10x10,100x100,300x300,1000x1000"
 DEFAULT_ASSIGNMENT_SIZES = "10,100,300,1000"
 DEFAULT_RESOLVE_SIZES = "10x10,100x100,300x300,1000x1000"
+DEFAULT_GOAL_SIZES = "10,100,1000"
+#: issue 14: an assignment by ``solve_transport`` takes at most this many times scipy's ``linear_sum_assignment``
+ASSIGNMENT_GOAL = 1.1
+GOAL_WORKLOAD = "assignment ÷ scipy (fresh arrays)"
 #: OR-Tools needs integer costs
 ORTOOLS_SCALE = 1e6
 
@@ -47,6 +55,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--resolve-sizes", default=DEFAULT_RESOLVE_SIZES, help="re-solve sizes (''=none; default %(default)s)"
+    )
+    parser.add_argument(
+        "--goal-sizes", default=DEFAULT_GOAL_SIZES, help="assignment-goal sizes n (''=none; default %(default)s)"
     )
     parser.add_argument("--instances", type=int, default=0, help="instances per size (default: by size)")
     parser.add_argument("--repeats", type=int, default=0, help="timed repeats per instance (default: by size)")
@@ -122,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         cold_sizes=parse_sizes(args.sizes),
         assignment_sizes=parse_sizes(args.assignment_sizes, square=True),
         resolve_sizes=parse_sizes(args.resolve_sizes),
+        goal_sizes=[n for n, _ in parse_sizes(args.goal_sizes, square=True)],
         instances=args.instances,
         repeats=args.repeats,
         resolves=args.resolves,
@@ -258,11 +270,11 @@ def scipy_linprog(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
     return flows, float((flows * value).sum())
 
 
-def scipy_assignment(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
+def scipy_assignment(value: Any, supply: Any, demand: Any, maximize: bool = True) -> tuple[Any, float]:
     import numpy as np
     from scipy.optimize import linear_sum_assignment
 
-    r, c = linear_sum_assignment(value, maximize=True)
+    r, c = linear_sum_assignment(value, maximize=maximize)
     flows = np.zeros(value.shape)
     flows[r, c] = 1.0
     return flows, float(value[r, c].sum())
@@ -522,11 +534,68 @@ def bench_resolve(
     return results
 
 
+def bench_assignment_goal(sizes: list[int], *, seed: int, budget_s: float = 0.6) -> list[Result]:
+    """Ours (``auto``) and scipy on n×n all-ones problems, each call on arrays no call has touched, for both senses.
+
+    Per size and sense: fresh instances (C ~ U[0, 10], a = b = ones) in batches of ``k`` calls (a batch lasts
+    ≈ 2 ms, at least one call), each solver its own copies made before the timing; batches alternate which
+    solver goes first, for about ``budget_s`` of timed calls per solver.  Reported per solver: the median wall
+    time of one call over the batches; ours carries ``ratio_to_fastest_peer`` = ours ÷ scipy, judged against the
+    goal, and the same ratio of CPU times (this process, all threads: steadier when the machine is shared)."""
+    import numpy as np
+
+    from swarm_alloc.tp import solve_transport
+
+    def ours_solve(value: Any, supply: Any, demand: Any, maximize: bool) -> tuple[Any, float]:
+        plan = solve_transport(value, supply, demand, maximize=maximize)
+        return plan.flows, plan.objective
+
+    results: list[Result] = []
+    for n in sizes:
+        rng = np.random.default_rng([seed, n, 1414])
+        probe = rng.uniform(0.0, 10.0, (n, n))
+        start = time.perf_counter()
+        scipy_assignment(probe, np.ones(n), np.ones(n))
+        once = time.perf_counter() - start
+        batch = max(1, min(200, int(0.002 / max(once, 1e-7))))
+        batches = max(7, min(60, int(budget_s / max(once * batch, 1e-9))))
+        for maximize in (True, False):
+            sense = "max" if maximize else "min"
+            times: dict[str, list[float]] = {"ours": [], "scipy": []}
+            cpu: dict[str, list[float]] = {"ours": [], "scipy": []}
+            correct = True
+            for k in range(batches):
+                values = [rng.uniform(0.0, 10.0, (n, n)) for _ in range(batch)]
+                inputs = {name: [(v.copy(), np.ones(n), np.ones(n)) for v in values] for name in times}
+                order = ("ours", "scipy") if k % 2 == 0 else ("scipy", "ours")
+                objectives: dict[str, list[float]] = {}
+                for name in order:
+                    solve = ours_solve if name == "ours" else scipy_assignment
+                    began, began_cpu = time.perf_counter(), time.process_time()
+                    objectives[name] = [solve(v, a, b, maximize)[1] for v, a, b in inputs[name]]
+                    cpu[name].append((time.process_time() - began_cpu) / batch)
+                    times[name].append((time.perf_counter() - began) / batch)
+                best = np.asarray(objectives["scipy"])
+                correct = correct and bool(np.allclose(objectives["ours"], best, rtol=1e-12, atol=1e-9))
+            ours_s, peer_s = statistics.median(times["ours"]), statistics.median(times["scipy"])
+            ratio = ours_s / peer_s
+            cpu_ratio = statistics.median(cpu["ours"]) / max(statistics.median(cpu["scipy"]), 1e-12)
+            verdict = "meets" if ratio <= ASSIGNMENT_GOAL else "misses"
+            size = f"{n}×{n} {sense}"
+            results.append(Result(GOAL_WORKLOAD, size, "ours: solve_transport (auto)", True, ours_s, batches * batch,
+                                  ratio, correct, f"goal ≤ {ASSIGNMENT_GOAL:g}: {verdict}",
+                                  {"cpu_time_ratio": cpu_ratio}))
+            results.append(Result(GOAL_WORKLOAD, size, "scipy linear_sum_assignment", False, peer_s, batches * batch,
+                                  1.0, True))
+    return results
+
+
 def run_benchmarks(
     *,
     cold_sizes: list[tuple[int, int]],
     assignment_sizes: list[tuple[int, int]],
     resolve_sizes: list[tuple[int, int]],
+    goal_sizes: list[int] | None = None,
     instances: int = 0,
     repeats: int = 0,
     resolves: int = 10,
@@ -561,6 +630,7 @@ def run_benchmarks(
         seed=seed,
     )
     results += bench_resolve(resolve_sizes, resolves=resolves, repeats=repeats, max_seconds=max_seconds, seed=seed)
+    results += bench_assignment_goal(goal_sizes or [], seed=seed)
     return results
 
 

@@ -153,3 +153,35 @@ class TransportPlan:
             f"maximize={self.maximize}, unserved={int(self.unserved_supply.sum())}, "
             f"unmet={int(self.unmet_demand.sum())}, flows={self.flows.tolist() if m * n <= 64 else '…'})"
         )
+
+
+_SLOTS = {name: TransportPlan.__dict__[name].__set__ for name in TransportPlan.__slots__}
+_SET_FLOWS, _SET_OBJECTIVE, _SET_METHOD = _SLOTS["flows"], _SLOTS["objective"], _SLOTS["method"]
+_SET_UNSERVED, _SET_UNMET, _SET_MAXIMIZE = _SLOTS["unserved_supply"], _SLOTS["unmet_demand"], _SLOTS["maximize"]
+_SET_GAP, _SET_ITERATIONS = _SLOTS["duality_gap"], _SLOTS["iterations"]
+_SET_POTENTIALS, _SET_SOURCE = _SLOTS["_potentials"], _SLOTS["_source"]
+
+
+def lazy_plan(
+    flows: NDArray[np.int64],
+    objective: float,
+    method: str,
+    unserved_supply: NDArray[np.int64],
+    unmet_demand: NDArray[np.int64],
+    maximize: bool,
+    potentials: Callable[[], Potentials],
+) -> TransportPlan:
+    """``TransportPlan(flows, objective, None, None, method, …, potentials=potentials)`` for the hot path of
+    small solves: the slots are set directly (half the cost of ``__init__``'s checks and ``object.__setattr__``)."""
+    plan: TransportPlan = object.__new__(TransportPlan)
+    _SET_FLOWS(plan, flows)
+    _SET_OBJECTIVE(plan, objective)
+    _SET_METHOD(plan, method)
+    _SET_UNSERVED(plan, unserved_supply)
+    _SET_UNMET(plan, unmet_demand)
+    _SET_MAXIMIZE(plan, maximize)
+    _SET_GAP(plan, 0.0)
+    _SET_ITERATIONS(plan, 0)
+    _SET_POTENTIALS(plan, None)
+    _SET_SOURCE(plan, potentials)
+    return plan

@@ -34,6 +34,8 @@ def checked_value(value: ArrayLike, name: str = "value") -> tuple[Floats, float,
         array = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as error:
         raise InvalidProblemError(f"{name}: expected a 2-D array of real numbers ({error})") from None
+    except OverflowError:
+        raise _beyond_float64(value, name, f"a number in [-{MAX_VALUE:g}, {MAX_VALUE:g}]") from None
     if array.ndim == 1 and array.size == 0:
         array = array.reshape(0, 0)  # ``[]``: the empty problem
     if array.ndim != 2:
@@ -70,6 +72,8 @@ def _amounts(amounts: ArrayLike, name: str, length: int | None) -> tuple[Floats,
         array = np.asarray(amounts, dtype=np.float64)
     except (TypeError, ValueError) as error:
         raise InvalidProblemError(f"{name}: expected a 1-D array of non-negative integers ({error})") from None
+    except OverflowError:
+        raise _beyond_float64(amounts, name, "a non-negative integer (a total of at most 2**52 units)") from None
     if array.ndim != 1:
         raise InvalidProblemError(f"{name}: expected a 1-D array, got shape {array.shape}")
     if length is not None and array.shape[0] != length:
@@ -98,6 +102,44 @@ def _amounts(amounts: ArrayLike, name: str, length: int | None) -> tuple[Floats,
     return array, total, positive, unit
 
 
+def _beyond_float64(given: object, name: str, expected: str) -> InvalidProblemError:
+    """The error for an entry too large for float64 (``np.asarray`` raised OverflowError: a Python int ≥ 2¹⁰²⁴),
+    naming its index."""
+    index = _overflowing_index(given)
+    if index is None:
+        return InvalidProblemError(f"{name}: expected {expected}, got a number beyond float64")
+    entry: object = given
+    for k in index:
+        entry = entry.tolist() if isinstance(entry, np.ndarray) else entry
+        entry = entry[k]  # type: ignore[index]
+    if isinstance(entry, int):
+        sign = "-" if entry < 0 else ""
+        got = f"an integer of about {sign}10**{round(math.log10(abs(entry)))}"
+    else:
+        got = f"{type(entry).__name__} {str(entry)[:40]}"
+    where = f"[{', '.join(map(str, index))}]" if index else ""
+    return InvalidProblemError(f"{name}{where}: expected {expected}, got {got} (beyond float64)")
+
+
+def _overflowing_index(given: object) -> tuple[int, ...] | None:
+    """The index of the first entry of a (nested) sequence whose float() overflows; () for a scalar; None if none."""
+    if isinstance(given, np.ndarray):
+        given = given.tolist()
+    if isinstance(given, list | tuple):
+        for k, item in enumerate(given):
+            inner = _overflowing_index(item)
+            if inner is not None:
+                return (k, *inner)
+        return None
+    try:
+        float(given)  # type: ignore[arg-type]
+    except OverflowError:
+        return ()
+    except (TypeError, ValueError):
+        return None
+    return None
+
+
 def _name_bad_amount(array: Floats, name: str) -> None:
     bad = ~(np.isfinite(array) & (array >= 0))
     if bad.any():
@@ -115,6 +157,8 @@ def check_dummy_value(dummy: ArrayLike, name: str, length: int) -> Floats | floa
         array = np.asarray(dummy, dtype=np.float64)
     except (TypeError, ValueError) as error:
         raise InvalidProblemError(f"{name}: expected a number or a 1-D array of numbers ({error})") from None
+    except OverflowError:
+        raise _beyond_float64(dummy, name, f"a number in [-{MAX_VALUE:g}, {MAX_VALUE:g}]") from None
     if array.ndim == 0:
         if not math.isfinite(float(array)):
             raise InvalidProblemError(f"{name}: expected a finite number, got {float(array)}")
@@ -155,6 +199,14 @@ class BalancedProblem:
     live: bool
     unit: bool = False
     total: float = 0.0
+
+    def caller_potentials(self, alpha: Floats, beta: Floats) -> tuple[Floats, Floats]:
+        """The caller's (u (m,), v (n,)) from this minimization's (alpha (m',), beta (n',)): the dummy's dropped,
+        the shift added back, and negated for a maximization."""
+        m, n = self.m, self.n
+        if self.maximize:
+            return np.subtract(-self.shift, alpha[:m]), np.negative(beta[:n])
+        return np.add(alpha[:m], self.shift), beta[:n].copy()
 
 
 def balance(

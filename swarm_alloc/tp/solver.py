@@ -68,6 +68,11 @@ def solve_transport(
     >>> plan.flows.tolist(), plan.objective
     ([[1, 1], [0, 1]], 8.0)
     """
+    if warm_start is None and (method == "auto" or method == "assignment"):
+        # the hot path of small re-solves: all ones, plain arrays (None: anything else, for the full path)
+        plan = _solve_ones()(value, supply, demand, maximize, unserved_value, unmet_value)
+        if plan is not None:
+            return plan
     if method not in METHODS:
         raise InvalidProblemError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
     if method == "fictitious-play":
@@ -81,6 +86,19 @@ def solve_transport(
         alpha_init, beta_init = _warm_potentials(problem, warm_start)
         return _solve_network_simplex(problem, alpha_init, beta_init)
     return solve_balanced(problem, method)
+
+
+_SolveOnes = Callable[[object, object, object, bool, object, object], "TransportPlan | None"]
+_solve_ones_cache: list[_SolveOnes] = []
+
+
+def _solve_ones() -> _SolveOnes:
+    """:func:`swarm_alloc.tp.assignment.solve_ones`, imported on first use (scipy.optimize is a slow import)."""
+    if not _solve_ones_cache:
+        from swarm_alloc.tp.assignment import solve_ones
+
+        _solve_ones_cache.append(solve_ones)
+    return _solve_ones_cache[0]
 
 
 def solve_balanced(problem: BalancedProblem, method: str = "auto") -> TransportPlan:
@@ -155,9 +173,7 @@ def _plan(
     def potentials() -> tuple[Floats, Floats]:
         a, b = (alpha, beta) if source is None else source()
         assert a is not None and b is not None  # one of the two is always given
-        if maximize:
-            return np.subtract(-shift, a[:m]), np.negative(b[:n])
-        return np.add(a[:m], shift), b[:n].copy()
+        return problem.caller_potentials(a, b)
 
     return TransportPlan(
         x, (-total if maximize else total) + 0.0, None, None, method, unserved, unmet, maximize, potentials=potentials

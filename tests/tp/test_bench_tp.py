@@ -54,6 +54,18 @@ def test_run_reports_every_solver_with_agreeing_objectives() -> None:
     assert warm.correct and warm.samples == 3 and "ratio_to_cold_pot" in warm.extra
 
 
+def test_the_assignment_goal_compares_ours_with_scipy_in_both_senses() -> None:
+    results = tp.run_benchmarks(cold_sizes=[], assignment_sizes=[], resolve_sizes=[], goal_sizes=[3, 5])
+    rows = [r for r in results if r.workload == tp.GOAL_WORKLOAD]
+    assert [(r.size, r.ours) for r in rows] == [
+        (f"{n}×{n} {sense}", ours) for n in (3, 5) for sense in ("max", "min") for ours in (True, False)
+    ]
+    for ours, peer in zip(rows[::2], rows[1::2], strict=True):
+        assert ours.correct and ours.median_s and peer.median_s and ours.samples >= 7
+        assert ours.ratio_to_fastest_peer == pytest.approx(ours.median_s / peer.median_s)
+        assert ours.note.startswith("goal ≤ 1.1: ") and ours.extra["cpu_time_ratio"] > 0
+
+
 def test_too_slow_solvers_are_skipped_with_a_note() -> None:
     results = tp.run_benchmarks(
         cold_sizes=[(3, 4), (30, 40)],
@@ -68,7 +80,8 @@ def test_too_slow_solvers_are_skipped_with_a_note() -> None:
 
 
 def test_command_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["bench", "tp", "--sizes", "3x4", "--assignment-sizes", "", "--resolve-sizes", "", "--instances", "1"]
+    argv = ["bench", "tp", "--sizes", "3x4", "--assignment-sizes", "", "--resolve-sizes", "", "--goal-sizes", "",
+            "--instances", "1"]
     assert cli.main([*argv, "--repeats", "1", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert {row["solver"] for row in data["results"]} >= {"ours: auto", "POT ot.emd", "OR-Tools min-cost flow"}
@@ -76,10 +89,12 @@ def test_command_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_command_prints_a_table(capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["bench", "tp", "--sizes", "", "--assignment-sizes", "3", "--resolve-sizes", "", "--instances", "1"]
+    argv = ["bench", "tp", "--sizes", "", "--assignment-sizes", "3", "--resolve-sizes", "", "--goal-sizes", "4",
+            "--instances", "1"]
     assert cli.main([*argv, "--repeats", "1"]) == 0
     out = capsys.readouterr().out
     assert "bench tp — assignment" in out and "scipy linear_sum_assignment" in out and "load average" in out
+    assert "bench tp — assignment ÷ scipy (fresh arrays)" in out and "4×4 min" in out and "goal ≤ 1.1" in out
 
 
 def test_bad_size_is_one_clear_error(capsys: pytest.CaptureFixture[str]) -> None:
