@@ -51,6 +51,7 @@ class Case:
     perception_noise: float = 0.0
     unit_loss: float = 0.0
     label: str = "grid"
+    answer: str = "rating"
     options: dict[str, Any] = field(default_factory=dict)
 
     def group(self) -> tuple[Any, ...]:
@@ -69,6 +70,7 @@ class Case:
             self.loss,
             self.perception_noise,
             self.unit_loss,
+            self.answer,
         )
 
 
@@ -81,11 +83,12 @@ def estimator_options(name: str, m: int, n: int) -> dict[str, Any]:
 
 def run_case(case: Case) -> dict[str, Any]:
     """Run one case; the learning curves (fast coincidence and angle per round) and the exact checkpoints."""
+    from swarm_alloc.errors import InvalidProblemError
     from swarm_alloc.learning.estimators import make_estimator
     from swarm_alloc.learning.protocol import noisy_prior, true_matrix
     from swarm_alloc.learning.scores import held_out_situations
     from swarm_alloc.learning.simulated_operator import Drift, SimulatedOperator
-    from swarm_alloc.planning.adaptive_loop import AdaptiveLoop
+    from swarm_alloc.planning.adaptive_loop import AdaptiveLoop, unsupported
 
     rng = np.random.default_rng([case.seed, case.m, case.n])
     true = true_matrix(rng, case.m, case.n)
@@ -101,17 +104,27 @@ def run_case(case: Case) -> dict[str, Any]:
     )
     options = {**estimator_options(case.estimator, case.m, case.n), **case.options}
     estimator = make_estimator(case.estimator, case.m, case.n, prior=prior, seed=case.seed, **options)
+    reason = unsupported(estimator, case.answer)
+    if reason is not None:
+        return {"case": asdict(case), "unsupported": reason}
     loop = AdaptiveLoop(
         estimator,
         operator,
         mode=case.mode,
+        answer=case.answer,
         held_out=held_out_situations(case.m, case.n, 1000 + case.seed),
         exact_at=[c for c in CHECKPOINTS if c <= case.rounds],
         perception_noise=case.perception_noise,
         unit_loss=case.unit_loss,
         seed=case.seed,
     )
-    records = loop.run(case.rounds)
+    try:
+        records = loop.run(case.rounds)
+    except (InvalidProblemError, NotImplementedError) as error:
+        # an estimator refusing an answer kind says so when first given one: "—" and its reason in the table
+        if case.answer == "rating":
+            raise
+        return {"case": asdict(case), "unsupported": str(error) or f"{case.estimator}: not implemented"}
     exact = {
         str(r.round): {"coincidence": r.exact.coincidence, "regret": r.exact.regret, "angle": r.exact.angle}
         for r in records
@@ -123,8 +136,31 @@ def run_case(case: Case) -> dict[str, Any]:
         "angle": [float(r.angle or 0.0) for r in records],
         "exact": exact,
         "good": sum(r.rating is True for r in records),
-        "lost": sum(r.rating is None for r in records),
+        "lost": sum(not r.answered for r in records),
     }
+
+
+_ROW_KEYS = (
+    "label",
+    "estimator",
+    "m",
+    "n",
+    "mode",
+    "answer",
+    "error",
+    "type_one",
+    "type_two",
+    "prior",
+    "drift_at",
+    "loss",
+    "perception_noise",
+    "unit_loss",
+    "rounds",
+)
+
+
+def _row_keys(case: dict[str, Any]) -> dict[str, Any]:
+    return {k: case.get(k, "rating" if k == "answer" else None) for k in _ROW_KEYS}
 
 
 def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -132,30 +168,17 @@ def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     groups: dict[tuple[Any, ...], list[dict[str, Any]]] = {}
     for res in results:
         groups.setdefault(Case(**res["case"]).group(), []).append(res)
-    rows = []
+    rows: list[dict[str, Any]] = []
     for runs in groups.values():
         case = runs[0]["case"]
+        reasons = sorted({r["unsupported"] for r in runs if "unsupported" in r})
+        if reasons:
+            rows.append({**_row_keys(case), "seeds": len(runs), "unsupported": "; ".join(reasons), "curve": [],
+                         "angle_curve": []})
+            continue
         curve = np.mean([r["coincidence"] for r in runs], axis=0)
         angle = np.mean([r["angle"] for r in runs], axis=0)
-        row: dict[str, Any] = {
-            k: case[k]
-            for k in (
-                "label",
-                "estimator",
-                "m",
-                "n",
-                "mode",
-                "error",
-                "type_one",
-                "type_two",
-                "prior",
-                "drift_at",
-                "loss",
-                "perception_noise",
-                "unit_loss",
-                "rounds",
-            )
-        }
+        row = _row_keys(case)
         row["seeds"] = len(runs)
         row["rounds_to_95"] = rounds_to(curve, 0.95)
         for c in CHECKPOINTS:
@@ -174,7 +197,9 @@ def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-PARTS = ("grid", "drift", "uncertain", "speed")
+PARTS = ("grid", "drift", "uncertain", "speed", "answers", "replays")
+#: what runs without --parts (the replays take half an hour: asked for by name)
+DEFAULT_PARTS = ("grid", "drift", "uncertain", "speed", "answers")
 
 
 def build_cases(
@@ -182,7 +207,7 @@ def build_cases(
     seeds: int | None,
     rounds: int | None = None,
     sizes: tuple[tuple[int, int], ...] | None = None,
-    parts: tuple[str, ...] = PARTS,
+    parts: tuple[str, ...] = DEFAULT_PARTS,
 ) -> list[Case]:
     """The grid, the drift case and the uncertainty cases (smaller with ``quick``)."""
     n_seeds = seeds or (4 if quick else 10)
@@ -369,7 +394,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seeds", type=int, help="seeds per configuration (default 10, quick 4)")
     parser.add_argument("--rounds", type=int, help="rounds per run (default 250, quick 100)")
     parser.add_argument("--sizes", help="comma-separated m×n sizes, e.g. 2x3,3x4 (default 2x3,3x4,5x10)")
-    parser.add_argument("--parts", default=",".join(PARTS), help=f"which parts to run (default {','.join(PARTS)})")
+    parser.add_argument(
+        "--parts",
+        default=",".join(DEFAULT_PARTS),
+        help=f"which of {','.join(PARTS)} to run (default {','.join(DEFAULT_PARTS)})",
+    )
+    parser.add_argument("--missions", help="replays: comma-separated missions (default demo,survey-10,drift)")
+    parser.add_argument("--duration", type=float, metavar="S", help="replays: fly only the first S s of each mission")
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
     parser.add_argument("--png", default="learning.png", help="where to write the learning-curve figure")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -389,7 +420,12 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidProblemError(
             f"--parts: expected a comma-separated subset of {','.join(PARTS)}, got {args.parts!r}"
         )
-    cases = build_cases(args.quick, args.seeds, args.rounds, parse_sizes(args.sizes), parts)
+    sizes = parse_sizes(args.sizes)
+    cases = build_cases(args.quick, args.seeds, args.rounds, sizes, parts)
+    if "answers" in parts:
+        from swarm_alloc.bench.learning_answers import build_answer_cases
+
+        cases += build_answer_cases(args.quick, args.seeds, args.rounds, sizes)
     # the slow cases first, so that the workers finish together
     cases.sort(key=lambda c: -(c.m * c.n * c.rounds * (3 if c.mode == "experiment" else 1)))
     results: list[dict[str, Any]] = []
@@ -404,7 +440,7 @@ def run(args: argparse.Namespace) -> int:
                 for res in pool.map(run_case, cases, chunksize=1):
                     results.append(res)
                     progress.advance(task)
-    rows = summarize(results)
+    rows = summarize(results) if results else []
     rows.sort(
         key=lambda r: (
             r["label"] != "grid",
@@ -413,6 +449,7 @@ def run(args: argparse.Namespace) -> int:
             r["error"],
             str(r["prior"]),
             r["mode"],
+            r["answer"],
             r["estimator"],
         )
     )
@@ -422,10 +459,29 @@ def run(args: argparse.Namespace) -> int:
     speed = choose_observe_seconds() if "speed" in parts else None
     if args.png:
         plot_curves(rows, args.png)
+    replays = None
+    if "replays" in parts:
+        from swarm_alloc.bench.learning_replays import run_replays_part
+
+        replays = run_replays_part(args)
     if args.json:
-        print(json.dumps({"rows": rows, "audit_3x4": audit, "speed_5x10": speed}, allow_nan=False))
+        out = {"rows": rows, "audit_3x4": audit, "speed_5x10": speed}
+        if replays is not None:
+            out["replays"] = replays
+        print(json.dumps(out, allow_nan=False))
     else:
-        print(format_table(rows))
+        protocol_rows = [r for r in rows if r["label"] != "answers"]
+        if protocol_rows:
+            print(format_table(protocol_rows))
+        if "answers" in parts:
+            from swarm_alloc.bench.learning_answers import format_answers_table
+
+            print("\nanswer kinds (experiment mode, ε 0.1, no prior; floor: DESIGN §5, one-bit answers at ε):")
+            print(format_answers_table(rows))
+        if replays is not None:
+            from swarm_alloc.bench.learning_replays import format_replays
+
+            print("\n" + format_replays(replays))
         print("\nsupervisor's audit at 3×4 (share flagged within k ratings; honest = type I/II 0.1):")
         for kind, shares in audit.items():
             print(f"  {kind:9s} " + "  ".join(f"k={k}: {100 * v:5.1f} %" for k, v in shares.items()))

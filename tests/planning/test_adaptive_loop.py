@@ -236,12 +236,48 @@ def test_lost_comparisons_are_asked_again_and_teach_nothing() -> None:
     assert any(r.repeated for r in records) and any(r.stale for r in records)
 
 
+class RatingsOnly:
+    """An estimator with the rating methods only."""
+
+    name = "ratings-only"
+    m, n = 2, 3
+
+    def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None: ...
+
+    def matrix(self) -> np.ndarray:
+        return np.ones((2, 3))
+
+    def direction(self) -> np.ndarray:
+        return np.ones(2) / np.sqrt(2)
+
+    def choose(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, np.ndarray]:
+        a, b = candidates[0]
+        return 0, solve_transport(self.matrix(), a, b).flows
+
+    def state(self) -> dict[str, Any]:
+        return {}
+
+
 def test_an_estimator_without_comparisons_is_refused_with_the_reason() -> None:
-    seed = make_estimator("seed", 2, 3)
-    reason = unsupported(seed, "comparison")
-    assert reason is not None and "choose_comparison" in reason
-    assert unsupported(HalfSpaces(2, 3), "comparison") is None and unsupported(seed, "rating") is None
+    plain = RatingsOnly()
+    reason = unsupported(plain, "comparison")
+    assert reason is not None and "ratings-only has no choose_comparison" in reason
+    assert "observe_correction" in (unsupported(plain, "correction") or "")
+    assert unsupported(HalfSpaces(2, 3), "comparison") is None and unsupported(plain, "rating") is None
     with pytest.raises(InvalidProblemError, match="cannot take comparisons"):
-        AdaptiveLoop(seed, SimulatedOperator(np.ones((2, 3))), answer="comparison")
+        AdaptiveLoop(plain, SimulatedOperator(np.ones((2, 3))), answer="comparison")  # type: ignore[arg-type]
     with pytest.raises(InvalidProblemError, match="answer"):
-        AdaptiveLoop(seed, SimulatedOperator(np.ones((2, 3))), answer="gesture")
+        AdaptiveLoop(make_estimator("seed", 2, 3), SimulatedOperator(np.ones((2, 3))), answer="gesture")
+
+
+@pytest.mark.parametrize("answer", ["comparison", "correction"])
+def test_the_real_posterior_learner_takes_comparisons_and_corrections(answer: str) -> None:
+    rng = np.random.default_rng(4)
+    true = true_matrix(rng, 3, 4)
+    loop = AdaptiveLoop(make_estimator("bayes", 3, 4, seed=4), SimulatedOperator(true, error=0.05, seed=4),
+                        answer=answer, held_out=held_out_situations(3, 4, 4, 60), exact_at=[1, 25], seed=4,
+                        candidates=10)
+    records = loop.run(25)
+    first, last = records[0].exact, records[-1].exact
+    assert first is not None and last is not None and last.regret < 0.5 * first.regret
+    assert all(r.answered for r in records)
