@@ -20,9 +20,10 @@ A correction (the operator's own plan X* instead of the shown X) enters as a goo
 
 What a preset must beat.  Two baselines, the better of them:
 
-- the *live learner*, scored *prequentially*: each answer is predicted by the estimate the plan was made with
-  (:attr:`Rating.estimate`, the one in force before the answer), so the learner is not credited for fitting
-  answers it has already seen — the score is its marginal likelihood, comparable with a fixed preset's;
+- the *live learner*, scored *prequentially*: each answer is predicted by the learner as it was when the plan
+  was made (:attr:`Rating.estimate`: its estimate, or draws of its posterior), so it is not credited for fitting
+  answers it has already seen — the score is its marginal likelihood, comparable with a fixed preset's. With
+  draws, its probability of a good answer is ε + (1 − 2ε)·(the share of draws accepting the plan);
 - the *null model* "nothing shown is acceptable" (what a random direction predicts: a plan's cone is a tiny share
   of the sphere). Without it, when every plan so far was rated bad, every preset that rejects those plans would
   "explain" the answers: bad answers say where the operator is not, not which preset they are.
@@ -41,7 +42,11 @@ earlier preference?  Both return a :class:`PresetSwitch` (shown to the operator:
 
 Switching (the recipe; this module does no I/O and builds no estimator)::
 
-    switch = bank.returned(answers, live=core.estimate(), since=last_switch)
+    bank = PresetBank([Preset.of(r) for r in store.models(operator, mission, shape=(m, n))])
+    # per good/bad answer, with the learner as it was when the plan was made (decision.estimate, or draws):
+    answers.append(Rating(decision.supply, decision.demand, decision.flows, answer == "good",
+                          estimate=decision.estimate))
+    switch = bank.check(answers, live=core.estimate(), since=last_switch)   # last_switch: None until one
     if switch is not None:
         log(switch.message)                                # shown, never silent
         fresh = <build the estimator as the session did, with prior=switch.preset.matrix>
@@ -49,7 +54,9 @@ Switching (the recipe; this module does no I/O and builds no estimator)::
         <put `fresh` in the decision core>; last_switch = len(answers)
 
 Speed: the acceptability test is a batched Floyd–Warshall on the smaller side's graph (min(m, n) nodes) for
-every (answer, model) pair at once — no TP is solved; 20 presets × 50 answers at 4 × 10 take about a millisecond.
+every (answer, model) pair at once — no TP is solved — and a bank remembers the presets' verdicts on each plan it
+has seen, so a call costs the new answers and the live learner's draws only (20 presets × 50 answers at 4 × 10:
+a few ms the first time, well under one after).
 """
 
 from __future__ import annotations
@@ -71,7 +78,7 @@ Bools = NDArray[np.bool_]
 ERROR = 0.1
 #: the default log Bayes factor (nats) a preset needs over the baselines, before the ln P for P presets
 THRESHOLD_NATS = 3.0
-#: the default number of answers :meth:`PresetBank.at_start` judges (and the fewest :meth:`PresetBank.returned` does)
+#: the default fewest answers :meth:`PresetBank.at_start` and :meth:`PresetBank.returned` judge
 FIRST_ANSWERS = 8
 #: the default number of recent answers :meth:`PresetBank.returned` judges
 WINDOW = 20
@@ -126,8 +133,10 @@ class ModelLike(Protocol):
 @dataclass(frozen=True, eq=False)
 class Rating:
     """The operator's good/bad answer about ``plan`` X (m, n) for the situation ``supply`` a (m,) / ``demand`` b
-    (n,); ``estimate`` Ĉ (m, n): the live estimate the plan was made with (None: score the live learner with
-    the ``live`` matrix given to the bank instead)."""
+    (n,); ``estimate``: the live learner as it was when the plan was made — its estimate Ĉ (m, n), or K draws of
+    its posterior (K, m, n), whose share accepting the plan is its predictive probability (an experiment's plan
+    is a near coin toss by design: a point estimate would be scored as sure and wrong half the time). None:
+    score the live learner with the ``live`` given to the bank instead. Kept as a (K, m, n) stack."""
 
     supply: Ints
     demand: Ints
@@ -322,8 +331,8 @@ class PresetBank:
     def fit(self, answers: Sequence[Observation], live: ArrayLike | None = None) -> Fit:
         """Scores of every preset, the live learner and the null model on ``answers`` (module docstring).
 
-        ``live`` (m, n): the live estimate, used for the answers that carry no ``estimate`` (an error if one
-        does not and ``live`` is None).
+        ``live`` (m, n) or draws (K, m, n): the live learner now, used for the answers that carry no
+        ``estimate`` (an error if one does not and ``live`` is None).
         """
         if self.shape is None or self._scaled is None:
             raise InvalidProblemError("presets: the bank has none to score")
@@ -339,11 +348,10 @@ class PresetBank:
             if shape != (m, n):
                 raise InvalidProblemError(f"answers[{k}]: expected plans of shape ({m}, {n}) (the presets'), "
                                           f"got {shape}")
-        live_matrix = _estimate((m, n), live)
-        live_scaled = None if live_matrix is None else self._scale(live_matrix[None])[0]
+        live_draws = _estimate((m, n), live)
         p = len(self.presets)
         agree = np.zeros(p, dtype=np.int64)
-        live_agree = 0
+        shares: list[Floats] = []  # per answer, the share of the live learner's draws that predict it
         null_ll = 0.0
         null_misfits = 0
         l1, l0 = math.log1p(-self.error), math.log(self.error)
@@ -351,24 +359,29 @@ class PresetBank:
             good = np.array([r.good for r in ratings])
             plans = self._plans(ratings)
             agree += (self._preset_acceptable(plans) == good[:, None]).sum(axis=0)
-            own = self._own(ratings, live_scaled)
-            live_agree += int((self._acceptable(own, plans) == good).sum())
+            draws, owner = self._draws(ratings, live_draws)
+            ok = self._acceptable(draws, plans[owner])
+            accepted = np.bincount(owner, weights=ok, minlength=len(ratings)) / np.bincount(owner)
+            shares.append(np.where(good, accepted, 1.0 - accepted))
             null_misfits += int(good.sum())  # the null model accepts nothing: every good answer is a misfit
             null_ll += null_misfits * l0 + (len(ratings) - null_misfits) * l1
         if comparisons:
-            gap = self._gaps(comparisons)  # (Q, m', n') preferred − other, (Q,) slack
-            agree += self._consistent(self._scaled[None], *gap).sum(axis=0)
-            live_agree += int(self._consistent(self._own(comparisons, live_scaled), *gap).sum())
+            diff, band = self._gaps(comparisons)  # (Q, m', n') preferred − other, (Q,) the band
+            agree += self._consistent(self._scaled[None], diff, band).sum(axis=0)
+            draws, owner = self._draws(comparisons, live_draws)
+            ok = self._consistent(draws, diff[owner], band[owner])
+            shares.append(np.bincount(owner, weights=ok, minlength=len(comparisons)) / np.bincount(owner))
             null_ll += len(comparisons) * math.log(0.5)  # a coin: no misfit counted
         total = len(answers)
         misfits = (total - agree).astype(np.int64)
-        live_misfits = total - live_agree
+        # the live learner's predictive probability of each answer: ε + (1 − 2ε)·(share of its draws predicting it)
+        predicted = self.error + (1.0 - 2.0 * self.error) * np.concatenate(shares)
         return Fit(
             answers=total,
             presets=agree * l1 + misfits * l0,
             preset_misfits=misfits,
-            live=live_agree * l1 + live_misfits * l0,
-            live_misfits=live_misfits,
+            live=float(np.log(predicted).sum()),
+            live_misfits=int((predicted < 0.5).sum()),
             null=null_ll,
             null_misfits=null_misfits,
         )
@@ -394,6 +407,18 @@ class PresetBank:
         if not self.presets or len(answers) - first < self.first_answers:
             return None
         return self._decide(answers, first, len(answers) - first, live, "return")
+
+    def check(
+        self, answers: Sequence[Observation], live: ArrayLike | None = None, *, since: int | None = None
+    ) -> PresetSwitch | None:
+        """The one call per answer: before any switch (``since`` None), :meth:`at_start` while there are at most
+        ``window`` answers and :meth:`returned` after; after a switch made at answer count ``since``,
+        :meth:`returned` on the answers since."""
+        if since is None:
+            if len(answers) <= self.window:
+                return self.at_start(answers, live)
+            return self.returned(answers, live)
+        return self.returned(answers, live, since=since)
 
     # -- internals ------------------------------------------------------------------------------------------
 
@@ -458,24 +483,18 @@ class PresetBank:
         out[0, 0] = plan.sum()
         return out
 
-    def _own(self, answers: Sequence[Observation], live_scaled: Floats | None) -> Floats:
-        """(R, m', n') each answer's own estimate, scaled (``live`` where an answer carries none)."""
-        rows: list[Floats] = []
-        missing: list[int] = []
+    def _draws(self, answers: Sequence[Observation], live: Floats | None) -> tuple[Floats, Ints]:
+        """(D, m', n') the live learner's draws for every answer, scaled, and (D,) the answer each belongs to:
+        an answer's own ``estimate`` (one matrix or a stack of draws), else ``live``."""
+        stacks: list[Floats] = []
         for k, a in enumerate(answers):
-            if a.estimate is not None:
-                rows.append(a.estimate)
-            elif live_scaled is None:
+            own = a.estimate if a.estimate is not None else live
+            if own is None:
                 raise InvalidProblemError(f"answers[{k}].estimate: expected the estimate its plan was made with, "
                                           "or a live= matrix")
-            else:
-                missing.append(k)
-                rows.append(np.zeros(self.shape or (0, 0)))
-        out = self._scale(np.stack(rows))
-        if missing:
-            assert live_scaled is not None
-            out[missing] = live_scaled
-        return out
+            stacks.append(own)
+        owner = np.repeat(np.arange(len(stacks)), [len(d) for d in stacks]).astype(np.int64)
+        return self._scale(np.concatenate(stacks)), owner
 
     def _preset_acceptable(self, plans: Ints) -> Bools:
         """(R, P): plan r acceptable for preset p. Remembered per plan (presets are fixed; only new plans are
@@ -504,7 +523,8 @@ class PresetBank:
         return diff, self.tolerance * units
 
     def _consistent(self, values: Floats, diff: Floats, band: Floats) -> Bools:
-        """(Q, K) or (Q,): Σ C⊙(preferred − other) ≥ −band (within rounding), values (1, K, …) or (Q, …)."""
+        """(Q, K) or (Q,): Σ C⊙(preferred − other) ≥ −band (within rounding); values (1, K, …) against every
+        comparison, or (Q, …) one per comparison."""
         if values.ndim == 4:
             gain = np.einsum("qij,kij->qk", diff, values[0])
             scale = np.abs(values[0]).reshape(values.shape[1], -1).max(axis=1)[None, :]
@@ -618,11 +638,15 @@ def _situation(shape: tuple[int, ...], supply: ArrayLike, demand: ArrayLike) -> 
 
 
 def _estimate(shape: tuple[int, ...], value: ArrayLike | None) -> Floats | None:
+    """None, or the value as a finite stack (K ≥ 1, m, n) of one matrix (m, n) or of K draws."""
     if value is None:
         return None
     c = np.array(value, dtype=np.float64)
-    if c.shape != shape or not np.all(np.isfinite(c)):
-        raise InvalidProblemError(f"estimate: expected a finite {tuple(shape)} matrix, got shape {c.shape}")
+    if c.shape == shape:
+        c = c[None]
+    if c.ndim != 3 or c.shape[1:] != shape or c.shape[0] < 1 or not np.all(np.isfinite(c)):
+        raise InvalidProblemError(f"estimate: expected a finite {tuple(shape)} matrix or a stack of K ≥ 1 of them, "
+                                  f"got shape {c.shape}")
     c.setflags(write=False)
     return c
 

@@ -224,9 +224,9 @@ def test_the_bank_is_deterministic_and_its_memo_changes_nothing() -> None:
     again = warm.fit(answers, live)
     cold = PresetBank(presets).fit(answers[::-1], live)
     np.testing.assert_array_equal(first.presets, again.presets)
-    np.testing.assert_array_equal(first.presets, cold.presets)
+    np.testing.assert_allclose(first.presets, cold.presets, rtol=1e-12)  # the same, summed in another order
     assert int(np.argmax(first.presets)) == 7
-    assert first.live == again.live == cold.live
+    assert first.live == again.live and first.live == pytest.approx(cold.live, rel=1e-12)
 
 
 def test_an_empty_bank_never_switches() -> None:
@@ -301,3 +301,35 @@ def test_bad_presets_and_answers_are_one_clear_error() -> None:
         bank.fit([blind])
     with pytest.raises(InvalidArgumentError, match="since"):
         bank.returned([blind], since=-1)
+
+
+def test_the_live_learner_is_scored_by_its_predictive_probability() -> None:
+    """With posterior draws, an answer half the draws predict costs ln ½ whatever it is: an experiment's plan
+    is a coin toss by design, not a sure prediction gone wrong."""
+    rng = np.random.default_rng(51)
+    c = true_matrix(rng, M, N)
+    a, b = situation(rng, M, N)
+    plan = solve_transport(c, a, b).flows
+    other = true_matrix(rng, M, N)
+    assert not acceptable(other, plan)
+    bank = PresetBank(_presets(rng, 2), error=0.1)
+    for good in (True, False):
+        fit = bank.fit([Rating(a, b, plan, good, estimate=np.stack([c, other]))])
+        assert fit.live == pytest.approx(math.log(0.5))
+        sure = bank.fit([Rating(a, b, plan, good, estimate=c)])
+        assert sure.live == pytest.approx(math.log(0.9 if good else 0.1))
+        assert sure.live_misfits == (0 if good else 1)
+
+
+def test_one_call_per_answer_starts_then_watches_for_a_return() -> None:
+    rng = np.random.default_rng(52)
+    presets = _presets(rng)
+    bank = PresetBank(presets, window=10)
+    prior = true_matrix(rng, M, N)
+    answers = _answers(rng, presets[5].matrix, 30, estimate=prior, seed=8)
+    verdicts = {k: bank.check(answers[:k]) for k in range(31)}
+    said = {k: (v.reason, v.first, v.count) for k, v in verdicts.items() if v is not None}
+    assert any(k <= 10 for k in said) and any(k > 10 for k in said)
+    assert all(said[k] == ("start", 0, k) for k in said if k <= 10)
+    assert all(said[k] == ("return", k - 10, 10) for k in said if k > 10)
+    assert bank.check(answers, since=30) is None  # just switched: nothing to judge yet
