@@ -1,5 +1,6 @@
 """The operator's console in the browser: a local, token-protected live view of the station and the ``web``
-operator that rates its plans.
+operator that rates its flown plans, answers its questions about plans not flown, and gives its own plans
+(flown for the running cycle: :mod:`swarm_alloc.web.console_operator`).
 
 ``swarm-alloc gcs … --operator web`` (and ``swarm-alloc replay … --operator web``) serve it on 127.0.0.1 and a
 free port (``--web-listen HOST:PORT`` to choose) and print ``console: http://127.0.0.1:PORT/?token=…``.

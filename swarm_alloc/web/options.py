@@ -15,8 +15,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --operator web: where the browser console listens (default: %(default)s, a "
                              "free port on this machine only; the URL with its access token is printed)")
     parser.add_argument("--web-rating-timeout", type=float, default=None, metavar="S",
-                        help="with --operator web: count a rating as lost after S s without an answer "
-                             "(default: wait for the operator)")
+                        help="with --operator web: count a rating, or a question about plans not flown, as lost "
+                             "after S s without an answer (default: wait for the operator)")
 
 
 def parse_listen(text: str) -> tuple[str, int]:

@@ -7,10 +7,17 @@ Routes (all behind :class:`~swarm_alloc.web.security.Guard`; anything refused ge
     GET  /api/layout       the mission's static layout (classes, areas, drones, homes)
     GET  /api/state        one live snapshot (the same JSON the websocket pushes)
     GET  /ws               websocket: {"type": "state", ...} every push interval and at once on a new review
-    POST /api/rate         {"cycle": k, "answer": "good" | "bad" | "skip"}
-    POST /api/override     {"cycle": k, "flows": [[...], ...]}   → 400 with {"error": ...} if infeasible
+    POST /api/rate         {"cycle": k, "answer": "good" | "bad" | "skip"}   the flown plan of ended cycle k
+    POST /api/answer       {"question": q, "answer": "good" | "bad" | "skip"}      question q (a plan not flown)
+                           {"question": q, "answer": "first" | "second" | "skip"}  (a comparison of two)
+    POST /api/override     {"cycle": k, "flows": [[...], ...]}   the operator's own plan for cycle k: flown if k
+                           is running, learned if k waits for its rating
     POST /api/pause        hold the fleet and the station's clock
     POST /api/resume       continue
+
+Statuses: 400 with {"error": ...} for a malformed body, a bad answer or an infeasible plan; 409 for an answer
+to something no longer asked (another console answered first, a timeout, the cycle ended); 404 for a question
+number never given out.
 
 POST bodies must be ``application/json``. Responses carry a strict Content-Security-Policy (only the console's
 own origin), ``Referrer-Policy: no-referrer`` (the token is in the URL) and ``Cache-Control: no-store``.
@@ -27,9 +34,11 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from swarm_alloc.errors import ConsoleNotStarted, InvalidProblemError, NoPendingReview
+from swarm_alloc.errors import ConsoleNotStarted, InvalidProblemError, NoPendingReview, StationError
 from swarm_alloc.station.jsonable import jsonable
+from swarm_alloc.web.console_operator import CannotCorrect
 from swarm_alloc.web.pause import FleetPause, PausableDriver
+from swarm_alloc.web.questions import NoPendingQuestion
 from swarm_alloc.web.security import COOKIE, Guard
 from swarm_alloc.web.view import ConsoleView, mission_layout
 
@@ -74,6 +83,7 @@ class ConsoleServer:
         app.router.add_get("/api/state", self._state)
         app.router.add_get("/ws", self._websocket)
         app.router.add_post("/api/rate", self._rate)
+        app.router.add_post("/api/answer", self._answer)
         app.router.add_post("/api/override", self._override)
         app.router.add_post("/api/pause", self._pause)
         app.router.add_post("/api/resume", self._resume)
@@ -163,10 +173,13 @@ class ConsoleServer:
         return web.json_response(mission_layout(self.station.mission))
 
     def state(self) -> dict[str, Any]:
-        """One live snapshot plus the console's own state (pending review, paused)."""
+        """One live snapshot plus the console's own state (pending review, pending question, paused)."""
         snapshot = self.view.snapshot()
         pending = self.operator.pending
         snapshot["review"] = None if pending is None or pending.answer.done() else pending.as_json()
+        question = self.operator.question
+        snapshot["question"] = None if question is None or question.answer.done() else question.as_json(
+            self.view.estimate(), [c.name for c in self.station.mission.classes], list(self.station.sysids))
         snapshot["paused"] = self.pause.paused
         snapshot["type"] = "state"
         return snapshot
@@ -224,19 +237,30 @@ class ConsoleServer:
     async def _rate(self, request: web.Request) -> web.Response:
         body = await self._body(request)
         try:
-            self.operator.answer(self._cycle(body), str(body.get("answer")))
+            self.operator.answer(self._cycle(body), _text(body, "answer"))
         except InvalidProblemError as error:
-            return web.json_response({"error": str(error)}, status=409)
+            return _error(error)
+        self.notify()
+        return web.json_response({"ok": True})
+
+    async def _answer(self, request: web.Request) -> web.Response:
+        body = await self._body(request)
+        number = body.get("question")
+        try:
+            if not isinstance(number, int) or isinstance(number, bool):
+                raise InvalidProblemError(f"question: expected the question's number, got {number!r}")
+            self.operator.answer_question(number, _text(body, "answer"))
+        except InvalidProblemError as error:
+            return _error(error)
         self.notify()
         return web.json_response({"ok": True})
 
     async def _override(self, request: web.Request) -> web.Response:
         body = await self._body(request)
         try:
-            result = self.operator.override(self._cycle(body), body.get("flows"))
-        except InvalidProblemError as error:
-            status = 409 if isinstance(error, NoPendingReview) else 400
-            return web.json_response({"error": str(error)}, status=status)
+            result = await self.operator.override(self._cycle(body), body.get("flows"))
+        except (InvalidProblemError, StationError) as error:
+            return _error(error)
         self.notify()
         return web.json_response({"ok": True, **result})
 
@@ -263,6 +287,25 @@ def _depth(value: Any, limit: int = MAX_NESTING + 1) -> int:
         return 0
     items = value.values() if isinstance(value, dict) else value
     return 1 + max((_depth(item, limit - 1) for item in items), default=0)
+
+
+def _text(body: dict[str, Any], key: str) -> str:
+    value = body.get(key)
+    if not isinstance(value, str):
+        raise InvalidProblemError(f"{key}: expected a string, got {value!r}")
+    return value
+
+
+def _error(error: Exception) -> web.Response:
+    """The status of a refused action: 404 a question never asked, 409 something no longer asked (or a cycle
+    that cannot be corrected now), 400 anything wrong with what was sent."""
+    if isinstance(error, NoPendingQuestion):
+        status = 409 if error.issued else 404
+    elif isinstance(error, NoPendingReview | CannotCorrect | StationError):
+        status = 409
+    else:
+        status = 400
+    return web.json_response({"error": str(error)}, status=status)
 
 
 def _bad_request(problem: str) -> web.HTTPBadRequest:

@@ -5,6 +5,12 @@ The map is drawn in local metres around the mission's origin (east, north), by t
 :func:`mission_layout` is sent once per page load; :class:`ConsoleView` builds the live snapshot (every push)
 and keeps the console's own event list (the station's events plus upload retries and signing rejects it
 derives from the cycle records and the link's counters).
+
+Per cycle the snapshot tells how its flown plan came about — an experiment (``experiment``, with its
+``expected_regret`` under the posterior), the operator's own plan (``corrected_from``: the plan it replaced) —
+and the questions about plans *not flown* asked in it, with their answers (:func:`cycle_story`).
+Estimates are the decision core's Ĉ (m, n): with the whole decision the estimator itself holds the extended
+(m + 1) × (n + 1) matrix.
 """
 
 from __future__ import annotations
@@ -95,6 +101,31 @@ def estimator_summary(estimator: Any) -> dict[str, Any]:
     return out
 
 
+def question_summary(question: Any) -> dict[str, Any]:
+    """One question about plans not flown, as a cycle's line lists it (a ``QuestionRecord``)."""
+    return {
+        "kind": question.kind,
+        "answer": question.answer,
+        "t_asked": round(float(question.t_asked), 2),
+        "t_answered": None if question.t_answered is None else round(float(question.t_answered), 2),
+        "expected_regret": _finite(question.expected_regret),
+        "plans": len(question.plans),
+    }
+
+
+def cycle_story(record: CycleRecord) -> dict[str, Any]:
+    """How ``record``'s flown plan came about and what was asked beside it: ``experiment`` (and its
+    ``expected_regret``), ``corrected`` (the operator's own plan flew; ``corrected_from`` the plan it replaced),
+    ``questions`` (:func:`question_summary` each)."""
+    return {
+        "experiment": bool(record.experiment),
+        "expected_regret": _finite(record.expected_regret),
+        "corrected": record.corrected_from is not None,
+        "corrected_from": record.corrected_from,
+        "questions": [question_summary(q) for q in record.questions],
+    }
+
+
 def earlier_ratings(station: Any) -> list[dict[str, Any]]:
     """The ratings stored by the sessions ``station``'s session resumed (oldest first; none for a fresh one)."""
     store = station.store
@@ -134,6 +165,10 @@ class ConsoleView:
         self._bad_packets = 0
         self._directions: list[tuple[int, np.ndarray]] = []
         self._earlier = earlier_ratings(station)
+
+    def estimate(self) -> np.ndarray:
+        """Ĉ (m, n) now, as the decision core plans with it."""
+        return np.asarray(self.station.core.estimate(), dtype=float)
 
     def add_event(self, t: float, kind: str, sysid: int | None, detail: dict[str, Any]) -> None:
         self.events.append({"t": round(float(t), 2), "kind": kind, "sysid": sysid, "detail": detail})
@@ -220,7 +255,7 @@ class ConsoleView:
             return None
         flows = np.asarray(record.flows, dtype=np.int64)
         done = np.asarray(s.current_done if s.current_done is not None else np.zeros_like(flows), dtype=np.int64)
-        estimate = np.asarray(self.station.estimator.matrix(), dtype=float)
+        estimate = self.estimate()
         return {
             "cycle": record.cycle,
             "t_start": round(record.t_start, 2),
@@ -237,6 +272,7 @@ class ConsoleView:
             "units_done": int(done.sum()) if done.shape == flows.shape else 0,
             "uploads": record.uploads,
             "lost": list(record.lost),
+            **cycle_story(record),
         }
 
     def ratings(self, s: StationSnapshot) -> list[dict[str, Any]]:
@@ -251,6 +287,7 @@ class ConsoleView:
                 "effect": None if record.effect is None else round(record.effect, 3),
                 "units_planned": record.units_planned,
                 "units_done": record.units_done,
+                **cycle_story(record),
             })
         return out
 
@@ -270,7 +307,7 @@ class ConsoleView:
                 cos = float(np.clip(before @ after / (np.linalg.norm(before) * np.linalg.norm(after) or 1.0), -1, 1))
                 moves.append({"ratings": k, "moved_deg": round(math.degrees(math.acos(cos)), 3)})
             out["moves"] = moves[-20:]
-        out["matrix"] = np.round(np.asarray(estimator.matrix(), dtype=float), 3).tolist()
+        out["matrix"] = np.round(self.estimate(), 3).tolist()
         return out
 
     def _collect_events(self, s: StationSnapshot) -> None:

@@ -69,6 +69,11 @@ def page(live_console: LiveConsole, browser_context: Any) -> Iterator[Any]:
     page.close()
 
 
+def strip(extended: list[list[int]]) -> list[list[int]]:
+    """A plan (m, n) from the whole decision's extended one (m + 1, n + 1)."""
+    return [row[1:] for row in extended[1:]]
+
+
 def pending_review(page: Any) -> int:
     """Wait until the console asks for a rating; the cycle it asks about."""
     page.wait_for_selector("#review:not(.hidden)", timeout=120_000)
@@ -195,8 +200,9 @@ def test_a_good_click_reaches_the_estimator_and_is_stored(live_console: LiveCons
     page.click("#rate-good")
     answer, operator, estimator_state = stored_rating(live_console, cycle)
     assert (answer, operator) == ("good", "web")
-    # the estimator took it: the state stored with the rating ends with this plan, rated good
-    assert estimator_state["plans"][-1] == flows
+    # the estimator took it: the state stored with the rating ends with this plan, rated good (the estimator
+    # learns the whole decision: its plans are extended by a dummy row and column)
+    assert strip(estimator_state["plans"][-1]) == flows
     assert estimator_state["good"][-1] is True
     page.wait_for_selector(f"#rating-list li[data-cycle='{cycle}'].good", timeout=30_000)
 
@@ -245,7 +251,14 @@ def _type_plan(page: Any, flows: list[list[int]]) -> None:
                 cell.fill(str(value))
 
 
-def test_an_override_is_checked_then_learned_as_a_demonstration(live_console: LiveConsole, page: Any) -> None:
+def test_an_override_of_an_ended_cycle_is_checked_then_learned_not_flown(live_console: LiveConsole,
+                                                                         page: Any) -> None:
+    """The operator's own plan for a cycle that ended and waits for its rating: learned through the core as a
+    correction (the rating is then skip), or — while the estimator cannot learn corrections — stored as a
+    demonstration, not learned, and the shown plan rated bad."""
+    from swarm_alloc.learning.estimators.bayes import BayesEstimator
+
+    learns_corrections = hasattr(BayesEstimator, "observe_correction")  # the station runs this same code
     for _ in range(10):  # the first plan that can be edited at all
         cycle = pending_review(page)
         review = state(live_console)["review"]
@@ -268,20 +281,24 @@ def test_an_override_is_checked_then_learned_as_a_demonstration(live_console: Li
     expect(page.locator("#review-error")).not_to_have_text("", timeout=10_000)
     assert "open (a)" in page.locator("#review-error").inner_text() or "can take" in page.locator(
         "#review-error").inner_text()
-    assert not live_console.query("SELECT id FROM events WHERE kind = 'demonstration'")
+    assert not live_console.query("SELECT id FROM events WHERE kind IN ('demonstration', 'correction')")
     # then a feasible one, submitted with Enter
     _type_plan(page, edit)
     page.locator("#review-table input:not([disabled])").first.press("Enter")
     answer, _operator, estimator_state = stored_rating(live_console, cycle)
-    assert answer == "bad"  # the shown plan, which the operator replaced
-    demos = live_console.query("SELECT detail_json FROM events WHERE kind = 'demonstration'")
-    assert len(demos) == 1
-    detail = json.loads(demos[0][0])
-    assert detail["cycle"] == cycle and detail["flows"] == edit and detail["replaces"] == review["flows"]
-    # the estimator learned the demonstration as good, then the shown plan as bad
-    assert estimator_state["plans"][-2:] == [edit, review["flows"]]
-    assert estimator_state["good"][-2:] == [True, False]
-    page.wait_for_selector("#event-list li[data-kind='override']", timeout=30_000)
+    kind = "correction" if learns_corrections else "demonstration"
+    stored = live_console.query("SELECT detail_json FROM events WHERE kind IN ('demonstration', 'correction')")
+    assert len(stored) == 1
+    detail = json.loads(stored[0][0])
+    assert detail["cycle"] == cycle and detail["corrected"] == edit and detail["shown"] == review["flows"]
+    assert detail["flown"] is False
+    if learns_corrections:
+        assert answer == "skip"  # the correction is the answer
+    else:
+        assert answer == "bad" and detail["learned"] is False and "observe_correction" in detail["why"]
+        # the estimator learned the shown plan as bad, and not the operator's plan
+        assert strip(estimator_state["plans"][-1]) == review["flows"] and estimator_state["good"][-1] is False
+    page.wait_for_selector(f"#event-list li[data-kind='{kind}']", timeout=30_000)
 
 
 def test_pause_holds_the_fleet_and_resume_continues(live_console: LiveConsole, page: Any) -> None:

@@ -50,7 +50,9 @@ def _station(seed: int = 0) -> SimpleNamespace:
     return SimpleNamespace(
         mission=mission, driver=CountingDriver(), link=FakeLink(sysids, np.random.default_rng(seed)), tracks=tracks,
         store=SimpleNamespace(record_event=lambda *a: events.append(a)), session_id=1, events=events,
-        estimator=SimpleNamespace(observe=lambda *a: None),
+        estimator=SimpleNamespace(observe=lambda *a: None), sysids=sysids,
+        core=SimpleNamespace(whole_decision=False, estimate=lambda: np.zeros((mission.m, mission.n))),
+        snapshot=lambda: SimpleNamespace(current=None, records=[]),
     )
 
 
@@ -122,6 +124,7 @@ class Console:
     server: Any
     operator: WebOperator
     station: SimpleNamespace
+    asked: asyncio.Future[Any]
 
     async def post(self, path: str, body: str) -> tuple[int, dict[str, Any]]:
         async with self.session.post(f"{self.base}{path}", data=body.encode(),
@@ -139,7 +142,7 @@ async def console() -> AsyncIterator[Console]:
     base = f"http://127.0.0.1:{operator.server.port}"
     try:
         async with aiohttp.ClientSession() as session:
-            yield Console(base, session, operator.server, operator, station)
+            yield Console(base, session, operator.server, operator, station, asked)
     finally:
         asked.cancel()
         await operator.stop()
@@ -173,8 +176,11 @@ async def test_hostile_bodies_are_a_400_saying_why_never_a_500(console: Console,
 
 
 async def test_a_good_override_still_goes_through(console: Console) -> None:
+    # this stand-in station's estimator learns no corrections: the plan is stored, not learned, the shown one bad
     status, answer = await console.post("/api/override", '{"cycle": 3, "flows": [[1, 0, 1], [1, 1, 0]]}')
-    assert status == 200 and answer["demonstration"] is True, answer
+    assert status == 200 and answer["shown_plan_rated"] == "bad" and "observe_correction" in answer["not_learned"]
+    assert [e[2] for e in console.station.events] == ["demonstration"]
+    assert await asyncio.wait_for(console.asked, 5.0) == "bad"
 
 
 async def test_pause_and_resume_posted_at_once_leave_the_console_showing_what_the_fleet_does(

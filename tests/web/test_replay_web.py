@@ -1,7 +1,8 @@
 """``swarm-alloc replay … --operator web``: a person in the loop of a lockstep replay, answering in the console.
 
 The fleet's virtual time waits while the console asks; here the "person" answers through the console's own
-HTTP API (as the page does: token header, JSON body), alternately good and bad, until the replay ends.
+HTTP API (as the page does: token header, JSON body), alternately good and bad, and skips the questions about
+plans not flown, until the replay ends.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ def test_replay_with_the_web_operator_learns_and_reports_its_answers(tmp_path: P
         assert found, "the replay printed no console URL"
         base, token = found.groups()
         answers: dict[int, str] = {}
+        questions: list[int] = []
         deadline = time.monotonic() + 240
         while replay.poll() is None and time.monotonic() < deadline:
             try:
@@ -53,6 +55,16 @@ def test_replay_with_the_web_operator_learns_and_reports_its_answers(tmp_path: P
                 with urllib.request.urlopen(request, timeout=10) as response:
                     assert response.status == 200
                 answers[review["cycle"]] = answer
+            question = state["question"]
+            if question is not None and question["id"] not in questions:  # a plan not flown: not a rating
+                body = json.dumps({"question": question["id"], "answer": "skip"}).encode()
+                request = urllib.request.Request(
+                    base + "/api/answer", method="POST", data=body,
+                    headers={"Content-Type": "application/json", "X-Console-Token": token},
+                )
+                with urllib.request.urlopen(request, timeout=10) as response:
+                    assert response.status == 200
+                questions.append(question["id"])
             time.sleep(0.05)
         tail = replay.stdout.read()
         assert replay.wait(60) == 0, tail

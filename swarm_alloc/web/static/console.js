@@ -1,4 +1,5 @@
-// swarm-alloc operator console: live view over a websocket, ratings, plan overrides and pause over JSON POSTs.
+// swarm-alloc operator console: live view over a websocket; ratings of flown plans, answers to questions about
+// plans not flown, the operator's own plans (flown for the running cycle) and pause over JSON POSTs.
 // No external assets: the map is drawn in SVG from the mission's local east/north metres.
 "use strict";
 
@@ -9,9 +10,11 @@ const $ = (id) => document.getElementById(id);
 
 let layout = null;        // the mission's static layout (/api/layout)
 let state = null;         // the latest live snapshot
-let editing = false;      // the review's plan table is being edited
+let editing = null;       // which plan table is being edited: "review" (an ended cycle's), "plan" (the flying one)
+let editingCycle = null;  // the flying plan's cycle being edited
 let bounds = null;        // the map's bounds in metres (grow-only, so the map does not jump)
 let shownReview = null;   // the cycle whose review is on screen
+let shownQuestion = null; // the number of the question on screen
 
 // drop the token from the address bar: the cookie keeps reloads working
 if (location.search.includes("token=")) history.replaceState(null, "", location.pathname);
@@ -173,19 +176,38 @@ function planTable(plan, { editable = false } = {}) {
   return table;
 }
 
+function story(c) {
+  // how a cycle's flown plan came about: an experiment, the operator's own plan
+  const parts = [];
+  if (c.experiment) parts.push(`experiment (expected regret ${c.expected_regret === null ? "–" : fmt(100 * c.expected_regret, 1) + "%"})`);
+  if (c.corrected) parts.push("your plan (corrected)");
+  return parts;
+}
+
 function drawPlan() {
   const plan = state.plan;
+  $("plan-buttons").classList.toggle("hidden", !plan || editing === "plan");
+  $("plan-edit-buttons").classList.toggle("hidden", editing !== "plan");
+  if (editing === "plan" && (!plan || plan.cycle !== editingCycle)) {
+    editing = null; // the cycle ended under the edit: nothing was sent
+    $("plan-error").textContent = `cycle ${editingCycle} ended before your plan was sent; it was not flown`;
+    drawPlan();
+    return;
+  }
   if (!plan) {
     $("plan-head").textContent = state.review
       ? `cycle ${state.review.cycle} is over and waits for your rating above; the next plan is made once you answer`
       : "no plan yet (taking in telemetry)";
-    $("plan-table").replaceChildren(); $("plan-effect").textContent = "";
+    $("plan-table").replaceChildren(); $("plan-effect").textContent = ""; $("plan-story").textContent = "";
     return;
   }
   const view = { ...plan, class_names: layout.classes.map((c) => c.name), sysids: layout.drones.map((d) => d.sysid) };
   $("plan-head").textContent = `cycle ${plan.cycle} · since t = ${fmt(plan.t_start, 0)} s · trigger ${plan.trigger}`
     + ` · ${plan.mode} mode · a = [${plan.supply}] · b = [${plan.demand}]`;
-  $("plan-table").replaceChildren(planTable(view));
+  $("plan-story").textContent = story(plan).join(" · ");
+  $("plan").dataset.cycle = plan.cycle;
+  $("plan").dataset.corrected = plan.corrected ? "1" : "0";
+  if (editing !== "plan") $("plan-table").replaceChildren(planTable(view));
   const failed = plan.uploads.filter((u) => !u.ok).map((u) => u.sysid);
   $("plan-effect").textContent = `predicted effect L(X) = ${fmt(plan.predicted_effect, 2)} · observed so far `
     + `${fmt(plan.observed_effect, 2)} (${plan.units_done}/${plan.units_planned} units done)`
@@ -197,23 +219,108 @@ function drawReview(force = false) {
   const panel = $("review");
   if (!review) {
     panel.classList.add("hidden");
-    shownReview = null; editing = false;
+    shownReview = null; if (editing === "review") editing = null;
     return;
   }
   panel.classList.remove("hidden");
-  if (shownReview !== review.cycle) { editing = false; force = true; $("review-error").textContent = ""; }
-  if (editing && !force) return; // keep the operator's edits
+  if (shownReview !== review.cycle) {
+    if (editing === "review") editing = null;
+    force = true; $("review-error").textContent = "";
+  }
+  if (editing === "review" && !force) return; // keep the operator's edits
   shownReview = review.cycle;
   $("review-cycle").textContent = review.cycle;
   $("review-head").textContent = `t = ${fmt(review.t, 0)} s · trigger ${review.trigger} · ${review.mode} mode · `
     + `a = [${review.supply}] · b = [${review.demand}]`;
-  $("review-table").replaceChildren(planTable(review, { editable: editing }));
+  $("review-table").replaceChildren(planTable(review, { editable: editing === "review" }));
   const planned = review.flows.flat().reduce((a, b) => a + b, 0), done = review.done.flat().reduce((a, b) => a + b, 0);
   $("review-effect").textContent = `predicted effect L(X) = ${fmt(review.effect, 2)} under the current estimate · `
     + `observed ${fmt(review.observed_effect, 2)} (${done} of ${planned} units done)`;
   $("review-notes").textContent = review.notes.join(" · ");
-  $("rate-buttons").classList.toggle("hidden", editing);
-  $("edit-buttons").classList.toggle("hidden", !editing);
+  $("rate-buttons").classList.toggle("hidden", editing === "review");
+  $("edit-buttons").classList.toggle("hidden", editing !== "review");
+}
+
+// ------------------------------------------------------------------------------- questions about plans not flown
+
+function planMap(q, flows) {
+  // a small map of one plan: the class areas, each drone where it is now, a line per (class, drone) it would fly
+  const svg = el("svg:svg", { class: "question-map", role: "img", "aria-label": "map of the plan (not flown)" });
+  growBounds(staticPoints());
+  const pad = Math.max(20, 0.08 * Math.max(bounds.e1 - bounds.e0, bounds.n1 - bounds.n0));
+  const w = bounds.e1 - bounds.e0 + 2 * pad, h = bounds.n1 - bounds.n0 + 2 * pad;
+  svg.setAttribute("viewBox", `${bounds.e0 - pad} ${-bounds.n1 - pad} ${w} ${h}`);
+  svg.setAttribute("preserveAspectRatio", "xMidYMid meet");
+  const k = Math.max(w, h) / 260;
+  const at = (j) => {
+    const sysid = q.sysids[j];
+    const live = state.drones.find((d) => d.sysid === sysid);
+    if (live && live.east !== null) return [live.east, live.north];
+    const d = layout.drones.find((x) => x.sysid === sysid);
+    return d ? d.home : [0, 0];
+  };
+  layout.classes.forEach((c, i) => {
+    svg.append(el("svg:circle", { class: "area", cx: c.center[0], cy: -c.center[1], r: c.radius_m,
+                                  stroke: COLORS[i % COLORS.length] }));
+  });
+  const total = Math.max(1, ...flows.flat());
+  flows.forEach((row, i) => row.forEach((x, j) => {
+    if (!x) return;
+    const [e, n] = at(j), c = layout.classes[i].center;
+    svg.append(el("svg:line", { class: "flow", x1: e, y1: -n, x2: c[0], y2: -c[1], stroke: COLORS[i % COLORS.length],
+                                "stroke-width": (1 + 4 * x / total) * k, "data-row": i, "data-col": j }));
+    svg.append(el("svg:text", { x: (e + c[0]) / 2, y: -(n + c[1]) / 2, "font-size": 10 * k }, `${x}`));
+  }));
+  q.sysids.forEach((sysid, j) => {
+    const [e, n] = at(j);
+    svg.append(el("svg:circle", { cx: e, cy: -n, r: 3.5 * k, fill: COLORS[(j + 3) % COLORS.length] }));
+    svg.append(el("svg:text", { x: e + 5 * k, y: -n - 3 * k, "font-size": 10 * k }, `${sysid}`));
+  });
+  return svg;
+}
+
+function questionTable(q, flows) {
+  const table = el("table", { class: "plan-table" });
+  const head = el("tr");
+  head.append(el("th", {}, "class \\ drone"), ...q.sysids.map((s) => el("th", {}, `${s}`)), el("th", {}, "a"));
+  table.append(head);
+  q.class_names.forEach((name, i) => {
+    const row = el("tr");
+    row.append(el("td", {}, name));
+    flows[i].forEach((x) => row.append(el("td", { class: x ? "" : "zero" }, x ? `${x}` : "·")));
+    row.append(el("td", {}, `${q.supply[i]}`));
+    table.append(row);
+  });
+  const last = el("tr", { class: "capacity" });
+  last.append(el("td", {}, "b"), ...q.demand.map((b) => el("td", {}, `${b}`)), el("td"));
+  table.append(last);
+  return table;
+}
+
+function drawQuestion() {
+  const q = state.question;
+  const panel = $("question");
+  if (!q) { panel.classList.add("hidden"); shownQuestion = null; return; }
+  panel.classList.remove("hidden");
+  if (shownQuestion !== q.id) { $("question-error").textContent = ""; shownQuestion = q.id; }
+  const comparison = q.kind === "comparison";
+  panel.dataset.kind = q.kind; panel.dataset.question = q.id;
+  $("question-title").textContent = comparison ? "which of these two plans is better here?"
+    : "would this plan be good here?";
+  $("question-head").textContent = `question ${q.id}, asked in cycle ${q.cycle} at t = ${fmt(q.t, 0)} s · `
+    + `a = [${q.supply}] · b = [${q.demand}] · nothing of this flies: your answer teaches the estimator only`;
+  $("question-plans").replaceChildren(...q.plans.map((flows, k) => {
+    const box = el("div", { class: "question-plan", "data-plan": k + 1 });
+    box.append(el("h3", {}, comparison ? `plan ${k + 1} (key ${k + 1})` : "the plan (not flown)"),
+               planMap(q, flows), questionTable(q, flows),
+               el("p", { class: "dim" }, `${flows.flat().reduce((a, b) => a + b, 0)} units · effect L(X) = `
+                 + `${q.effects ? fmt(q.effects[k], 2) : "–"} under the current estimate`));
+    return box;
+  }));
+  $("question-notes").textContent = q.expected_regret === null ? ""
+    : `not flown: its expected regret under the current estimate is ${fmt(100 * q.expected_regret, 1)}%`;
+  $("question-rate-buttons").classList.toggle("hidden", comparison);
+  $("question-compare-buttons").classList.toggle("hidden", !comparison);
 }
 
 function drawFleet() {
@@ -274,9 +381,20 @@ function drawEstimator() {
 function drawRatings() {
   const rated = state.ratings.filter((r) => r.answer === "good" || r.answer === "bad");
   const list = $("rating-list");
-  list.replaceChildren(...state.ratings.slice().reverse().map((r) => el("li", { class: r.answer, "data-cycle": r.cycle },
-    `cycle ${r.cycle}: ${r.answer} · t = ${fmt(r.t, 0)} s · effect ${fmt(r.effect, 2)} · `
-    + (r.earlier_session ? `${r.units_planned} planned (session ${r.earlier_session})` : `${r.units_done}/${r.units_planned} done`))));
+  list.replaceChildren(...state.ratings.slice().reverse().map((r) => {
+    const li = el("li", { class: [r.answer, r.experiment ? "experiment" : "", r.corrected ? "corrected" : ""].join(" ").trim(),
+                          "data-cycle": r.cycle },
+      `cycle ${r.cycle}: ${r.corrected && r.answer === "skip" ? "corrected" : r.answer} · t = ${fmt(r.t, 0)} s · `
+      + `effect ${fmt(r.effect, 2)} · `
+      + (r.earlier_session ? `${r.units_planned} planned (session ${r.earlier_session})` : `${r.units_done}/${r.units_planned} done`));
+    const parts = story(r);
+    if (parts.length) li.append(el("span", { class: "story" }, ` · ${parts.join(" · ")}`));
+    for (const q of r.questions || []) {
+      li.append(el("span", { class: "question", "data-kind": q.kind, "data-answer": q.answer === null ? "" : q.answer },
+                   ` · question (not flown, ${q.kind}): ${q.answer === null ? "asked" : q.answer}`));
+    }
+    return li;
+  }));
   // agreement: the share of good among the last (up to) 10 good/bad ratings, after each rating
   const svg = $("agreement");
   svg.replaceChildren(el("svg:line", { class: "axis", x1: 0, y1: 40, x2: 300, y2: 40 }));
@@ -303,7 +421,12 @@ function describe(e) {
     upload_failed: `upload failed: ${d.error}`, upload_retried: `upload retried (${d.attempts} attempts, ${d.resent} packets re-sent)`,
     signing_rejects: `${d.new} packets with a bad signature rejected (${d.total} in all)`,
     malformed_packets: `${d.new} malformed packets dropped (${d.total} in all)`,
-    paused: "fleet paused", resumed: "fleet resumed", override: `plan of cycle ${d.cycle} overridden (demonstration)`,
+    paused: "fleet paused", resumed: "fleet resumed",
+    correction: d.flown === false ? `your plan for cycle ${d.cycle} learned as a correction (the cycle had ended: not flown)`
+      : `your plan for cycle ${d.cycle} learned as a correction and flown`,
+    demonstration: `your plan for cycle ${d.cycle} stored, not learned (${d.why}); the shown plan rated bad`,
+    question: `question (not flown, ${d.kind}) of cycle ${d.cycle}: ${d.answer}`,
+    question_timed_out: `question ${d.question} of cycle ${d.cycle} timed out`,
     rating_timed_out: `rating of cycle ${d.cycle} timed out`, rtl_failed: `return to launch failed: ${d.error}`,
   }[e.kind] || `${e.kind} ${JSON.stringify(d)}`;
   return `t = ${fmt(e.t, 0)} s ·${who} ${text}`;
@@ -316,13 +439,14 @@ function drawEvents() {
 
 function render() {
   if (!layout || !state) return;
-  document.title = (state.review ? `● rate cycle ${state.review.cycle} · ` : "") + `swarm-alloc · ${layout.name}`;
+  const asking = state.review ? `● rate cycle ${state.review.cycle} · ` : state.question ? "● question · " : "";
+  document.title = asking + `swarm-alloc · ${layout.name}`;
   $("t").textContent = fmt(state.t, 0);
   $("cycle").textContent = state.cycle;
   const pause = $("pause");
   pause.textContent = state.paused ? "Resume fleet" : "Pause fleet";
   pause.classList.toggle("paused", state.paused);
-  drawMap(); drawReview(); drawPlan(); drawFleet(); drawDemand(); drawEstimator(); drawRatings(); drawEvents();
+  drawMap(); drawReview(); drawQuestion(); drawPlan(); drawFleet(); drawDemand(); drawEstimator(); drawRatings(); drawEvents();
 }
 
 // ---------------------------------------------------------------------------------------------------- actions
@@ -336,27 +460,69 @@ async function rate(answer) {
   } catch (error) { $("review-error").textContent = error.message; }
 }
 
-function startEdit() {
-  if (!state || !state.review) return;
-  editing = true;
-  drawReview(true);
-  const first = $("review-table").querySelector("input:not([disabled])");
+async function answerQuestion(answer) {
+  const q = state && state.question;
+  if (!q || editing) return;
+  if (!q.answers.includes(answer)) return; // e.g. "1" for a rating question
+  try {
+    await post("/api/answer", { question: q.id, answer });
+    $("question-error").textContent = "";
+    $("question").classList.add("hidden");
+  } catch (error) { $("question-error").textContent = error.message; }
+}
+
+function tableOf(which) { return $(which === "review" ? "review-table" : "plan-table"); }
+
+function startEdit(which) {
+  if (!state) return;
+  if (which === "review" && !state.review) return;
+  if (which === "plan") {
+    if (!state.plan) return;
+    editingCycle = state.plan.cycle;
+    editing = "plan";
+    $("plan-error").textContent = "";
+    const view = { ...state.plan, class_names: layout.classes.map((c) => c.name), sysids: layout.drones.map((d) => d.sysid) };
+    $("plan-table").replaceChildren(planTable(view, { editable: true }));
+    drawPlan();
+  } else {
+    editing = "review";
+    drawReview(true);
+  }
+  const first = tableOf(which).querySelector("input:not([disabled])");
   if (first) first.focus();
 }
 
-function cancelEdit() { editing = false; $("review-error").textContent = ""; drawReview(true); }
+function cancelEdit() {
+  const which = editing;
+  editing = null;
+  $("review-error").textContent = ""; $("plan-error").textContent = "";
+  if (which === "review") drawReview(true); else drawPlan();
+}
 
-async function submitOverride() {
-  if (!state || !state.review) return;
-  const review = state.review;
-  const flows = review.flows.map((row) => row.map(() => 0));
-  for (const input of $("review-table").querySelectorAll("input")) {
+function editedFlows(which, shape) {
+  const flows = shape.map((row) => row.map(() => 0));
+  for (const input of tableOf(which).querySelectorAll("input")) {
     flows[Number(input.dataset.row)][Number(input.dataset.col)] = Number(input.value);
   }
+  return flows;
+}
+
+async function submitOverride() {
+  if (!state || !editing) return;
+  const which = editing;
+  const cycle = which === "review" ? state.review && state.review.cycle : editingCycle;
+  const shape = which === "review" ? state.review && state.review.flows : state.plan && state.plan.flows;
+  if (cycle === null || cycle === undefined || !shape) return;
+  const error = $(which === "review" ? "review-error" : "plan-error");
   try {
-    await post("/api/override", { cycle: review.cycle, flows });
-    editing = false; $("review-error").textContent = ""; $("review").classList.add("hidden");
-  } catch (error) { $("review-error").textContent = error.message; }
+    const result = await post("/api/override", { cycle, flows: editedFlows(which, shape) });
+    editing = null; error.textContent = "";
+    if (which === "review") $("review").classList.add("hidden");
+    else {
+      error.textContent = result.flown ? `your plan for cycle ${cycle} flies (uploaded again)` : "unchanged: nothing to fly";
+      drawPlan();
+    }
+  } catch (e) { error.textContent = e.message; }
 }
 
 async function togglePause() {
@@ -366,9 +532,18 @@ async function togglePause() {
 $("rate-good").addEventListener("click", () => rate("good"));
 $("rate-bad").addEventListener("click", () => rate("bad"));
 $("rate-skip").addEventListener("click", () => rate("skip"));
-$("edit").addEventListener("click", startEdit);
+$("edit").addEventListener("click", () => startEdit("review"));
 $("override").addEventListener("click", submitOverride);
 $("cancel-edit").addEventListener("click", cancelEdit);
+$("question-good").addEventListener("click", () => answerQuestion("good"));
+$("question-bad").addEventListener("click", () => answerQuestion("bad"));
+$("question-skip").addEventListener("click", () => answerQuestion("skip"));
+$("question-first").addEventListener("click", () => answerQuestion("first"));
+$("question-second").addEventListener("click", () => answerQuestion("second"));
+$("question-compare-skip").addEventListener("click", () => answerQuestion("skip"));
+$("edit-plan").addEventListener("click", () => startEdit("plan"));
+$("fly-plan").addEventListener("click", submitOverride);
+$("cancel-plan-edit").addEventListener("click", cancelEdit);
 $("pause").addEventListener("click", togglePause);
 document.addEventListener("keydown", (event) => {
   if (event.ctrlKey || event.metaKey || event.altKey) return;
@@ -378,10 +553,15 @@ document.addEventListener("keydown", (event) => {
     return;
   }
   const key = event.key.toLowerCase();
-  if (key === "g") rate("good");
-  else if (key === "b") rate("bad");
-  else if (key === "s") rate("skip");
-  else if (key === "e") { event.preventDefault(); startEdit(); }
+  const review = state && state.review, question = state && state.question;
+  // G / B / S answer the flown plan's rating first; a question about plans not flown once no rating is asked
+  const target = review ? rate : question ? answerQuestion : null;
+  if (key === "g" && target) target("good");
+  else if (key === "b" && target) target("bad");
+  else if (key === "s" && target) target("skip");
+  else if (key === "1" && question) answerQuestion("first");
+  else if (key === "2" && question) answerQuestion("second");
+  else if (key === "e") { event.preventDefault(); startEdit(review ? "review" : "plan"); }
   else if (key === "p") togglePause();
 });
 
