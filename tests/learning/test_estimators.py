@@ -208,7 +208,7 @@ def test_bayes_state_packs_its_particles_and_reads_a_version_1_state() -> None:
         plan = est.choose([(a, b)])[1]
         est.observe(a, b, plan, bool(rng.uniform() < 0.5))
     state = est.state()
-    assert state["version"] == 2 and "fresh" not in state and set(state["particles"]) == {"float64", "base64"}
+    assert state["version"] == 3 and "fresh" not in state and set(state["particles"]) == {"float64", "base64"}
     # the format before: every array a nested list, the fresh prior draws stored
     old = dict(state, version=1)
     for key, array in (("particles", est._particles), ("counts", est._counts), ("logml_ref", est._logml_ref),

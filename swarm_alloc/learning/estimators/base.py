@@ -32,6 +32,18 @@ class Estimator(Protocol):
         """Take one rating of one shown plan: ``supply`` (m,), ``demand`` (n,), ``plan`` (m, n) integer flows."""
         ...
 
+    def observe_comparison(self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike, other: ArrayLike) -> None:
+        """For one situation the operator prefers plan ``preferred`` to ``other`` (both (m, n), feasible for it)."""
+        ...
+
+    def observe_correction(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike, corrected: ArrayLike) -> None:
+        """The operator rejected ``shown`` and gave ``corrected``, their own plan (both (m, n), feasible)."""
+        ...
+
+    def choose_comparison(self, candidates: Sequence[Situation]) -> tuple[int, Ints, Ints]:
+        """Which candidate situation to ask about, and the two feasible (m, n) plans to compare for it."""
+        ...
+
     def matrix(self) -> Floats:
         """The current estimate of C, (m, n) (any representative)."""
         ...

@@ -65,6 +65,7 @@ from swarm_alloc.learning.estimators.directions import (
     vmf_sample,
 )
 from swarm_alloc.tp.optimality import (
+    NUMERIC_SLACK,
     CertificateStack,
     PlanCertificate,
     matrix_from_reduced,
@@ -134,6 +135,14 @@ def _entropy(p: Floats | float) -> Floats:
     q = np.clip(np.asarray(p, dtype=np.float64), 1e-12, 1.0 - 1e-12)
     out: Floats = -(q * np.log2(q) + (1.0 - q) * np.log2(1.0 - q))
     return out
+
+
+def _feasible(m: int, n: int, name: str, plan: ArrayLike, supply: Ints, demand: Ints) -> Ints:
+    """A checked plan whose rows and columns sum to the situation's supply and demand."""
+    x = check_plan(m, n, plan)
+    if not (np.array_equal(x.sum(axis=1), supply) and np.array_equal(x.sum(axis=0), demand)):
+        raise InvalidProblemError(f"{name}: expected a plan with row sums = supply and column sums = demand")
+    return x
 
 
 class BayesEstimator:
@@ -230,6 +239,10 @@ class BayesEstimator:
         self._stack: CertificateStack | None = None
         self._certificates: dict[bytes, PlanCertificate] = {}
         self._guide_cache: tuple[tuple[int, int, int], Floats | None] | None = None
+        # remembered comparisons: x̃_preferred − x̃_other (d,) and the answer index t at which each arrived
+        self._diffs: list[Floats] = []
+        self._diff_times: list[int] = []
+        self._cmp_counts: Floats = np.zeros((k, 2))  # per particle: forgetting-weighted (agree, disagree)
         self.observations = 0
         self._cusum = 0.0
         self._window_start = 0
@@ -276,6 +289,12 @@ class BayesEstimator:
         self._taus: Floats = np.array(TOLERANCE_GRID if tol == "learn" else [float(tol)], dtype=np.float64)
         self._log_hyper_prior: Floats = (log_prior - logsumexp(log_prior))[None, :] - math.log(self._taus.size)
         self._lambda = 0.5 ** (1.0 / o["half_life"]) if math.isfinite(o["half_life"]) else 1.0
+        # the comparisons' flip rate, on its own grid (a comparison is not a rating)
+        flip = np.array(ERROR_GRID, dtype=np.float64)
+        flip_prior = ERROR_PRIOR_POWER * np.log1p(-flip)
+        self._cmp_logp: Floats = np.log(np.stack([1.0 - flip, flip]))  # (2, G): agree, disagree
+        self._cmp_log_prior: Floats = flip_prior - logsumexp(flip_prior)
+        self._flips: Floats = flip
 
     # -- the posterior -------------------------------------------------------------------------------------------
 
@@ -290,9 +309,18 @@ class BayesEstimator:
         out: Floats = logsumexp(joint.reshape(joint.shape[0], -1), axis=1)
         return out
 
+    def _cmp_log_ml(self, cmp: Floats) -> Floats:
+        """log marginal likelihood of the comparisons per particle (flip rate marginalized), (K,) from (K, 2)."""
+        out: Floats = logsumexp(cmp @ self._cmp_logp + self._cmp_log_prior, axis=1)
+        return out
+
+    def _log_ml_all(self, counts: Floats, cmp: Floats) -> Floats:
+        """log marginal likelihood of every remembered answer (ratings and comparisons) per particle, (K,)."""
+        return self._log_ml(counts) + self._cmp_log_ml(cmp)
+
     def _weights(self) -> Floats:
         """Normalized importance weights of the particles, (K,)."""
-        logw = self._log_ml(self._counts) - self._logml_ref
+        logw = self._log_ml_all(self._counts, self._cmp_counts) - self._logml_ref
         w = np.exp(logw - logw.max())
         out: Floats = w / w.sum()
         return out
@@ -344,9 +372,9 @@ class BayesEstimator:
         return candidates[int(np.argmax(scores))]
 
     def _point_candidates(self) -> list[Floats]:
-        """The posterior mean, then the cone fit and the prior's direction when there are (and ratings)."""
+        """The posterior mean, then the cone fit and the prior's direction when there are (and answers)."""
         mean = self.posterior_mean()
-        if self.observations == 0 or self._history_stack() is None:
+        if self.observations == 0 or (self._history_stack() is None and not self._diffs):
             return [mean]
         out = [mean]
         guide = self._guide()
@@ -359,7 +387,7 @@ class BayesEstimator:
     def log_posterior(self, directions: ArrayLike) -> Floats:
         """log P(remembered answers | c) + log π(c), up to one constant, for unit directions (K, d) → (K,)."""
         c = np.atleast_2d(np.asarray(directions, dtype=np.float64))
-        out: Floats = self._log_ml(self._history_counts(c)) + self._prior.log_density(c)
+        out: Floats = self._log_ml_all(self._history_counts(c), self._history_cmp(c)) + self._prior.log_density(c)
         return out
 
     def sample_matrices(self, count: int) -> Floats:
@@ -416,6 +444,18 @@ class BayesEstimator:
         counts[:, :, _NO_BAD] = float(weight @ (1.0 - good)) - counts[:, :, _OK_BAD]
         return counts
 
+    def _history_cmp(self, directions: Floats) -> Floats:
+        """The comparisons' (agree, disagree) counts (K, 2) for the given directions, forgetting-weighted."""
+        out = np.zeros((directions.shape[0], 2))
+        if not self._diffs:
+            return out
+        ages = self.observations - 1 - np.array(self._diff_times, dtype=np.float64)
+        weight = self._lambda**ages
+        agree = (directions @ np.array(self._diffs).T >= -NUMERIC_SLACK).astype(np.float64)  # (K, C)
+        out[:, 0] = agree @ weight
+        out[:, 1] = float(weight.sum()) - out[:, 0]
+        return out
+
     def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
         """Condition on one rating (module docstring), then detect a change and rejuvenate if needed."""
         check_situation(self.m, self.n, supply, demand)
@@ -426,8 +466,9 @@ class BayesEstimator:
         stack = CertificateStack([certificate])
         ok = self._acceptable(stack, self._particles)[:, 0, :].T  # (K, L)
         fresh_ok = self._acceptable(stack, self._fresh)[:, 0, :].T
-        # forgetting: every count fades by λ per rating
+        # forgetting: every count fades by λ per answer
         self._counts *= self._lambda
+        self._cmp_counts *= self._lambda
         w = self._weights()
         logml_before = self._log_ml(self._counts)
         hyper = self._hyper_posterior()
@@ -454,6 +495,80 @@ class BayesEstimator:
         p_ok = float(w @ (ok @ hyper.sum(axis=1)))
         if self.effective_sample_size() < 0.5 * self._particles.shape[0] or (good and p_ok < SURPRISE):
             self._rejuvenate(self.options["move_steps"])
+
+    def observe_comparison(self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike, other: ArrayLike) -> None:
+        """For one situation the operator prefers plan ``preferred`` to ``other`` (both (m, n), feasible for it).
+
+        One bit on sign(c̃·(x̃_preferred − x̃_other)) (DESIGN §5), flipped at a rate learned on :data:`ERROR_GRID`
+        (its own, not the ratings'). It fades like a rating and is re-tested in every rejuvenation; it does not
+        feed the change detector (only ratings do).
+        """
+        a, b = check_situation(self.m, self.n, supply, demand)
+        x = _feasible(self.m, self.n, "preferred", preferred, a, b)
+        y = _feasible(self.m, self.n, "other", other, a, b)
+        self._add_comparison(x, y)
+        if self.effective_sample_size() < 0.5 * self._particles.shape[0]:
+            self._rejuvenate(self.options["move_steps"])
+
+    def _add_comparison(self, x: Ints, y: Ints) -> None:
+        diff = (x[1:, 1:] - y[1:, 1:]).astype(np.float64).ravel()
+        self._counts *= self._lambda
+        self._cmp_counts *= self._lambda
+        agree = (self._particles @ diff >= -NUMERIC_SLACK).astype(np.float64)
+        self._cmp_counts[:, 0] += agree
+        self._cmp_counts[:, 1] += 1.0 - agree
+        self._diffs.append(diff)
+        self._diff_times.append(self.observations)
+        self.observations += 1
+        self._forget_faded()
+
+    def observe_correction(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike, corrected: ArrayLike) -> None:
+        """The operator rejected ``shown`` and gave ``corrected``, their own plan (both (m, n), feasible).
+
+        Two answers: ``corrected`` is acceptable for them — a good rating of it, its whole normal cone — and it
+        beats ``shown`` (a comparison, when the plans differ).
+        """
+        a, b = check_situation(self.m, self.n, supply, demand)
+        x = _feasible(self.m, self.n, "shown", shown, a, b)
+        y = _feasible(self.m, self.n, "corrected", corrected, a, b)
+        if not np.array_equal(x, y):
+            self._add_comparison(y, x)
+        self.observe(a, b, y, True)
+
+    def choose_comparison(self, candidates: Sequence[Situation]) -> tuple[int, Ints, Ints]:
+        """The candidate situation and two feasible plans for it whose comparison is expected to teach most: the
+        pair, among the DTP plans of the posterior mean and of posterior samples, whose answer is the nearest
+        to a coin toss under the posterior (on an equally weighted resample of the particles)."""
+        checked = check_candidates(self.m, self.n, candidates)
+        directions = self._sample_directions(max(4, self.options["samples_per_candidate"]))
+        values = [matrix_from_reduced(c, self.m, self.n, self._base) for c in directions]
+        w = self._weights()
+        size = min(CHOOSE_PARTICLES, w.size)
+        index = np.minimum(np.searchsorted(np.cumsum(w), (self._rng.uniform() + np.arange(size)) / size), w.size - 1)
+        sample = self._particles[index]
+        best: tuple[float, int, Ints, Ints] | None = None
+        for k, (a, b) in enumerate(checked):
+            plans: dict[bytes, Ints] = {}
+            for value in values:
+                x = dtp_plan(value, a, b)
+                plans.setdefault(x.tobytes(), x)
+            distinct = list(plans.values())
+            if len(distinct) < 2:
+                continue
+            reduced = np.array([x[1:, 1:].ravel() for x in distinct], dtype=np.float64)  # (P, d)
+            worth = sample @ reduced.T  # (S, P)
+            for i in range(len(distinct)):
+                for j in range(i + 1, len(distinct)):
+                    p = float((worth[:, i] > worth[:, j]).mean())
+                    gap = abs(p - 0.5)
+                    if best is None or gap < best[0]:
+                        best = (gap, k, distinct[i], distinct[j])
+        if best is None:
+            # every sample makes the same plan in every candidate: nothing to split (the answer is a tie)
+            a, b = checked[0]
+            x = dtp_plan(values[0], a, b)
+            return 0, x, x
+        return best[1], best[2], best[3]
 
     def _guide(self) -> Floats | None:
         """The centre of the guided proposals: a direction inside (nearly) all cones of the recent good plans.
@@ -487,9 +602,13 @@ class BayesEstimator:
 
     def _forget_faded(self) -> None:
         """Drop remembered ratings whose weight has faded below 10⁻³ (their counts are negligible)."""
-        if self._lambda >= 1.0 or not self._times:
+        if self._lambda >= 1.0 or not (self._times or self._diff_times):
             return
         oldest = self.observations - 1 - math.log(1e-3) / math.log(self._lambda)
+        keep_cmp = [i for i, t in enumerate(self._diff_times) if t >= oldest]
+        if len(keep_cmp) < len(self._diff_times):
+            self._diffs = [self._diffs[i] for i in keep_cmp]
+            self._diff_times = [self._diff_times[i] for i in keep_cmp]
         keep = [i for i, t in enumerate(self._times) if t >= oldest]
         if len(keep) < len(self._times):
             self._plans = [self._plans[i] for i in keep]
@@ -506,8 +625,12 @@ class BayesEstimator:
         self._times = [self._times[i] for i in keep]
         self._stack = None
         k = self._particles.shape[0]
+        keep_cmp = [i for i, t in enumerate(self._diff_times) if t >= since]
+        self._diffs = [self._diffs[i] for i in keep_cmp]
+        self._diff_times = [self._diff_times[i] for i in keep_cmp]
         self._particles = self._prior.sample(self._rng, k)
         self._counts = self._history_counts(self._particles)
+        self._cmp_counts = self._history_cmp(self._particles)
         # particles drawn from the prior: the importance weight is the marginal likelihood itself
         self._logml_ref = np.zeros(k)
         self._cusum = 0.0
@@ -522,7 +645,8 @@ class BayesEstimator:
         index = np.minimum(np.searchsorted(np.cumsum(w), positions), k - 1)
         particles = self._particles[index]
         counts = self._counts[index]
-        logml = self._log_ml(counts)
+        cmp = self._cmp_counts[index]
+        logml = self._log_ml_all(counts, cmp)
         logp = self._prior.log_density(particles)
         guide = self._guide()
         centred = particles - particles.mean(axis=0)
@@ -542,7 +666,8 @@ class BayesEstimator:
             if guide is not None and guided.any():
                 proposal[guided] = vmf_sample(self._rng, guide, self._guide_kappa, int(guided.sum()))
             p_counts = self._history_counts(proposal)
-            p_logml = self._log_ml(p_counts)
+            p_cmp = self._history_cmp(proposal)
+            p_logml = self._log_ml_all(p_counts, p_cmp)
             p_logp = self._prior.log_density(proposal)
             # random walk: α = π(c')/π(c); prior proposal: α = L(c')/L(c); guided: α = π(c') q(c) / (π(c) q(c'))
             log_alpha = (p_logml + p_logp) - (logml + logp)
@@ -554,6 +679,7 @@ class BayesEstimator:
             accept = np.log(self._rng.uniform(size=k)) < log_alpha
             particles[accept] = proposal[accept]
             counts[accept] = p_counts[accept]
+            cmp[accept] = p_cmp[accept]
             logml[accept] = p_logml[accept]
             logp[accept] = p_logp[accept]
             walk = ~(independent | guided)
@@ -563,6 +689,7 @@ class BayesEstimator:
             self._step = float(np.clip(self._step, 0.02, 3.0))
         self._particles = particles
         self._counts = counts
+        self._cmp_counts = cmp
         self._logml_ref = logml
         self.moves += 1
 
@@ -644,12 +771,13 @@ class BayesEstimator:
     def state(self) -> dict[str, Any]:
         """JSON-serializable state; :meth:`from_state` restores it exactly (the same future outputs).
 
-        Version 2: the particle arrays are packed (:func:`~swarm_alloc.learning.estimators.base.pack_array`: a
+        Version 3 adds the comparisons (corrections are a good rating and a comparison). Version 2: the particle
+        arrays are packed (:func:`~swarm_alloc.learning.estimators.base.pack_array`: a
         swarm's state holds millions of floats), and the fresh prior draws are left out (the seed redraws them).
         """
         return {
             "name": self.name,
-            "version": 2,
+            "version": 3,
             "m": self.m,
             "n": self.n,
             "seed": self.seed,
@@ -662,6 +790,9 @@ class BayesEstimator:
             "plans": [x.tolist() for x in self._plans],
             "good": list(self._good),
             "times": list(self._times),
+            "diffs": [d.tolist() for d in self._diffs],
+            "diff_times": list(self._diff_times),
+            "cmp_counts": pack_array(self._cmp_counts),
             "observations": self.observations,
             "cusum": self._cusum,
             "window_start": self._window_start,
@@ -672,7 +803,7 @@ class BayesEstimator:
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> BayesEstimator:
-        """The estimator :meth:`state` described (version 1 or 2)."""
+        """The estimator :meth:`state` described (version 1, 2 or 3)."""
         options = dict(state["options"])
         # the constructor draws the particles and then the fresh prior draws from the seed, as it did first
         est = cls(int(state["m"]), int(state["n"]), prior=state["base"], seed=int(state["seed"]), **options)
@@ -685,6 +816,14 @@ class BayesEstimator:
         est._plans = [np.array(x, dtype=np.int64) for x in state["plans"]]
         est._good = [bool(g) for g in state["good"]]
         est._times = [int(t) for t in state["times"]]
+        # version 3: comparisons (earlier states have none)
+        est._diffs = [np.array(d, dtype=np.float64) for d in state.get("diffs", [])]
+        est._diff_times = [int(t) for t in state.get("diff_times", [])]
+        est._cmp_counts = (
+            unpack_array(state["cmp_counts"]).reshape(-1, 2)
+            if "cmp_counts" in state
+            else np.zeros((est._particles.shape[0], 2))
+        )
         est.observations = int(state["observations"])
         est._cusum = float(state["cusum"])
         est._window_start = int(state["window_start"])

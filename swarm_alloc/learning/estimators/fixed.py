@@ -3,7 +3,9 @@
 The inverse TP identifies C only through its reduced vector, of (m − 1)(n − 1) components (DESIGN §2): with one
 task class or one drone there is nothing a rating could teach — every feasible plan of a 1 × n or m × 1 problem
 is the only one. :class:`FixedEstimator` keeps the prior matrix, plans with it, counts the ratings it was given
-and ignores them. It has the estimator protocol's methods (``observe``, ``matrix``, ``direction``, ``choose``,
+and ignores them — comparisons and corrections too (``observe_comparison``, ``observe_correction``: counted in
+``ignored``, never raised on). It has the estimator protocol's methods (``observe``, ``observe_comparison``,
+``observe_correction``, ``matrix``, ``sample_matrices``, ``direction``, ``choose``, ``choose_comparison``,
 ``state``, ``from_state``).
 """
 
@@ -38,6 +40,12 @@ class FixedEstimator:
     def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
         self.ignored += 1
 
+    def observe_comparison(self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike, other: ArrayLike) -> None:
+        self.ignored += 1
+
+    def observe_correction(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike, corrected: ArrayLike) -> None:
+        self.ignored += 1
+
     def matrix(self) -> Floats:
         return self._matrix.copy()
 
@@ -53,6 +61,11 @@ class FixedEstimator:
     def choose(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, Ints]:
         supply, demand = candidates[0]
         return 0, np.asarray(solve_transport(self._matrix, supply, demand).flows, dtype=np.int64)
+
+    def choose_comparison(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, Ints, Ints]:
+        """The first candidate and its plan, twice: with one class or one drone it is the only feasible plan."""
+        index, plan = self.choose(candidates)
+        return index, plan, plan.copy()
 
     def state(self) -> dict[str, Any]:
         return {"name": self.name, "m": self.m, "n": self.n, "matrix": self._matrix.tolist(), "seed": self.seed,

@@ -42,6 +42,12 @@ from swarm_alloc.learning.estimators.base import (
 )
 from swarm_alloc.tp.optimality import matrix_from_reduced, plan_normals, reduced_dimension, reduced_vector
 
+#: the one error for a comparison given to eq. (14)
+COMPARISONS_UNSUPPORTED = (
+    "estimator 'seed': eq. (14) learns from plans rated good only, not from comparisons of two plans; "
+    "use estimator 'bayes'"
+)
+
 
 class SeedEstimator:
     """Eq. (14): the normalized, β-weighted sum of the NVULs of plans rated good.
@@ -111,6 +117,20 @@ class SeedEstimator:
         # β^t e^t = v^t
         self._sum = self._sum + self.observation_vector(x)
         self.used += 1
+
+    def observe_correction(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike, corrected: ArrayLike) -> None:
+        """The operator's own plan ``corrected`` instead of ``shown``: eq. (14) takes it as one more good plan (the
+        seed's rule, DESIGN §5); ``shown`` teaches nothing (a bad plan is discarded)."""
+        check_plan(self.m, self.n, shown)
+        self.observe(supply, demand, corrected, True)
+
+    def observe_comparison(self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike, other: ArrayLike) -> None:
+        """Eq. (14) has no use for comparisons: raises :class:`~swarm_alloc.errors.InvalidProblemError`."""
+        raise InvalidProblemError(COMPARISONS_UNSUPPORTED)
+
+    def choose_comparison(self, candidates: Sequence[Situation]) -> tuple[int, Ints, Ints]:
+        """Eq. (14) has no use for comparisons: raises :class:`~swarm_alloc.errors.InvalidProblemError`."""
+        raise InvalidProblemError(COMPARISONS_UNSUPPORTED)
 
     def direction(self) -> Floats:
         """ĉ^k = Σ β e / ||Σ β e|| (unit length)."""
