@@ -36,7 +36,6 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -57,6 +56,8 @@ from swarm_alloc.learning.estimators.base import (
     rng_state,
     unpack_array,
 )
+from swarm_alloc.learning.estimators.choice_report import ChoiceReport
+from swarm_alloc.learning.estimators.comparisons import coin_toss_pair, feasible_plan
 from swarm_alloc.learning.estimators.cone_fit import fit_cones
 from swarm_alloc.learning.estimators.directions import (
     DirectionPrior,
@@ -103,46 +104,10 @@ CHOOSE_BUDGET = 40_000_000
 _OK_GOOD, _OK_BAD, _NO_GOOD, _NO_BAD = 0, 1, 2, 3
 
 
-@dataclass(frozen=True)
-class ChoiceReport:
-    """What one :meth:`BayesEstimator.choose` evaluated.
-
-    ``candidates`` situations offered, ``candidates_planned`` of them given plans (fewer only when the time budget
-    ran out first); ``plans`` distinct candidate plans made, ``plans_evaluated`` of them scored (the first ones,
-    in candidate order); ``particles`` tested per scored plan (:data:`CHOOSE_PARTICLES` unless a
-    budget cut it); ``evaluated`` = plans_evaluated × particles; ``cells`` the reduced costs that takes (the
-    budget's unit); ``budget_hit`` whether ``choose_budget`` or ``choose_budget_s`` cut the work; ``wall_s`` the
-    seconds the choice took; ``chosen`` the index of the candidate shown.
-    """
-
-    candidates: int
-    candidates_planned: int
-    plans: int
-    plans_evaluated: int
-    particles: int
-    evaluated: int
-    cells: int
-    budget_hit: bool
-    wall_s: float
-    chosen: int
-
-    def as_dict(self) -> dict[str, Any]:
-        """The report as a JSON-serializable dict."""
-        return asdict(self)
-
-
 def _entropy(p: Floats | float) -> Floats:
     q = np.clip(np.asarray(p, dtype=np.float64), 1e-12, 1.0 - 1e-12)
     out: Floats = -(q * np.log2(q) + (1.0 - q) * np.log2(1.0 - q))
     return out
-
-
-def _feasible(m: int, n: int, name: str, plan: ArrayLike, supply: Ints, demand: Ints) -> Ints:
-    """A checked plan whose rows and columns sum to the situation's supply and demand."""
-    x = check_plan(m, n, plan)
-    if not (np.array_equal(x.sum(axis=1), supply) and np.array_equal(x.sum(axis=0), demand)):
-        raise InvalidProblemError(f"{name}: expected a plan with row sums = supply and column sums = demand")
-    return x
 
 
 class BayesEstimator:
@@ -504,8 +469,8 @@ class BayesEstimator:
         feed the change detector (only ratings do).
         """
         a, b = check_situation(self.m, self.n, supply, demand)
-        x = _feasible(self.m, self.n, "preferred", preferred, a, b)
-        y = _feasible(self.m, self.n, "other", other, a, b)
+        x = feasible_plan(self.m, self.n, "preferred", preferred, a, b)
+        y = feasible_plan(self.m, self.n, "other", other, a, b)
         self._add_comparison(x, y)
         if self.effective_sample_size() < 0.5 * self._particles.shape[0]:
             self._rejuvenate(self.options["move_steps"])
@@ -529,8 +494,8 @@ class BayesEstimator:
         beats ``shown`` (a comparison, when the plans differ).
         """
         a, b = check_situation(self.m, self.n, supply, demand)
-        x = _feasible(self.m, self.n, "shown", shown, a, b)
-        y = _feasible(self.m, self.n, "corrected", corrected, a, b)
+        x = feasible_plan(self.m, self.n, "shown", shown, a, b)
+        y = feasible_plan(self.m, self.n, "corrected", corrected, a, b)
         if not np.array_equal(x, y):
             self._add_comparison(y, x)
         self.observe(a, b, y, True)
@@ -546,29 +511,20 @@ class BayesEstimator:
         size = min(CHOOSE_PARTICLES, w.size)
         index = np.minimum(np.searchsorted(np.cumsum(w), (self._rng.uniform() + np.arange(size)) / size), w.size - 1)
         sample = self._particles[index]
-        best: tuple[float, int, Ints, Ints] | None = None
-        for k, (a, b) in enumerate(checked):
-            plans: dict[bytes, Ints] = {}
+        plans: list[list[Ints]] = []
+        for a, b in checked:
+            distinct: dict[bytes, Ints] = {}
             for value in values:
                 x = dtp_plan(value, a, b)
-                plans.setdefault(x.tobytes(), x)
-            distinct = list(plans.values())
-            if len(distinct) < 2:
-                continue
-            reduced = np.array([x[1:, 1:].ravel() for x in distinct], dtype=np.float64)  # (P, d)
-            worth = sample @ reduced.T  # (S, P)
-            for i in range(len(distinct)):
-                for j in range(i + 1, len(distinct)):
-                    p = float((worth[:, i] > worth[:, j]).mean())
-                    gap = abs(p - 0.5)
-                    if best is None or gap < best[0]:
-                        best = (gap, k, distinct[i], distinct[j])
+                distinct.setdefault(x.tobytes(), x)
+            plans.append(list(distinct.values()))
+        best = coin_toss_pair(sample, plans)
         if best is None:
             # every sample makes the same plan in every candidate: nothing to split (the answer is a tie)
             a, b = checked[0]
             x = dtp_plan(values[0], a, b)
             return 0, x, x
-        return best[1], best[2], best[3]
+        return best
 
     def _guide(self) -> Floats | None:
         """The centre of the guided proposals: a direction inside (nearly) all cones of the recent good plans.
