@@ -180,51 +180,53 @@ class Fleet:
         return out
 
     def _reach(self) -> list[Out]:
+        """The telemetry due at the current virtual time, each vehicle's sensed demand (when due) right after
+        its own telemetry: a vehicle's messages of one instant are consecutive, so they leave in one datagram."""
         t = self.t
         out: list[Out] = []
         while self.deaths and self.deaths[0][0] <= t + 1e-9:
             _, sysid = self.deaths.pop(0)
             self.autopilots[sysid].vehicle.kill()
         self.world.record(t)
+        sensing = t + 1e-9 >= self.next_sense
+        time_ms = round(t * 1000) & 0xFFFFFFFF
         for sysid, autopilot in self.autopilots.items():
             if autopilot.vehicle.dead:
                 continue
             for message in autopilot.telemetry_due(t):
                 out.append((sysid, message))
-        if t + 1e-9 >= self.next_sense:
-            out.extend(self._sense(t))
+            if sensing:
+                out.extend(self._sense(sysid, autopilot, t, time_ms))
+        if sensing:
             self.next_sense += self.sense_interval
             if self.next_sense + 1e-9 <= t:
                 self.next_sense = t + self.sense_interval
         return out
 
-    def _sense(self, t: float) -> list[Out]:
+    def _sense(self, sysid: int, autopilot: Autopilot, t: float, time_ms: int) -> list[Out]:
+        """One live vehicle's demand readings at ``t`` (module docstring)."""
+        classes = self.sensing[sysid]
+        if not classes:
+            return []
         sensors = self.scenario.sensors
         failures = self.scenario.faults.sensor_failures
+        vehicle = autopilot.vehicle
         out: list[Out] = []
-        time_ms = round(t * 1000) & 0xFFFFFFFF
-        for sysid, autopilot in self.autopilots.items():
-            vehicle = autopilot.vehicle
-            if vehicle.dead:
+        rng = self.sensor_rng[sysid]
+        # two draws per class, whatever happens, so every stream stays aligned
+        drops = rng.random(len(classes))
+        noise = rng.normal(0.0, 1.0, len(classes))
+        north, east = local_m(self.origin[0], self.origin[1], vehicle.lat, vehicle.lon)
+        truth = self.world.truth_near(t, north, east, vehicle.spec.sensing_range_m)
+        for i, k in enumerate(classes):
+            if any(f.sysid == sysid and f.at_s <= t < f.until_s and f.task_class in (None, k) for f in failures):
                 continue
-            classes = self.sensing[sysid]
-            if not classes:
+            if drops[i] < sensors.dropout:
+                self.demand_dropouts += 1
                 continue
-            rng = self.sensor_rng[sysid]
-            # two draws per class, whatever happens, so every stream stays aligned
-            drops = rng.random(len(classes))
-            noise = rng.normal(0.0, 1.0, len(classes))
-            north, east = local_m(self.origin[0], self.origin[1], vehicle.lat, vehicle.lon)
-            truth = self.world.truth_near(t, north, east, vehicle.spec.sensing_range_m)
-            for i, k in enumerate(classes):
-                if any(f.sysid == sysid and f.at_s <= t < f.until_s and f.task_class in (None, k) for f in failures):
-                    continue
-                if drops[i] < sensors.dropout:
-                    self.demand_dropouts += 1
-                    continue
-                value = float(truth[k]) + sensors.noise_sigma * float(noise[i])
-                self.demand_reports += 1
-                out.append((sysid, mavlink.MAVLink_named_value_float_message(time_ms, f"demand.{k}".encode(), value)))
+            value = float(truth[k]) + sensors.noise_sigma * float(noise[i])
+            self.demand_reports += 1
+            out.append((sysid, mavlink.MAVLink_named_value_float_message(time_ms, f"demand.{k}".encode(), value)))
         return out
 
     def advance(self, seconds: float) -> list[Out]:

@@ -3,7 +3,8 @@
 pymavlink 2.4.50 lacks ``opaque_id`` (uint32 extension) of MISSION_COUNT and MISSION_ACK and ``mission_id``,
 ``fence_id``, ``rally_points_id`` (uint32 extensions) of MISSION_CURRENT. Extension fields are appended to the
 payload and do not enter CRC_EXTRA, so these subclasses pack the base payload and append them; a peer with an
-older dialect simply ignores the extra bytes (MAVLink 2 truncates trailing zeros either way).
+older dialect simply ignores the extra bytes (MAVLink 2 truncates trailing zeros either way). ``wire_payload()``
+is that payload (what :func:`sitl_mock.framing.pack` frames).
 """
 
 from __future__ import annotations
@@ -26,9 +27,11 @@ class MissionAck(mavlink.MAVLink_mission_ack_message):  # type: ignore[misc]
         super().__init__(target_system, target_component, type, mission_type)
         self.opaque_id = opaque_id
 
+    def wire_payload(self) -> bytes:
+        return _base_payload(self) + struct.pack("<I", self.opaque_id)
+
     def pack(self, mav: Any, force_mavlink1: bool = False) -> bytes:
-        payload = _base_payload(self) + struct.pack("<I", self.opaque_id)
-        return bytes(self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1))
+        return bytes(self._pack(mav, self.crc_extra, self.wire_payload(), force_mavlink1=force_mavlink1))
 
 
 class MissionCount(mavlink.MAVLink_mission_count_message):  # type: ignore[misc]
@@ -39,9 +42,11 @@ class MissionCount(mavlink.MAVLink_mission_count_message):  # type: ignore[misc]
         super().__init__(target_system, target_component, count, mission_type)
         self.opaque_id = opaque_id
 
+    def wire_payload(self) -> bytes:
+        return _base_payload(self) + struct.pack("<I", self.opaque_id)
+
     def pack(self, mav: Any, force_mavlink1: bool = False) -> bytes:
-        payload = _base_payload(self) + struct.pack("<I", self.opaque_id)
-        return bytes(self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1))
+        return bytes(self._pack(mav, self.crc_extra, self.wire_payload(), force_mavlink1=force_mavlink1))
 
 
 class MissionCurrent(mavlink.MAVLink_mission_current_message):  # type: ignore[misc]
@@ -54,9 +59,11 @@ class MissionCurrent(mavlink.MAVLink_mission_current_message):  # type: ignore[m
         self.fence_id = fence_id
         self.rally_points_id = rally_points_id
 
+    def wire_payload(self) -> bytes:
+        return _base_payload(self) + struct.pack("<III", self.mission_id, self.fence_id, self.rally_points_id)
+
     def pack(self, mav: Any, force_mavlink1: bool = False) -> bytes:
-        payload = _base_payload(self) + struct.pack("<III", self.mission_id, self.fence_id, self.rally_points_id)
-        return bytes(self._pack(mav, self.crc_extra, payload, force_mavlink1=force_mavlink1))
+        return bytes(self._pack(mav, self.crc_extra, self.wire_payload(), force_mavlink1=force_mavlink1))
 
 
 def extension_u32(message: Any, index: int) -> int:

@@ -33,6 +33,7 @@ from typing import Any, TextIO
 from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.fleet import MAV_CMD_ADVANCE, Fleet
+from sitl_mock.framing import Framer
 from sitl_mock.link_faults import STREAM_DOWNLINK, STREAM_UPLINK, FaultyLink
 
 #: seconds between 2015-01-01 and 1970-01-01 (the signing timestamp epoch)
@@ -134,6 +135,7 @@ class FleetRunner:
         self.closed = False
         self.by_sysid: dict[int, Endpoint] = {}
         self.encoders: dict[int, Any] = {}
+        self.framer = Framer()
         self.selector = selectors.DefaultSelector()
         self._stop = threading.Event()
         self._wall0 = 0.0
@@ -227,20 +229,25 @@ class FleetRunner:
         Each packet's fate is drawn on its own; the packets that pass, in order, leave in as few datagrams as
         :meth:`_send_packets` can put them.
         """
-        passing: list[tuple[Endpoint, list[bytes]]] = []
+        current: Endpoint | None = None
+        chunk: list[bytes] = []
         for sysid, message in outs:
             endpoint = self.by_sysid[sysid]
             encoder = self.encoders[sysid]
-            data = message.pack(encoder)
+            data = self.framer.pack(message, encoder)
             encoder.seq = (encoder.seq + 1) % 256
             if is_clock_control(message):
                 passed = endpoint.downlink.submit_in_order(data, now)
             else:
                 periodic = wall_paced or message.get_type() == "TIMESYNC"
                 passed = endpoint.downlink.submit(data, now, periodic)
-            if passed:
-                passing.append((endpoint, passed))
-        self._send_packets(passing)
+            if endpoint is not current:  # the previous socket's packets leave now, while the rest is packed
+                if current is not None and chunk:
+                    self._send_packets([(current, chunk)])
+                current, chunk = endpoint, []
+            chunk.extend(passed)
+        if current is not None and chunk:
+            self._send_packets([(current, chunk)])
 
     def _send_packets(self, passing: list[tuple[Endpoint, list[bytes]]]) -> None:
         """Send packets in order, consecutive ones of one endpoint joined into datagrams of at most
@@ -448,7 +455,7 @@ class FleetRunner:
             if self.fleet.alive(sysid):
                 autopilot = self.fleet.autopilots[sysid]
                 encoder = self.encoders[sysid]
-                data = autopilot.telemetry.heartbeat(self.fleet.t).pack(encoder)
+                data = self.framer.pack(autopilot.telemetry.heartbeat(self.fleet.t), encoder)
                 encoder.seq = (encoder.seq + 1) % 256
                 self._sendto(self.by_sysid[sysid], data)
 

@@ -7,6 +7,7 @@ point; the check is vectorized over vehicles × units (numpy) once per physics s
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -55,6 +56,14 @@ class WorkField:
         self.completions: list[Completion] = []
         self.history: list[tuple[float, tuple[int, ...]]] = []
         self._last_truth: tuple[int, ...] | None = None
+        #: the truth changes only when a unit appears or is completed: (units appeared, completions) at the last
+        #: record, and the appearance times in order
+        self._last_key: tuple[int, int] | None = None
+        self._appear_sorted = sorted(float(a) for a in self.appear)
+        self._hold_due = self.hold - 1e-9
+        #: units a vehicle completes without dwelling (hold 0)
+        self._instant = self._hold_due <= 0.0
+        self._dwelling = False
 
     def open_mask(self, t: float) -> np.ndarray:
         return (self.appear <= t + 1e-9) & ~self.done
@@ -73,6 +82,10 @@ class WorkField:
 
     def record(self, t: float) -> None:
         """Append the truth to the history if it changed."""
+        key = (bisect.bisect_right(self._appear_sorted, t + 1e-9), len(self.completions))
+        if key == self._last_key:
+            return
+        self._last_key = key
         truth = tuple(int(x) for x in self.truth(t))
         if truth != self._last_truth:
             self.history.append((t, truth))
@@ -87,10 +100,18 @@ class WorkField:
         if not self.units:
             return []
         open_now = self.open_mask(t)
-        distance = np.hypot(positions[:, None, 0] - self.pos[None, :, 0], positions[:, None, 1] - self.pos[None, :, 1])
-        inside = (distance <= self.radius) & airborne[:, None] & open_now[None, :]
-        self.dwell = np.where(inside, self.dwell + dt, 0.0)
-        finished = np.flatnonzero((self.dwell >= self.hold[None, :] - 1e-9).any(axis=0) & open_now)
+        if airborne.any():
+            distance = np.hypot(positions[:, None, 0] - self.pos[None, :, 0],
+                                positions[:, None, 1] - self.pos[None, :, 1])
+            inside = (distance <= self.radius) & airborne[:, None] & open_now[None, :]
+            self.dwell = np.where(inside, self.dwell + dt, 0.0)
+            self._dwelling = True
+            finished = np.flatnonzero((self.dwell >= self._hold_due[None, :]).any(axis=0) & open_now)
+        else:  # nobody can dwell: every dwell is 0, and only units without a hold finish
+            if self._dwelling:
+                self.dwell = np.zeros_like(self.dwell)
+                self._dwelling = False
+            finished = np.flatnonzero(self._instant & open_now)
         out = []
         for unit in finished:
             vehicle = int(np.argmax(self.dwell[:, unit]))
