@@ -243,6 +243,12 @@ function drawReview(force = false) {
 
 // ------------------------------------------------------------------------------- questions about plans not flown
 
+function sized(text, size) {
+  // the stylesheet's font size is in px, i.e. in the map's metres: a small map's labels need their own
+  text.style.fontSize = `${size}px`;
+  return text;
+}
+
 function planMap(q, flows) {
   // a small map of one plan: the class areas, each drone where it is now, a line per (class, drone) it would fly
   const svg = el("svg:svg", { class: "question-map", role: "img", "aria-label": "map of the plan (not flown)" });
@@ -269,17 +275,18 @@ function planMap(q, flows) {
     const [e, n] = at(j), c = layout.classes[i].center;
     svg.append(el("svg:line", { class: "flow", x1: e, y1: -n, x2: c[0], y2: -c[1], stroke: COLORS[i % COLORS.length],
                                 "stroke-width": (1 + 4 * x / total) * k, "data-row": i, "data-col": j }));
-    svg.append(el("svg:text", { x: (e + c[0]) / 2, y: -(n + c[1]) / 2, "font-size": 10 * k }, `${x}`));
+    svg.append(sized(el("svg:text", { x: (e + c[0]) / 2, y: -(n + c[1]) / 2, class: "flow-units" }, `${x}`), 11 * k));
   }));
   q.sysids.forEach((sysid, j) => {
     const [e, n] = at(j);
     svg.append(el("svg:circle", { cx: e, cy: -n, r: 3.5 * k, fill: COLORS[(j + 3) % COLORS.length] }));
-    svg.append(el("svg:text", { x: e + 5 * k, y: -n - 3 * k, "font-size": 10 * k }, `${sysid}`));
+    svg.append(sized(el("svg:text", { x: e + 5 * k, y: -n - 3 * k }, `${sysid}`), 9 * k));
   });
   return svg;
 }
 
-function questionTable(q, flows) {
+function questionTable(q, flows, other) {
+  // other: the plan it is compared with (its differing cells are marked), or null
   const table = el("table", { class: "plan-table" });
   const head = el("tr");
   head.append(el("th", {}, "class \\ drone"), ...q.sysids.map((s) => el("th", {}, `${s}`)), el("th", {}, "a"));
@@ -287,7 +294,10 @@ function questionTable(q, flows) {
   q.class_names.forEach((name, i) => {
     const row = el("tr");
     row.append(el("td", {}, name));
-    flows[i].forEach((x) => row.append(el("td", { class: x ? "" : "zero" }, x ? `${x}` : "·")));
+    flows[i].forEach((x, j) => {
+      const differs = other && other[i][j] !== x;
+      row.append(el("td", { class: (x ? "" : "zero") + (differs ? " differs" : "") }, x ? `${x}` : "·"));
+    });
     row.append(el("td", {}, `${q.supply[i]}`));
     table.append(row);
   });
@@ -312,7 +322,7 @@ function drawQuestion() {
   $("question-plans").replaceChildren(...q.plans.map((flows, k) => {
     const box = el("div", { class: "question-plan", "data-plan": k + 1 });
     box.append(el("h3", {}, comparison ? `plan ${k + 1} (key ${k + 1})` : "the plan (not flown)"),
-               planMap(q, flows), questionTable(q, flows),
+               planMap(q, flows), questionTable(q, flows, comparison ? q.plans[1 - k] : null),
                el("p", { class: "dim" }, `${flows.flat().reduce((a, b) => a + b, 0)} units · effect L(X) = `
                  + `${q.effects ? fmt(q.effects[k], 2) : "–"} under the current estimate`));
     return box;
