@@ -149,13 +149,19 @@ def _timeline(plt: Any, report: dict[str, Any]) -> Any:
                      alpha=0.8)
         if c.get("trigger") not in ("period", "start", "resume"):
             axis.axvline(start, color="tab:orange", lw=0.8, alpha=0.7)
+    from matplotlib.colors import to_rgb
+
+    blue = to_rgb("tab:blue")
     for row in range(len(sysids)):
+        spans, shades = [], []
         for c in cycles:
             flows = c.get("flows") or []
             busy = sum(flows[i][row] for i in range(len(flows))) if flows else 0
             if busy:
-                axis.broken_barh([(c["t_start"], (c.get("t_end") or c["t_start"]) - c["t_start"])], (row + 0.6, 0.7),
-                                 color="tab:blue", alpha=min(1.0, 0.25 + 0.15 * busy))
+                spans.append((c["t_start"], (c.get("t_end") or c["t_start"]) - c["t_start"]))
+                shades.append((*blue, min(1.0, 0.25 + 0.15 * busy)))
+        if spans:  # one collection per drone (a bar per cycle with work, shaded by the units planned)
+            axis.broken_barh(spans, (row + 0.6, 0.7), facecolors=shades, edgecolors=shades)
     for event in report.get("events", []):
         if event.get("kind") == "vehicle_lost" and event.get("sysid") in sysids:
             axis.scatter([event["t"]], [sysids.index(event["sysid"]) + 0.95], marker="X", color="tab:red", s=50)
