@@ -23,9 +23,11 @@ Answer kinds (``answer``), one question to the operator per round:
                  situation shown, learned with ``observe_correction(a', b', shown, corrected)`` (a lost
                  correction leaves the bad rating, learned as one); a good rating is learned as in ``rating``
 
-An estimator without the methods a kind needs is refused at construction (:func:`unsupported` says why).
-Comparisons and corrections go through the small functions :func:`compare`, :func:`learn_comparison` and
-:func:`learn_correction` (the decision core does not plan comparisons yet).
+Comparisons and corrections go through the decision core (``compare``, ``learn_comparison``,
+``learn_correction``).  When the core has no comparison to ask (the estimator's two plans are equal: it is sure of
+the candidates' plans), the round asks for a rating of the core's decision instead (its record says
+``answer="rating"``).  An estimator without the methods a kind needs is refused at construction
+(:func:`unsupported` says why).
 
 Lost answers.  A lost answer leaves the estimate as it was: the record says how many rounds the model has gone
 without an answer (``rounds_since_rating``) and flags it ``stale`` past ``stale_after`` rounds; in experiment
@@ -41,7 +43,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Protocol, cast, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -51,7 +53,7 @@ from swarm_alloc.learning.estimators.base import Estimator
 from swarm_alloc.learning.protocol import perturb_situation, situation
 from swarm_alloc.learning.scores import HeldOut, Scores
 from swarm_alloc.learning.simulated_operator import SimulatedOperator
-from swarm_alloc.planning.decision import MODES, Answer, Decision, DecisionCore
+from swarm_alloc.planning.decision import MODES, Answer, Decision, DecisionCore, Question
 from swarm_alloc.tp import solve_transport
 from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
 from swarm_alloc.tp.optimality import angle_between
@@ -91,45 +93,6 @@ def unsupported(estimator: object, answer: str) -> str | None:
     if answer == "correction" and not isinstance(estimator, CorrectionLearner):
         return f"{getattr(estimator, 'name', type(estimator).__name__)} has no observe_correction"
     return None
-
-
-@dataclass(frozen=True)
-class Comparison:
-    """Two plans (m, n) for one balanced situation {a (m,), b (n,)}, to ask which is better; ``index`` is the
-    chosen candidate situation's."""
-
-    index: int
-    supply: Ints
-    demand: Ints
-    plan_a: Ints
-    plan_b: Ints
-    t: float
-
-
-def compare(estimator: ComparisonLearner, candidates: Sequence[SupplyDemand], *, t: float) -> Comparison:
-    """The comparison the estimator expects to teach most among ``candidates`` situations."""
-    index, plan_a, plan_b = estimator.choose_comparison(candidates)
-    a, b = candidates[index]
-    return Comparison(int(index), a, b, np.asarray(plan_a, np.int64), np.asarray(plan_b, np.int64), t)
-
-
-def learn_comparison(estimator: ComparisonLearner, comparison: Comparison, preferred_first: bool) -> None:
-    """The operator preferred plan A (``preferred_first``) or plan B of ``comparison``."""
-    c = comparison
-    preferred, other = (c.plan_a, c.plan_b) if preferred_first else (c.plan_b, c.plan_a)
-    estimator.observe_comparison(c.supply, c.demand, preferred, other)
-
-
-def learn_correction(estimator: CorrectionLearner, decision: Decision, corrected: Ints) -> bool:
-    """The operator's own plan ``corrected`` (m, n) for the decision's situation in place of its plan.  False
-    (nothing learned) when it is the decision's plan itself or not a plan for that situation."""
-    rows_ok = np.array_equal(corrected.sum(axis=1), decision.supply)
-    if not rows_ok or not np.array_equal(corrected.sum(axis=0), decision.demand):
-        return False
-    if np.array_equal(corrected, decision.flows):
-        return False
-    estimator.observe_correction(decision.supply, decision.demand, decision.flows, corrected)
-    return True
 
 
 @dataclass(frozen=True)
@@ -175,6 +138,7 @@ class RoundRecord:
 class _Asked:
     """What one question and its answer were (the round's record without the scores)."""
 
+    answer: str
     true: SupplyDemand
     perceived: SupplyDemand
     plan: Ints
@@ -276,7 +240,9 @@ class AdaptiveLoop:
         self._held: HeldOut | None = None
         self.core = DecisionCore(estimator, mode=mode, candidates=candidates, rng=self._rng)
         self._pending: tuple[SupplyDemand, Decision, int] | None = None
-        self._pending_comparison: tuple[SupplyDemand, Comparison, int] | None = None
+        self._pending_comparison: tuple[SupplyDemand, Question, int] | None = None
+        #: (true, perceived) situation of a comparison round with no comparison to ask: rated instead
+        self._fallback: tuple[SupplyDemand, SupplyDemand] | None = None
         self.rounds = 0
         self.rounds_since_rating = 0
         self.records: list[RoundRecord] = []
@@ -315,8 +281,9 @@ class AdaptiveLoop:
             executed = executed - self._rng.binomial(executed, self.unit_loss)
         return executed
 
-    def _next_comparison(self) -> tuple[SupplyDemand, Comparison, int]:
-        """(true situation, the comparison asked on the perceived one, how often it was asked unanswered before)."""
+    def _next_comparison(self) -> tuple[SupplyDemand, Question | None, int]:
+        """(true situation, the core's comparison on the perceived one — None: none to ask —, how often it was
+        asked unanswered before)."""
         if self._pending_comparison is not None:
             pending = self._pending_comparison
             self._pending_comparison = None
@@ -324,41 +291,55 @@ class AdaptiveLoop:
         count = 1 if self.mode == "normal" else self.candidates
         trues = [self.source(self._rng) for _ in range(count)]
         seens = [self._perceive(s) for s in trues]
-        comparison = compare(cast(ComparisonLearner, self.estimator), seens, t=float(self.rounds))
-        return trues[comparison.index], comparison, 0
+        question = self.core.compare(*seens[0], t=float(self.rounds), variants=lambda _a, _b: seens[1:])
+        if question is None:
+            self._fallback = (trues[0], seens[0])
+            return trues[0], None, 0
+        # the candidates are [the first one as its best plan serves it, *the others]: find the chosen one's truth
+        chosen = next((k for k in range(1, count) if np.array_equal(seens[k][0], question.supply)
+                       and np.array_equal(seens[k][1], question.demand)), 0)
+        return trues[chosen], question, 0
 
     def _ask_comparison(self) -> _Asked:
-        true, comparison, repeats = self._next_comparison()
-        c = comparison
-        preferred = self.operator.compare(c.supply, c.demand, c.plan_a, c.plan_b)
+        true, question, repeats = self._next_comparison()
+        if question is None:
+            return self._ask_rating()
+        first, second = question.plans
+        preferred = self.operator.compare(question.supply, question.demand, first, second)
         if preferred is None:
             if self.mode == "experiment" and repeats < self.max_repeats:
-                self._pending_comparison = (true, comparison, repeats + 1)
+                self._pending_comparison = (true, question, repeats + 1)
         else:
-            learn_comparison(cast(ComparisonLearner, self.estimator), comparison, preferred)
-        flown = c.plan_b if preferred is False else c.plan_a
+            self.core.learn_comparison(question, preferred)
+        flown = second if preferred is False else first
         return _Asked(
-            true, (c.supply, c.demand), c.plan_a, self._execute(flown, true), None, repeats > 0,
-            other=c.plan_b, preferred_first=preferred,
+            "comparison", true, (question.supply, question.demand), first, self._execute(flown, true), None,
+            repeats > 0, other=second, preferred_first=preferred,
         )
 
     def _ask_rating(self) -> _Asked:
-        true, decision, repeats = self._next_plan()
+        if self._fallback is not None:
+            true, seen = self._fallback
+            self._fallback = None
+            decision, repeats = self.core.decide(*seen, t=float(self.rounds), trigger="round"), 0
+        else:
+            true, decision, repeats = self._next_plan()
         plan = decision.flows
         executed = self._execute(plan, true)
         rating = self.operator.rate(true[0], true[1], executed)
-        if rating is None and self.mode == "experiment" and repeats < self.max_repeats:
+        if rating is None and self.mode == "experiment" and repeats < self.max_repeats and self.answer != "comparison":
             self._pending = (true, decision, repeats + 1)
         corrected = None
         if rating is False and self.answer == "correction" and decision.units > 0:
             corrected = self.operator.correct(decision.supply, decision.demand, plan)
         if corrected is not None:
-            learn_correction(cast(CorrectionLearner, self.estimator), decision, corrected)
+            self.core.learn_correction(decision, corrected)
         else:
             answer: Answer = "lost" if rating is None else ("good" if rating else "bad")
             self.core.learn(decision, answer)
         return _Asked(
-            true, (decision.supply, decision.demand), plan, executed, rating, repeats > 0, corrected=corrected
+            "rating", true, (decision.supply, decision.demand), plan, executed, rating, repeats > 0,
+            corrected=corrected,
         )
 
     def step(self) -> RoundRecord:
@@ -379,7 +360,7 @@ class AdaptiveLoop:
         record = RoundRecord(
             round=self.rounds,
             mode=self.mode,
-            answer=self.answer,
+            answer=asked.answer if self.answer == "comparison" else self.answer,
             supply=asked.true[0],
             demand=asked.true[1],
             perceived=asked.perceived,

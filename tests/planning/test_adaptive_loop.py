@@ -183,12 +183,16 @@ def test_comparisons_reach_the_estimator_and_teach_it(mode: str) -> None:
     loop = stand_in_loop("comparison", seed=1, mode=mode)
     records = loop.run(30)
     est = loop.estimator
-    assert isinstance(est, HalfSpaces) and est.calls == ["comparison"] * 30
-    assert loop.operator.comparisons == 30 and loop.operator.ratings == 0
+    # a round whose two plans would be equal (the learner is sure) asks for a rating instead
+    assert isinstance(est, HalfSpaces) and est.calls == [r.answer for r in records]
+    compared = [r for r in records if r.answer == "comparison"]
+    assert len(compared) >= 15 and loop.operator.comparisons == len(compared)
+    assert loop.operator.ratings == 30 - len(compared)
     first, last = records[0].exact, records[-1].exact
     assert first is not None and last is not None and last.regret < 0.5 * first.regret
-    for r in records:
-        assert r.answer == "comparison" and r.rating is None and r.other is not None and r.preferred_first is not None
+    for r in compared:
+        assert r.rating is None and r.other is not None and r.preferred_first is not None
+        assert not np.array_equal(r.plan, r.other)
         a, b = r.perceived
         for plan in (r.plan, r.other):
             assert (plan.sum(axis=1) == a).all() and (plan.sum(axis=0) == b).all()
