@@ -54,6 +54,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.planning.planning_estimate import PlanningEstimate
 from swarm_alloc.planning.whole_decision import WholeDecision, whole_plan
 from swarm_alloc.tp import solve_transport
 from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
@@ -209,7 +210,10 @@ class DecisionCore:
     ``"normal"`` or ``"experiment"``; ``candidates``: situations offered to the estimator's ``choose`` per
     experiment (the decision's own included); ``experiment_budget``: the expected regret (a share) up to which an
     experiment is flown (None: always); ``regret_samples``: posterior draws for that estimate; ``rng``: draws the
-    default variants; ``first_cycle``: the number of the first decision (a resumed session goes on counting).
+    default variants; ``first_cycle``: the number of the first decision (a resumed session goes on counting);
+    ``conservative``: plan with the estimate the posterior expects to decide best among the prior (``prior``, (m, n)
+    or None), the estimate so far, the estimator's newest and a few draws
+    (:mod:`~swarm_alloc.planning.planning_estimate`) — else with the estimator's own point estimate.
     """
 
     def __init__(
@@ -223,6 +227,8 @@ class DecisionCore:
         whole_decision: bool = False,
         experiment_budget: float | None = None,
         regret_samples: int = REGRET_SAMPLES,
+        conservative: bool = False,
+        prior: ArrayLike | None = None,
     ) -> None:
         if mode not in MODES:
             raise InvalidProblemError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
@@ -242,10 +248,26 @@ class DecisionCore:
         self.regret_samples = regret_samples
         self.rng = rng if rng is not None else np.random.default_rng()
         self.next_cycle = first_cycle
+        self.planning = (PlanningEstimate(self.m, self.n, prior, self.best_plan, np.random.default_rng(
+            self.rng.integers(2**63))) if conservative else None)
+        # the estimator changed since the estimate that plans was chosen (before the first answer the prior plans)
+        self._learned = prior is None
 
     def estimate(self) -> Floats:
-        """Ĉ (m, n) now."""
-        return np.asarray(self.learner.matrix(), dtype=np.float64)
+        """Ĉ (m, n) now: the estimate that plans (see ``conservative``)."""
+        if self.planning is None:
+            return np.asarray(self.learner.matrix(), dtype=np.float64)
+        if self._learned:
+            self._learned = False
+            self.planning.choose(self.learner.matrix(), self._draws)
+        assert self.planning.current is not None
+        return self.planning.current
+
+    def _draws(self, count: int) -> Floats:
+        """``count`` draws (count, m, n) of the learner's posterior."""
+        sample = getattr(self.learner, "sample_matrices", None)  # TODO(lead): every estimator has it, then drop
+        return (np.asarray(sample(count), dtype=np.float64) if sample is not None
+                else np.repeat(self.learner.matrix()[None], count, axis=0))
 
     def best_plan(self, value: ArrayLike, supply: ArrayLike, demand: ArrayLike) -> Ints:
         """The best plan (m, n) under ``value`` for {a, b}: the extended problem's with ``whole_decision``, else
@@ -262,9 +284,7 @@ class DecisionCore:
         With ``above``, the draws stop as soon as the mean must exceed it (every term is ≥ 0): the result is then
         a lower bound, and > ``above`` — the same verdict at a fraction of the solves for a plan far off."""
         x = np.asarray(plan, dtype=np.float64)
-        sample = getattr(self.learner, "sample_matrices", None)  # TODO(lead): every estimator has it, then drop
-        draws = (np.asarray(sample(self.regret_samples), dtype=np.float64) if sample is not None
-                 else self.estimate()[None])
+        draws = self._draws(self.regret_samples)
         total = 0.0
         for c in draws:
             best = float((c * self.best_plan(c, supply, demand)).sum())
@@ -284,6 +304,8 @@ class DecisionCore:
             raise InvalidProblemError(
                 f"situation: expected shapes ({self.m},) and ({self.n},), got {a.shape} and {b.shape}"
             )
+        if self.planning is not None:
+            self.planning.remember(a, b)
         estimate = self.estimate()
         cycle = self.next_cycle
         flows, shown_a, shown_b = self._best(estimate, a, b)
@@ -382,6 +404,7 @@ class DecisionCore:
             if answer not in ("good", "bad") or not question.plans[0].sum():
                 return False
             self.learner.observe(question.supply, question.demand, question.plans[0], answer == "good")
+            self._learned = True
             return True
         if question.kind != "comparison":
             raise InvalidProblemError(f"question.kind: expected one of {', '.join(QUESTION_KINDS)}, "
@@ -392,6 +415,7 @@ class DecisionCore:
             return False
         preferred, other = question.plans if answer == "first" else question.plans[::-1]
         self.learner.observe_comparison(question.supply, question.demand, preferred, other)
+        self._learned = True
         return True
 
     def learn_comparison(self, question: Question, preferred_first: bool) -> bool:
@@ -411,6 +435,7 @@ class DecisionCore:
                 + ("≤" if self.whole_decision else "=") + " demand)")
         if not np.array_equal(x, decision.flows):
             self.learner.observe_correction(decision.supply, decision.demand, decision.flows, x)
+            self._learned = True
         estimate = decision.estimate
         return replace(decision, flows=x, objective=float((estimate * x).sum()),
                        unserved=(decision.field_supply - x.sum(axis=1)).astype(np.int64), choice=None,
@@ -446,6 +471,7 @@ class DecisionCore:
         if answer not in ("good", "bad") or decision.units == 0:
             return False
         self.learner.observe(decision.supply, decision.demand, decision.flows, answer == "good")
+        self._learned = True
         return True
 
 

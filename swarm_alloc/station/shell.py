@@ -34,6 +34,7 @@ import numpy as np
 from swarm_alloc.errors import StationError
 from swarm_alloc.learning.estimators import Estimator
 from swarm_alloc.learning.scores import HeldOut, held_out_situations
+from swarm_alloc.learning.value_model import prior_matrix
 from swarm_alloc.mission import Mission, WorkUnit, work_units
 from swarm_alloc.planning.blockers import why_nothing
 from swarm_alloc.planning.decision import (
@@ -217,7 +218,7 @@ class Station:
             estimator, mode=learning.mode, candidates=max(1, int(learning.candidates)),
             rng=np.random.default_rng([seed, 6]), first_cycle=first_cycle,
             whole_decision=(estimator.m, estimator.n) == (self.m + 1, self.n + 1),
-            experiment_budget=learning.experiment_budget,
+            experiment_budget=learning.experiment_budget, conservative=True, prior=prior_matrix(mission),
         )
         self.picker = QuestionPicker(self.core, learning.questions,
                                      QuestionBudget(learning.questions_per_hour, driver.now()))
