@@ -18,7 +18,7 @@ factor of two models is ``(their difference in misfits) · ln((1 − ε)/ε)`` �
 A correction (the operator's own plan X* instead of the shown X) enters as a good :class:`Rating` of X* and a
 :class:`Comparison` of X* over X.
 
-What a preset must beat.  Two baselines, the better of them:
+What a preset must beat.  Three baselines, the best of them:
 
 - the *live learner*, scored *prequentially*: each answer is predicted by the learner as it was when the plan
   was made (:attr:`Rating.estimate`: its estimate, or draws of its posterior), so it is not credited for fitting
@@ -26,13 +26,17 @@ What a preset must beat.  Two baselines, the better of them:
   draws, its probability of a good answer is ε + (1 − 2ε)·(the share of draws accepting the plan);
 - the *null model* "nothing shown is acceptable" (what a random direction predicts: a plan's cone is a tiny share
   of the sphere). Without it, when every plan so far was rated bad, every preset that rejects those plans would
-  "explain" the answers: bad answers say where the operator is not, not which preset they are.
+  "explain" the answers: bad answers say where the operator is not, not which preset they are;
+- *chance*, a fixed preference drawn uniformly: its likelihood averaged over ``chance`` seeded random directions
+  (a Monte Carlo marginal likelihood). In few dimensions a plan's cone is a large share of the sphere and a
+  preset may fit a dozen answers by luck (at 3 × 4, with a poor live learner, 4 sessions in 40 without this
+  baseline, none with it); it costs ``chance`` more graphs per new plan (in high dimension it is ≈ the null).
 
-The *evidence* for preset p is ``ln L(p) − max(ln L(live), ln L(null))`` in nats. The bank switches when the best
-preset's evidence reaches ``threshold_nats + ln P`` for P presets: ``threshold_nats`` = 3 (a Bayes factor of 20,
-"strong" on Kass & Raftery's scale) plus ln P because the prior mass of "back to an earlier preference" is split
-among the P presets (with 20 presets the bar is 6.0 nats: 3 answers better explained at ε = 0.1). Ties between
-presets go to the lower index (the store lists the most recent first).
+The *evidence* for preset p is ``ln L(p) − max(ln L(live), ln L(null), ln L(chance))`` in nats. The bank
+switches when the best preset's evidence reaches ``threshold_nats + ln P`` for P presets: ``threshold_nats`` = 3
+(a Bayes factor of 20, "strong" on Kass & Raftery's scale) plus ln P because the prior mass of "back to an
+earlier preference" is split among the P presets (with 20 presets the bar is 6.0 nats: 3 answers better explained
+at ε = 0.1). Ties between presets go to the lower index (the store lists the most recent first).
 
 When to ask.  :meth:`PresetBank.at_start`, after each of the session's first ``window`` answers (from the
 ``first_answers``-th on): do the opening answers fit a preset better than the prior or resumed state the session
@@ -54,9 +58,9 @@ Switching (the recipe; this module does no I/O and builds no estimator)::
         <put `fresh` in the decision core>; last_switch = len(answers)
 
 Speed: the acceptability test is a batched Floyd–Warshall on the smaller side's graph (min(m, n) nodes) for
-every (answer, model) pair at once — no TP is solved — and a bank remembers the presets' verdicts on each plan it
-has seen, so a call costs the new answers and the live learner's draws only (20 presets × 50 answers at 4 × 10:
-a few ms the first time, well under one after).
+every (answer, model) pair at once — no TP is solved — and a bank remembers the presets' (and chance
+directions') verdicts on each plan it has seen, so a call costs the new answers and the live learner's draws
+only: at 4 × 10 with 20 presets, about 1 ms of CPU per new answer, under 1 ms per call on answers already seen.
 """
 
 from __future__ import annotations
@@ -68,6 +72,7 @@ from typing import Any, Literal, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.special import logsumexp
 
 from swarm_alloc.errors import InvalidArgumentError, InvalidProblemError
 from swarm_alloc.tp.arrays import Floats, Ints
@@ -84,6 +89,10 @@ FIRST_ANSWERS = 8
 WINDOW = 20
 #: slack, relative to the largest entry of a scaled matrix, below which an arc weight counts as zero (rounding)
 NUMERIC_SLACK = 1e-9
+#: the default number of seeded random directions whose average likelihood is the chance baseline
+CHANCE_DIRECTIONS = 256
+#: the seed of those directions (fixed: a bank's verdicts depend on its inputs only)
+CHANCE_SEED = 20_240_611
 #: plans whose acceptability for every preset a bank remembers
 MEMO_PLANS = 65_536
 #: elements per temporary array of the batched test (the (answer, model) pairs are taken in chunks below it)
@@ -214,7 +223,8 @@ def from_records(records: Iterable[RatingLike], estimates: Mapping[int, ArrayLik
 class Fit:
     """How well each model explains ``answers`` answers: log-likelihoods (nats) and misfits (answers it gets
     wrong) of the presets (P,), of the live learner (prequential) and of the null model (its misfits: the good
-    ratings; it calls a comparison by a coin)."""
+    ratings; it calls a comparison by a coin); ``chance``: the log marginal likelihood of a fixed preference drawn
+    uniformly (−inf when the bank has no chance directions)."""
 
     answers: int
     presets: Floats
@@ -223,11 +233,19 @@ class Fit:
     live_misfits: int
     null: float
     null_misfits: int
+    chance: float = -math.inf
 
     @property
     def baseline(self) -> float:
-        """The better baseline's log-likelihood: max(live, null)."""
-        return max(self.live, self.null)
+        """The best baseline's log-likelihood: max(live, null, chance)."""
+        return max(self.live, self.null, self.chance)
+
+    @property
+    def rival(self) -> str:
+        """The best baseline, in words."""
+        if self.live >= max(self.null, self.chance):
+            return "the current estimate"
+        return "'every plan is bad'" if self.null >= self.chance else "a random preference"
 
     @property
     def evidence(self) -> Floats:
@@ -274,6 +292,10 @@ class PresetBank:
         window: how many recent answers :meth:`returned` judges (≥ ``first_answers``).
         whole_decision: plans are the field's whole decisions (rows ≤ a, columns ≤ b) on the extended problem
             (``swarm_alloc.planning.whole_decision``): acceptability is judged there, levels of C included.
+        chance: how many seeded random directions make the chance baseline (0: none).
+
+    Deterministic: the verdicts depend on the inputs only (a memo of the presets' and chance directions'
+    verdicts per plan saves work, nothing else).
     """
 
     def __init__(
@@ -286,6 +308,7 @@ class PresetBank:
         first_answers: int = FIRST_ANSWERS,
         window: int = WINDOW,
         whole_decision: bool = False,
+        chance: int = CHANCE_DIRECTIONS,
     ) -> None:
         if not 0.0 < error < 0.5:
             raise InvalidArgumentError("error", "a flip rate in (0, 0.5)", error)
@@ -297,6 +320,8 @@ class PresetBank:
             raise InvalidArgumentError("first_answers", "an integer ≥ 1", first_answers)
         if isinstance(window, bool) or not isinstance(window, int) or window < first_answers:
             raise InvalidArgumentError("window", f"an integer ≥ first_answers ({first_answers})", window)
+        if isinstance(chance, bool) or not isinstance(chance, int) or chance < 0:
+            raise InvalidArgumentError("chance", "a number of random directions ≥ 0", chance)
         self.presets: tuple[Preset, ...] = tuple(presets)
         for k, p in enumerate(self.presets):
             if not isinstance(p, Preset):
@@ -311,7 +336,8 @@ class PresetBank:
         self.first_answers = first_answers
         self.window = window
         self.whole_decision = bool(whole_decision)
-        self._scaled: Floats | None = None
+        self.chance = chance
+        self._scaled: Floats | None = None  # the presets' matrices, then the chance directions', scaled
         self._memo: dict[bytes, Bools] = {}
         if self.presets:
             scaled = self._scale(np.stack([p.matrix for p in self.presets]))
@@ -319,7 +345,20 @@ class PresetBank:
                 if norm == 0.0:
                     raise InvalidProblemError(f"presets[{k}] ({self.presets[k].label!r}): expected a matrix with a "
                                               "preference (its reduced vector is zero: every plan is optimal)")
-            self._scaled = scaled
+            self._scaled = np.concatenate([scaled, self._scale(self._chance_matrices())])
+
+    def _chance_matrices(self) -> Floats:
+        """(chance, m, n): seeded directions uniform on the sphere, as matrices (zero first row and column; with
+        ``whole_decision``, the whole matrix, whose extension the test sees)."""
+        assert self.shape is not None
+        m, n = self.shape
+        rng = np.random.default_rng(CHANCE_SEED)
+        if self.whole_decision:
+            out: Floats = rng.normal(size=(self.chance, m, n))
+            return out
+        out = np.zeros((self.chance, m, n))
+        out[:, 1:, 1:] = rng.normal(size=(self.chance, m - 1, n - 1))
+        return out
 
     @property
     def bar_nats(self) -> float:
@@ -350,7 +389,7 @@ class PresetBank:
                                           f"got {shape}")
         live_draws = _estimate((m, n), live)
         p = len(self.presets)
-        agree = np.zeros(p, dtype=np.int64)
+        agree = np.zeros(p + self.chance, dtype=np.int64)
         shares: list[Floats] = []  # per answer, the share of the live learner's draws that predict it
         null_ll = 0.0
         null_misfits = 0
@@ -374,16 +413,20 @@ class PresetBank:
             null_ll += len(comparisons) * math.log(0.5)  # a coin: no misfit counted
         total = len(answers)
         misfits = (total - agree).astype(np.int64)
+        ll = agree * l1 + misfits * l0
+        # the chance model: a fixed preference drawn uniformly, its likelihood averaged over the seeded directions
+        chance = float(logsumexp(ll[p:]) - math.log(self.chance)) if self.chance else -math.inf
         # the live learner's predictive probability of each answer: ε + (1 − 2ε)·(share of its draws predicting it)
         predicted = self.error + (1.0 - 2.0 * self.error) * np.concatenate(shares)
         return Fit(
             answers=total,
-            presets=agree * l1 + misfits * l0,
-            preset_misfits=misfits,
+            presets=ll[:p],
+            preset_misfits=misfits[:p],
             live=float(np.log(predicted).sum()),
             live_misfits=int((predicted < 0.5).sum()),
             null=null_ll,
             null_misfits=null_misfits,
+            chance=chance,
         )
 
     def at_start(self, answers: Sequence[Observation], live: ArrayLike | None = None) -> PresetSwitch | None:
@@ -434,17 +477,15 @@ class PresetBank:
         others = np.delete(fit.presets, best)
         margin = float(fit.presets[best] - others.max()) if others.size else math.inf
         preset = self.presets[best]
-        live_better = fit.live >= fit.null
-        rival = "the current estimate" if live_better else "'every plan is bad'"
-        rival_misfits = fit.live_misfits if live_better else fit.null_misfits
         which = f"the first {count}" if reason == "start" else f"the last {count}"
         tail = ("starting from it" if reason == "start"
                 else "the operator looks back to it; restarting the estimator from it")
         ties = int((others >= fit.presets[best]).sum())
         tie = f", {ties} other preset{'s' if ties != 1 else ''} as well" if ties else ""
         message = (
-            f"preset '{preset.label}' ({preset.answers} answers) explains {which} answers better than {rival} by "
-            f"{evidence:.1f} nats (misfits {int(fit.preset_misfits[best])} vs {rival_misfits}{tie}): {tail}"
+            f"preset '{preset.label}' ({preset.answers} answers) explains {which} answers better than {fit.rival} "
+            f"by {evidence:.1f} nats (misfits {int(fit.preset_misfits[best])}, the current estimate's "
+            f"{fit.live_misfits}{tie}): {tail}"
         )
         return PresetSwitch(best, preset, evidence, margin, first, count, reason, message, fit)
 

@@ -155,6 +155,20 @@ def test_bad_answers_alone_point_to_no_preset() -> None:
     assert bank.at_start(answers) is None
 
 
+def test_a_preset_that_fits_by_luck_does_not_beat_chance() -> None:
+    """In few dimensions a preset often fits a dozen answers by luck, better than a poor live learner; a random
+    preference would fit them about as well, so the chance baseline keeps the bank from switching."""
+    lucky = {0: 0, 256: 0}
+    for seed in range(40):
+        rng = np.random.default_rng(seed)
+        presets = _presets(rng, 6)
+        truth, live = true_matrix(rng, M, N), true_matrix(rng, M, N)
+        answers = _answers(rng, truth, 12, estimate=live, seed=seed)
+        for chance in lucky:
+            lucky[chance] += PresetBank(presets, chance=chance).at_start(answers) is not None
+    assert lucky[0] > 0 and lucky[256] == 0, lucky
+
+
 def test_comparisons_count_as_evidence() -> None:
     rng = np.random.default_rng(14)
     presets = _presets(rng)
@@ -271,6 +285,7 @@ def test_stored_ratings_become_answers_and_skips_teach_nothing() -> None:
         (lambda p: PresetBank(p, threshold_nats=math.nan), "threshold_nats"),
         (lambda p: PresetBank(p, first_answers=0), "first_answers"),
         (lambda p: PresetBank(p, window=3), "window: expected an integer ≥ first_answers"),
+        (lambda p: PresetBank(p, chance=-1), "chance: expected a number of random directions"),
     ],
 )
 def test_bad_settings_are_one_clear_error(build: object, says: str) -> None:
