@@ -66,7 +66,8 @@ only: at 4 × 10 with 20 presets, about 1 ms of CPU per new answer, under 1 ms p
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Mapping, Sequence
+import weakref
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
@@ -339,6 +340,7 @@ class PresetBank:
         self.chance = chance
         self._scaled: Floats | None = None  # the presets' matrices, then the chance directions', scaled
         self._memo: dict[bytes, Bools] = {}
+        self._live_memo: weakref.WeakKeyDictionary[Rating | Comparison, float] = weakref.WeakKeyDictionary()
         if self.presets:
             scaled = self._scale(np.stack([p.matrix for p in self.presets]))
             for k, norm in enumerate(np.abs(scaled).reshape(len(self.presets), -1).max(axis=1)):
@@ -398,18 +400,15 @@ class PresetBank:
             good = np.array([r.good for r in ratings])
             plans = self._plans(ratings)
             agree += (self._preset_acceptable(plans) == good[:, None]).sum(axis=0)
-            draws, owner = self._draws(ratings, live_draws)
-            ok = self._acceptable(draws, plans[owner])
-            accepted = np.bincount(owner, weights=ok, minlength=len(ratings)) / np.bincount(owner)
+            accepted = self._live_shares(ratings, live_draws, lambda d, k: self._acceptable(d, plans[k]))
             shares.append(np.where(good, accepted, 1.0 - accepted))
             null_misfits += int(good.sum())  # the null model accepts nothing: every good answer is a misfit
             null_ll += null_misfits * l0 + (len(ratings) - null_misfits) * l1
         if comparisons:
             diff, band = self._gaps(comparisons)  # (Q, m', n') preferred − other, (Q,) the band
             agree += self._consistent(self._scaled[None], diff, band).sum(axis=0)
-            draws, owner = self._draws(comparisons, live_draws)
-            ok = self._consistent(draws, diff[owner], band[owner])
-            shares.append(np.bincount(owner, weights=ok, minlength=len(comparisons)) / np.bincount(owner))
+            shares.append(self._live_shares(comparisons, live_draws,
+                                            lambda d, k: self._consistent(d, diff[k], band[k])))
             null_ll += len(comparisons) * math.log(0.5)  # a coin: no misfit counted
         total = len(answers)
         misfits = (total - agree).astype(np.int64)
@@ -524,18 +523,37 @@ class PresetBank:
         out[0, 0] = plan.sum()
         return out
 
-    def _draws(self, answers: Sequence[Observation], live: Floats | None) -> tuple[Floats, Ints]:
-        """(D, m', n') the live learner's draws for every answer, scaled, and (D,) the answer each belongs to:
-        an answer's own ``estimate`` (one matrix or a stack of draws), else ``live``."""
-        stacks: list[Floats] = []
+    def _live_shares(
+        self, answers: Sequence[Observation], live: Floats | None, predict: Callable[[Floats, Ints], Bools]
+    ) -> Floats:
+        """(R,) per answer, the share of the live learner's draws for which ``predict(draws (D, m', n'), the
+        answers' indices (D,))`` holds: an answer's own ``estimate``, else ``live``. Remembered per answer that
+        carries its own estimate (it never changes)."""
+        out = np.empty(len(answers))
+        todo: list[int] = []
         for k, a in enumerate(answers):
-            own = a.estimate if a.estimate is not None else live
+            known = self._live_memo.get(a) if a.estimate is not None else None
+            if known is None:
+                todo.append(k)
+            else:
+                out[k] = known
+        if not todo:
+            return out
+        stacks: list[Floats] = []
+        for k in todo:
+            own = answers[k].estimate if answers[k].estimate is not None else live
             if own is None:
                 raise InvalidProblemError(f"answers[{k}].estimate: expected the estimate its plan was made with, "
                                           "or a live= matrix")
             stacks.append(own)
-        owner = np.repeat(np.arange(len(stacks)), [len(d) for d in stacks]).astype(np.int64)
-        return self._scale(np.concatenate(stacks)), owner
+        owner = np.repeat(np.arange(len(todo)), [len(d) for d in stacks])
+        ok = predict(self._scale(np.concatenate(stacks)), np.asarray(todo, dtype=np.int64)[owner])
+        share = np.bincount(owner, weights=ok, minlength=len(todo)) / np.bincount(owner, minlength=len(todo))
+        out[todo] = share
+        for k, value in zip(todo, share, strict=True):
+            if answers[k].estimate is not None:
+                self._live_memo[answers[k]] = float(value)
+        return out
 
     def _preset_acceptable(self, plans: Ints) -> Bools:
         """(R, P): plan r acceptable for preset p. Remembered per plan (presets are fixed; only new plans are
