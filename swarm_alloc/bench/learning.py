@@ -8,6 +8,10 @@ coincidence and regret at rounds 25/100/250 on 300 held-out situations, recovery
 paired: a seed fixes C*, the prior, the held-out set and the operator for every estimator and mode.  ``--png``
 draws angle and coincidence against the round per estimator (the seed paper's Fig. 2).  Last, the supervisor's
 audit (:func:`swarm_alloc.learning.audit.audit_power`): how often honest, careless and corrupt operators are flagged.
+
+Two more parts: ``answers`` (:mod:`swarm_alloc.bench.learning_answers`: ratings, comparisons and corrections side
+by side, beside the information floor) and ``replays`` (:mod:`swarm_alloc.bench.learning_replays`: the built-in
+missions flown end to end, learning judged on the station's own reports; asked for by name, it takes long).
 """
 
 from __future__ import annotations

@@ -13,7 +13,10 @@ BENCHES: dict[str, tuple[str, str]] = {
     "upload": ("swarm_alloc.bench.upload", "mission upload time: link beside MAVSDK and a plain pymavlink loop"),
     "telemetry": ("swarm_alloc.bench.telemetry", "telemetry ingest rate: link beside pymavlink's raw parser"),
     "tp": ("swarm_alloc.bench.tp", "TP solver beside POT, OR-Tools, HiGHS, scipy: cold, assignment, re-solve"),
-    "learning": ("swarm_alloc.bench.learning", "inverse TP: every estimator on the DESIGN §5 grid, both modes"),
+    "learning": (
+        "swarm_alloc.bench.learning",
+        "inverse TP: every estimator on the DESIGN §5 grid, both modes, every answer kind; mission replays",
+    ),
     "study": ("swarm_alloc.bench.study", "studies on Dask: replays per minute, 1 and 2 workers vs a plain loop"),
     "station": ("swarm_alloc.bench.station", "ground station: decision-cycle latency at 50 drones, replay speed at 10"),
 }

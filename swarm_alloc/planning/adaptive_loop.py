@@ -25,8 +25,8 @@ Answer kinds (``answer``), one question to the operator per round:
 
 Comparisons and corrections go through the decision core (``compare``, ``learn_comparison``,
 ``learn_correction``).  When the core has no comparison to ask (the estimator's two plans are equal: it is sure of
-the candidates' plans), the round asks for a rating of the core's decision instead (its record says
-``answer="rating"``).  An estimator without the methods a kind needs is refused at construction
+the candidates' plans), the round asks for a rating of the core's decision for the first candidate instead (its
+record says ``answer="rating"``).  An estimator without the methods a kind needs is refused at construction
 (:func:`unsupported` says why).
 
 Lost answers.  A lost answer leaves the estimate as it was: the record says how many rounds the model has gone
@@ -321,7 +321,9 @@ class AdaptiveLoop:
         if self._fallback is not None:
             true, seen = self._fallback
             self._fallback = None
-            decision, repeats = self.core.decide(*seen, t=float(self.rounds), trigger="round"), 0
+            # the rating replaces the comparison of the first candidate: no other situations offered
+            decision = self.core.decide(*seen, t=float(self.rounds), trigger="round", variants=lambda _a, _b: [])
+            repeats = 0
         else:
             true, decision, repeats = self._next_plan()
         plan = decision.flows
