@@ -34,7 +34,6 @@ Message = Any
 #: Seconds from the Unix epoch to the MAVLink signing epoch (2015-01-01 00:00:00 UTC).
 SIGNING_EPOCH_S = 1420070400
 
-_Header = mavlink.MAVLink_header
 _MAGIC_V2 = mavlink.PROTOCOL_MARKER_V2
 _MAGIC_V1 = mavlink.PROTOCOL_MARKER_V1
 _MARKERS = (bytes((_MAGIC_V2,)), bytes((_MAGIC_V1,)))
@@ -292,7 +291,9 @@ class MavCodec:
             message._msgbuf = msgbuf
             message._payload = msgbuf[6:crc_end]
             message._crc = crc
-            message._header = _Header(msg_id, flags, compat, mlen, seq, sysid, compid)
+            header = message._header  # the class's __init__ made it with the id: the rest as pymavlink sets it
+            header.mlen, header.seq, header.srcSystem, header.srcComponent = mlen, seq, sysid, compid
+            header.incompat_flags, header.compat_flags = flags, compat
             good.append(message)
             size_in += len(frame)
         self._packets_in += len(good)

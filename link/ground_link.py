@@ -489,7 +489,11 @@ class GroundLink:
 
     def _send_to(self, sysid: int, message: Message) -> None:
         state = self._states.get(sysid)
-        self._send_raw(self._codec.encode(message), None if state is None else state.address)
+        data = self._codec.encode(message)
+        if self._tlog is not None:
+            self._tlog.write(data)
+        if self._transport is not None:
+            self._transport.send(data, None if state is None else state.address)
 
     def _send_raw(self, data: bytes, address: Address | None) -> None:
         if self._tlog is not None:

@@ -33,6 +33,7 @@ from __future__ import annotations
 import enum
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from link.codec import Message, extension_u32, mavlink
 from link.errors import (
@@ -120,12 +121,12 @@ class State(enum.Enum):
     CANCELLED = "cancelled"
 
 
-_FINISHED = frozenset({State.DONE, State.FAILED, State.CANCELLED})
 
 
-@dataclass(frozen=True)
-class Step:
-    """What a machine wants now: ``send`` these messages, and be polled again at ``deadline`` (None: finished)."""
+class Step(NamedTuple):
+    """What a machine wants now: ``send`` these messages, and be polled again at ``deadline`` (None: finished).
+
+    A named tuple (immutable, and made at every packet: cheaper than a frozen dataclass)."""
 
     send: tuple[Message, ...] = ()
     deadline: float | None = None
@@ -196,7 +197,8 @@ class _Machine:
     @property
     def done(self) -> bool:
         """Whether the transfer is over (succeeded, failed or cancelled)."""
-        return self.state in _FINISHED
+        state = self.state  # identity tests: an Enum's hash (a set lookup) runs Python code, on every packet
+        return state is State.DONE or state is State.FAILED or state is State.CANCELLED
 
     @property
     def sysid(self) -> int:

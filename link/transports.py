@@ -15,6 +15,7 @@ datagrams with their source address, stream bytes as they come.
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import os
 import socket
@@ -115,24 +116,30 @@ class Transport:
         raise NotImplementedError
 
 
-class _UdpProtocol(asyncio.DatagramProtocol):
-    def __init__(self, receiver: Receiver) -> None:
-        self._receiver = receiver
-
-    def datagram_received(self, data: bytes, addr: tuple[str | int, ...]) -> None:
-        self._receiver.on_datagram(data, (str(addr[0]), int(addr[1])))
-
-    def error_received(self, exc: Exception) -> None:
-        pass  # ICMP port unreachable from a peer that went away: nothing to do
-
-    def connection_lost(self, exc: Exception | None) -> None:
-        self._receiver.on_closed(exc)
-
-
 class _UdpTransport(Transport):
+    """A UDP socket read and written by the event loop directly (``add_reader``), not by an asyncio transport.
+
+    asyncio's datagram transport reads each datagram into a fresh 256 KiB buffer (an ``mmap`` and ``munmap`` of
+    its own per datagram: about 60 µs, more than decoding it) and goes back to the selector after every one.
+    Here each wake-up reads up to ``READ_BATCH`` datagrams into one preallocated buffer; sends go straight to the
+    socket, and only what it refuses for lack of room waits (``MAX_BACKLOG_BYTES`` at most, beyond that dropped
+    and counted in ``send_errors``, as are sends the system rejects) until it is writable again.
+    """
+
+    #: datagrams read per wake-up at most (then the loop runs its other callbacks and timers)
+    READ_BATCH = 64
+    #: bytes kept waiting for room in the socket's send buffer at most
+    MAX_BACKLOG_BYTES = 1 << 20
+
     def __init__(self, endpoint: Endpoint) -> None:
         super().__init__(endpoint)
-        self._transport: asyncio.DatagramTransport | None = None
+        self._sock: socket.socket | None = None
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._receiver: Receiver | None = None
+        self._buffer = bytearray(65536)  # the largest UDP datagram fits: none is ever cut
+        self._view = memoryview(self._buffer)
+        self._backlog: collections.deque[tuple[bytes, Address]] = collections.deque()
+        self._backlog_bytes = 0
         self._peers: dict[Address, None] = {}
         if endpoint.kind == "udpout":
             self._peers[(endpoint.host, endpoint.port)] = None
@@ -150,44 +157,115 @@ class _UdpTransport(Transport):
         endpoint = self.endpoint
         try:
             if endpoint.kind == "udpin":
-                transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _UdpProtocol(receiver), local_addr=(endpoint.host, endpoint.port)
-                )
+                sock = await _bound_udp_socket(loop, endpoint.host, endpoint.port)
             else:
                 family = socket.AF_INET6 if ":" in endpoint.host else socket.AF_INET
                 local = "::" if family == socket.AF_INET6 else "0.0.0.0"
                 if endpoint.host.startswith("127.") or endpoint.host in ("localhost", "::1"):
                     local = "::1" if family == socket.AF_INET6 else "127.0.0.1"
-                transport, _ = await loop.create_datagram_endpoint(
-                    lambda: _UdpProtocol(receiver), local_addr=(local, 0), family=family
-                )
+                sock = await _bound_udp_socket(loop, local, 0, family)
         except OSError as error:
             raise TransportError(f"{endpoint.kind}:{endpoint.host}:{endpoint.port}", str(error)) from error
-        sock = transport.get_extra_info("socket")
-        if sock is not None:  # a swarm's telemetry comes in bursts: more room than the default of about 200 KB
-            with contextlib.suppress(OSError):
-                sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)
-        self._transport = transport
-        self.local_port = int(transport.get_extra_info("sockname")[1])
+        # a swarm's telemetry comes in bursts: more room than the default of about 200 KB
+        with contextlib.suppress(OSError):
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)
+        self._sock, self._loop, self._receiver = sock, loop, receiver
+        self.local_port = int(sock.getsockname()[1])
+        loop.add_reader(sock.fileno(), self._readable)
+
+    def _readable(self) -> None:
+        sock, receiver = self._sock, self._receiver
+        if sock is None or receiver is None:
+            return
+        buffer, view = self._buffer, self._view
+        for _ in range(self.READ_BATCH):
+            try:
+                size, addr = sock.recvfrom_into(buffer)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # e.g. an ICMP error for an earlier send: nothing to read, nothing to do
+                return
+            receiver.on_datagram(bytes(view[:size]), (str(addr[0]), int(addr[1])))
+            if self._sock is None:  # the receiver closed the link
+                return
 
     def send(self, data: bytes, address: Address | None = None) -> None:
-        transport = self._transport
-        if transport is None or transport.is_closing():
+        sock = self._sock
+        if sock is None:
             return
-        targets = (address,) if address is not None else tuple(self._peers)
-        for target in targets:
+        for target in (address,) if address is not None else tuple(self._peers):
+            if self._backlog:  # keep the order: behind what already waits
+                self._keep(data, target)
+                continue
             try:
-                transport.sendto(data, target)
-                self.bytes_out += len(data)
+                sock.sendto(data, target)
+            except (BlockingIOError, InterruptedError):
+                self._keep(data, target)
+                if self._loop is not None:
+                    self._loop.add_writer(sock.fileno(), self._writable)
             except OSError:
                 self.send_errors += 1
+            else:
+                self.bytes_out += len(data)
+
+    def _keep(self, data: bytes, target: Address) -> None:
+        if self._backlog_bytes + len(data) > self.MAX_BACKLOG_BYTES:
+            self.send_errors += 1
+            return
+        self._backlog.append((data, target))
+        self._backlog_bytes += len(data)
+
+    def _writable(self) -> None:
+        sock, backlog = self._sock, self._backlog
+        while sock is not None and backlog:
+            data, target = backlog[0]
+            try:
+                sock.sendto(data, target)
+                self.bytes_out += len(data)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:
+                self.send_errors += 1
+            backlog.popleft()
+            self._backlog_bytes -= len(data)
+        if sock is not None and self._loop is not None:
+            self._loop.remove_writer(sock.fileno())
 
     def peers(self) -> tuple[Address, ...]:
         return tuple(self._peers)
 
     def close(self) -> None:
-        if self._transport is not None:
-            self._transport.close()
+        sock, self._sock = self._sock, None
+        if sock is None:
+            return
+        receiver, self._receiver = self._receiver, None
+        if self._loop is not None:
+            self._loop.remove_reader(sock.fileno())
+            self._loop.remove_writer(sock.fileno())
+            if receiver is not None:  # as an asyncio transport tells its protocol
+                self._loop.call_soon(receiver.on_closed, None)
+        self._backlog.clear()
+        self._backlog_bytes = 0
+        sock.close()
+
+
+async def _bound_udp_socket(loop: asyncio.AbstractEventLoop, host: str, port: int,
+                            family: int = 0) -> socket.socket:
+    """A non-blocking UDP socket bound to (``host``, ``port``): the first address of the name that binds, as
+    ``loop.create_datagram_endpoint`` does; the last error if none does."""
+    infos = await loop.getaddrinfo(host, port, family=family, type=socket.SOCK_DGRAM)
+    error: OSError = OSError(f"no address for {host!r}")
+    for sock_family, kind, proto, _, address in infos:
+        sock = socket.socket(sock_family, kind, proto)
+        try:
+            sock.setblocking(False)
+            sock.bind(address)
+        except OSError as failure:
+            sock.close()
+            error = failure
+            continue
+        return sock
+    raise error
 
 
 class _StreamProtocol(asyncio.Protocol):

@@ -138,3 +138,92 @@ async def test_udpout_sends_to_its_peer_from_the_start(udp_peer: Any, wait_until
     finally:
         transport.close()
 
+
+
+class _Recorder:
+    """A transport's receiver that keeps what it is given."""
+
+    def __init__(self) -> None:
+        self.datagrams: list[tuple[bytes, tuple[str, int]]] = []
+        self.closed: list[Exception | None] = []
+
+    def on_datagram(self, data: bytes, address: tuple[str, int]) -> None:
+        self.datagrams.append((data, address))
+
+    def on_stream(self, data: bytes) -> None:  # pragma: no cover - a UDP transport gives datagrams
+        raise AssertionError("a stream from a UDP transport")
+
+    def on_closed(self, error: Exception | None) -> None:
+        self.closed.append(error)
+
+
+async def test_udpin_takes_bursts_in_order_and_the_largest_datagram_whole(wait_until: Any) -> None:
+    """More datagrams than one wake-up reads (``READ_BATCH``), of every size up to the largest UDP payload:
+    each arrives whole, in order, with its source; closing tells the receiver, as an asyncio transport does."""
+    import socket
+
+    from link.transports import open_transport
+
+    receiver = _Recorder()
+    transport = await open_transport("udpin:127.0.0.1:0", receiver)
+    sizes = [1, 2, 280, 1500, 9000, 65507, *range(3, 3 + 2 * type(transport).READ_BATCH)]
+    sent = [bytes([i % 256]) * size for i, size in enumerate(sizes)]
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sender:
+        sender.bind(("127.0.0.1", 0))
+        for data in sent:
+            sender.sendto(data, ("127.0.0.1", transport.local_port))
+        await wait_until(lambda: len(receiver.datagrams) == len(sent))
+        assert [d for d, _ in receiver.datagrams] == sent
+        assert {a for _, a in receiver.datagrams} == {sender.getsockname()}
+    transport.close()
+    await wait_until(lambda: receiver.closed == [None])
+    transport.send(b"after close")  # ignored, as before
+    assert transport.bytes_out == 0
+
+
+async def test_udp_sends_wait_in_order_while_the_socket_has_no_room_and_are_bounded() -> None:
+    """A socket that refuses sends for lack of room (EAGAIN): they wait, in order, until it is writable; what
+    would pass ``MAX_BACKLOG_BYTES`` is dropped and counted, as are sends the system rejects."""
+    from link.transports import Endpoint, _UdpTransport
+
+    class FullSocket:
+        def __init__(self) -> None:
+            self.room = False
+            self.sent: list[tuple[bytes, Any]] = []
+
+        def sendto(self, data: bytes, target: Any) -> None:
+            if target == ("10.9.9.9", 1):
+                raise OSError("network unreachable")
+            if not self.room:
+                raise BlockingIOError
+            self.sent.append((data, target))
+
+        def fileno(self) -> int:
+            return 99
+
+    class Loop:
+        def __init__(self) -> None:
+            self.writers: dict[int, Any] = {}
+
+        def add_writer(self, fd: int, callback: Any) -> None:
+            self.writers[fd] = callback
+
+        def remove_writer(self, fd: int) -> None:
+            self.writers.pop(fd, None)
+
+    transport = _UdpTransport(Endpoint("udpin", "127.0.0.1", 0))
+    sock, loop = FullSocket(), Loop()
+    transport._sock, transport._loop = sock, loop  # type: ignore[assignment]
+    transport.MAX_BACKLOG_BYTES = 10
+    transport.send(b"aaaa", ("127.0.0.1", 5))
+    transport.send(b"bbbb", ("127.0.0.1", 6))
+    transport.send(b"cccc", ("127.0.0.1", 7))  # 12 bytes would wait: dropped
+    assert sock.sent == [] and transport.send_errors == 1 and 99 in loop.writers
+    sock.room = True
+    transport.send(b"dd", ("127.0.0.1", 8))  # room now, but behind what waits
+    assert sock.sent == []
+    loop.writers[99]()
+    assert sock.sent == [(b"aaaa", ("127.0.0.1", 5)), (b"bbbb", ("127.0.0.1", 6)), (b"dd", ("127.0.0.1", 8))]
+    assert 99 not in loop.writers and transport.bytes_out == 10
+    transport.send(b"e", ("10.9.9.9", 1))
+    assert transport.send_errors == 2 and transport.bytes_out == 10
