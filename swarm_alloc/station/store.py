@@ -29,7 +29,8 @@ finds the pages and b-trees whole (``integrity_check`` also compares every index
 time on a store of many small rows); and the store can be written (a read-only file or folder).
 
 The schema is versioned with ``PRAGMA user_version`` (:data:`SCHEMA_VERSION`); a database from a newer version
-is refused with :class:`StoreError`, one from an older version is migrated in place.
+is refused with :class:`StoreError`, one from an older version is migrated in place (1 → 2 adds ``models``, and
+changes no table a version-1 file has).
 
 Arrays are stored as JSON lists (small: m × n ≤ a few thousand cells). Times are the station clock's seconds
 (the fleet's virtual time in a replay, monotonic time against a real fleet) plus a wall-clock ``created``
