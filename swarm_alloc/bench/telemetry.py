@@ -9,7 +9,9 @@ then replayed in-process, the same bytes for each contender, until ``--messages`
 
 Sockets are left out on purpose (every contender would pay the same system calls), so this measures the work
 per message. Rates are messages per second of this process's CPU time (``time.process_time``: other processes
-on the shared machine do not count against it), the best of ``--reps`` runs taken in turn; still noisy.
+on the shared machine do not count against it), the best of ``--reps`` runs taken in turn (raw, dict, link, then
+again), all in this one process on the very same datagrams; still noisy. The ratio to the raw parser is printed
+beside the goal (``GOAL``).
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ import asyncio
 import json
 import time
 from typing import Any
+
+#: the goal: our ingest (into vehicle state) at this fraction of pymavlink's raw parser's rate, at least
+GOAL = 0.90
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -145,7 +150,8 @@ async def _main(args: argparse.Namespace) -> dict[str, Any]:
         "vehicles_in_state": vehicles_seen,
         "messages_per_s": rates,
         "ratio_link_to_raw": ratio,
-        "goal": f"link ≥ 65 % of the raw parser: {ratio:.0%} ({'met' if ratio >= 0.65 else 'NOT met'})",
+        "goal": f"goal: link ≥ {GOAL:.0%} of the raw parser's rate: {ratio:.0%} "
+                f"({'met' if ratio >= GOAL else 'NOT met'})",
     }
 
 

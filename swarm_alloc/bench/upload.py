@@ -1,16 +1,19 @@
 """``swarm-alloc bench upload``: mission upload time, our link beside MAVSDK and a plain pymavlink loop.
 
 The vehicles are ``sitl_mock``'s, the cases the same for every ground station: 1 vehicle × 20 items, 1 × 200,
-and 10 vehicles × 200 items uploaded concurrently; times are medians over ``--reps`` runs after one warm-up
-upload per vehicle. Two topologies (``--topology``):
+and 10 vehicles × 200 items uploaded concurrently — the same missions (``waypoint_rows``) to every station.
+Times are medians over ``--reps`` runs, after one warm-up upload per vehicle. The stations take turns, run by
+run (link, MAVSDK, pymavlink, then the next run in another order), all in this one process, so a load that comes
+and goes on the shared machine falls on each of them alike. Before each timed upload every station has had a
+moment to read what its vehicles sent meanwhile, and has the missions in its own item type (neither is timed:
+the clock runs from the call that uploads to its return). Two topologies (``--topology``):
 
-* ``gcs`` (default, the usual deployment): each station binds one UDP port and gets a fleet (same options)
-  sending to it — our ``udpin:``, MAVSDK's ``udpin://``, a plain socket;
+* ``gcs`` (default, the usual deployment): each station binds one UDP port and gets its own fleet, started at
+  the same time with the same options, sending to it — our ``udpin:``, MAVSDK's ``udpin://``, a plain socket;
 * ``listen``: one fleet whose vehicles listen on their own ports; every station reaches out to every vehicle
-  (MAVSDK with one ``udpout://`` connection each), so all three talk to the very same vehicles at once, and
-  the cases run in turn.
+  (MAVSDK with one ``udpout://`` connection each), so all three talk to the very same vehicles.
 
-Ratios are ours / the peer's (< 1: we are faster). The machine is shared: figures are noisy.
+Ratios are ours / the peer's (< 1: we are faster), printed beside the goals. The machine is shared: noisy.
 """
 
 from __future__ import annotations
@@ -21,7 +24,6 @@ import json
 import socket
 import statistics
 import time
-from collections.abc import Awaitable, Callable
 from typing import Any
 
 CASES: tuple[tuple[int, int], ...] = ((1, 20), (1, 200), (10, 200))  # (vehicles, items)
@@ -32,7 +34,6 @@ UPLOAD_TIMEOUT_S = 120.0
 PLAIN_SYSID = 250
 
 Row = tuple[int, int, int, int, int, float, int, int, float]
-Upload = Callable[[dict[int, list[Row]]], Awaitable[None]]
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -77,12 +78,18 @@ class LinkStation:
     async def wait(self, sysids: list[int]) -> None:
         await asyncio.gather(*(self.gl.wait_vehicle(s, 30) for s in sysids))
 
-    async def upload(self, missions: dict[int, list[Row]]) -> None:
+    def prepare(self, missions: dict[int, list[Row]]) -> dict[int, Any]:
+        """The missions as this station takes them: ``MissionItem`` lists."""
         from link import MissionItem
 
-        items = {s: [MissionItem(seq=r[0], frame=r[1], command=r[2], current=r[3], autocontinue=r[4], param1=r[5],
-                                 x=r[6], y=r[7], z=r[8]) for r in rows] for s, rows in missions.items()}
+        return {s: [MissionItem(seq=r[0], frame=r[1], command=r[2], current=r[3], autocontinue=r[4], param1=r[5],
+                                x=r[6], y=r[7], z=r[8]) for r in rows] for s, rows in missions.items()}
+
+    async def upload(self, items: dict[int, Any]) -> None:
         await asyncio.gather(*(self.gl.upload_mission(s, items[s], skip_unchanged=False) for s in items))
+
+    def settle(self) -> None:
+        """Nothing to do: the event loop read what came while another station ran."""
 
     async def close(self) -> None:
         await self.gl.close()
@@ -136,13 +143,19 @@ class MavsdkStation:
                     self.plugins[sysid] = MissionRawAsync(system)
             await asyncio.sleep(0.1)
 
-    async def upload(self, missions: dict[int, list[Row]]) -> None:
+    def prepare(self, missions: dict[int, list[Row]]) -> dict[int, Any]:
+        """The missions as this station takes them: ``mission_raw.MissionItem`` lists."""
         from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
-        items = {s: [RawItem(seq=r[0], frame=r[1], command=r[2], current=r[3], autocontinue=r[4], param1=r[5],
-                             param2=0.0, param3=0.0, param4=0.0, x=r[6], y=r[7], z=r[8], mission_type=0)
-                     for r in rows] for s, rows in missions.items()}
+        return {s: [RawItem(seq=r[0], frame=r[1], command=r[2], current=r[3], autocontinue=r[4], param1=r[5],
+                            param2=0.0, param3=0.0, param4=0.0, x=r[6], y=r[7], z=r[8], mission_type=0)
+                    for r in rows] for s, rows in missions.items()}
+
+    async def upload(self, items: dict[int, Any]) -> None:
         await asyncio.gather(*(self.plugins[s].upload_mission(items[s]) for s in items))
+
+    def settle(self) -> None:
+        """Nothing to do: MAVSDK's own threads read what comes."""
 
     async def close(self) -> None:
         self.drone.destroy()
@@ -201,6 +214,9 @@ class PlainStation:
         port: int = self.sock.getsockname()[1]
         return port
 
+    def settle(self) -> None:
+        self.drain()
+
     async def reach(self, ports: dict[int, int]) -> None:
         heartbeat = self.mavlink.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
         for port in ports.values():
@@ -219,10 +235,13 @@ class PlainStation:
     async def close(self) -> None:
         self.sock.close()
 
+    def prepare(self, missions: dict[int, list[Row]]) -> dict[int, list[Row]]:
+        """The missions as this loop takes them: the rows themselves."""
+        return missions
+
     async def upload(self, missions: dict[int, list[Row]]) -> None:
         """Blocking on purpose: that is what a plain loop is."""
         m = self.mavlink
-        self.drain()
         pending = set(missions)
         last_sent = dict.fromkeys(missions, time.monotonic())
         for sysid, rows in missions.items():
@@ -257,35 +276,56 @@ class PlainStation:
 # ---------------------------------------------------------------- the run
 
 
+#: the goals: (case, peer, at most this ratio ours / the peer's); the case "Nx200" is the concurrent one
+GOALS: tuple[tuple[str, str, float], ...] = (
+    ("1x200", "pymavlink", 1.0),
+    ("Nx200", "pymavlink", 1.0),
+    ("1x200", "mavsdk", 1.5),
+    ("Nx200", "mavsdk", 0.8),
+)
+PEER_NAMES = {"pymavlink": "a plain pymavlink loop", "mavsdk": "MAVSDK"}
+
+
 def _goal_lines(medians: dict[str, dict[str, float]], vehicles: int) -> list[str]:
     lines = []
-    ours, peer = medians.get("link", {}), medians.get("mavsdk", {})
-    if "1x200" in ours and "1x200" in peer:
-        ratio = ours["1x200"] / peer["1x200"]
-        lines.append(f"goal 1×200 ≤ 1.5 × MAVSDK: {ratio:.2f} × ({'met' if ratio <= 1.5 else 'NOT met'})")
-    key = f"{vehicles}x200"
-    if key in ours and key in peer:
-        ratio = ours[key] / peer[key]
-        lines.append(f"goal {vehicles}×200 concurrently ≤ 0.8 × MAVSDK: {ratio:.2f} × "
-                     f"({'met' if ratio <= 0.8 else 'NOT met'})")
+    ours = medians.get("link", {})
+    for case, peer, most in GOALS:
+        key = case.replace("N", str(vehicles))
+        theirs = medians.get(peer, {})
+        if key in ours and key in theirs:
+            ratio = ours[key] / theirs[key]
+            what = f"{key.replace('x', '×')}{' concurrently' if case.startswith('N') else ''}"
+            lines.append(f"goal {what} ≤ {most:g} × {PEER_NAMES[peer]}: {ratio:.2f} × "
+                         f"({'met' if ratio <= most else 'NOT met'})")
     return lines
 
 
 Station = LinkStation | MavsdkStation | PlainStation
 STATIONS: dict[str, type[Station]] = {"link": LinkStation, "mavsdk": MavsdkStation, "pymavlink": PlainStation}
+#: a pause before each timed upload for the stations to read what their vehicles sent meanwhile, s
+SETTLE_S = 0.02
 
 
-async def _cases(station: Station, sysids: list[int], cases: tuple[tuple[int, int], ...], reps: int,
-                 raw: dict[str, list[float]]) -> None:
+async def _cases(stations: dict[str, Station], sysids: dict[str, list[int]], cases: tuple[tuple[int, int], ...],
+                 reps: int, raw: dict[str, dict[str, list[float]]]) -> None:
+    """Every case ``reps`` times per station, the stations taking turns run by run (the order rotating)."""
+    names = list(stations)
     for vehicles, items in cases:
-        missions = {s: waypoint_rows(items, s) for s in sysids[:vehicles]}
-        for _ in range(reps):
-            start = time.perf_counter()
-            await asyncio.wait_for(station.upload(missions), UPLOAD_TIMEOUT_S)
-            raw.setdefault(f"{vehicles}x{items}", []).append(time.perf_counter() - start)
+        key = f"{vehicles}x{items}"
+        missions = {c: stations[c].prepare({s: waypoint_rows(items, s) for s in sysids[c][:vehicles]}) for c in names}
+        for rep in range(reps):
+            for client in names[rep % len(names):] + names[: rep % len(names)]:
+                station = stations[client]
+                await asyncio.sleep(SETTLE_S)
+                station.settle()
+                start = time.perf_counter()
+                await asyncio.wait_for(station.upload(missions[client]), UPLOAD_TIMEOUT_S)
+                raw[client].setdefault(key, []).append(time.perf_counter() - start)
 
 
 async def _main(args: argparse.Namespace) -> dict[str, Any]:
+    from contextlib import ExitStack
+
     from sitl_mock.process import start_fleet
     from swarm_alloc.errors import InvalidProblemError
 
@@ -297,32 +337,29 @@ async def _main(args: argparse.Namespace) -> dict[str, Any]:
     cases = tuple((min(v, args.vehicles), n) for v, n in CASES)
     common = ["--drones", str(args.vehicles), "--flavor", args.flavor, "--status-s", "0", "--ardupilot-ready-s", "0"]
     raw: dict[str, dict[str, list[float]]] = {c: {} for c in clients}
-    if args.topology == "gcs":  # the usual deployment: the fleet sends to the station's one port
-        for client in clients:
-            station = STATIONS[client]()
-            port = await station.open(listen=False)
-            try:
-                with start_fleet([*common, "--gcs", f"127.0.0.1:{port}"]) as fleet:
-                    await station.wait(fleet.sysids)
-                    await station.upload({s: waypoint_rows(5, s) for s in fleet.sysids})  # warm-up
-                    await _cases(station, fleet.sysids, cases, args.reps, raw[client])
-            finally:
-                await station.close()
-    else:  # one fleet that listens; every station reaches out to every vehicle; cases run in turn
-        with start_fleet([*common, "--listen", "127.0.0.1:0"]) as fleet:
-            stations = {c: STATIONS[c]() for c in clients}
-            try:
-                for station in stations.values():
+    stations = {c: STATIONS[c]() for c in clients}
+    try:
+        with ExitStack() as fleets:
+            sysids: dict[str, list[int]] = {}
+            if args.topology == "gcs":  # the usual deployment: a fleet sends to each station's one port
+                ports = {c: await station.open(listen=False) for c, station in stations.items()}
+                for client, port in ports.items():
+                    fleet = fleets.enter_context(start_fleet([*common, "--gcs", f"127.0.0.1:{port}"]))
+                    sysids[client] = fleet.sysids
+            else:  # one fleet that listens; every station reaches out to every vehicle
+                fleet = fleets.enter_context(start_fleet([*common, "--listen", "127.0.0.1:0"]))
+                for client, station in stations.items():
                     await station.open(listen=True)
                     await station.reach(fleet.ports)
-                    await station.wait(fleet.sysids)
-                    await station.upload({s: waypoint_rows(5, s) for s in fleet.sysids})  # warm-up
-                for case in cases:
-                    for client, station in stations.items():
-                        await _cases(station, fleet.sysids, (case,), args.reps, raw[client])
-            finally:
-                for station in stations.values():
-                    await station.close()
+                    sysids[client] = fleet.sysids
+            for client, station in stations.items():
+                await station.wait(sysids[client])
+                station.settle()
+                await station.upload(station.prepare({s: waypoint_rows(5, s) for s in sysids[client]}))  # warm-up
+            await _cases(stations, sysids, cases, args.reps, raw)
+    finally:
+        for station in stations.values():
+            await station.close()
     medians = {c: {k: statistics.median(v) for k, v in r.items()} for c, r in raw.items()}
     ratios: dict[str, dict[str, float]] = {}
     for peer in ("mavsdk", "pymavlink"):
@@ -348,8 +385,8 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"mission upload, median of {args.reps}, {args.flavor} fleet, topology {args.topology} "
-                        "(shared machine: noisy)")
+    table = Table(title=f"mission upload, median of {args.reps} runs taken in turns, same missions, {args.flavor} "
+                        f"fleet, topology {args.topology} (shared machine: noisy)")
     table.add_column("case")
     for client in result["median_s"]:
         table.add_column(f"{client} ms", justify="right")
