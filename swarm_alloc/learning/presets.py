@@ -21,9 +21,11 @@ A correction (the operator's own plan X* instead of the shown X) enters as a goo
 What a preset must beat.  Three baselines, the best of them:
 
 - the *live learner*, scored *prequentially*: each answer is predicted by the learner as it was when the plan
-  was made (:attr:`Rating.estimate`: its estimate, or draws of its posterior), so it is not credited for fitting
-  answers it has already seen — the score is its marginal likelihood, comparable with a fixed preset's. With
-  draws, its probability of a good answer is ε + (1 − 2ε)·(the share of draws accepting the plan);
+  was made (:attr:`Rating.estimate`, and :attr:`Rating.draws` of its posterior if given), so it is not credited
+  for fitting answers it has already seen — the score is its marginal likelihood, comparable with a fixed
+  preset's. Its probability of a good answer is ε + (1 − 2ε)·v, v its estimate's verdict (0 or 1) or the share
+  of its draws accepting the plan, whichever scores the answers better (the estimate: a learner already on a
+  preset is not switched to it; the draws: an experiment's plan is a coin toss, not a sure miss);
 - the *null model* "nothing shown is acceptable" (what a random direction predicts: a plan's cone is a tiny share
   of the sphere). Without it, when every plan so far was rated bad, every preset that rejects those plans would
   "explain" the answers: bad answers say where the operator is not, not which preset they are;
@@ -49,7 +51,7 @@ Switching (the recipe; this module does no I/O and builds no estimator)::
     bank = PresetBank([Preset.of(r) for r in store.models(operator, mission, shape=(m, n))])
     # per good/bad answer, with the learner as it was when the plan was made (decision.estimate, or draws):
     answers.append(Rating(decision.supply, decision.demand, decision.flows, answer == "good",
-                          estimate=decision.estimate))
+                          estimate=decision.estimate, draws=<optional: learner.sample_matrices(32) at plan time>))
     switch = bank.check(answers, live=core.estimate(), since=last_switch)   # last_switch: None until one
     if switch is not None:
         log(switch.message)                                # shown, never silent
@@ -143,16 +145,17 @@ class ModelLike(Protocol):
 @dataclass(frozen=True, eq=False)
 class Rating:
     """The operator's good/bad answer about ``plan`` X (m, n) for the situation ``supply`` a (m,) / ``demand`` b
-    (n,); ``estimate``: the live learner as it was when the plan was made — its estimate Ĉ (m, n), or K draws of
-    its posterior (K, m, n), whose share accepting the plan is its predictive probability (an experiment's plan
-    is a near coin toss by design: a point estimate would be scored as sure and wrong half the time). None:
-    score the live learner with the ``live`` given to the bank instead. Kept as a (K, m, n) stack."""
+    (n,), with the live learner as it was when the plan was made: ``estimate`` Ĉ (m, n) (None: the ``live`` given
+    to the bank stands in) and, optionally, ``draws`` (K, m, n) of its posterior, whose share accepting the plan is
+    its predictive probability (an experiment's plan is a near coin toss by design: the point estimate alone
+    would be scored as sure and wrong half the time). Arrays are kept read-only (``estimate`` as (1, m, n))."""
 
     supply: Ints
     demand: Ints
     plan: Ints
     good: bool
     estimate: Floats | None = None
+    draws: Floats | None = None
 
     def __post_init__(self) -> None:
         x = _plan_array("plan", self.plan)
@@ -161,19 +164,21 @@ class Rating:
         object.__setattr__(self, "supply", a)
         object.__setattr__(self, "demand", b)
         object.__setattr__(self, "good", bool(self.good))
-        object.__setattr__(self, "estimate", _estimate(x.shape, self.estimate))
+        object.__setattr__(self, "estimate", _estimate("estimate", x.shape, self.estimate, stack=False))
+        object.__setattr__(self, "draws", _estimate("draws", x.shape, self.draws, stack=True))
 
 
 @dataclass(frozen=True, eq=False)
 class Comparison:
     """The operator's answer that plan ``preferred`` (m, n) is better than ``other`` (m, n) for one situation;
-    ``estimate`` as in :class:`Rating` (with it, the live learner's prediction is the estimate's preference)."""
+    ``estimate`` and ``draws`` as in :class:`Rating` (the live learner predicts the preference they hold)."""
 
     supply: Ints
     demand: Ints
     preferred: Ints
     other: Ints
     estimate: Floats | None = None
+    draws: Floats | None = None
 
     def __post_init__(self) -> None:
         x = _plan_array("preferred", self.preferred)
@@ -183,7 +188,8 @@ class Comparison:
         a, b = _situation(x.shape, self.supply, self.demand)
         for name, value in (("preferred", x), ("other", y), ("supply", a), ("demand", b)):
             object.__setattr__(self, name, value)
-        object.__setattr__(self, "estimate", _estimate(x.shape, self.estimate))
+        object.__setattr__(self, "estimate", _estimate("estimate", x.shape, self.estimate, stack=False))
+        object.__setattr__(self, "draws", _estimate("draws", x.shape, self.draws, stack=True))
 
 
 #: one answer the bank scores
@@ -340,7 +346,8 @@ class PresetBank:
         self.chance = chance
         self._scaled: Floats | None = None  # the presets' matrices, then the chance directions', scaled
         self._memo: dict[bytes, Bools] = {}
-        self._live_memo: weakref.WeakKeyDictionary[Rating | Comparison, float] = weakref.WeakKeyDictionary()
+        self._live_memo: weakref.WeakKeyDictionary[Rating | Comparison, tuple[float, float]] = (
+            weakref.WeakKeyDictionary())
         if self.presets:
             scaled = self._scale(np.stack([p.matrix for p in self.presets]))
             for k, norm in enumerate(np.abs(scaled).reshape(len(self.presets), -1).max(axis=1)):
@@ -372,8 +379,8 @@ class PresetBank:
     def fit(self, answers: Sequence[Observation], live: ArrayLike | None = None) -> Fit:
         """Scores of every preset, the live learner and the null model on ``answers`` (module docstring).
 
-        ``live`` (m, n) or draws (K, m, n): the live learner now, used for the answers that carry no
-        ``estimate`` (an error if one does not and ``live`` is None).
+        ``live`` (m, n): the live estimate now, standing in for the ``estimate`` of answers that carry none (an
+        error if one does not and ``live`` is None).
         """
         if self.shape is None or self._scaled is None:
             raise InvalidProblemError("presets: the bank has none to score")
@@ -389,10 +396,11 @@ class PresetBank:
             if shape != (m, n):
                 raise InvalidProblemError(f"answers[{k}]: expected plans of shape ({m}, {n}) (the presets'), "
                                           f"got {shape}")
-        live_draws = _estimate((m, n), live)
+        live_point = _estimate("live", (m, n), live, stack=False)
         p = len(self.presets)
         agree = np.zeros(p + self.chance, dtype=np.int64)
-        shares: list[Floats] = []  # per answer, the share of the live learner's draws that predict it
+        point: list[Floats] = []  # per answer, 1 if the live estimate predicts it, else 0
+        drawn: list[Floats] = []  # per answer, the share of the live learner's draws that predict it (NaN: none)
         null_ll = 0.0
         null_misfits = 0
         l1, l0 = math.log1p(-self.error), math.log(self.error)
@@ -400,23 +408,30 @@ class PresetBank:
             good = np.array([r.good for r in ratings])
             plans = self._plans(ratings)
             agree += (self._preset_acceptable(plans) == good[:, None]).sum(axis=0)
-            accepted = self._live_shares(ratings, live_draws, lambda d, k: self._acceptable(d, plans[k]))
-            shares.append(np.where(good, accepted, 1.0 - accepted))
+            by_point, by_draws = self._live_shares(ratings, live_point, lambda d, k: self._acceptable(d, plans[k]))
+            point.append(np.where(good, by_point, 1.0 - by_point))
+            drawn.append(np.where(good, by_draws, 1.0 - by_draws))
             null_misfits += int(good.sum())  # the null model accepts nothing: every good answer is a misfit
             null_ll += null_misfits * l0 + (len(ratings) - null_misfits) * l1
         if comparisons:
             diff, band = self._gaps(comparisons)  # (Q, m', n') preferred − other, (Q,) the band
             agree += self._consistent(self._scaled[None], diff, band).sum(axis=0)
-            shares.append(self._live_shares(comparisons, live_draws,
-                                            lambda d, k: self._consistent(d, diff[k], band[k])))
+            by_point, by_draws = self._live_shares(comparisons, live_point,
+                                                   lambda d, k: self._consistent(d, diff[k], band[k]))
+            point.append(by_point)
+            drawn.append(by_draws)
             null_ll += len(comparisons) * math.log(0.5)  # a coin: no misfit counted
         total = len(answers)
         misfits = (total - agree).astype(np.int64)
         ll = agree * l1 + misfits * l0
         # the chance model: a fixed preference drawn uniformly, its likelihood averaged over the seeded directions
         chance = float(logsumexp(ll[p:]) - math.log(self.chance)) if self.chance else -math.inf
-        # the live learner's predictive probability of each answer: ε + (1 − 2ε)·(share of its draws predicting it)
-        predicted = self.error + (1.0 - 2.0 * self.error) * np.concatenate(shares)
+        # the live learner's probability of each answer: ε + (1 − 2ε)·(its estimate's verdict, or the share of its
+        # draws): the better-scoring of the two over the answers (the draws only if every answer has them)
+        predicted = self.error + (1.0 - 2.0 * self.error) * np.concatenate(point)
+        by_draws = self.error + (1.0 - 2.0 * self.error) * np.concatenate(drawn)
+        if not np.isnan(by_draws).any() and np.log(by_draws).sum() > np.log(predicted).sum():
+            predicted = by_draws
         return Fit(
             answers=total,
             presets=ll[:p],
@@ -525,35 +540,40 @@ class PresetBank:
 
     def _live_shares(
         self, answers: Sequence[Observation], live: Floats | None, predict: Callable[[Floats, Ints], Bools]
-    ) -> Floats:
-        """(R,) per answer, the share of the live learner's draws for which ``predict(draws (D, m', n'), the
-        answers' indices (D,))`` holds: an answer's own ``estimate``, else ``live``. Remembered per answer that
-        carries its own estimate (it never changes)."""
-        out = np.empty(len(answers))
+    ) -> tuple[Floats, Floats]:
+        """Per answer (R,), whether ``predict(matrices (D, m', n'), the answers' indices (D,))`` holds for the live
+        estimate (1.0 or 0.0; its own ``estimate``, else ``live``) and for which share of its ``draws`` (NaN when
+        it has none). Remembered per answer that carries its own estimate (it never changes)."""
+        point = np.empty(len(answers))
+        drawn = np.full(len(answers), np.nan)
         todo: list[int] = []
         for k, a in enumerate(answers):
             known = self._live_memo.get(a) if a.estimate is not None else None
             if known is None:
                 todo.append(k)
             else:
-                out[k] = known
+                point[k], drawn[k] = known
         if not todo:
-            return out
+            return point, drawn
         stacks: list[Floats] = []
         for k in todo:
-            own = answers[k].estimate if answers[k].estimate is not None else live
+            a = answers[k]
+            own = a.estimate if a.estimate is not None else live
             if own is None:
                 raise InvalidProblemError(f"answers[{k}].estimate: expected the estimate its plan was made with, "
                                           "or a live= matrix")
-            stacks.append(own)
-        owner = np.repeat(np.arange(len(todo)), [len(d) for d in stacks])
-        ok = predict(self._scale(np.concatenate(stacks)), np.asarray(todo, dtype=np.int64)[owner])
-        share = np.bincount(owner, weights=ok, minlength=len(todo)) / np.bincount(owner, minlength=len(todo))
-        out[todo] = share
-        for k, value in zip(todo, share, strict=True):
+            stacks.append(own if a.draws is None else np.concatenate([own, a.draws]))
+        sizes = np.array([len(d) for d in stacks])
+        owner = np.repeat(np.arange(len(todo)), sizes)
+        ok = predict(self._scale(np.concatenate(stacks)), np.asarray(todo, dtype=np.int64)[owner]).astype(np.float64)
+        first = ok[np.cumsum(sizes) - sizes]  # each stack's first matrix is the estimate, the draws follow
+        rest = np.bincount(owner, weights=ok, minlength=len(todo)) - first
+        share = np.where(sizes > 1, rest / np.maximum(sizes - 1, 1), np.nan)
+        point[todo], drawn[todo] = first, share
+        for k, j in zip(todo, range(len(todo)), strict=True):
             if answers[k].estimate is not None:
-                self._live_memo[answers[k]] = float(value)
-        return out
+                self._live_memo[answers[k]] = (float(first[j]), float(share[j]))
+        return point, drawn
 
     def _preset_acceptable(self, plans: Ints) -> Bools:
         """(R, P): plan r acceptable for preset p. Remembered per plan (presets are fixed; only new plans are
@@ -696,16 +716,18 @@ def _situation(shape: tuple[int, ...], supply: ArrayLike, demand: ArrayLike) -> 
     return out[0], out[1]
 
 
-def _estimate(shape: tuple[int, ...], value: ArrayLike | None) -> Floats | None:
-    """None, or the value as a finite stack (K ≥ 1, m, n) of one matrix (m, n) or of K draws."""
+def _estimate(name: str, shape: tuple[int, ...], value: ArrayLike | None, *, stack: bool) -> Floats | None:
+    """None, or a finite (m, n) matrix (``stack`` False) or stack (K ≥ 1, m, n) of them, as a read-only stack."""
     if value is None:
         return None
     c = np.array(value, dtype=np.float64)
-    if c.shape == shape:
+    if not stack and c.shape == shape:
         c = c[None]
-    if c.ndim != 3 or c.shape[1:] != shape or c.shape[0] < 1 or not np.all(np.isfinite(c)):
-        raise InvalidProblemError(f"estimate: expected a finite {tuple(shape)} matrix or a stack of K ≥ 1 of them, "
-                                  f"got shape {c.shape}")
+    elif not stack or c.ndim != 3 or c.shape[1:] != shape or c.shape[0] < 1:
+        what = f"a {tuple(shape)} matrix" if not stack else f"a stack (K ≥ 1, {shape[0]}, {shape[1]}) of matrices"
+        raise InvalidProblemError(f"{name}: expected {what}, got shape {c.shape}")
+    if not np.all(np.isfinite(c)):
+        raise InvalidProblemError(f"{name}: expected finite entries")
     c.setflags(write=False)
     return c
 

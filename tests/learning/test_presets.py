@@ -318,9 +318,9 @@ def test_bad_presets_and_answers_are_one_clear_error() -> None:
         bank.returned([blind], since=-1)
 
 
-def test_the_live_learner_is_scored_by_its_predictive_probability() -> None:
+def test_the_live_learner_is_scored_by_its_estimate_or_its_draws_whichever_predicts_better() -> None:
     """With posterior draws, an answer half the draws predict costs ln ½ whatever it is: an experiment's plan
-    is a coin toss by design, not a sure prediction gone wrong."""
+    is a coin toss by design, not a sure prediction gone wrong; the estimate's own verdict counts when better."""
     rng = np.random.default_rng(51)
     c = true_matrix(rng, M, N)
     a, b = situation(rng, M, N)
@@ -328,12 +328,28 @@ def test_the_live_learner_is_scored_by_its_predictive_probability() -> None:
     other = true_matrix(rng, M, N)
     assert not acceptable(other, plan)
     bank = PresetBank(_presets(rng, 2), error=0.1)
-    for good in (True, False):
-        fit = bank.fit([Rating(a, b, plan, good, estimate=np.stack([c, other]))])
-        assert fit.live == pytest.approx(math.log(0.5))
-        sure = bank.fit([Rating(a, b, plan, good, estimate=c)])
-        assert sure.live == pytest.approx(math.log(0.9 if good else 0.1))
-        assert sure.live_misfits == (0 if good else 1)
+    draws = np.stack([c, other])
+    missed = bank.fit([Rating(a, b, plan, True, estimate=other, draws=draws)])
+    assert missed.live == pytest.approx(math.log(0.5)) and missed.live_misfits == 0
+    right = bank.fit([Rating(a, b, plan, False, estimate=other, draws=draws)])
+    assert right.live == pytest.approx(math.log(0.9)) and right.live_misfits == 0
+    sure = bank.fit([Rating(a, b, plan, True, estimate=other)])
+    assert sure.live == pytest.approx(math.log(0.1)) and sure.live_misfits == 1
+    with pytest.raises(InvalidProblemError, match=r"draws: expected a stack"):
+        Rating(a, b, plan, True, estimate=other, draws=other)
+
+
+def test_a_learner_already_on_the_preset_is_not_switched_to_it() -> None:
+    """The learner started from preset 1, the operator holds it: the preset predicts no better than the live
+    estimate, however spread the learner's draws."""
+    rng = np.random.default_rng(53)
+    presets = _presets(rng)
+    held = presets[1].matrix
+    answers = [Rating(r.supply, r.demand, r.plan, r.good, estimate=held,
+                      draws=held + rng.normal(0.0, 3.0, (16, M, N)))
+               for r in _answers(rng, held, 40, estimate=None, error=0.05, seed=9)]
+    bank = PresetBank(presets)
+    assert all(bank.check(answers[:k], since=0) is None for k in range(41))
 
 
 def test_one_call_per_answer_starts_then_watches_for_a_return() -> None:
