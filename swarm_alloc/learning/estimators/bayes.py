@@ -93,6 +93,8 @@ GUIDED_ANGLE = 10.0
 SURPRISE = 0.05
 #: how many of the most recent good plans centre the guided proposals
 GUIDE_PLANS = 80
+#: how many of the most recent comparisons enter the cone fit as half-spaces
+GUIDE_COMPARISONS = 400
 #: particles (an equally weighted resample) on which :meth:`BayesEstimator.choose` scores candidate plans
 CHOOSE_PARTICLES = 500
 #: the fewest particles a budget leaves per scored plan before it drops plans instead
@@ -203,7 +205,7 @@ class BayesEstimator:
         self._times: list[int] = []
         self._stack: CertificateStack | None = None
         self._certificates: dict[bytes, PlanCertificate] = {}
-        self._guide_cache: tuple[tuple[int, int, int], Floats | None] | None = None
+        self._guide_cache: tuple[tuple[int, ...], Floats | None] | None = None
         # remembered comparisons: x̃_preferred − x̃_other (d,) and the answer index t at which each arrived
         self._diffs: list[Floats] = []
         self._diff_times: list[int] = []
@@ -530,21 +532,33 @@ class BayesEstimator:
         """The centre of the guided proposals: a direction inside (nearly) all cones of the recent good plans.
 
         The soft-margin LP of :mod:`~swarm_alloc.learning.estimators.cone_fit` over the last :data:`GUIDE_PLANS` good
-        plans — with a prior, the prior direction's projection onto their cones; without, scaled along eq. (14)'s
-        direction of them — ; eq. (14)'s direction itself if the LP fails; None without any good plan.
+        plans and the half-spaces of the last :data:`GUIDE_COMPARISONS` comparisons — with a prior, the prior
+        direction's projection onto them; without, scaled along eq. (14)'s direction of the plans plus the
+        comparisons' unit normals — ; that reference direction itself if the LP fails; None without any good plan
+        or comparison.
         """
         good_times = [t for t, good in zip(self._times, self._good, strict=True) if good][-GUIDE_PLANS:]
-        key = (len(good_times), good_times[0] if good_times else -1, good_times[-1] if good_times else -1)
+        diff_times = self._diff_times[-GUIDE_COMPARISONS:]
+        key = (
+            len(good_times), good_times[0] if good_times else -1, good_times[-1] if good_times else -1,
+            len(diff_times), diff_times[0] if diff_times else -1, diff_times[-1] if diff_times else -1,
+        )
         if self._guide_cache is not None and self._guide_cache[0] == key:
             return self._guide_cache[1]
         goods = [x for x, good in zip(self._plans, self._good, strict=True) if good][-GUIDE_PLANS:]
+        diffs = [g / norm for g in self._diffs[-GUIDE_COMPARISONS:] if (norm := float(np.linalg.norm(g))) > 0.0]
         guide: Floats | None = None
-        if goods:
-            total = np.sum([plan_normals(x).sum(axis=0) for x in goods], axis=0)
+        if goods or diffs:
+            total = np.zeros(self.d)
+            if goods:
+                total += np.sum([plan_normals(x).sum(axis=0) for x in goods], axis=0)
+            if diffs:
+                total += np.sum(diffs, axis=0)
             norm = float(np.linalg.norm(total))
             if norm > 0.0:
                 reference = total / norm
-                fitted = fit_cones(goods, reference, self._prior.mean)
+                cuts = np.array(diffs) if diffs else None
+                fitted = fit_cones(goods, reference, self._prior.mean, cuts, (self.m, self.n))
                 guide = reference if fitted is None else fitted
         self._guide_cache = (key, guide)
         return guide

@@ -43,16 +43,18 @@ def fit_cones(
     reference: Floats,
     anchor: Floats | None = None,
     cuts: Floats | None = None,
+    shape: tuple[int, int] | None = None,
 ) -> Floats | None:
     """A unit reduced direction in (nearly) all the plans' cones (the anchor's projection onto them when an anchor
     is given), or None if the LP fails.
 
-    ``cuts`` (k, d): half-spaces g·c̃ ≥ margin the direction should keep too (each with a slack of its own, weight
-    1): a bad-rated plan's cone is left by making one of its reduced costs positive (:func:`exclusion_cut`).
+    ``cuts`` (k, d): half-spaces g·c̃ ≥ μ the direction should keep too, each with a slack of its own (weight 1):
+    the operator's comparisons, g = x̃_preferred − x̃_other scaled to unit length. ``shape`` (m, n) is needed when
+    there are cuts and no plans.
     """
-    if not plans:
+    if not plans and (cuts is None or shape is None or len(cuts) == 0):
         return None
-    m, n = plans[0].shape
+    m, n = plans[0].shape if plans else (shape if shape is not None else (0, 0))
     d = (m - 1) * (n - 1)
     k_cuts = 0 if cuts is None else int(np.asarray(cuts).shape[0])
     P = len(plans)
@@ -98,14 +100,13 @@ def fit_cones(
                     r_ub += 1
     b_ub_list = [0.0] * r_ub
     if cuts is not None:
-        margin_cut = ANCHOR_MARGIN / float(np.sqrt(d))
         for k, g in enumerate(np.asarray(cuts, dtype=np.float64)):
-            # −g·c̃ − ξ ≤ −margin
+            # −g·c̃ + μ − ξ ≤ 0
             nz = np.flatnonzero(g)
-            rows_ub += [r_ub] * (nz.size + 1)
-            cols_ub += [int(c) for c in nz] + [d + P * per + P + k]
-            vals_ub += [-float(g[c]) for c in nz] + [-1.0]
-            b_ub_list.append(-margin_cut)
+            rows_ub += [r_ub] * (nz.size + 2)
+            cols_ub += [int(c) for c in nz] + [mu, d + P * per + P + k]
+            vals_ub += [-float(g[c]) for c in nz] + [1.0, -1.0]
+            b_ub_list.append(0.0)
             r_ub += 1
     if anchor is not None:
         # |c̃_k − a_k| ≤ δ_k:  c̃_k − δ_k ≤ a_k,  −c̃_k − δ_k ≤ −a_k
