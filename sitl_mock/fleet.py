@@ -21,8 +21,8 @@ heartbeats outside the fault model and the summary). A span's telemetry leaves i
 per vehicle and virtual second at the default rates): a receiver with a small socket buffer loses part of a long
 span, so advance a few seconds at a time or enlarge its SO_RCVBUF.
 The advance and its ACK are simulation control, not radio: never lost, duplicated or reordered, and never
-ahead of a packet the link still holds (delay): those are released at once, just before it; blackouts and dead
-vehicles still silence them.
+ahead of a packet a vehicle's link still holds (delay): every vehicle's held packets are released at once, just
+before it; blackouts and dead vehicles still silence them.
 
 **Sensed demand**: every ``1 / sensors.rate_hz`` virtual s each live vehicle sends, for each class k it senses,
 NAMED_VALUE_FLOAT ``name = f"demand.{k}"`` (k ≤ 999 fits the 10 characters), ``value`` = the open units of class

@@ -79,11 +79,14 @@ class FaultyLink:
         (Holding the control packet until the last of them was due instead costs a lockstep fleet one delay of
         wall time per step — 20–40 ms at ``delay_ms`` 20 with reordering — and changes nothing the receiver
         sees: the same packets in the same order, since no virtual time passes in between.)"""
-        if not self._queue:
-            return [packet]
-        held = [heapq.heappop(self._queue)[2] for _ in range(len(self._queue))]
+        held = self.release_all()
         held.append(packet)
         return held
+
+    def release_all(self) -> list[Any]:
+        """Every packet still held, in release order, now (the link is empty after)."""
+        queue = self._queue
+        return [heapq.heappop(queue)[2] for _ in range(len(queue))]
 
     def due(self, now: float) -> list[Any]:
         """The held packets whose release time has come, in release order."""

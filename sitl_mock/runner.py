@@ -56,7 +56,7 @@ Address = tuple[str, int]
 
 def is_clock_control(message: Any) -> bool:
     """A lockstep advance or its ACK: simulation control, not radio traffic, so never lost, duplicated or
-    reordered; what the link still holds goes just before it (it never overtakes a delayed packet).
+    reordered; what any vehicle's link still holds goes just before it (it never overtakes a delayed packet).
     Blackouts and dead vehicles still silence it."""
     kind = message.get_type()
     return kind in ("COMMAND_LONG", "COMMAND_INT", "COMMAND_ACK") and message.command == MAV_CMD_ADVANCE
@@ -236,7 +236,12 @@ class FleetRunner:
             encoder = self.encoders[sysid]
             data = self.framer.pack(message, encoder)
             encoder.seq = (encoder.seq + 1) % 256
-            if is_clock_control(message):
+            if is_clock_control(message):  # what every vehicle's link holds goes first
+                if current is not None and chunk:
+                    self._send_packets([(current, chunk)])
+                current, chunk = endpoint, []
+                self._send_packets([(other, other.downlink.release_all()) for other in self.endpoints
+                                    if other is not endpoint])
                 passed = endpoint.downlink.submit_in_order(data, now)
             else:
                 periodic = wall_paced or message.get_type() == "TIMESYNC"
@@ -302,7 +307,11 @@ class FleetRunner:
                 endpoint.uplink.counters.blackout += 1
                 continue
             for message in self._parse(endpoint, data):
-                if is_clock_control(message):
+                if is_clock_control(message):  # what every vehicle's link holds is taken in first
+                    for other in self.endpoints:
+                        if other is not endpoint:
+                            for held in other.uplink.release_all():
+                                self._dispatch(other, held, now)
                     through = endpoint.uplink.submit_in_order(message, now)
                 else:
                     through = endpoint.uplink.submit(message, now, message.get_type() in PERIODIC_TYPES)

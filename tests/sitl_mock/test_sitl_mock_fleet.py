@@ -351,3 +351,29 @@ def test_a_control_packet_releases_what_the_link_holds_first_in_order_without_wa
     out = link.submit_in_order("ack", now=1.0)  # no wall time has passed
     assert out[-1] == "ack" and sorted(out[:-1]) == list(range(20)) and out[:-1] != list(range(20))
     assert link.deadline() is None and link.submit_in_order("next", now=1.0) == ["next"]
+
+
+def test_an_advance_is_acknowledged_after_what_every_vehicle_sent_in_its_span_on_a_delaying_link(
+        fleet_factory: Callable[..., Any]) -> None:
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(5.0)
+    slow = LinkFaults(reorder=0.3, delay_ms=30.0)
+    config = RunConfig(gcs=sock.getsockname(), listen=None, status_s=0)
+    running = fleet_factory(scenario(vehicles=default_vehicles([1, 2, 3]), faults=Faults(uplink=slow, downlink=slow)),
+                            config=config, options=LOCKSTEP)
+    mav, parser = M.MAVLink(None, srcSystem=255, srcComponent=190), M.MAVLink(None)
+    heartbeats: Counter[int] = Counter()
+    try:
+        for k in range(1, 6):  # each advance right after the previous ACK: faster than the link's delay
+            sock.sendto(M.MAVLink_command_long_message(1, 1, MAV_CMD_ADVANCE, 0, 1.0, k, 0, 0, 0, 0, 0).pack(mav),
+                        ("127.0.0.1", running.ports[1]))
+            acked = False
+            while not acked:
+                for message in parser.parse_buffer(sock.recv(65535)) or []:
+                    if message.get_type() == "HEARTBEAT":
+                        heartbeats[message.get_srcSystem()] += 1
+                    acked = acked or (message.get_type() == "COMMAND_ACK" and message.command == MAV_CMD_ADVANCE)
+            assert heartbeats == Counter({1: k + 1, 2: k + 1, 3: k + 1})  # t = 0 … k, nothing left behind
+    finally:
+        sock.close()
