@@ -49,7 +49,7 @@ earlier preference?  Both return a :class:`PresetSwitch` (shown to the operator:
 Switching (the recipe; this module does no I/O and builds no estimator)::
 
     bank = PresetBank([Preset.of(r) for r in store.models(operator, mission, shape=(m, n))])
-    # per good/bad answer, with the learner as it was when the plan was made (decision.estimate, or draws):
+    # per good/bad answer, with the learner as it was when the plan was made:
     answers.append(Rating(decision.supply, decision.demand, decision.flows, answer == "good",
                           estimate=decision.estimate, draws=<optional: learner.sample_matrices(32) at plan time>))
     switch = bank.check(answers, live=core.estimate(), since=last_switch)   # last_switch: None until one
@@ -256,14 +256,14 @@ class Fit:
 
     @property
     def evidence(self) -> Floats:
-        """(P,) each preset's log Bayes factor (nats) over the better baseline."""
+        """(P,) each preset's log Bayes factor (nats) over the best baseline."""
         out: Floats = self.presets - self.baseline
         return out
 
 
 @dataclass(frozen=True, eq=False)
 class PresetSwitch:
-    """Switch to preset ``index`` (``preset``): its ``evidence_nats`` over the better baseline on the answers
+    """Switch to preset ``index`` (``preset``): its ``evidence_nats`` over the best baseline on the answers
     ``first`` … ``first + count − 1`` (indices into the sequence the bank was given), ``margin_nats`` over the
     runner-up preset (inf with one preset), ``reason`` (``"start"``: the session's first answers; ``"return"``:
     the recent window), and one line for the operator (``message``)."""
