@@ -281,7 +281,6 @@ class MissionUpload(_Machine):
         self.mission_type = mission_type
         self.no_space_window_s = no_space_window_s
         self.result: UploadResult | None = None
-        self._messages = [item_to_message(item, target_system, target_component) for item in self.items]
         self._requested = [False] * len(self.items)
         self._highest_requested = -1
         self._duplicates = 0
@@ -337,7 +336,10 @@ class MissionUpload(_Machine):
             self._requested[seq] = True
         self._highest_requested = max(self._highest_requested, seq)
         self.retries = 0  # the vehicle is working on it: a fresh retry budget
-        return self._arm(now, ITEM_TIMEOUT_S, (self._messages[seq],))
+        # made when requested, as a plain loop does: a message per item held for the whole upload (10 vehicles ×
+        # 200 items: 6000 objects) would set off the garbage collector's full passes mid-transfer
+        item = item_to_message(self.items[seq], self.peer.target_system, self.peer.target_component)
+        return self._arm(now, ITEM_TIMEOUT_S, (item,))
 
     def _on_ack(self, message: Message, now: float) -> Step:
         result = message.type

@@ -5,8 +5,9 @@ and 10 vehicles × 200 items uploaded concurrently — the same missions (``wayp
 Times are medians over ``--reps`` runs, after one warm-up upload per vehicle. The stations take turns, run by
 run (link, MAVSDK, pymavlink, then the next run in another order), all in this one process, so a load that comes
 and goes on the shared machine falls on each of them alike. Before each timed upload every station has had a
-moment to read what its vehicles sent meanwhile, and has the missions in its own item type (neither is timed:
-the clock runs from the call that uploads to its return). Two topologies (``--topology``):
+moment to read what its vehicles sent meanwhile, has the missions in its own item type, and starts with the
+garbage collector's counts at zero (none of this is timed: the clock runs from the call that uploads to its
+return; what the upload itself allocates, and the collections that sets off, are). Two topologies (``--topology``):
 
 * ``gcs`` (default, the usual deployment): each station binds one UDP port and gets its own fleet, started at
   the same time with the same options, sending to it — our ``udpin:``, MAVSDK's ``udpin://``, a plain socket;
@@ -20,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import json
 import socket
 import statistics
@@ -318,6 +320,7 @@ async def _cases(stations: dict[str, Station], sysids: dict[str, list[int]], cas
                 station = stations[client]
                 await asyncio.sleep(SETTLE_S)
                 station.settle()
+                gc.collect()  # no station pays for the garbage another one (or its own preparation) left
                 start = time.perf_counter()
                 await asyncio.wait_for(station.upload(missions[client]), UPLOAD_TIMEOUT_S)
                 raw[client].setdefault(key, []).append(time.perf_counter() - start)
