@@ -62,7 +62,8 @@ Switching (the recipe; this module does no I/O and builds no estimator)::
 Speed: the acceptability test is a batched Floyd–Warshall on the smaller side's graph (min(m, n) nodes) for
 every (answer, model) pair at once — no TP is solved — and a bank remembers the presets' (and chance
 directions') verdicts on each plan it has seen, so a call costs the new answers and the live learner's draws
-only: at 4 × 10 with 20 presets, about 1 ms of CPU per new answer, under 1 ms per call on answers already seen.
+only: at 4 × 10 with 20 presets and 50 answers, ≈ 14 ms of CPU the first time (4 ms without the chance
+baseline), then ≈ 1.3 ms per new answer and ≈ 0.5 ms per call on answers already seen.
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ WINDOW = 20
 #: slack, relative to the largest entry of a scaled matrix, below which an arc weight counts as zero (rounding)
 NUMERIC_SLACK = 1e-9
 #: the default number of seeded random directions whose average likelihood is the chance baseline
-CHANCE_DIRECTIONS = 256
+CHANCE_DIRECTIONS = 64
 #: the seed of those directions (fixed: a bank's verdicts depend on its inputs only)
 CHANCE_SEED = 20_240_611
 #: plans whose acceptability for every preset a bank remembers

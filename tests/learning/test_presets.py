@@ -12,6 +12,7 @@ import pytest
 from swarm_alloc.errors import InvalidArgumentError, InvalidProblemError
 from swarm_alloc.learning.estimators import make_estimator
 from swarm_alloc.learning.presets import (
+    CHANCE_DIRECTIONS,
     Comparison,
     Preset,
     PresetBank,
@@ -158,7 +159,7 @@ def test_bad_answers_alone_point_to_no_preset() -> None:
 def test_a_preset_that_fits_by_luck_does_not_beat_chance() -> None:
     """In few dimensions a preset often fits a dozen answers by luck, better than a poor live learner; a random
     preference would fit them about as well, so the chance baseline keeps the bank from switching."""
-    lucky = {0: 0, 256: 0}
+    lucky = {0: 0, CHANCE_DIRECTIONS: 0}
     for seed in range(40):
         rng = np.random.default_rng(seed)
         presets = _presets(rng, 6)
@@ -166,7 +167,7 @@ def test_a_preset_that_fits_by_luck_does_not_beat_chance() -> None:
         answers = _answers(rng, truth, 12, estimate=live, seed=seed)
         for chance in lucky:
             lucky[chance] += PresetBank(presets, chance=chance).at_start(answers) is not None
-    assert lucky[0] > 0 and lucky[256] == 0, lucky
+    assert lucky[0] > 0 and lucky[CHANCE_DIRECTIONS] == 0, lucky
 
 
 def test_comparisons_count_as_evidence() -> None:
