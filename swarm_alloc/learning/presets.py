@@ -734,6 +734,7 @@ def _estimate(name: str, shape: tuple[int, ...], value: ArrayLike | None, *, sta
 
 
 __all__ = [
+    "CHANCE_DIRECTIONS",
     "ERROR",
     "FIRST_ANSWERS",
     "THRESHOLD_NATS",
