@@ -147,20 +147,33 @@ def test_the_flying_plan_edited_in_the_page_is_learned_and_flies(tmp_path: Path,
         for _ in range(8):  # a cycle may end while the operator types: the page says so, and they try again
             plan = replay.until(flying, "a plan flying")
             edit = an_edit(plan["flows"], plan["demand"])
-            page.click("#edit-plan")
-            page.wait_for_selector("#plan-table input", timeout=10_000)
-            if not type_plan(page, edit) or page.locator(f"#plan[data-cycle='{plan['cycle']}']").count() == 0:
-                continue  # another cycle by now: the page dropped the edit unsent
-            page.click("#fly-plan")
+            on_screen = f"#plan[data-cycle='{plan['cycle']}']"  # kept while its table is edited
+            try:
+                page.click("#edit-plan", timeout=2_000)
+                page.wait_for_selector("#plan-table input", timeout=2_000)
+            except PlaywrightTimeout:
+                continue  # between cycles
+            shown = page.locator(on_screen)
+            if shown.count() == 0 or not type_plan(page, edit) or shown.count() == 0:
+                page.keyboard.press("Escape")
+                continue  # another cycle by now: the page dropped (or the operator cancels) the edit unsent
+            typed = page.eval_on_selector_all("#plan-table input", "els => els.map(e => [e.dataset.row, "
+                                              "e.dataset.col, e.value])")
+            try:
+                page.click("#fly-plan", timeout=2_000)
+            except PlaywrightTimeout:
+                continue
             expect(page.locator("#plan-error")).not_to_have_text("", timeout=30_000)
             said = page.locator("#plan-error").inner_text()
             if "flies" in said:
                 break
-            assert any(w in said for w in ("not the running cycle", "neither flying", "ended")), said
+            assert any(w in said for w in ("not the running cycle", "neither flying", "ended")), (said, plan, edit,
+                                                                                                   typed)
         else:
             raise AssertionError("eight cycles in a row ended before the edit was sent")
-        page.wait_for_selector(f"#plan[data-cycle='{plan['cycle']}'][data-corrected='1']", state="attached",
-                               timeout=30_000)
+        # once the cycle has ended, the console lists it as the operator's plan (it flew: no rating is asked)
+        page.wait_for_selector(f"#rating-list li[data-cycle='{plan['cycle']}'].corrected", state="attached",
+                               timeout=120_000)
         report = replay.finish()
     finally:
         page.close()
