@@ -172,7 +172,10 @@ def free_udp_port() -> int:
 
 
 class PlainStation:
-    """What a hand-written pymavlink ground station does: one socket, answer requests, resend COUNT on silence."""
+    """What a hand-written pymavlink ground station does: one socket, answer requests, on silence resend the last
+    item (COUNT before the first request), done at the ACK after the last item. (Taking any ACK let a late repeat
+    of the previous upload's end this one early, its transfer left running on the vehicle, which then refused the
+    next station's upload — DENIED — in the listen topology; resending COUNT mid-transfer restarted it.)"""
 
     def __init__(self) -> None:
         from pymavlink.dialects.v20 import ardupilotmega as mavlink
@@ -246,6 +249,7 @@ class PlainStation:
         m = self.mavlink
         pending = set(missions)
         last_sent = dict.fromkeys(missions, time.monotonic())
+        last_item: dict[int, Any] = {}
         for sysid, rows in missions.items():
             self.send(m.MAVLink_mission_count_message(sysid, 1, len(rows), 0), self.addresses[sysid])
         deadline = time.monotonic() + 60
@@ -262,16 +266,19 @@ class PlainStation:
                 rows = missions[sysid]
                 if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and message.seq < len(rows):
                     r = rows[message.seq]
-                    self.send(m.MAVLink_mission_item_int_message(sysid, 1, r[0], r[1], r[2], r[3], r[4], r[5], 0, 0,
-                                                                 0, r[6], r[7], r[8], 0), self.addresses[sysid])
+                    item = m.MAVLink_mission_item_int_message(sysid, 1, r[0], r[1], r[2], r[3], r[4], r[5], 0, 0, 0,
+                                                              r[6], r[7], r[8], 0)
+                    self.send(item, self.addresses[sysid])
+                    last_item[sysid] = item
                     last_sent[sysid] = time.monotonic()
-                elif kind == "MISSION_ACK" and message.type == 0:
+                elif kind == "MISSION_ACK" and message.type == 0 and last_item.get(sysid) is not None \
+                        and last_item[sysid].seq == len(rows) - 1:  # not a late repeat of the last upload's ACK
                     pending.discard(sysid)
             now = time.monotonic()
-            for sysid in pending:
+            for sysid in pending:  # silent for the protocol's timeout: the last item again, or COUNT if none
                 if now - last_sent[sysid] > 1.5:
-                    self.send(m.MAVLink_mission_count_message(sysid, 1, len(missions[sysid]), 0),
-                              self.addresses[sysid])
+                    again = last_item.get(sysid) or m.MAVLink_mission_count_message(sysid, 1, len(missions[sysid]), 0)
+                    self.send(again, self.addresses[sysid])
                     last_sent[sysid] = now
 
 
