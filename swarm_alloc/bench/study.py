@@ -1,15 +1,26 @@
 """``swarm-alloc bench study``: how studies scale on this machine, and what a task costs to ship.
 
 The same N replays (one mission, seeds 1…N, the first ``--duration`` s of mission time) are run three ways:
-one after another in this process (:func:`swarm_alloc.study.task.run_task` in a loop — no Dask at all), then as
-a study on a Dask ``LocalCluster`` with 1 worker and with 2 workers (``--workers``). Reported: replays per
-minute from the first task submitted to the last result saved, the speed-up over the loop, the cluster's
-start-up (processes and their imports) and the time to write the tables and the summary, apart. Then the
-cost of shipping a task: the pickled size of a task (the mission text rides along) and of its result (the
-compact report; the full report for a remote worker), and the round trip of a task that does nothing, and of
-one that carries a task and returns a result-sized answer, through the scheduler.
+one after another in this process (:func:`swarm_alloc.study.task.run_task` in a loop — no Dask at all), and as
+a study on a Dask ``LocalCluster`` with 1 worker and with 2 workers (``--workers``), one thread and one replay
+at a time per worker, numerical libraries on one thread (:data:`swarm_alloc.study.runner.WORKER_ENV`).
 
-On a shared machine the figures are noisy: run it when the machine is quiet, and more than once.
+What is timed, so that the speed-up is the replays' alone:
+
+- the clusters are started, and this process and every worker run one short warm-up replay (imports, first
+  calls), before any timing: start-up is reported apart, never inside a way's wall time;
+- the ways run in ``--rounds`` rounds, each round every way once, in an order rotated from round to round,
+  so that a change of the machine's load falls on every way alike; a way's wall time runs from the first task
+  submitted to the last result saved (the tables and the summary, written after, are reported apart);
+- the speed-up of a way is, per round, the loop's wall time over the way's; reported: the median over the
+  rounds (and each round's).
+
+Beside the times, what makes them trustworthy or not: the replays' CPU seconds (station and fleet, as each
+worker measured them), the cores they kept busy, and the cores busy *outside* them on the machine during the
+way (other processes, plus the client and scheduler) — a shared machine shows there.  Then the cost of
+shipping a task: the pickled size of a task (the mission text rides along) and of its result (the compact
+report; the full report for a remote worker), and the round trip of a task that does nothing, and of one that
+carries a task and returns a result-sized answer, through the scheduler.
 """
 
 from __future__ import annotations
@@ -23,13 +34,21 @@ import time
 from pathlib import Path
 from typing import Any
 
+#: issue 14: two local workers run the replays at least this many times as fast as one process
+SPEEDUP_GOAL = 1.8
+#: mission time (s) of the warm-up replay each process runs before the timing
+WARM_UP_S = 10.0
+#: cores busy outside the replays above which a way's figure is flagged as taken on a busy machine
+BUSY_CORES = 0.3
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mission", default="demo", help="the mission to replay (default demo)")
-    parser.add_argument("--replays", type=int, default=6, metavar="N", help="replays per way of running (6)")
+    parser.add_argument("--replays", type=int, default=6, metavar="N", help="replays per way and round (6)")
     parser.add_argument("--duration", type=float, default=120.0, metavar="S",
                         help="mission time per replay, s (120)")
     parser.add_argument("--workers", default="1,2", metavar="LIST", help="LocalCluster sizes to try (1,2)")
+    parser.add_argument("--rounds", type=int, default=3, metavar="R", help="rounds of every way, interleaved (3)")
     parser.add_argument("--round-trips", type=int, default=40, metavar="K", help="no-op tasks timed (40)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
@@ -40,6 +59,20 @@ def _warm() -> None:
     import swarm_alloc.study.task  # noqa: F401
 
 
+def _warm_replay(task: Any, folder: str) -> bool:
+    """Run one (short) replay in this process, into ``folder``/<pid>: its imports and first calls then happen
+    outside the timing."""
+    import os
+
+    from swarm_alloc.study.task import run_task
+
+    _warm()
+    outcome = run_task(task, str(Path(folder) / str(os.getpid())))
+    if not outcome["ok"]:
+        raise RuntimeError(f"the warm-up replay of the benchmark failed: {outcome['error']}")
+    return True
+
+
 def _noop(x: int) -> int:
     return x
 
@@ -48,51 +81,141 @@ def _echo(spec: Any, answer: dict[str, Any]) -> dict[str, Any]:
     return answer
 
 
-def bench_study(args: argparse.Namespace) -> dict[str, Any]:
-    """Run the benchmark; the figures as a dict (see the module docstring)."""
-    from swarm_alloc.study import parse_study, run_study
+class _Machine:
+    """Busy CPU seconds of the whole machine (all cores) and of this process, between ``start`` and ``stop``."""
+
+    def __init__(self) -> None:
+        self.busy_s = 0.0
+        self.own_s = 0.0
+
+    @staticmethod
+    def _read() -> tuple[float, float]:
+        import psutil  # type: ignore[import-untyped]
+
+        times = psutil.cpu_times()  # guest time is counted in user time already
+        idle = times.idle + getattr(times, "iowait", 0.0) + getattr(times, "guest", 0.0)
+        own = psutil.Process().cpu_times()
+        return sum(times) - idle - getattr(times, "guest_nice", 0.0), own.user + own.system
+
+    def start(self) -> None:
+        self._busy0, self._own0 = self._read()
+
+    def stop(self) -> None:
+        busy, own = self._read()
+        self.busy_s, self.own_s = busy - self._busy0, own - self._own0
+
+
+def _figures(way: str, wall: float, cpu: list[float | None], machine: _Machine, replays: int) -> dict[str, Any]:
+    """One way's figures in one round: wall time, replays per minute, CPU and cores (ours and the others')."""
+    replay_cpu = sum(c for c in cpu if c is not None)
+    own = machine.own_s if way != "loop" else 0.0  # the loop's own CPU is the replays'
+    return {"way": way, "wall_s": wall, "per_min": 60.0 * replays / wall,
+            "replay_cpu_s_mean": replay_cpu / max(1, len(cpu)), "replay_cores": replay_cpu / wall,
+            "other_cores": max(0.0, machine.busy_s - replay_cpu - own) / wall}
+
+
+def _run_loop(study: Any, root: Path) -> dict[str, Any]:
     from swarm_alloc.study.task import run_task
 
-    text = (f'schema = "swarm-alloc/study"\nversion = 1\nname = "bench"\nmissions = [{json.dumps(args.mission)}]\n'
-            f"seeds = {{ first = 1, count = {int(args.replays)} }}\nduration_s = {float(args.duration)!r}\n")
-    study = parse_study(text, "<bench>", base=Path.cwd())
-    figures: dict[str, Any] = {"mission": args.mission, "replays": len(study.tasks), "duration_s": args.duration}
+    machine = _Machine()
+    machine.start()
+    started = time.perf_counter()
+    outcomes = [run_task(task, str(root / task.folder)) for task in study.tasks]
+    wall = time.perf_counter() - started
+    machine.stop()
+    if not all(o["ok"] for o in outcomes):
+        bad = next(o for o in outcomes if not o["ok"])
+        raise RuntimeError(f"a replay of the benchmark failed: {bad['error']}")
+    figures = _figures("loop", wall, [o["cpu_s"] for o in outcomes], machine, len(outcomes))
+    figures["replay_s_mean"] = statistics.fmean(o["wall_s"] for o in outcomes)
+    figures["compact"] = outcomes[0]
+    return figures
+
+
+def _run_cluster(study: Any, root: Path, client: Any, count: int) -> dict[str, Any]:
+    from swarm_alloc.study import run_study
+
+    outcomes: list[Any] = []
+    stamps: list[float] = []
+
+    def saved(outcome: Any) -> None:
+        stamps.append(time.perf_counter())
+        outcomes.append(outcome)
+
+    machine = _Machine()
+    machine.start()
+    started = time.perf_counter()
+    result = run_study(study, root, client=client, on_outcome=saved)
+    machine.stop()
+    if result.failures:
+        raise RuntimeError(f"a replay of the benchmark failed: {result.failures[0].error}")
+    wall = max(stamps) - started
+    figures = _figures(f"workers-{count}", wall, [o.cpu_s for o in outcomes], machine, len(study.tasks))
+    figures["tables_and_summary_s"] = result.wall_s - wall
+    return figures
+
+
+def bench_study(args: argparse.Namespace) -> dict[str, Any]:
+    """Run the benchmark; the figures as a dict (see the module docstring)."""
+    from swarm_alloc.study import parse_study
+    from swarm_alloc.study.task import run_task
+
+    def study_of(count: int, duration: float) -> Any:
+        text = (f'schema = "swarm-alloc/study"\nversion = 1\nname = "bench"\nmissions = [{json.dumps(args.mission)}]'
+                f"\nseeds = {{ first = 1, count = {count} }}\nduration_s = {duration!r}\n")
+        return parse_study(text, "<bench>", base=Path.cwd())
+
+    study = study_of(int(args.replays), float(args.duration))
+    warm_task = study_of(1, min(WARM_UP_S, float(args.duration))).tasks[0]
+    counts = [int(w) for w in str(args.workers).split(",") if w.strip()]
+    rounds = max(1, int(args.rounds))
+    figures: dict[str, Any] = {"mission": args.mission, "replays": len(study.tasks), "duration_s": args.duration,
+                               "rounds": rounds, "goal_speedup_2_workers": SPEEDUP_GOAL}
+    clusters: dict[int, tuple[Any, Any, float]] = {}
     with tempfile.TemporaryDirectory(prefix="swarm-alloc-bench-study-") as scratch:
         root = Path(scratch)
-        _warm()
-        started = time.perf_counter()
-        outcomes = [run_task(task, str(root / "loop" / task.folder)) for task in study.tasks]
-        loop_s = time.perf_counter() - started
-        if not all(o["ok"] for o in outcomes):
-            bad = next(o for o in outcomes if not o["ok"])
-            raise RuntimeError(f"a replay of the benchmark failed: {bad['error']}")
-        figures["loop"] = {"wall_s": loop_s, "per_min": 60.0 * len(outcomes) / loop_s,
-                           "replay_s_mean": statistics.fmean(o["wall_s"] for o in outcomes)}
-        compact = outcomes[0]
-        runs = []
-        for count in [int(w) for w in str(args.workers).split(",") if w.strip()]:
-            cluster_started = time.perf_counter()
-            cluster, client = _local_cluster(count)
-            # what each worker process imports once (counted in the start-up, not in the replays)
-            client.run(_warm)
-            startup = time.perf_counter() - cluster_started
-            try:
-                last: list[float] = []
-                started = time.perf_counter()
-                result = run_study(study, root / f"workers-{count}", client=client, on_outcome=_stamp(last))
-                if result.failures:
-                    raise RuntimeError(f"a replay of the benchmark failed: {result.failures[0].error}")
-                wall = max(last) - started
-                entry = {"workers": count, "startup_s": startup, "wall_s": wall,
-                         "tables_and_summary_s": result.wall_s - wall,
-                         "per_min": 60.0 * len(study.tasks) / wall, "speedup": loop_s / wall}
-                if count == max(int(w) for w in str(args.workers).split(",") if w.strip()):
-                    entry.update(_shipping(client, study.tasks[0], compact, args.round_trips))
-                runs.append(entry)
-            finally:
+        try:
+            _warm_replay(warm_task, str(root / "warm-loop"))
+            for count in counts:
+                cluster_started = time.perf_counter()
+                cluster, client = _local_cluster(count)
+                client.wait_for_workers(count)
+                client.run(_warm)  # what each worker process imports once
+                startup = time.perf_counter() - cluster_started
+                warming = [client.submit(_warm_replay, warm_task, str(root / f"warm-{count}"), workers=[address],
+                                         allow_other_workers=False, pure=False)
+                           for address in client.scheduler_info()["workers"]]  # a task on every worker, at once
+                client.gather(warming)
+                clusters[count] = (cluster, client, startup)
+            ways: list[int] = [0, *counts]  # 0: the loop
+            per_round: list[dict[str, dict[str, Any]]] = []
+            for r in range(rounds):
+                entry: dict[str, dict[str, Any]] = {}
+                for way in ways[r % len(ways):] + ways[: r % len(ways)]:
+                    name = f"workers-{way}" if way else "loop"
+                    if way:
+                        entry[name] = _run_cluster(study, root / f"round-{r}" / name, clusters[way][1], way)
+                    else:
+                        entry[name] = _run_loop(study, root / f"round-{r}" / name)
+                per_round.append(entry)
+            compact = per_round[0]["loop"].pop("compact")
+            for entry in per_round[1:]:
+                entry["loop"].pop("compact")
+            figures["loop"] = _summary(per_round, "loop")
+            figures["cluster"] = []
+            for count in counts:
+                summary = _summary(per_round, f"workers-{count}")
+                summary["workers"] = count
+                summary["startup_s"] = clusters[count][2]
+                if count == max(counts):
+                    summary.update(_shipping(clusters[count][1], study.tasks[0], compact, args.round_trips))
+                figures["cluster"].append(summary)
+            figures["rounds_detail"] = per_round
+        finally:
+            # last in, first out: each cluster restores the logging level the one before it had set
+            for cluster, client, _ in reversed(clusters.values()):
                 client.close()
                 cluster.close()
-        figures["cluster"] = runs
         task_bytes = len(pickle.dumps(study.tasks[0]))
         full = run_task(study.tasks[0], None)
         figures["ship"] = {
@@ -103,18 +226,27 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
     return figures
 
 
-def _stamp(stamps: list[float]) -> Any:
-    """An ``on_outcome`` callback that records when each task's result was saved."""
-    return lambda _outcome: stamps.append(time.perf_counter())
+def _summary(per_round: list[dict[str, dict[str, Any]]], way: str) -> dict[str, Any]:
+    """A way's figures over the rounds: medians, and its speed-up over the loop per round and their median."""
+    runs = [entry[way] for entry in per_round]
+    summary: dict[str, Any] = {key: statistics.median(run[key] for run in runs)
+                               for key in runs[0] if isinstance(runs[0][key], float)}
+    speedups = [entry["loop"]["wall_s"] / entry[way]["wall_s"] for entry in per_round]
+    summary["speedup"] = statistics.median(speedups)
+    summary["speedup_per_round"] = speedups
+    summary["busy_machine"] = max(run["other_cores"] for run in runs) > BUSY_CORES
+    return summary
 
 
 def _local_cluster(workers: int) -> tuple[Any, Any]:
     import importlib
     import logging
 
+    from swarm_alloc.study.runner import WORKER_ENV
+
     dist: Any = importlib.import_module("distributed")
     cluster = dist.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
+                                dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, env=WORKER_ENV)
     return cluster, dist.Client(cluster)
 
 
@@ -137,30 +269,48 @@ def _shipping(client: Any, task: Any, answer: dict[str, Any], round_trips: int) 
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.replays < 1:
+    if args.replays < 1 or args.rounds < 1:
         from swarm_alloc.errors import InputFileError
 
-        raise InputFileError("--replays", "", "an integer >= 1", args.replays)
+        name, given = ("--replays", args.replays) if args.replays < 1 else ("--rounds", args.rounds)
+        raise InputFileError(name, "", "an integer >= 1", given)
     figures = bench_study(args)
     if args.json:
         print(json.dumps(figures, indent=1))
         return 0
+    print_figures(figures)
+    return 0
+
+
+def print_figures(figures: dict[str, Any]) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    console = Console()
+    console = Console(highlight=False, width=max(140, Console().width))
     table = Table(title=f"{figures['replays']} replays of “{figures['mission']}”, {figures['duration_s']:g} s of "
-                        "mission time each")
-    for column in ("how", "replays wall s", "replays / min", "speed-up", "cluster start s", "tables + summary s"):
-        table.add_column(column, justify="right")
+                        f"mission time each; medians over {figures['rounds']} interleaved round(s)")
+    for column in ("how", "wall s", "replays / min", "speed-up (each round)", "CPU s / replay",
+                   "cores: replays / others", "cluster start s", "tables + summary s"):
+        table.add_column(column, justify="right", no_wrap=column == "how")
     loop = figures["loop"]
-    table.add_row("one process, one after another", f"{loop['wall_s']:.1f}", f"{loop['per_min']:.1f}", "1.00", "–",
-                  "–")
+    table.add_row("one process, one after another", f"{loop['wall_s']:.1f}", f"{loop['per_min']:.1f}", "1.00",
+                  f"{loop['replay_cpu_s_mean']:.2f}", f"{loop['replay_cores']:.2f} / {loop['other_cores']:.2f}",
+                  "–", "–")
     for entry in figures["cluster"]:
+        rounds = ", ".join(f"{s:.2f}" for s in entry["speedup_per_round"])
         table.add_row(f"Dask LocalCluster, {entry['workers']} worker(s)", f"{entry['wall_s']:.1f}",
-                      f"{entry['per_min']:.1f}", f"{entry['speedup']:.2f}", f"{entry['startup_s']:.1f}",
+                      f"{entry['per_min']:.1f}", f"{entry['speedup']:.2f} ({rounds})",
+                      f"{entry['replay_cpu_s_mean']:.2f}",
+                      f"{entry['replay_cores']:.2f} / {entry['other_cores']:.2f}", f"{entry['startup_s']:.1f}",
                       f"{entry['tables_and_summary_s']:.1f}")
     console.print(table)
+    two = next((e for e in figures["cluster"] if e["workers"] == 2), None)
+    if two is not None:
+        verdict = "meets" if two["speedup"] >= SPEEDUP_GOAL else "misses"
+        console.print(f"2 workers ÷ one process: {two['speedup']:.2f}× — {verdict} the goal ≥ {SPEEDUP_GOAL:g}×")
+    if loop["busy_machine"] or any(e["busy_machine"] for e in figures["cluster"]):
+        console.print(f"[yellow]the machine was busy: other processes kept more than {BUSY_CORES:g} cores busy "
+                      "during some way (column 'others'); the speed-ups are not this code's alone[/yellow]")
     ship = figures["ship"]
     last = figures["cluster"][-1] if figures["cluster"] else {}
     console.print(f"shipping: a task {ship['task_bytes'] / 1024:.1f} KiB pickled (mission text included); its result "
@@ -170,5 +320,5 @@ def run(args: argparse.Namespace) -> int:
         console.print(f"round trip through the scheduler: no-op task {last['noop_round_trip_ms']:.1f} ms; a task "
                       f"carrying a task spec and returning a result {last['task_round_trip_ms']:.1f} ms "
                       f"(a replay: {loop['replay_s_mean']:.1f} s)")
-    console.print("[dim]2 shared cores: figures are noisy when the machine is busy.[/dim]")
-    return 0
+    console.print("[dim]start-up and warm-up replays are outside the timing; 2 shared cores: compare within a run."
+                  "[/dim]")

@@ -36,18 +36,24 @@ from swarm_alloc.errors import StudyError as StudyError  # defined in errors; st
 from swarm_alloc.study.spec import Study, TaskSpec
 
 RESULT_FORMAT = "swarm-alloc-study-result/1"
+#: the environment of a LocalCluster's worker processes: numerical libraries on one thread each, as Dask's nanny
+#: sets by default (said here so that a changed Dask config cannot make 2 workers × 2 BLAS threads fight for
+#: 2 cores); the replay's fleet subprocess inherits it
+WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 
 @dataclass
 class TaskOutcome:
     """What became of one task in this run: ``"ok"`` (finished now), ``"skipped"`` (finished before) or
-    ``"failed"`` (after ``attempts`` tries; ``error`` says why)."""
+    ``"failed"`` (after ``attempts`` tries; ``error`` says why); ``wall_s`` and ``cpu_s`` as the worker measured
+    them (:func:`swarm_alloc.study.task.run_task`)."""
 
     task: TaskSpec
     status: str
     attempts: int = 0
     error: str | None = None
     wall_s: float | None = None
+    cpu_s: float | None = None
 
 
 @dataclass
@@ -187,7 +193,7 @@ def _run_tasks(
             records[task.key] = record
             failures.pop(task.key, None)
             bar.done(task, ok=True)
-            yield TaskOutcome(task, "ok", attempts[task.key], None, outcome.get("wall_s"))
+            yield TaskOutcome(task, "ok", attempts[task.key], None, outcome.get("wall_s"), outcome.get("cpu_s"))
         elif attempts[task.key] <= study.retries:
             failures[task.key] = {**outcome, "attempts": attempts[task.key]}
             bar.retry(task)
@@ -195,7 +201,8 @@ def _run_tasks(
         else:
             failures[task.key] = {**outcome, "attempts": attempts[task.key], "task_id": task.task_id}
             bar.done(task, ok=False)
-            yield TaskOutcome(task, "failed", attempts[task.key], str(outcome.get("error")), outcome.get("wall_s"))
+            yield TaskOutcome(task, "failed", attempts[task.key], str(outcome.get("error")), outcome.get("wall_s"),
+                              outcome.get("cpu_s"))
 
 
 def _save_result(out_dir: Path, task: TaskSpec, outcome: dict[str, Any], attempts: int, shared: bool) -> dict[str, Any]:
@@ -216,6 +223,7 @@ def _save_result(out_dir: Path, task: TaskSpec, outcome: dict[str, Any], attempt
         "code": outcome.get("code"),
         "worker": outcome.get("worker"),
         "wall_s": outcome.get("wall_s"),
+        "cpu_s": outcome.get("cpu_s"),
         "report": outcome["report"],
     }
     path = folder / "result.json"
@@ -294,8 +302,7 @@ def _cluster(client: Any, scheduler: str | None, workers: int | None) -> Iterato
         return
     count = workers or os.cpu_count() or 1
     cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address="127.0.0.1:0",
-                           silence_logs=logging.ERROR)
+                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, env=WORKER_ENV)
     try:
         with Client(cluster) as local:
             yield local

@@ -9,6 +9,7 @@ process or in many never share a port, a clock or a random stream.
 from __future__ import annotations
 
 import os
+import resource
 import socket
 import tempfile
 import threading
@@ -37,9 +38,12 @@ def run_task(spec: TaskSpec, folder: str | None) -> dict[str, Any]:
     ``report.json`` and ``report.html`` (``"files"``) for the client to write.
 
     Never raises for a failed replay: the outcome is ``{"ok": False, "error": "Type: message", "traceback": …}``
-    so that the client decides about retries; ``ok``, ``key``, ``worker`` and ``wall_s`` are always there.
+    so that the client decides about retries; ``ok``, ``key``, ``worker``, ``wall_s`` and ``cpu_s`` (see
+    :func:`cpu_seconds`: the replay's station and fleet CPU when the worker runs one task at a time) are always
+    there.
     """
     started = time.perf_counter()
+    cpu_started = cpu_seconds()
     worker = f"{socket.gethostname()}:{os.getpid()}"
     files: dict[str, str] | None = None
     try:
@@ -54,15 +58,24 @@ def run_task(spec: TaskSpec, folder: str | None) -> dict[str, Any]:
     except Exception as error:
         return {
             "ok": False, "key": spec.key, "worker": worker, "wall_s": time.perf_counter() - started,
-            "error": f"{type(error).__name__}: {error}", "traceback": traceback.format_exc(),
+            "cpu_s": cpu_seconds() - cpu_started, "error": f"{type(error).__name__}: {error}",
+            "traceback": traceback.format_exc(),
         }
     outcome: dict[str, Any] = {
         "ok": True, "key": spec.key, "worker": worker, "wall_s": time.perf_counter() - started,
-        "report": {k: report[k] for k in COMPACT_SECTIONS if k in report}, "code": code_digest(),
+        "cpu_s": cpu_seconds() - cpu_started, "report": {k: report[k] for k in COMPACT_SECTIONS if k in report},
+        "code": code_digest(),
     }
     if files is not None:
         outcome["files"] = files
     return outcome
+
+
+def cpu_seconds() -> float:
+    """CPU seconds (user + system) of this process, all its threads, and its children waited for — the replay's
+    fleet subprocess once it has exited; a difference of two readings is one task's with one task at a time."""
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
 
 
 def code_digest() -> str:

@@ -62,6 +62,10 @@ def test_a_small_study_runs_every_replay_into_one_table(first_run: tuple[Any, An
     assert len(study.tasks) == 6
     assert [o.status for o in result.outcomes] == ["ok"] * 6
     assert result.failures == []
+    # each replay's CPU (station and fleet), as its worker measured it, in the outcome and in result.json
+    assert all(o.cpu_s is not None and o.cpu_s > 0 for o in result.outcomes)
+    records = [json.loads((out / "replays" / t.folder / "result.json").read_text()) for t in study.tasks]
+    assert [r["cpu_s"] for r in records] == [o.cpu_s for o in result.outcomes]
     table = rows(out / "cycles.csv")
     for task in study.tasks:
         report = json.loads((out / "replays" / task.folder / "report.json").read_text())
@@ -104,7 +108,7 @@ def test_a_failing_replay_is_retried_once_then_reported_while_the_rest_finish(cl
     result = run_study(study, tmp_path, client=client)
     assert [(o.task.key, o.status) for o in result.outcomes] == [(doomed.key, "failed"), (study.tasks[1].key, "ok")]
     failure = result.failures[0]
-    assert failure.attempts == 2
+    assert failure.attempts == 2 and failure.cpu_s is not None and failure.cpu_s >= 0
     assert "it is a file" in (failure.error or "")
     assert json.loads((tmp_path / "failures.json").read_text())[0]["task_id"] == doomed.task_id
     replays = rows(tmp_path / "replays.csv")

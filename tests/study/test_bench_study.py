@@ -1,0 +1,60 @@
+"""``swarm-alloc bench study`` on a tiny study: every way in every round, the speed-ups from the same rounds'
+wall times, CPU and load accounted, start-up apart; and the CPU seconds a task reports."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import pytest
+
+from swarm_alloc import cli
+from swarm_alloc.bench import study as bench
+
+pytestmark = pytest.mark.timeout(300)
+
+
+def test_every_way_runs_in_every_round_in_a_rotated_order(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["bench", "study", "--replays", "2", "--duration", "3", "--workers", "2", "--rounds", "2",
+            "--round-trips", "3", "--json"]
+    assert cli.main(argv) == 0
+    figures = json.loads(capsys.readouterr().out)
+    rounds = figures["rounds_detail"]
+    assert [list(entry) for entry in rounds] == [["loop", "workers-2"], ["workers-2", "loop"]]
+    assert figures["rounds"] == 2 and figures["replays"] == 2 and figures["goal_speedup_2_workers"] == 1.8
+    (two,) = figures["cluster"]
+    expected = [r["loop"]["wall_s"] / r["workers-2"]["wall_s"] for r in rounds]
+    assert two["workers"] == 2 and two["speedup_per_round"] == pytest.approx(expected)
+    assert two["speedup"] == pytest.approx(sum(expected) / 2)  # the median of 2
+    assert two["startup_s"] > 0 and two["tables_and_summary_s"] >= 0
+    for entry in (r[way] for r in rounds for way in r):
+        assert entry["replay_cpu_s_mean"] > 0 and entry["replay_cores"] > 0 and entry["other_cores"] >= 0
+        assert entry["per_min"] == pytest.approx(60.0 * 2 / entry["wall_s"])
+    assert "noop_round_trip_ms" in figures["cluster"][-1] and figures["ship"]["task_bytes"] > 0
+
+
+def test_the_table_says_the_goal_and_whether_the_machine_was_busy(capsys: pytest.CaptureFixture[str]) -> None:
+    def way(wall: float, others: float) -> dict[str, float]:
+        return {"wall_s": wall, "per_min": 60.0 / wall, "replay_cpu_s_mean": 1.0, "replay_cores": 0.5,
+                "other_cores": others, "tables_and_summary_s": 0.1, "replay_s_mean": wall}
+
+    loop = {**way(10.0, 0.0), "speedup": 1.0, "speedup_per_round": [1.0], "busy_machine": False}
+    two = {**way(5.2, 0.5), "workers": 2, "startup_s": 3.0, "speedup": 1.92, "speedup_per_round": [1.92],
+           "busy_machine": True}
+    figures = {"mission": "demo", "replays": 2, "duration_s": 4.0, "rounds": 1, "loop": loop, "cluster": [two],
+               "ship": {"task_bytes": 1024, "result_bytes_shared_dir": 2048, "result_bytes_remote": 4096}}
+    bench.print_figures(figures)
+    out = capsys.readouterr().out
+    assert "2 workers ÷ one process: 1.92× — meets the goal ≥ 1.8×" in out
+    assert "the machine was busy" in out
+    two.update(speedup=1.5, busy_machine=False)
+    bench.print_figures(figures)
+    out = capsys.readouterr().out
+    assert "1.50× — misses the goal" in out and "the machine was busy" not in out
+
+
+def test_rounds_and_replays_must_be_positive(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["bench", "study", "--rounds", "0"]) == 2
+    assert "--rounds" in capsys.readouterr().err
+    with pytest.raises(Exception, match="--replays"):
+        bench.run(argparse.Namespace(replays=0, rounds=1))
