@@ -9,6 +9,7 @@ as QGC WPL 110 and ``.plan`` files into DIR.
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -18,6 +19,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="replay only the first S s of mission time")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--models-from", metavar="DB", default=None,
+                        help="a station database (an earlier replay's station.db, or a gcs --db) whose kept models "
+                             "the session may start from or switch back to")
     parser.add_argument("--operator", choices=("sim", "web"), default="sim",
                         help="who rates the plans: the mission file's simulated operator, or you in the browser "
                              "console (its URL is printed; the fleet's virtual time waits for your answers)")
@@ -40,6 +44,18 @@ def run(args: argparse.Namespace) -> int:
     with terminated_as_interrupted():  # SIGTERM as Ctrl-C: the run unwinds and stops its fleet
         result = run_replay(args.mission, seed=args.seed, out_dir=Path(args.out), duration=args.duration,
                             progress=not args.no_progress, operator=operator, console=console,
+                            models_from=None if args.models_from is None else _existing(args.models_from),
                             **fleet_kwargs(args))
     print_summary(result)
     return 0
+
+
+def _existing(path: str) -> Any:
+    """--models-from: an existing database file (the store would create an empty one)."""
+    from pathlib import Path
+
+    from swarm_alloc.errors import InputFileError
+
+    if not Path(path).is_file():
+        raise InputFileError(path, "", "an existing station database (--models-from)")
+    return Path(path)

@@ -263,6 +263,18 @@ class DecisionCore:
         assert self.planning.current is not None
         return self.planning.current
 
+    def swap(self, estimator: Any) -> None:
+        """Plan and learn with ``estimator`` from now on (of the same shape: a preset model the operator is back
+        to); the estimate that plans is chosen afresh."""
+        learner: Learner = WholeDecision(estimator) if self.whole_decision else estimator
+        if (learner.m, learner.n) != (self.m, self.n):
+            raise InvalidProblemError(f"estimator: expected one for {self.m} × {self.n}, got {learner.m} × "
+                                      f"{learner.n}")
+        self.estimator, self.learner = estimator, learner
+        if self.planning is not None:
+            self.planning.current = None
+        self._learned = True
+
     def _draws(self, count: int) -> Floats:
         """``count`` draws (count, m, n) of the learner's posterior."""
         sample = getattr(self.learner, "sample_matrices", None)  # TODO(lead): every estimator has it, then drop

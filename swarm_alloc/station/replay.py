@@ -65,8 +65,12 @@ def run_replay(
     speedup: float = 10.0,
     first_instance: int = 0,
     chaos: Any | None = None,
+    models_from: Path | None = None,
 ) -> ReplayResult:
     """Replay the mission (a path or a built-in name) with ``seed`` into ``out_dir``; see the module docstring.
+
+    ``models_from``: a station database whose kept models (the simulated operator's, on this mission) the session
+    may switch to, as a ``gcs`` session does from its own database (a replay's own database starts empty).
 
     ``fleet``: ``"sitl_mock"`` (lockstep, repeatable) or ``"arducopter"`` — ArduCopter SITL vehicles
     (``arducopter``: the binary, default from ``SWARM_ALLOC_ARDUCOPTER``) at ``speedup`` × real time, instances
@@ -80,6 +84,10 @@ def run_replay(
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in ("station.db", "station.db-wal", "station.db-shm", "session.tlog", "fleet-summary.json"):
         (out_dir / stale).unlink(missing_ok=True)
+    kept = None
+    if models_from is not None:
+        with Store.open(models_from) as earlier:
+            kept = earlier.models("sim", mission.name, shape=(mission.m, mission.n))
     started = time.perf_counter()
     if fleet == "arducopter":
         from swarm_alloc.station.real_replay import replay_arducopter
@@ -90,7 +98,8 @@ def run_replay(
         ))
     else:
         run = asyncio.run(
-            _replay(mission, seed, out_dir, duration, progress, settings, log, operator=operator, console=console)
+            _replay(mission, seed, out_dir, duration, progress, settings, log, operator=operator, console=console,
+                    kept=kept)
         )
     wall = time.perf_counter() - started
     report = build_report(mission, seed, run, wall)
@@ -126,6 +135,7 @@ async def _replay(
     log: Callable[[str], None] | None,
     operator: Any | None = None,
     console: Console | None = None,
+    kept: Any | None = None,
 ) -> _Run:
     from link import GroundLink
     from sitl_mock.process import start_fleet
@@ -152,7 +162,7 @@ async def _replay(
                         mission, link=link, driver=driver, operator=operator or SimOperator(model),
                         estimator=session.estimator, store=store, session_id=session.session_id, seed=seed,
                         truth=truth, duration_s=total, settings=settings or replay_settings(mission),
-                        on_step=advance, log=log,
+                        on_step=advance, log=log, kept_models=kept,
                     )
                     loop_started = time.perf_counter()
                     async with console(station) if console is not None else contextlib.nullcontext():

@@ -32,7 +32,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from swarm_alloc.errors import StationError
-from swarm_alloc.learning.estimators import Estimator
+from swarm_alloc.learning.estimators import ESTIMATORS, Estimator
 from swarm_alloc.learning.scores import HeldOut, held_out_situations
 from swarm_alloc.learning.value_model import prior_matrix
 from swarm_alloc.mission import Mission, WorkUnit, work_units
@@ -52,8 +52,10 @@ from swarm_alloc.planning.situation import Situation, SituationBuilder, snapshot
 from swarm_alloc.station.clock import TimeDriver
 from swarm_alloc.station.flight import FleetLink, Flight, UploadOutcome, build_missions
 from swarm_alloc.station.operators import Operator
+from swarm_alloc.station.preset_keeper import PresetKeeper
 from swarm_alloc.station.questions import QuestionBudget, QuestionPicker, QuestionRecord
 from swarm_alloc.station.store import Store
+from swarm_alloc.station.stored_models import ModelRecord
 from swarm_alloc.station.tracking import DroneTrack, FleetTracker
 from swarm_alloc.tp.optimality import angle_between
 
@@ -197,12 +199,12 @@ class Station:
         settings: StationSettings | None = None,
         log: Callable[[str], None] | None = None,
         on_step: Callable[[float], None] | None = None,
+        kept_models: Sequence[ModelRecord] | None = None,
     ) -> None:
         self.mission = mission
         self.link = link
         self.driver = driver
         self.operator = operator
-        self.estimator = estimator
         self.store = store
         self.session_id = session_id
         self.seed = seed
@@ -222,6 +224,10 @@ class Station:
         )
         self.picker = QuestionPicker(self.core, learning.questions,
                                      QuestionBudget(learning.questions_per_hour, driver.now()))
+        self.presets = None if estimator.name not in ESTIMATORS else PresetKeeper(
+            store, session_id, operator=operator.name, mission=mission.name, core=self.core,
+            options=dict(learning.options), seed=seed, log=self.log,
+            event=lambda t, kind, detail: self._event(t, kind, None, detail), kept=kept_models)
         self.rule = TriggerRule(TriggerSettings(
             decision_period_s=mission.timing.decision_period_s, min_cycle_s=self.settings.min_cycle_s,
             demand_threshold=mission.situation.demand_threshold,
@@ -251,6 +257,12 @@ class Station:
         self._blocked: str | None = None
 
     @property
+    def estimator(self) -> Estimator:
+        """The estimator that learns now (a preset switch replaces it)."""
+        estimator: Estimator = self.core.estimator
+        return estimator
+
+    @property
     def done_by(self) -> dict[int, int]:
         """Work-unit uid → the sysid of the drone that did it."""
         return self.fleet.done_by
@@ -272,6 +284,8 @@ class Station:
                     await self._start_cycle(trigger)
             await self._finish_cycle()
             await self._answers_in()
+            if self.presets is not None:
+                self.presets.save(self.driver.now(), final=True)
         finally:
             if self._asking is not None and not self._asking.done():
                 self._asking.cancel()
@@ -290,7 +304,7 @@ class Station:
                                "can be corrected")
         now = self.driver.now()
         shown = current.decision.flows
-        decision = self.core.learn_correction(current.decision, np.asarray(corrected, dtype=np.int64))
+        decision = self._learn_correction(current.decision, corrected, now)
         record = current.record
         record.corrected_from = shown.tolist()
         record.flows = decision.flows.tolist()
@@ -447,7 +461,7 @@ class Station:
             lost=[t.sysid for t in self.tracks.values() if t.lost], units_planned=decision.units,
             field_supply=decision.field_supply.tolist(), field_demand=decision.field_demand.tolist(),
             experiment=decision.choice is not None, expected_regret=decision.expected_regret,
-            corrected_from=None if decision.flows is shown else shown.tolist(),
+            corrected_from=None if np.array_equal(decision.flows, shown) else shown.tolist(),
         )
         plan_id = self.store.record_plan(
             self.session_id, cycle=decision.cycle, t=now, trigger=trigger, mode=decision.mode,
@@ -556,12 +570,26 @@ class Station:
         if corrected is None:
             return decision
         self.log(f"t={now:7.1f} s  cycle {decision.cycle}: the operator corrected the plan")
-        return self.core.learn_correction(decision, corrected)
+        return self._learn_correction(decision, corrected, now)
+
+    def _learn_correction(self, decision: Decision, corrected: Any, now: float) -> Decision:
+        flown = self.core.learn_correction(decision, np.asarray(corrected, dtype=np.int64))
+        if self.presets is not None and not np.array_equal(flown.flows, decision.flows):
+            self.presets.correction(decision.supply, decision.demand, decision.flows, flown.flows,
+                                    decision.estimate, now)
+        return flown
 
     def _question_answered(self, cycle: _Cycle, question: Question, record: QuestionRecord, answer: str) -> None:
         """Learn the answer to a question about plans not flown; stored as an event with the estimator's state."""
         now = self.driver.now()
-        self.core.learn_question(question, answer)
+        estimate = self.core.estimate()
+        if self.core.learn_question(question, answer) and self.presets is not None:
+            if question.kind == "rating":
+                self.presets.rating(question.supply, question.demand, question.plans[0], answer == "good", estimate,
+                                    now)
+            else:
+                first, second = question.plans if answer == "first" else question.plans[::-1]
+                self.presets.comparison(question.supply, question.demand, first, second, estimate, now)
         record.answer, record.t_answered = answer, now
         self._event(now, "question", None, {"cycle": cycle.record.cycle, **record.as_json()})
         self.log(f"t={now:7.1f} s  question ({question.kind}, not flown) in cycle {cycle.record.cycle}: {answer}")
@@ -580,7 +608,9 @@ class Station:
         """Learn the answer about ``cycle`` and commit it with the estimator's state; then it is acknowledged."""
         now = self.driver.now()
         decision, record = cycle.decision, cycle.record
-        self.core.learn(decision, answer)
+        if self.core.learn(decision, answer) and self.presets is not None:
+            self.presets.rating(decision.supply, decision.demand, decision.flows, answer == "good",
+                                decision.estimate, now)
         record.rating = answer
         record.rating_id = self.store.record_rating(
             self.session_id, cycle.plan_id, t=now, answer=answer, supply=decision.supply, demand=decision.demand,

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarm_alloc.planning.decision import Answer, PlanReview
+from swarm_alloc.planning.decision import Answer, PlanReview, Question
 from swarm_alloc.station.replay import run_replay
 
 pytestmark = pytest.mark.timeout(240)
@@ -28,6 +28,7 @@ class SlowPerson:
 
     def __init__(self) -> None:
         self.asked: list[int] = []
+        self.questions: list[int] = []
         self.planned: list[int] = []
         self.ready: asyncio.Event | None = None
 
@@ -50,6 +51,14 @@ class SlowPerson:
                 return "lost"
             return "bad"
         return "good"
+
+    async def ask(self, question: Question) -> str:
+        """Questions about plans not flown are skipped (this person only rates what flies)."""
+        self.questions.append(question.cycle)
+        return "skip"
+
+    async def correct(self, review: PlanReview) -> None:
+        return None
 
 
 def test_the_station_flies_on_while_an_answer_is_pending_and_learns_it_for_its_own_cycle(tmp_path: Path) -> None:
