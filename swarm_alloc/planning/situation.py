@@ -26,6 +26,7 @@ Each b_j comes with its reason (``"ok"``, ``"lost"``, ``"busy"``, ``"not ready: 
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Mapping, Sequence
@@ -49,8 +50,10 @@ def demand_name(class_index: int) -> str:
     return f"demand.{class_index}"
 
 
+@functools.lru_cache(maxsize=1024)
 def parse_demand_name(name: str) -> int | None:
-    """The class index of a ``demand.<k>`` name, or None for any other name."""
+    """The class index of a ``demand.<k>`` name, or None for any other name (kept per name: a station reads the
+    same few names from every drone at every look)."""
     match = DEMAND_NAME.match(name.rstrip("\x00"))
     return int(match.group(1)) if match else None
 

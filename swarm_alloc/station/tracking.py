@@ -249,9 +249,10 @@ class FleetTracker:
 
     def _readings(self, track: DroneTrack, view: TelemetryView, now: float) -> list[DemandReading]:
         readings = []
+        m = self.mission.m
         for name, value in view.named_values.items():
             k = parse_demand_name(name)
-            if k is None or not 0 <= k < self.mission.m or not math.isfinite(value.value):
+            if k is None or not 0 <= k < m or not math.isfinite(value.value):
                 continue
             stamp = track.reading_stamp.get(name)
             if stamp is None or stamp[0] != value.time_boot_ms:
