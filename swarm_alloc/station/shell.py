@@ -591,7 +591,10 @@ class Station:
                 first, second = question.plans if answer == "first" else question.plans[::-1]
                 self.presets.comparison(question.supply, question.demand, first, second, estimate, now)
         record.answer, record.t_answered = answer, now
-        self._event(now, "question", None, {"cycle": cycle.record.cycle, **record.as_json()})
+        detail = {"cycle": cycle.record.cycle, **record.as_json()}
+        self.events.append({"t": now, "kind": "question", "sysid": None, "detail": detail})
+        self.store.record_event(self.session_id, now, "question", None, detail, estimator=self.estimator.name,
+                                estimator_state=self.estimator.state())
         self.log(f"t={now:7.1f} s  question ({question.kind}, not flown) in cycle {cycle.record.cycle}: {answer}")
 
     async def _answers_in(self) -> None:

@@ -412,14 +412,20 @@ class Store:
             )
 
     def record_event(
-        self, session_id: int, t: float, kind: str, sysid: int | None = None, detail: dict[str, Any] | None = None
+        self, session_id: int, t: float, kind: str, sysid: int | None = None, detail: dict[str, Any] | None = None,
+        *, estimator: str | None = None, estimator_state: dict[str, Any] | None = None,
     ) -> int:
-        """Store one event; returns its id."""
+        """Store one event (with the estimator's state after it, for an answer that is not a rating: committed
+        together, and what ``--resume`` starts from); returns its id."""
         with self._transaction():
             cursor = self._db.execute(
                 "INSERT INTO events (session_id, t, kind, sysid, detail_json) VALUES (?, ?, ?, ?, ?)",
                 (session_id, float(t), kind, sysid, _dumps(detail or {})),
             )
+            if estimator_state is not None:
+                self._db.execute("INSERT INTO estimator_states (session_id, rating_id, t, estimator, state_json)"
+                                 " VALUES (?, NULL, ?, ?, ?)", (session_id, float(t), estimator or "",
+                                                                _dumps(estimator_state)))
             return int(cursor.lastrowid or 0)
 
     # -- ratings and estimator state -----------------------------------------------------------------------

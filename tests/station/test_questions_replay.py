@@ -52,7 +52,9 @@ def test_questions_about_plans_not_flown_are_asked_in_turn_and_answered(asked: P
     assert report["summary"]["questions"] == len(questions)
     with sqlite3.connect(asked / "station.db") as db:
         stored = db.execute("SELECT COUNT(*) FROM events WHERE kind = 'question'").fetchone()[0]
+        states = db.execute("SELECT COUNT(*) FROM estimator_states WHERE rating_id IS NULL AND t > 0").fetchone()[0]
     assert stored == len(questions)
+    assert states == len(questions), "each answer is committed with the estimator's state after it (--resume)"
 
 
 def test_a_corrected_plan_is_the_one_flown_and_is_not_rated_again(asked: Path) -> None:
