@@ -48,14 +48,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any, Literal, Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.planning.planning_estimate import PlanningEstimate
-from swarm_alloc.planning.whole_decision import WholeDecision, whole_plan
+from swarm_alloc.planning.whole_decision import ExtendedLearner, WholeDecision, whole_plan
 from swarm_alloc.tp import solve_transport
 from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
 
@@ -218,7 +218,7 @@ class DecisionCore:
 
     def __init__(
         self,
-        estimator: Any,
+        estimator: ExtendedLearner,
         *,
         mode: str = "normal",
         candidates: int = 30,
@@ -263,7 +263,7 @@ class DecisionCore:
         assert self.planning.current is not None
         return self.planning.current
 
-    def swap(self, estimator: Any) -> None:
+    def swap(self, estimator: ExtendedLearner) -> None:
         """Plan and learn with ``estimator`` from now on (of the same shape: a preset model the operator is back
         to); the estimate that plans is chosen afresh."""
         learner: Learner = WholeDecision(estimator) if self.whole_decision else estimator
@@ -277,9 +277,7 @@ class DecisionCore:
 
     def _draws(self, count: int) -> Floats:
         """``count`` draws (count, m, n) of the learner's posterior."""
-        sample = getattr(self.learner, "sample_matrices", None)  # TODO(lead): every estimator has it, then drop
-        return (np.asarray(sample(count), dtype=np.float64) if sample is not None
-                else np.repeat(self.learner.matrix()[None], count, axis=0))
+        return np.asarray(self.learner.sample_matrices(count), dtype=np.float64)
 
     def best_plan(self, value: ArrayLike, supply: ArrayLike, demand: ArrayLike) -> Ints:
         """The best plan (m, n) under ``value`` for {a, b}: the extended problem's with ``whole_decision``, else

@@ -31,7 +31,8 @@ from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
 
 
 class ExtendedLearner(Protocol):
-    """The (m + 1) × (n + 1) estimator :class:`WholeDecision` wraps (the methods of the estimator protocol)."""
+    """An estimator as the decision core holds it (the methods of the estimator protocol): m × n, or the
+    (m + 1) × (n + 1) one of the extended problem that :class:`WholeDecision` wraps."""
 
     name: str
     m: int
@@ -125,8 +126,7 @@ class WholeDecision:
 
     def sample_matrices(self, count: int) -> Floats:
         """Posterior draws of C, (count, m, n)."""
-        sample = getattr(self.inner, "sample_matrices", None)  # TODO(lead): every estimator has it, then drop
-        return strip_matrix(sample(count) if sample is not None else self.inner.matrix()[None])
+        return strip_matrix(self.inner.sample_matrices(count))
 
     def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
         """A rating of plan X (m, n) for the field's {a, b}."""

@@ -49,6 +49,7 @@ from swarm_alloc.planning.decision import (
 )
 from swarm_alloc.planning.routes import DroneMission, MissionPlan
 from swarm_alloc.planning.situation import Situation, SituationBuilder, snapshot_of_homes
+from swarm_alloc.planning.whole_decision import ExtendedLearner
 from swarm_alloc.station.clock import TimeDriver
 from swarm_alloc.station.flight import FleetLink, Flight, UploadOutcome, build_missions
 from swarm_alloc.station.operators import Operator
@@ -257,10 +258,9 @@ class Station:
         self._blocked: str | None = None
 
     @property
-    def estimator(self) -> Estimator:
+    def estimator(self) -> ExtendedLearner:
         """The estimator that learns now (a preset switch replaces it)."""
-        estimator: Estimator = self.core.estimator
-        return estimator
+        return self.core.estimator
 
     @property
     def done_by(self) -> dict[int, int]:
