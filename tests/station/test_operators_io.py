@@ -8,7 +8,7 @@ from collections.abc import Iterator
 import numpy as np
 from rich.console import Console
 
-from swarm_alloc.station.operators import CliOperator, PlanReview, SimOperator
+from swarm_alloc.station.operators import CliOperator, PlanReview, Question, SimOperator
 
 
 def _review() -> PlanReview:
@@ -63,3 +63,27 @@ async def test_sim_operator_maps_true_false_none_to_good_bad_lost() -> None:
     operator = SimOperator(model)
     assert [await operator.rate(_review()) for _ in range(3)] == ["good", "bad", "lost"]
     np.testing.assert_array_equal(model.seen[0], _review().flows)
+
+
+def _question(kind: str) -> Question:
+    first = np.array([[2, 0, 1], [0, 1, 0]])
+    second = np.array([[0, 2, 1], [1, 0, 0]])
+    plans = (first, second) if kind == "comparison" else (first,)
+    return Question(kind=kind, cycle=4, t=130.0, supply=np.array([3, 2]), demand=np.array([2, 2, 1]), plans=plans,
+                    expected_regret=0.08 if kind == "rating" else None)
+
+
+async def test_cli_operator_marks_a_question_as_not_flown_and_shows_both_plans_of_a_comparison() -> None:
+    operator, out = _cli("x", "2")
+    operator.class_names, operator.sysids = ("survey", "deliver"), (1, 2, 3)
+    assert await operator.ask(_question("comparison")) == "second"
+    screen = out.getvalue()
+    for text in ("question (not flown)", "which of these two plans", "plan 1", "plan 2", "survey", "drone 3"):
+        assert text in screen, text
+    assert "please answer 1, 2 or s (got 'x')" in screen
+    operator, out = _cli("g")
+    assert await operator.ask(_question("rating")) == "good"
+    assert "would this plan be good here?" in out.getvalue() and "at least 8.0 %" in out.getvalue()
+    operator, _ = _cli()
+    assert await operator.ask(_question("comparison")) == "skip"
+    assert await operator.correct(_review()) is None
