@@ -112,24 +112,26 @@ def test_a_comparison_is_shown_side_by_side_and_the_2_key_answers_it(tmp_path: P
 
 
 def type_plan(page: Any, flows: list[list[int]]) -> bool:
-    """Type ``flows`` into the flying plan's table; False if the table stopped being editable meanwhile (its
-    cycle ended: the page drops the edit)."""
-    for i, row in enumerate(flows):
-        for j, value in enumerate(row):
-            cell = page.locator(f"#plan-table input[data-row='{i}'][data-col='{j}']")
-            try:
-                if cell.is_enabled(timeout=2_000):
-                    cell.fill(str(value), timeout=2_000)
-            except PlaywrightTimeout:
-                return False
-    return True
+    """Put ``flows`` into the flying plan's table at once (typing cell by cell is the ended-cycle test's; here a
+    cycle of the fast lockstep replay would often end under it); False if the table is not being edited."""
+    typed: bool = page.evaluate("""flows => {
+        const inputs = document.querySelectorAll("#plan-table input");
+        if (!inputs.length) return false;
+        for (const input of inputs) {
+            if (input.disabled) continue;
+            input.value = String(flows[Number(input.dataset.row)][Number(input.dataset.col)]);
+            input.dispatchEvent(new Event("input", {bubbles: true}));
+        }
+        return true;
+    }""", flows)
+    return typed
 
 
 def test_the_flying_plan_edited_in_the_page_is_learned_and_flies(tmp_path: Path, browser_context: Any,
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     learned = spy_on_corrections(monkeypatch)
     mission = mission_with(tmp_path, 'estimator = "bayes"\nmode = "normal"\nprior = "value-model"\n')
-    replay = ConsoleReplay(mission, tmp_path / "out", seed=5, duration=300.0)
+    replay = ConsoleReplay(mission, tmp_path / "out", seed=5, duration=400.0)
     page = browser_context.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda error: errors.append(str(error)))

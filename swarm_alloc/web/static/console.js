@@ -12,6 +12,7 @@ let layout = null;        // the mission's static layout (/api/layout)
 let state = null;         // the latest live snapshot
 let editing = null;       // which plan table is being edited: "review" (an ended cycle's), "plan" (the flying one)
 let editingCycle = null;  // the flying plan's cycle being edited
+let sending = false;      // an edited plan is on its way to the station (its answer says what became of it)
 let bounds = null;        // the map's bounds in metres (grow-only, so the map does not jump)
 let shownReview = null;   // the cycle whose review is on screen
 let shownQuestion = null; // the number of the question on screen
@@ -188,7 +189,7 @@ function drawPlan() {
   const plan = state.plan;
   $("plan-buttons").classList.toggle("hidden", !plan || editing === "plan");
   $("plan-edit-buttons").classList.toggle("hidden", editing !== "plan");
-  if (editing === "plan" && (!plan || plan.cycle !== editingCycle)) {
+  if (editing === "plan" && !sending && (!plan || plan.cycle !== editingCycle)) {
     editing = null; // the cycle ended under the edit: nothing was sent
     $("plan-error").textContent = `cycle ${editingCycle} ended before your plan was sent; it was not flown`;
     drawPlan();
@@ -462,7 +463,7 @@ function render() {
 // ---------------------------------------------------------------------------------------------------- actions
 
 async function rate(answer) {
-  if (!state || !state.review || editing) return;
+  if (!state || !state.review || editing === "review") return; // (editing the flying plan: its buttons still work)
   try {
     await post("/api/rate", { cycle: state.review.cycle, answer });
     $("review-error").textContent = "";
@@ -472,7 +473,7 @@ async function rate(answer) {
 
 async function answerQuestion(answer) {
   const q = state && state.question;
-  if (!q || editing) return;
+  if (!q) return;
   if (!q.answers.includes(answer)) return; // e.g. "1" for a rating question
   try {
     await post("/api/answer", { question: q.id, answer });
@@ -518,21 +519,23 @@ function editedFlows(which, shape) {
 }
 
 async function submitOverride() {
-  if (!state || !editing) return;
+  if (!state || !editing || sending) return;
   const which = editing;
   const cycle = which === "review" ? state.review && state.review.cycle : editingCycle;
   const shape = which === "review" ? state.review && state.review.flows : state.plan && state.plan.flows;
   if (cycle === null || cycle === undefined || !shape) return;
   const error = $(which === "review" ? "review-error" : "plan-error");
+  const flows = editedFlows(which, shape);
+  sending = true;
   try {
-    const result = await post("/api/override", { cycle, flows: editedFlows(which, shape) });
+    const result = await post("/api/override", { cycle, flows });
     editing = null; error.textContent = "";
     if (which === "review") $("review").classList.add("hidden");
     else {
       error.textContent = result.flown ? `your plan for cycle ${cycle} flies (uploaded again)` : "unchanged: nothing to fly";
       drawPlan();
     }
-  } catch (e) { error.textContent = e.message; }
+  } catch (e) { error.textContent = e.message; } finally { sending = false; }
 }
 
 async function togglePause() {
@@ -557,7 +560,7 @@ $("cancel-plan-edit").addEventListener("click", cancelEdit);
 $("pause").addEventListener("click", togglePause);
 document.addEventListener("keydown", (event) => {
   if (event.ctrlKey || event.metaKey || event.altKey) return;
-  if (editing) {
+  if (editing) { // the keys type into the table: digits must not answer a comparison
     if (event.key === "Enter") { event.preventDefault(); submitOverride(); }
     if (event.key === "Escape") { event.preventDefault(); cancelEdit(); }
     return;
