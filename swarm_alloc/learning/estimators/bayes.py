@@ -56,9 +56,9 @@ from swarm_alloc.learning.estimators.base import (
     rng_state,
     unpack_array,
 )
-from swarm_alloc.learning.estimators.choice_report import ChoiceReport
+from swarm_alloc.learning.estimators.choice_report import ChoiceReport, entropy_bits
 from swarm_alloc.learning.estimators.comparisons import coin_toss_pair, feasible_plan
-from swarm_alloc.learning.estimators.cone_fit import fit_cones
+from swarm_alloc.learning.estimators.cone_fit import fit_centre, fit_cones
 from swarm_alloc.learning.estimators.directions import (
     DirectionPrior,
     vmf_concentration,
@@ -95,6 +95,9 @@ SURPRISE = 0.05
 GUIDE_PLANS = 80
 #: how many of the most recent comparisons enter the cone fit as half-spaces
 GUIDE_COMPARISONS = 400
+#: comparisons enter the cone fit only above this dimension d (below, the particles find their intersection
+#: alone, and a fit's pull cost a 3×4 learner of comparisons a third of its coincidence at 30 answers)
+GUIDE_COMPARISONS_ABOVE = 12
 #: particles (an equally weighted resample) on which :meth:`BayesEstimator.choose` scores candidate plans
 CHOOSE_PARTICLES = 500
 #: the fewest particles a budget leaves per scored plan before it drops plans instead
@@ -104,12 +107,6 @@ CHOOSE_BUDGET = 40_000_000
 
 # the four outcome counts kept per particle and tolerance level
 _OK_GOOD, _OK_BAD, _NO_GOOD, _NO_BAD = 0, 1, 2, 3
-
-
-def _entropy(p: Floats | float) -> Floats:
-    q = np.clip(np.asarray(p, dtype=np.float64), 1e-12, 1.0 - 1e-12)
-    out: Floats = -(q * np.log2(q) + (1.0 - q) * np.log2(1.0 - q))
-    return out
 
 
 class BayesEstimator:
@@ -323,14 +320,11 @@ class BayesEstimator:
         """The point estimate (unit length): of the posterior mean, the cone fit (:meth:`_guide`) and the prior's
         own direction, the one of highest posterior density.
 
-        Each candidate c is scored by log P(ratings | c) + log π(c): the forgetting-weighted likelihood of every
-        remembered answer (error rates and tolerance marginalized, as for the particles) plus the prior's log
-        density. The prior's direction is always a candidate, so the estimate that plans explains the history
-        at least as well as the prior does (its likelihood is at least the prior's: the prior density is highest
-        there). In high dimension the particles cannot find the narrow intersection of the good plans' cones
-        from a few ratings, and the cone fit wins — but only once it explains enough more to pay for its
-        distance from the prior (a fit to one or two cones is far from everything and used to flip the
-        estimate after a single good rating).
+        Each candidate c is scored by log P(answers | c) + log π(c) (:meth:`log_posterior`). The prior's direction
+        is always a candidate, so the estimate that plans explains the history at least as well as the prior does.
+        In high dimension the cone fit finds the narrow intersection of the good plans' cones that the particles
+        miss — but it wins only once it explains enough more to pay for its distance from the prior (chosen by
+        the share of ratings explained, a fit to one or two cones flipped the estimate after one good rating).
         """
         candidates = self._point_candidates()
         if len(candidates) == 1:
@@ -532,13 +526,14 @@ class BayesEstimator:
         """The centre of the guided proposals: a direction inside (nearly) all cones of the recent good plans.
 
         The soft-margin LP of :mod:`~swarm_alloc.learning.estimators.cone_fit` over the last :data:`GUIDE_PLANS` good
-        plans and the half-spaces of the last :data:`GUIDE_COMPARISONS` comparisons — with a prior, the prior
+        plans and (when d > :data:`GUIDE_COMPARISONS_ABOVE`) the half-spaces of the last :data:`GUIDE_COMPARISONS`
+        comparisons — with a prior, the prior
         direction's projection onto them; without, scaled along eq. (14)'s direction of the plans plus the
         comparisons' unit normals — ; that reference direction itself if the LP fails; None without any good plan
         or comparison.
         """
         good_times = [t for t, good in zip(self._times, self._good, strict=True) if good][-GUIDE_PLANS:]
-        diff_times = self._diff_times[-GUIDE_COMPARISONS:]
+        diff_times = self._diff_times[-GUIDE_COMPARISONS:] if self.d > GUIDE_COMPARISONS_ABOVE else []
         key = (
             len(good_times), good_times[0] if good_times else -1, good_times[-1] if good_times else -1,
             len(diff_times), diff_times[0] if diff_times else -1, diff_times[-1] if diff_times else -1,
@@ -546,7 +541,8 @@ class BayesEstimator:
         if self._guide_cache is not None and self._guide_cache[0] == key:
             return self._guide_cache[1]
         goods = [x for x, good in zip(self._plans, self._good, strict=True) if good][-GUIDE_PLANS:]
-        diffs = [g / norm for g in self._diffs[-GUIDE_COMPARISONS:] if (norm := float(np.linalg.norm(g))) > 0.0]
+        recent = self._diffs[-GUIDE_COMPARISONS:] if self.d > GUIDE_COMPARISONS_ABOVE else []
+        diffs = [g / norm for g in recent if (norm := float(np.linalg.norm(g))) > 0.0]
         guide: Floats | None = None
         if goods or diffs:
             total = np.zeros(self.d)
@@ -558,17 +554,13 @@ class BayesEstimator:
             if norm > 0.0:
                 reference = total / norm
                 cuts = np.array(diffs) if diffs else None
-                fitted = fit_cones(goods, reference, self._prior.mean, cuts, (self.m, self.n))
+                if self._prior.mean is not None:
+                    fitted = fit_cones(goods, reference, self._prior.mean, cuts, (self.m, self.n))
+                else:
+                    fitted = fit_centre(goods, reference, cuts, (self.m, self.n), (self.seed, *key))
                 guide = reference if fitted is None else fitted
         self._guide_cache = (key, guide)
         return guide
-
-    def _certificate(self, x: Ints) -> PlanCertificate:
-        key = x.tobytes()
-        found = self._certificates.get(key)
-        if found is None:
-            found = self._certificates[key] = PlanCertificate.of(x)
-        return found
 
     def _forget_faded(self) -> None:
         """Drop remembered ratings whose weight has faded below 10⁻³ (their counts are negligible)."""
@@ -726,7 +718,7 @@ class BayesEstimator:
         e1, e2 = float(hyper.sum(axis=0) @ self._e1), float(hyper.sum(axis=0) @ self._e2)
         p_good = scored * (1.0 - e2) + (1.0 - scored) * e1
         # mutual information of the rating and c: H(q) − E_c H(q | c)
-        gain = _entropy(p_good) - (scored * _entropy(e2) + (1.0 - scored) * _entropy(e1))
+        gain = entropy_bits(p_good) - (scored * entropy_bits(e2) + (1.0 - scored) * entropy_bits(e1))
         best = int(np.argmax(gain))
         self.last_choice = ChoiceReport(
             candidates=len(checked), candidates_planned=owner[-1] + 1, plans=len(plans), plans_evaluated=done,

@@ -5,6 +5,9 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from typing import Any
 
+import numpy as np
+from numpy.typing import NDArray
+
 
 @dataclass(frozen=True)
 class ChoiceReport:
@@ -32,3 +35,10 @@ class ChoiceReport:
     def as_dict(self) -> dict[str, Any]:
         """The report as a JSON-serializable dict."""
         return asdict(self)
+
+
+def entropy_bits(p: NDArray[np.float64] | float) -> NDArray[np.float64]:
+    """The binary entropy H(p) in bits, elementwise."""
+    q = np.clip(np.asarray(p, dtype=np.float64), 1e-12, 1.0 - 1e-12)
+    out: NDArray[np.float64] = -(q * np.log2(q) + (1.0 - q) * np.log2(1.0 - q))
+    return out

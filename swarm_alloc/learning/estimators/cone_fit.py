@@ -44,13 +44,15 @@ def fit_cones(
     anchor: Floats | None = None,
     cuts: Floats | None = None,
     shape: tuple[int, int] | None = None,
+    tilt: Floats | None = None,
 ) -> Floats | None:
     """A unit reduced direction in (nearly) all the plans' cones (the anchor's projection onto them when an anchor
     is given), or None if the LP fails.
 
     ``cuts`` (k, d): half-spaces g·c̃ ≥ μ the direction should keep too, each with a slack of its own (weight 1):
     the operator's comparisons, g = x̃_preferred − x̃_other scaled to unit length. ``shape`` (m, n) is needed when
-    there are cuts and no plans.
+    there are cuts and no plans. ``tilt`` (d,): also maximize tilt·c̃ (a random tilt finds an extreme point of
+    the fitting set in that direction; :func:`fit_centre` averages several).
     """
     if not plans and (cuts is None or shape is None or len(cuts) == 0):
         return None
@@ -131,6 +133,8 @@ def fit_cones(
     cost[d + P * per : d + P * per + T] = 1.0
     if anchor is None:
         cost[mu] = -MARGIN_WEIGHT
+    if tilt is not None:
+        cost[:d] -= np.asarray(tilt, dtype=np.float64)
         margin_bounds = (0.0, 1.0)
     else:
         # the margin is fixed; the distance to the anchor is what the fit pays for
@@ -147,3 +151,37 @@ def fit_cones(
     norm = float(np.linalg.norm(c))
     return c / norm if norm > 0.0 else None
 
+
+
+#: random tilts averaged by :func:`fit_centre`
+CENTRE_FITS = 8
+#: the length of each tilt (against slack weight 1)
+CENTRE_TILT = 0.2
+
+
+def fit_centre(
+    plans: Sequence[NDArray[np.int64]],
+    reference: Floats,
+    cuts: Floats | None,
+    shape: tuple[int, int],
+    seed: Sequence[int],
+) -> Floats | None:
+    """Near the centre of the set that fits the plans' cones and the cuts: the normalized mean of the fits tilted
+    towards :data:`CENTRE_FITS` random directions (drawn from ``seed``: the same inputs give the same answer).
+
+    One fit maximizes its margin at a corner of the box, as far from the reference as the box allows; the mean of
+    extreme points in many directions lies inside.
+    """
+    rng = np.random.default_rng([int(s) + 1 for s in seed])  # −1 marks "none" in a key
+    d = (shape[0] - 1) * (shape[1] - 1)
+    fits = []
+    for _ in range(CENTRE_FITS):
+        r = rng.normal(size=d)
+        fit = fit_cones(plans, reference, None, cuts, shape, CENTRE_TILT * r / np.linalg.norm(r))
+        if fit is not None:
+            fits.append(fit)
+    if not fits:
+        return None
+    mean = np.mean(fits, axis=0)
+    norm = float(np.linalg.norm(mean))
+    return mean / norm if norm > 0.0 else None
