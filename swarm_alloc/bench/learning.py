@@ -461,7 +461,8 @@ def run(args: argparse.Namespace) -> int:
 
     audit = audit_power(3, 4, trials=100 if args.quick else 300, seed=0)
     speed = choose_observe_seconds() if "speed" in parts else None
-    if args.png:
+    drawn = args.png and any(r["label"] == "grid" for r in rows)
+    if drawn:
         plot_curves(rows, args.png)
     replays = None
     if "replays" in parts:
@@ -494,6 +495,6 @@ def run(args: argparse.Namespace) -> int:
                 f"\nbayes at 5×10, choose over 30 candidates + observe: median {speed['median']:.3f} s, "
                 f"p90 {speed['p90']:.3f} s, max {speed['max']:.3f} s (wall time, load-dependent)"
             )
-        if args.png:
+        if drawn:
             print(f"\nfigure: {args.png}")
     return 0 if all(math.isfinite(sum(r["curve"])) for r in rows) else 1
