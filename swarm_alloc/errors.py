@@ -3,7 +3,10 @@
     SwarmAllocError                 base of everything the package raises on purpose
     ├── InvalidProblemError         a transportation problem whose arguments are malformed (also a ValueError)
     │   ├── PlanEditError           an operator's edited plan the fleet cannot fly (problem, row, column)
-    │   └── NoPendingReview         an answer for a plan the console is not asking about (cycle, asked)
+    │   ├── NoPendingReview         an answer for a plan the console is not asking about (cycle, asked)
+    │   ├── NoPendingQuestion       an answer for a question the console is not asking (question, asked, issued)
+    │   └── CannotCorrect           a plan the console cannot take now (its cycle neither flies nor awaits its
+    │                               rating, or the estimator learns no corrections)
     ├── InputFileError              a file (TOML problem, mission, study) with a bad or missing field
     │                               (path, field, expected, got; also a ValueError)
     ├── OverrideError               a study's override path that does not fit the mission's data (expected;
@@ -29,11 +32,13 @@ from collections.abc import Sequence
 from typing import Any
 
 __all__ = [
+    "CannotCorrect",
     "ConsoleNotStarted",
     "InputFileError",
     "InvalidArgumentError",
     "InvalidProblemError",
     "LockstepError",
+    "NoPendingQuestion",
     "NoPendingReview",
     "OverrideError",
     "PlanEditError",
@@ -90,6 +95,27 @@ class NoPendingReview(InvalidProblemError):
         self.asked = asked
         what = "nothing" if asked is None else f"cycle {asked}"
         super().__init__(f"cycle {cycle}: no rating is asked for it (the console asks about {what})")
+
+
+class NoPendingQuestion(InvalidProblemError):
+    """An answer for a question the console is not asking.
+
+    ``question`` the number the answer names; ``asked`` the number of the question asked now (None: none);
+    ``issued``: whether that number was ever given out (False: an unknown question, not a late answer).
+    """
+
+    def __init__(self, question: int, asked: int | None, *, issued: bool) -> None:
+        self.question = question
+        self.asked = asked
+        self.issued = issued
+        what = "nothing" if asked is None else f"question {asked}"
+        why = "is no longer asked" if issued else "was never asked"
+        super().__init__(f"question {question} {why} (the console asks about {what})")
+
+
+class CannotCorrect(InvalidProblemError):
+    """A plan the console cannot take now: its cycle is neither flying nor waiting for its rating, or the
+    estimator does not learn corrections (the message says which)."""
 
 
 class InputFileError(SwarmAllocError, ValueError):

@@ -30,9 +30,9 @@ TOP_LEVEL = [
 ]
 
 ERRORS = [
-    "ConsoleNotStarted", "InputFileError", "InvalidArgumentError", "InvalidProblemError", "LockstepError",
-    "NoPendingReview", "OverrideError", "PlanEditError", "SolverFailure", "StartFailed", "StationError", "StoreError",
-    "StudyError", "SwarmAllocError",
+    "CannotCorrect", "ConsoleNotStarted", "InputFileError", "InvalidArgumentError", "InvalidProblemError",
+    "LockstepError", "NoPendingQuestion", "NoPendingReview", "OverrideError", "PlanEditError", "SolverFailure",
+    "StartFailed", "StationError", "StoreError", "StudyError", "SwarmAllocError",
 ]
 
 #: one instance of every error, built from its fields
@@ -41,6 +41,8 @@ SAMPLES: list[errors.SwarmAllocError] = [
     errors.InvalidProblemError("supply[2]: expected a non-negative integer, got -1.0"),
     errors.PlanEditError("drone 3 cannot do class photo", row=1, column=2),
     errors.NoPendingReview(4, 5),
+    errors.NoPendingQuestion(3, 4, issued=True),
+    errors.CannotCorrect("cycle 2 is neither flying nor waiting for its rating"),
     errors.InputFileError("m.toml", "fleet.drones[2].battery_wh", "a positive number", -3),
     errors.OverrideError("index [3] of an existing array"),
     errors.InvalidArgumentError("speedup", "> 0", 0.0),

@@ -255,6 +255,8 @@ class Station:
         self._questions: asyncio.Queue[tuple[_Cycle, PlanReview | Question]] = asyncio.Queue()
         self._asking: asyncio.Task[None] | None = None
         self._pending: list[int] = []
+        #: held while a cycle ends and the next is planned, and while a correction flies: one upload at a time
+        self._cycle_lock = asyncio.Lock()
         self._blocked: str | None = None
 
     @property
@@ -280,8 +282,9 @@ class Station:
                 trigger = self._step()
                 await self.flight.step_starts()
                 if trigger is not None and self.driver.now() < self.duration_s - 1e-9:
-                    await self._finish_cycle()
-                    await self._start_cycle(trigger)
+                    async with self._cycle_lock:
+                        await self._finish_cycle()
+                        await self._start_cycle(trigger)
             await self._finish_cycle()
             await self._answers_in()
             if self.presets is not None:
@@ -297,6 +300,10 @@ class Station:
         correction (:meth:`~swarm_alloc.planning.decision.DecisionCore.learn_correction`) and flown — every drone's
         mission is uploaded again and started. Raises ``InvalidProblemError`` for a plan that does not fit the
         cycle's situation and ``StationError`` when ``cycle`` is not the running one."""
+        async with self._cycle_lock:  # not while a trigger ends this cycle and uploads the next
+            return await self._correct_running(cycle, corrected)
+
+    async def _correct_running(self, cycle: int, corrected: Any) -> CycleRecord:
         current = self._current
         if current is None or current.record.cycle != cycle:
             running = None if current is None else current.record.cycle
@@ -329,8 +336,9 @@ class Station:
         cycle's record (its uploads acknowledged and missions started). For callers that drive the station
         themselves."""
         self.look()
-        await self._finish_cycle()
-        await self._start_cycle(trigger)
+        async with self._cycle_lock:
+            await self._finish_cycle()
+            await self._start_cycle(trigger)
         if self._current is None:  # pragma: no cover - _start_cycle always sets it
             raise StationError("no cycle was planned")
         return self._current.record

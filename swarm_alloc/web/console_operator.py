@@ -31,13 +31,13 @@ from typing import Any, Protocol, TypeVar
 
 import numpy as np
 
-from swarm_alloc.errors import ConsoleNotStarted, InvalidProblemError
+from swarm_alloc.errors import CannotCorrect, ConsoleNotStarted, InvalidProblemError, NoPendingQuestion
 from swarm_alloc.errors import NoPendingReview as NoPendingReview  # defined in errors; still importable from here
 from swarm_alloc.errors import PlanEditError as PlanEditError
 from swarm_alloc.planning.adaptive_loop import unsupported
 from swarm_alloc.planning.decision import Decision, Question
 from swarm_alloc.station.operators import Answer, PlanReview, review_arrays
-from swarm_alloc.web.questions import NoPendingQuestion, PendingQuestion
+from swarm_alloc.web.questions import PendingQuestion
 
 T = TypeVar("T")
 
@@ -370,11 +370,6 @@ class WebOperator:
     def _note(self, kind: str, detail: dict[str, Any]) -> None:
         if self.server is not None:
             self.server.view.add_event(self.station.driver.now(), kind, None, detail)
-
-
-class CannotCorrect(InvalidProblemError):
-    """A plan the console cannot take now: its cycle is neither flying nor waiting for its rating, or the
-    estimator does not learn corrections (the message says which)."""
 
 
 def _moved(plan: np.ndarray, shown: np.ndarray) -> int:

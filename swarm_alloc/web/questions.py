@@ -25,22 +25,6 @@ QUESTION_ANSWERS: dict[str, tuple[str, ...]] = {
 }
 
 
-class NoPendingQuestion(InvalidProblemError):
-    """An answer for a question the console is not asking.
-
-    ``question`` the number the answer names; ``asked`` the number of the question asked now (None: none);
-    ``issued``: whether that number was ever given out (False: an unknown question, not a late answer).
-    """
-
-    def __init__(self, question: int, asked: int | None, *, issued: bool) -> None:
-        self.question = question
-        self.asked = asked
-        self.issued = issued
-        what = "nothing" if asked is None else f"question {asked}"
-        why = "is no longer asked" if issued else "was never asked"
-        super().__init__(f"question {question} {why} (the console asks about {what})")
-
-
 @dataclass
 class PendingQuestion:
     """A question the console shows, its number and the future its answer resolves."""

@@ -34,11 +34,16 @@ from typing import Any
 
 from aiohttp import WSMsgType, web
 
-from swarm_alloc.errors import ConsoleNotStarted, InvalidProblemError, NoPendingReview, StationError
+from swarm_alloc.errors import (
+    CannotCorrect,
+    ConsoleNotStarted,
+    InvalidProblemError,
+    NoPendingQuestion,
+    NoPendingReview,
+    StationError,
+)
 from swarm_alloc.station.jsonable import jsonable
-from swarm_alloc.web.console_operator import CannotCorrect
 from swarm_alloc.web.pause import FleetPause, PausableDriver
-from swarm_alloc.web.questions import NoPendingQuestion
 from swarm_alloc.web.security import COOKIE, Guard
 from swarm_alloc.web.view import ConsoleView, mission_layout
 
