@@ -87,3 +87,27 @@ async def test_cli_operator_marks_a_question_as_not_flown_and_shows_both_plans_o
     operator, _ = _cli()
     assert await operator.ask(_question("comparison")) == "skip"
     assert await operator.correct(_review()) is None
+
+
+async def test_sim_operator_answers_questions_and_corrects_only_plans_it_would_rate_bad() -> None:
+    from swarm_alloc.learning.simulated_operator import SimulatedOperator
+
+    truth = np.array([[1.0, 9.0, 1.0], [9.0, 1.0, 1.0]])
+    model = SimulatedOperator(truth, seed=3)
+    operator = SimOperator(model)
+    worse, better = np.array([[1, 0, 0], [0, 1, 0]]), np.array([[0, 1, 0], [1, 0, 0]])
+    question = Question(kind="comparison", cycle=2, t=0.0, supply=np.array([1, 1]), demand=np.array([1, 1, 1]),
+                        plans=(worse, better))
+    assert await operator.ask(question) == "second"
+    assert model.round == 3  # the question was asked in cycle 2: the operator's preferences of that cycle
+    rating = Question(kind="rating", cycle=2, t=0.0, supply=np.array([1, 1]), demand=np.array([1, 1, 1]),
+                      plans=(better,))
+    assert await operator.ask(rating) == "good"
+    review = PlanReview(
+        cycle=3, t=0.0, trigger="period", mode="normal", class_names=("a", "b"), sysids=(1, 2, 3),
+        supply=np.array([1, 1]), demand=np.array([1, 1, 1]), flows=worse, effect=0.0, estimate=truth,
+        done=np.zeros((2, 3), np.int64), unserved=np.zeros(2, np.int64),
+    )
+    own = await operator.correct(review)
+    assert own is not None and own.tolist() == better.tolist()
+    assert await operator.correct(PlanReview(**{**review.__dict__, "flows": better})) is None
