@@ -3,7 +3,8 @@
 The same N replays (one mission, seeds 1…N, the first ``--duration`` s of mission time) are run three ways:
 one after another in this process (:func:`swarm_alloc.study.task.run_task` in a loop — no Dask at all), and as
 a study on a Dask ``LocalCluster`` with 1 worker and with 2 workers (``--workers``), one thread and one replay
-at a time per worker, numerical libraries on one thread (:data:`swarm_alloc.study.runner.WORKER_ENV`).
+at a time per worker, numerical libraries on one thread, no Dask profiler — the cluster a study makes
+(:func:`swarm_alloc.study.runner.local_cluster`).
 
 What is timed, so that the speed-up is the replays' alone:
 
@@ -239,15 +240,13 @@ def _summary(per_round: list[dict[str, dict[str, Any]]], way: str) -> dict[str, 
 
 
 def _local_cluster(workers: int) -> tuple[Any, Any]:
+    """The cluster a study makes on this machine (:func:`swarm_alloc.study.runner.local_cluster`), and a client."""
     import importlib
-    import logging
 
-    from swarm_alloc.study.runner import WORKER_ENV
+    from swarm_alloc.study.runner import local_cluster
 
-    dist: Any = importlib.import_module("distributed")
-    cluster = dist.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, env=WORKER_ENV)
-    return cluster, dist.Client(cluster)
+    cluster = local_cluster(workers)
+    return cluster, importlib.import_module("distributed").Client(cluster)
 
 
 def _shipping(client: Any, task: Any, answer: dict[str, Any], round_trips: int) -> dict[str, Any]:

@@ -40,6 +40,10 @@ RESULT_FORMAT = "swarm-alloc-study-result/1"
 #: sets by default (said here so that a changed Dask config cannot make 2 workers × 2 BLAS threads fight for
 #: 2 cores); the replay's fleet subprocess inherits it
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+#: the Dask settings of a LocalCluster's workers: no statistical profiler — a thread sampling every worker thread's
+#: stack every 10 ms for the dashboard, which a study never reads (a few % of a replay's CPU, and GIL hand-overs
+#: on the lockstep's critical path)
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 
 
 @dataclass
@@ -290,8 +294,7 @@ def _cluster(client: Any, scheduler: str | None, workers: int | None) -> Iterato
     if client is not None:
         yield client
         return
-    dist = _distributed()
-    Client, LocalCluster = dist.Client, dist.LocalCluster
+    Client = _distributed().Client
     if scheduler is not None:
         try:
             remote = Client(scheduler, timeout=30)
@@ -300,14 +303,24 @@ def _cluster(client: Any, scheduler: str | None, workers: int | None) -> Iterato
         with remote:
             yield remote
         return
-    count = workers or os.cpu_count() or 1
-    cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, env=WORKER_ENV)
+    cluster = local_cluster(workers or os.cpu_count() or 1)
     try:
         with Client(cluster) as local:
             yield local
     finally:
         cluster.close()
+
+
+def local_cluster(workers: int) -> Any:
+    """A ``distributed.LocalCluster`` of ``workers`` processes of one thread each on the loopback, its workers
+    started with :data:`WORKER_ENV` and :data:`WORKER_CONFIG` (a nanny hands its config to its worker)."""
+    import importlib
+
+    dask: Any = importlib.import_module("dask")
+    with dask.config.set(WORKER_CONFIG):
+        return _distributed().LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
+                                           env=WORKER_ENV)
 
 
 def _distributed() -> Any:

@@ -58,3 +58,23 @@ def test_rounds_and_replays_must_be_positive(capsys: pytest.CaptureFixture[str])
     assert "--rounds" in capsys.readouterr().err
     with pytest.raises(Exception, match="--replays"):
         bench.run(argparse.Namespace(replays=0, rounds=1))
+
+
+def test_a_local_cluster_runs_its_workers_with_one_blas_thread_and_no_profiler() -> None:
+    from distributed import Client
+
+    from swarm_alloc.study.runner import local_cluster
+
+    def settings() -> tuple[str | None, bool]:
+        import os
+
+        import dask
+
+        return os.environ.get("OPENBLAS_NUM_THREADS"), bool(dask.config.get("distributed.worker.profile.enabled"))
+
+    cluster = local_cluster(1)
+    try:
+        with Client(cluster) as client:
+            assert list(client.run(settings).values()) == [("1", False)]
+    finally:
+        cluster.close()
