@@ -316,11 +316,11 @@ def local_cluster(workers: int) -> Any:
     started with :data:`WORKER_ENV` and :data:`WORKER_CONFIG` (a nanny hands its config to its worker)."""
     import importlib
 
+    dist = _distributed()  # first: importing it adds its defaults to dask's config, which the ``with`` restores
     dask: Any = importlib.import_module("dask")
     with dask.config.set(WORKER_CONFIG):
-        return _distributed().LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                           dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
-                                           env=WORKER_ENV)
+        return dist.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                 dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, env=WORKER_ENV)
 
 
 def _distributed() -> Any:

@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -60,21 +63,31 @@ def test_rounds_and_replays_must_be_positive(capsys: pytest.CaptureFixture[str])
         bench.run(argparse.Namespace(replays=0, rounds=1))
 
 
-def test_a_local_cluster_runs_its_workers_with_one_blas_thread_and_no_profiler() -> None:
-    from distributed import Client
+SCRIPT = """
+import json, os, sys
 
+if __name__ == "__main__":
     from swarm_alloc.study.runner import local_cluster
 
-    def settings() -> tuple[str | None, bool]:
-        import os
-
-        import dask
-
-        return os.environ.get("OPENBLAS_NUM_THREADS"), bool(dask.config.get("distributed.worker.profile.enabled"))
-
+    assert "distributed" not in sys.modules  # as in a fresh command: local_cluster imports it
     cluster = local_cluster(1)
-    try:
-        with Client(cluster) as client:
-            assert list(client.run(settings).values()) == [("1", False)]
-    finally:
-        cluster.close()
+    import dask
+    from distributed import Client
+
+    def settings():
+        return os.environ.get("OPENBLAS_NUM_THREADS"), dask.config.get("distributed.worker.profile.enabled")
+
+    with Client(cluster) as client:
+        print(json.dumps({"workers": list(client.run(settings).values()),
+                          "client_timeout": dask.config.get("distributed.comm.timeouts.connect")}))
+    cluster.close()
+"""
+
+
+def test_a_local_cluster_runs_its_workers_with_one_blas_thread_and_no_profiler(tmp_path: Path) -> None:
+    script = tmp_path / "cluster_settings.py"
+    script.write_text(SCRIPT, encoding="utf-8")
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=True)
+    answer = json.loads(done.stdout.strip().splitlines()[-1])
+    # and this process's dask config still has distributed's defaults (the profiler setting was only for workers)
+    assert answer == {"workers": [["1", False]], "client_timeout": "30s"}
