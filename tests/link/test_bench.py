@@ -13,7 +13,8 @@ pytestmark = pytest.mark.timeout(180)
 
 def _bench(*args: str, quiet: bool = False) -> dict[str, object]:
     done = subprocess.run([sys.executable, "-m", "swarm_alloc", "bench", *args, "--json"], capture_output=True,
-                          text=True, timeout=170, check=True)
+                          text=True, timeout=170, check=False)
+    assert done.returncode == 0, f"bench {' '.join(args)} exited {done.returncode}:\n{done.stderr[-3000:]}"
     if quiet:  # what a user reads is the figures: no peer's debug or info log beside them
         assert not [line for line in done.stderr.splitlines() if "Debug]" in line or "Info ]" in line], done.stderr
     result: dict[str, object] = json.loads(done.stdout[done.stdout.index("{"):])
