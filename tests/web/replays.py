@@ -48,9 +48,13 @@ def an_edit(flows: list[list[int]], demand: list[int]) -> list[list[int]]:
     return x
 
 
-def mission_with(folder: Path, learning: str) -> Path:
-    """The demo mission with its ``[learning]`` table replaced by ``learning``."""
+def mission_with(folder: Path, learning: str, **lines: str) -> Path:
+    """The demo mission with its ``[learning]`` table replaced by ``learning``, and each line that sets a key of
+    ``lines`` set to its value instead (e.g. ``decision_period_s="600.0"``)."""
     text = Path(find_mission("demo")).read_text()
+    for key, value in lines.items():
+        text = "\n".join(f"{key} = {value}" if line.split("=")[0].strip() == key else line
+                         for line in text.splitlines()) + "\n"
     head, _, _ = text.partition("[learning]")
     path = folder / "demo-console.toml"
     path.write_text(head + "[learning]\n" + learning)

@@ -130,8 +130,11 @@ def type_plan(page: Any, flows: list[list[int]]) -> bool:
 def test_the_flying_plan_edited_in_the_page_is_learned_and_flies(tmp_path: Path, browser_context: Any,
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
     learned = spy_on_corrections(monkeypatch)
-    mission = mission_with(tmp_path, 'estimator = "bayes"\nmode = "normal"\nprior = "value-model"\n')
-    replay = ConsoleReplay(mission, tmp_path / "out", seed=5, duration=400.0)
+    # long cycles (a 10-minute period, no demand trigger), so that a person can edit a plan while it flies: at
+    # lockstep speed a demo cycle lasts about a second of wall time
+    mission = mission_with(tmp_path, 'estimator = "bayes"\nmode = "normal"\nprior = "value-model"\n',
+                           decision_period_s="600.0", demand_threshold="1000.0")
+    replay = ConsoleReplay(mission, tmp_path / "out", seed=5, duration=1200.0)
     page = browser_context.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda error: errors.append(str(error)))
