@@ -80,6 +80,7 @@ from scipy.special import logsumexp
 
 from swarm_alloc.errors import InvalidArgumentError, InvalidProblemError
 from swarm_alloc.tp.arrays import Floats, Ints
+from swarm_alloc.tp.extended import extend_plan
 
 Bools = NDArray[np.bool_]
 
@@ -526,18 +527,7 @@ class PresetBank:
         return np.stack([self._extend(r.plan, r.supply, r.demand) for r in ratings])
 
     def _extend(self, plan: Ints, supply: Ints, demand: Ints) -> Ints:
-        if not self.whole_decision:
-            return plan
-        unserved = supply - plan.sum(axis=1)
-        idle = demand - plan.sum(axis=0)
-        if (unserved < 0).any() or (idle < 0).any():
-            raise InvalidProblemError("plan: expected row sums ≤ supply and column sums ≤ demand (a whole decision)")
-        out = np.zeros((plan.shape[0] + 1, plan.shape[1] + 1), dtype=np.int64)
-        out[1:, 1:] = plan
-        out[1:, 0] = unserved
-        out[0, 1:] = idle
-        out[0, 0] = plan.sum()
-        return out
+        return extend_plan(plan, supply, demand) if self.whole_decision else plan
 
     def _live_shares(
         self, answers: Sequence[Observation], live: Floats | None, predict: Callable[[Floats, Ints], Bools]

@@ -12,6 +12,7 @@ what one unit of class i done by drone j is worth.  See :func:`solve_transport`.
     pot_adapter, highs_adapter   the one place each private entry point is used, with a tested public fallback
     reduced_lpp       the seed's reduced LPP (eqs. 6–13); fictitious_play its matrix-game route
     optimality        "is plan X optimal for direction c?" for many c at once (DESIGN §4)
+    extended          the extended problem of an unbalanced situation (dummy row and column worth 0)
 
 Pure core: imports nothing of swarm_alloc but ``errors``.
 """
