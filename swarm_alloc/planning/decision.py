@@ -322,7 +322,8 @@ class DecisionCore:
         choice: int | None = None
         regret: float | None = None
         question: Question | None = None
-        experiment = self._experiment(a, b, shown_a, shown_b, variants) if self.mode == "experiment" else None
+        experiment = (self._experiment(a, b, shown_a, shown_b, int(flows.sum()), variants)
+                      if self.mode == "experiment" else None)
         if experiment is not None:
             index, plan, exp_a, exp_b = experiment
             if self.experiment_budget is None:
@@ -356,23 +357,24 @@ class DecisionCore:
             return flows, a, b
         return flows, flows.sum(axis=1).astype(np.int64), flows.sum(axis=0).astype(np.int64)
 
-    def _offered(self, a: Ints, b: Ints, shown_a: Ints, shown_b: Ints, variants: Variants | None) -> list[SupplyDemand]:
-        """The candidate situations of an experiment or a comparison: the decision's own first."""
+    def _offered(self, a: Ints, b: Ints, shown_a: Ints, shown_b: Ints, units: int,
+                 variants: Variants | None) -> list[SupplyDemand]:
+        """The candidate situations of an experiment or a comparison: the decision's own first (the best plan
+        serves ``units`` units of it)."""
         if variants is None:
-            units = int(self.best_plan(self.estimate(), a, b).sum()) if self.whole_decision else int(shown_a.sum())
             offered = sub_situations(self.rng, a, b, max(1, units), self.candidates - 1)
         else:
             offered = list(variants(shown_a, shown_b))
         return [(shown_a.copy(), shown_b.copy()), *offered]
 
     def _experiment(
-        self, a: Ints, b: Ints, shown_a: Ints, shown_b: Ints, variants: Variants | None
+        self, a: Ints, b: Ints, shown_a: Ints, shown_b: Ints, units: int, variants: Variants | None
     ) -> tuple[int, Ints, Ints, Ints] | None:
         """The estimator's experiment (candidate index, plan, its situation), or None when there is nothing to
         plan or the estimator's plan does not fit its situation."""
         if shown_a.sum() == 0 or shown_b.sum() == 0 or a.sum() == 0 or b.sum() == 0:
             return None
-        candidates = self._offered(a, b, shown_a, shown_b, variants)
+        candidates = self._offered(a, b, shown_a, shown_b, units, variants)
         index, plan = self.learner.choose(candidates)
         chosen = np.asarray(plan, dtype=np.int64)
         exp_a, exp_b = candidates[index]
@@ -394,10 +396,10 @@ class DecisionCore:
         to teach most (``choose_comparison``), or None when nothing can be planned or the two plans are equal."""
         a = np.asarray(supply, dtype=np.int64)
         b = np.asarray(demand, dtype=np.int64)
-        _, shown_a, shown_b = self._best(self.estimate(), a, b)
+        flows, shown_a, shown_b = self._best(self.estimate(), a, b)
         if shown_a.sum() == 0 or shown_b.sum() == 0:
             return None
-        candidates = self._offered(a, b, shown_a, shown_b, variants)
+        candidates = self._offered(a, b, shown_a, shown_b, int(flows.sum()), variants)
         index, first, second = self.learner.choose_comparison(candidates)
         x1, x2 = np.asarray(first, dtype=np.int64), np.asarray(second, dtype=np.int64)
         ca, cb = candidates[index]
