@@ -5,7 +5,7 @@ mission, the real store and estimator, a link with no vehicles (nothing flies) a
 from __future__ import annotations
 
 import json
-from collections.abc import AsyncIterator, Callable
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +24,8 @@ from swarm_alloc.station.store import Store
 from swarm_alloc.web import WebOperator
 from swarm_alloc.web.security import HEADER
 
+from .test_console_rules import CountingDriver
+
 
 class NoVehicles:
     """A link that has heard no vehicle (the station's view of the fleet stays empty)."""
@@ -33,17 +35,6 @@ class NoVehicles:
 
     async def command(self, sysid: int, command_id: int, *params: float) -> None:
         raise AssertionError("nothing is commanded in these tests")
-
-
-class SetClock:
-    def __init__(self) -> None:
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    async def advance(self, seconds: float) -> None:
-        self.t += seconds
 
 
 @dataclass
@@ -102,7 +93,7 @@ async def console_of(folder: Path, **options: Any) -> AsyncIterator[Console]:
     with Store.open(folder / "station.db") as store:
         session = open_session(store, mission, seed=1, resume=False, config={})
         operator = WebOperator(push_interval_s=0.05, **options)
-        station = Station(mission, link=NoVehicles(), driver=SetClock(), operator=operator,
+        station = Station(mission, link=NoVehicles(), driver=CountingDriver(), operator=operator,
                           estimator=session.estimator, store=store, session_id=session.session_id, seed=1)
         await operator.start(station)
         try:
@@ -114,15 +105,13 @@ async def console_of(folder: Path, **options: Any) -> AsyncIterator[Console]:
 
 def spy_on_corrections(monkeypatch: pytest.MonkeyPatch) -> list[tuple[Any, ...]]:
     """Record what the station's estimator is given to learn as corrections ((supply, demand, shown, corrected),
-    extended by the whole decision). The estimator's own ``observe_correction`` runs too when it has one; until
-    it has, the spy stands in for it (the console then finds the estimator able to learn corrections)."""
+    extended by the whole decision); the estimator's own ``observe_correction`` runs as ever."""
     calls: list[tuple[Any, ...]] = []
-    original: Callable[..., None] | None = getattr(BayesEstimator, "observe_correction", None)
+    original = BayesEstimator.observe_correction
 
     def spy(self: BayesEstimator, supply: Any, demand: Any, shown: Any, corrected: Any) -> None:
         calls.append(tuple(np.asarray(v).tolist() for v in (supply, demand, shown, corrected)))
-        if original is not None:
-            original(self, supply, demand, shown, corrected)
+        original(self, supply, demand, shown, corrected)
 
-    monkeypatch.setattr(BayesEstimator, "observe_correction", spy, raising=False)
+    monkeypatch.setattr(BayesEstimator, "observe_correction", spy)
     return calls

@@ -254,11 +254,7 @@ def _type_plan(page: Any, flows: list[list[int]]) -> None:
 def test_an_override_of_an_ended_cycle_is_checked_then_learned_not_flown(live_console: LiveConsole,
                                                                          page: Any) -> None:
     """The operator's own plan for a cycle that ended and waits for its rating: learned through the core as a
-    correction (the rating is then skip), or — while the estimator cannot learn corrections — stored as a
-    demonstration, not learned, and the shown plan rated bad."""
-    from swarm_alloc.learning.estimators.bayes import BayesEstimator
-
-    learns_corrections = hasattr(BayesEstimator, "observe_correction")  # the station runs this same code
+    correction (the rating is then skip), stored as a ``correction`` event, not flown."""
     for _ in range(10):  # the first plan that can be edited at all
         cycle = pending_review(page)
         review = state(live_console)["review"]
@@ -285,20 +281,14 @@ def test_an_override_of_an_ended_cycle_is_checked_then_learned_not_flown(live_co
     # then a feasible one, submitted with Enter
     _type_plan(page, edit)
     page.locator("#review-table input:not([disabled])").first.press("Enter")
-    answer, _operator, estimator_state = stored_rating(live_console, cycle)
-    kind = "correction" if learns_corrections else "demonstration"
+    answer, _operator, _estimator_state = stored_rating(live_console, cycle)
     stored = live_console.query("SELECT detail_json FROM events WHERE kind IN ('demonstration', 'correction')")
     assert len(stored) == 1
     detail = json.loads(stored[0][0])
     assert detail["cycle"] == cycle and detail["corrected"] == edit and detail["shown"] == review["flows"]
     assert detail["flown"] is False
-    if learns_corrections:
-        assert answer == "skip"  # the correction is the answer
-    else:
-        assert answer == "bad" and detail["learned"] is False and "observe_correction" in detail["why"]
-        # the estimator learned the shown plan as bad, and not the operator's plan
-        assert strip(estimator_state["plans"][-1]) == review["flows"] and estimator_state["good"][-1] is False
-    page.wait_for_selector(f"#event-list li[data-kind='{kind}']", timeout=30_000)
+    assert answer == "skip"  # the correction is the answer
+    page.wait_for_selector("#event-list li[data-kind='correction']", timeout=30_000)
 
 
 def test_pause_holds_the_fleet_and_resume_continues(live_console: LiveConsole, page: Any) -> None:

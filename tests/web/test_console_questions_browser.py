@@ -7,17 +7,16 @@ from __future__ import annotations
 
 import json
 import sqlite3
-from collections.abc import Sequence
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 from playwright.sync_api import TimeoutError as PlaywrightTimeout
 from playwright.sync_api import expect
 
 from swarm_alloc.learning.estimators.bayes import BayesEstimator
-from swarm_alloc.tp import solve_transport
 
 from .replays import ConsoleReplay, an_edit, mission_with
 from .stations import spy_on_corrections
@@ -25,48 +24,40 @@ from .stations import spy_on_corrections
 pytestmark = pytest.mark.timeout(420)
 
 
-def stand_in_comparisons(monkeypatch: pytest.MonkeyPatch) -> list[str]:
-    """Until the estimator plans and learns comparisons itself: its best plan against the best plan under a
-    posterior draw that differs (``choose_comparison``), and a learner that only counts (``observe_comparison``).
-    The estimator's own methods are kept when it has them; the list counts the comparisons learned."""
+def count_comparisons(monkeypatch: pytest.MonkeyPatch) -> list[str]:
+    """The list of comparisons the estimator learns (its own ``observe_comparison`` runs as ever)."""
     learned: list[str] = []
-    if not hasattr(BayesEstimator, "choose_comparison"):
-        def choose(self: BayesEstimator, candidates: Sequence[tuple[Any, Any]]) -> tuple[int, Any, Any]:
-            for k, (a, b) in enumerate(candidates):
-                best = solve_transport(self.matrix(), a, b).flows
-                for c in self.sample_matrices(8):
-                    other = solve_transport(c, a, b).flows
-                    if not np.array_equal(best, other):
-                        return k, best, other
-            a, b = candidates[0]
-            best = solve_transport(self.matrix(), a, b).flows
-            return 0, best, best
-
-        monkeypatch.setattr(BayesEstimator, "choose_comparison", choose, raising=False)
-    original = getattr(BayesEstimator, "observe_comparison", None)
+    original = BayesEstimator.observe_comparison
 
     def observe(self: BayesEstimator, supply: Any, demand: Any, preferred: Any, other: Any) -> None:
         learned.append("comparison")
-        if original is not None:
-            original(self, supply, demand, preferred, other)
+        original(self, supply, demand, preferred, other)
 
-    monkeypatch.setattr(BayesEstimator, "observe_comparison", observe, raising=False)
+    monkeypatch.setattr(BayesEstimator, "observe_comparison", observe)
     return learned
 
 
-def test_a_comparison_is_shown_side_by_side_and_the_2_key_answers_it(tmp_path: Path, browser_context: Any,
-                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
-    learned = stand_in_comparisons(monkeypatch)
-    mission = mission_with(tmp_path, 'estimator = "bayes"\nmode = "normal"\nprior = "value-model"\n'
-                                     'questions = ["comparison"]\nquestions_per_hour = 3600\n')
-    replay = ConsoleReplay(mission, tmp_path / "out", seed=4, duration=300.0)
+@contextmanager
+def opened(browser_context: Any, replay: ConsoleReplay) -> Iterator[tuple[Any, list[str]]]:
+    """A page on the replay's console, ready; the script errors it raised (the list stays readable after)."""
     page = browser_context.new_page()
     errors: list[str] = []
     page.on("pageerror", lambda error: errors.append(str(error)))
     try:
         page.goto(replay.url)
         page.wait_for_selector("body[data-ready='1']", timeout=60_000)
+        yield page, errors
+    finally:
+        page.close()
 
+
+def test_a_comparison_is_shown_side_by_side_and_the_2_key_answers_it(tmp_path: Path, browser_context: Any,
+                                                                     monkeypatch: pytest.MonkeyPatch) -> None:
+    learned = count_comparisons(monkeypatch)
+    mission = mission_with(tmp_path, 'estimator = "bayes"\nmode = "normal"\nprior = "value-model"\n'
+                                     'questions = ["comparison"]\nquestions_per_hour = 3600\n')
+    replay = ConsoleReplay(mission, tmp_path / "out", seed=4, duration=300.0)
+    with opened(browser_context, replay) as (page, errors):
         def comparison(state: dict[str, Any]) -> dict[str, Any] | None:
             if state["review"] is not None:  # the flown plans' ratings, by their own key
                 page.keyboard.press("g")
@@ -98,8 +89,6 @@ def test_a_comparison_is_shown_side_by_side_and_the_2_key_answers_it(tmp_path: P
                                ".question[data-kind='comparison'][data-answer='second']", state="attached",
                                timeout=60_000)
         report = replay.finish()
-    finally:
-        page.close()
     assert errors == [], f"script errors on the page: {errors}"
     questions = [q for c in report["cycles"] if c["cycle"] == asked["cycle"] for q in c["questions"]]
     assert [q["kind"] for q in questions][:1] == ["comparison"]
@@ -135,13 +124,7 @@ def test_the_flying_plan_edited_in_the_page_is_learned_and_flies(tmp_path: Path,
     mission = mission_with(tmp_path, 'estimator = "bayes"\nmode = "normal"\nprior = "value-model"\n',
                            decision_period_s="600.0", demand_threshold="1000.0")
     replay = ConsoleReplay(mission, tmp_path / "out", seed=5, duration=1200.0)
-    page = browser_context.new_page()
-    errors: list[str] = []
-    page.on("pageerror", lambda error: errors.append(str(error)))
-    try:
-        page.goto(replay.url)
-        page.wait_for_selector("body[data-ready='1']", timeout=60_000)
-
+    with opened(browser_context, replay) as (page, errors):
         def flying(state: dict[str, Any]) -> dict[str, Any] | None:
             replay.answer_all(state)
             plan = state["plan"]
@@ -180,8 +163,6 @@ def test_the_flying_plan_edited_in_the_page_is_learned_and_flies(tmp_path: Path,
         page.wait_for_selector(f"#rating-list li[data-cycle='{plan['cycle']}'].corrected", state="attached",
                                timeout=120_000)
         report = replay.finish()
-    finally:
-        page.close()
     assert errors == [], f"script errors on the page: {errors}"
     [cycle] = [c for c in report["cycles"] if c["cycle"] == plan["cycle"]]
     assert cycle["corrected_from"] == plan["flows"] and cycle["flows"] == edit and cycle["rating"] == "skip"
