@@ -321,12 +321,7 @@ class Station:
         current.decision = decision
         self._event(now, "correction", None, {"cycle": cycle, "shown": shown.tolist(),
                                               "corrected": decision.flows.tolist()})
-        plan = build_missions(self.mission, decision.flows, self.tracks, self.fleet.open_units(now),
-                              self._available_wh)
-        self.last_plan = plan
-        self.last_missions.update({m.sysid: m for m in plan.missions})
-        outcomes = await self.flight.fly(plan, self.tracks)
-        self._record_uploads(record, current.plan_id, outcomes, now)
+        await self._fly(decision, record, current.plan_id, now)
         self.rule.planned(now, self._levels(), decision.units)
         self.log(f"t={now:7.1f} s  cycle {cycle}: the operator's own plan flies ({decision.units} units)")
         return record
@@ -476,13 +471,7 @@ class Station:
             supply=decision.supply, demand=decision.demand, flows=decision.flows, objective=decision.objective,
             estimate=decision.estimate, sysids=self.sysids,
         )
-        plan = build_missions(
-            self.mission, decision.flows, self.tracks, self.fleet.open_units(now), self._available_wh
-        )
-        self.last_plan = plan
-        self.last_missions.update({m.sysid: m for m in plan.missions})
-        outcomes = await self.flight.fly(plan, self.tracks)
-        self._record_uploads(record, plan_id, outcomes, now)
+        outcomes = await self._fly(decision, record, plan_id, now)
         record.replan_wall_s = time.perf_counter() - wall
         cycle = _Cycle(decision, record, plan_id, np.zeros((self.m, self.n), dtype=np.int64))
         self._current = cycle
@@ -495,6 +484,15 @@ class Station:
             f"t={now:7.1f} s  cycle {decision.cycle:3d} ({trigger}): a={record.supply} b={record.demand}"
             f" → {decision.units} units planned, {sum(o.ok for o in outcomes)}/{len(outcomes)} uploads ok"
         )
+
+    async def _fly(self, decision: Decision, record: CycleRecord, plan_id: int, now: float) -> list[UploadOutcome]:
+        """Turn the decision's plan into each drone's mission, upload them all and start them; uploads recorded."""
+        plan = build_missions(self.mission, decision.flows, self.tracks, self.fleet.open_units(now), self._available_wh)
+        self.last_plan = plan
+        self.last_missions.update({m.sysid: m for m in plan.missions})
+        outcomes = await self.flight.fly(plan, self.tracks)
+        self._record_uploads(record, plan_id, outcomes, now)
+        return outcomes
 
     def _record_uploads(self, record: CycleRecord, plan_id: int, outcomes: list[UploadOutcome], now: float) -> None:
         self.store.record_uploads(plan_id, [(o.sysid, o.items, o.ok, o.attempts, o.seconds, o.error) for o in outcomes])
