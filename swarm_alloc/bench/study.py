@@ -46,8 +46,7 @@ BUSY_CORES = 0.3
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mission", default="demo", help="the mission to replay (default demo)")
     parser.add_argument("--replays", type=int, default=6, metavar="N", help="replays per way and round (6)")
-    parser.add_argument("--duration", type=float, default=120.0, metavar="S",
-                        help="mission time per replay, s (120)")
+    parser.add_argument("--duration", type=float, default=120.0, metavar="S", help="mission time per replay, s (120)")
     parser.add_argument("--workers", default="1,2", metavar="LIST", help="LocalCluster sizes to try (1,2)")
     parser.add_argument("--rounds", type=int, default=3, metavar="R", help="rounds of every way, interleaved (3)")
     parser.add_argument("--round-trips", type=int, default=40, metavar="K", help="no-op tasks timed (40)")
@@ -110,9 +109,14 @@ def _figures(way: str, wall: float, cpu: list[float | None], machine: _Machine, 
     """One way's figures in one round: wall time, replays per minute, CPU and cores (ours and the others')."""
     replay_cpu = sum(c for c in cpu if c is not None)
     own = machine.own_s if way != "loop" else 0.0  # the loop's own CPU is the replays'
-    return {"way": way, "wall_s": wall, "per_min": 60.0 * replays / wall,
-            "replay_cpu_s_mean": replay_cpu / max(1, len(cpu)), "replay_cores": replay_cpu / wall,
-            "other_cores": max(0.0, machine.busy_s - replay_cpu - own) / wall}
+    return {
+        "way": way,
+        "wall_s": wall,
+        "per_min": 60.0 * replays / wall,
+        "replay_cpu_s_mean": replay_cpu / max(1, len(cpu)),
+        "replay_cores": replay_cpu / wall,
+        "other_cores": max(0.0, machine.busy_s - replay_cpu - own) / wall,
+    }
 
 
 def _run_loop(study: Any, root: Path) -> dict[str, Any]:
@@ -162,16 +166,23 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
     from swarm_alloc.study.task import run_task
 
     def study_of(count: int, duration: float) -> Any:
-        text = (f'schema = "swarm-alloc/study"\nversion = 1\nname = "bench"\nmissions = [{json.dumps(args.mission)}]'
-                f"\nseeds = {{ first = 1, count = {count} }}\nduration_s = {duration!r}\n")
+        text = (
+            f'schema = "swarm-alloc/study"\nversion = 1\nname = "bench"\nmissions = [{json.dumps(args.mission)}]'
+            f"\nseeds = {{ first = 1, count = {count} }}\nduration_s = {duration!r}\n"
+        )
         return parse_study(text, "<bench>", base=Path.cwd())
 
     study = study_of(int(args.replays), float(args.duration))
     warm_task = study_of(1, min(WARM_UP_S, float(args.duration))).tasks[0]
     counts = [int(w) for w in str(args.workers).split(",") if w.strip()]
     rounds = max(1, int(args.rounds))
-    figures: dict[str, Any] = {"mission": args.mission, "replays": len(study.tasks), "duration_s": args.duration,
-                               "rounds": rounds, "goal_speedup_2_workers": SPEEDUP_GOAL}
+    figures: dict[str, Any] = {
+        "mission": args.mission,
+        "replays": len(study.tasks),
+        "duration_s": args.duration,
+        "rounds": rounds,
+        "goal_speedup_2_workers": SPEEDUP_GOAL,
+    }
     clusters: dict[int, tuple[Any, Any, float]] = {}
     with tempfile.TemporaryDirectory(prefix="swarm-alloc-bench-study-") as scratch:
         root = Path(scratch)
@@ -183,16 +194,24 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
                 client.wait_for_workers(count)
                 client.run(_warm)  # what each worker process imports once
                 startup = time.perf_counter() - cluster_started
-                warming = [client.submit(_warm_replay, warm_task, str(root / f"warm-{count}"), workers=[address],
-                                         allow_other_workers=False, pure=False)
-                           for address in client.scheduler_info()["workers"]]  # a task on every worker, at once
+                warming = [
+                    client.submit(
+                        _warm_replay,
+                        warm_task,
+                        str(root / f"warm-{count}"),
+                        workers=[address],
+                        allow_other_workers=False,
+                        pure=False,
+                    )
+                    for address in client.scheduler_info()["workers"]
+                ]  # a task on every worker, at once
                 client.gather(warming)
                 clusters[count] = (cluster, client, startup)
             ways: list[int] = [0, *counts]  # 0: the loop
             per_round: list[dict[str, dict[str, Any]]] = []
             for r in range(rounds):
                 entry: dict[str, dict[str, Any]] = {}
-                for way in ways[r % len(ways):] + ways[: r % len(ways)]:
+                for way in ways[r % len(ways) :] + ways[: r % len(ways)]:
                     name = f"workers-{way}" if way else "loop"
                     if way:
                         entry[name] = _run_cluster(study, root / f"round-{r}" / name, clusters[way][1], way)
@@ -230,8 +249,9 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
 def _summary(per_round: list[dict[str, dict[str, Any]]], way: str) -> dict[str, Any]:
     """A way's figures over the rounds: medians, and its speed-up over the loop per round and their median."""
     runs = [entry[way] for entry in per_round]
-    summary: dict[str, Any] = {key: statistics.median(run[key] for run in runs)
-                               for key in runs[0] if isinstance(runs[0][key], float)}
+    summary: dict[str, Any] = {
+        key: statistics.median(run[key] for run in runs) for key in runs[0] if isinstance(runs[0][key], float)
+    }
     speedups = [entry["loop"]["wall_s"] / entry[way]["wall_s"] for entry in per_round]
     summary["speedup"] = statistics.median(speedups)
     summary["speedup_per_round"] = speedups
@@ -263,8 +283,7 @@ def _shipping(client: Any, task: Any, answer: dict[str, Any], round_trips: int) 
         started = time.perf_counter()
         client.submit(_echo, task, answer_future, pure=False).result()
         loaded.append(time.perf_counter() - started)
-    return {"noop_round_trip_ms": 1e3 * statistics.median(noop),
-            "task_round_trip_ms": 1e3 * statistics.median(loaded)}
+    return {"noop_round_trip_ms": 1e3 * statistics.median(noop), "task_round_trip_ms": 1e3 * statistics.median(loaded)}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -286,38 +305,67 @@ def print_figures(figures: dict[str, Any]) -> None:
     from rich.table import Table
 
     console = Console(highlight=False, width=max(140, Console().width))
-    table = Table(title=f"{figures['replays']} replays of “{figures['mission']}”, {figures['duration_s']:g} s of "
-                        f"mission time each; medians over {figures['rounds']} interleaved round(s)")
-    for column in ("how", "wall s", "replays / min", "speed-up (each round)", "CPU s / replay",
-                   "cores: replays / others", "cluster start s", "tables + summary s"):
+    table = Table(
+        title=f"{figures['replays']} replays of “{figures['mission']}”, {figures['duration_s']:g} s of "
+        f"mission time each; medians over {figures['rounds']} interleaved round(s)"
+    )
+    for column in (
+        "how",
+        "wall s",
+        "replays / min",
+        "speed-up (each round)",
+        "CPU s / replay",
+        "cores: replays / others",
+        "cluster start s",
+        "tables + summary s",
+    ):
         table.add_column(column, justify="right", no_wrap=column == "how")
     loop = figures["loop"]
-    table.add_row("one process, one after another", f"{loop['wall_s']:.1f}", f"{loop['per_min']:.1f}", "1.00",
-                  f"{loop['replay_cpu_s_mean']:.2f}", f"{loop['replay_cores']:.2f} / {loop['other_cores']:.2f}",
-                  "–", "–")
+    table.add_row(
+        "one process, one after another",
+        f"{loop['wall_s']:.1f}",
+        f"{loop['per_min']:.1f}",
+        "1.00",
+        f"{loop['replay_cpu_s_mean']:.2f}",
+        f"{loop['replay_cores']:.2f} / {loop['other_cores']:.2f}",
+        "–",
+        "–",
+    )
     for entry in figures["cluster"]:
         rounds = ", ".join(f"{s:.2f}" for s in entry["speedup_per_round"])
-        table.add_row(f"Dask LocalCluster, {entry['workers']} worker(s)", f"{entry['wall_s']:.1f}",
-                      f"{entry['per_min']:.1f}", f"{entry['speedup']:.2f} ({rounds})",
-                      f"{entry['replay_cpu_s_mean']:.2f}",
-                      f"{entry['replay_cores']:.2f} / {entry['other_cores']:.2f}", f"{entry['startup_s']:.1f}",
-                      f"{entry['tables_and_summary_s']:.1f}")
+        table.add_row(
+            f"Dask LocalCluster, {entry['workers']} worker(s)",
+            f"{entry['wall_s']:.1f}",
+            f"{entry['per_min']:.1f}",
+            f"{entry['speedup']:.2f} ({rounds})",
+            f"{entry['replay_cpu_s_mean']:.2f}",
+            f"{entry['replay_cores']:.2f} / {entry['other_cores']:.2f}",
+            f"{entry['startup_s']:.1f}",
+            f"{entry['tables_and_summary_s']:.1f}",
+        )
     console.print(table)
     two = next((e for e in figures["cluster"] if e["workers"] == 2), None)
     if two is not None:
         verdict = "meets" if two["speedup"] >= SPEEDUP_GOAL else "misses"
         console.print(f"2 workers ÷ one process: {two['speedup']:.2f}× — {verdict} the goal ≥ {SPEEDUP_GOAL:g}×")
     if loop["busy_machine"] or any(e["busy_machine"] for e in figures["cluster"]):
-        console.print(f"[yellow]the machine was busy: other processes kept more than {BUSY_CORES:g} cores busy "
-                      "during some way (column 'others'); the speed-ups are not this code's alone[/yellow]")
+        console.print(
+            f"[yellow]the machine was busy: other processes kept more than {BUSY_CORES:g} cores busy "
+            "during some way (column 'others'); the speed-ups are not this code's alone[/yellow]"
+        )
     ship = figures["ship"]
     last = figures["cluster"][-1] if figures["cluster"] else {}
-    console.print(f"shipping: a task {ship['task_bytes'] / 1024:.1f} KiB pickled (mission text included); its result "
-                  f"{ship['result_bytes_shared_dir'] / 1024:.1f} KiB (shared DIR) or "
-                  f"{ship['result_bytes_remote'] / 1024:.1f} KiB (remote worker, full report)")
+    console.print(
+        f"shipping: a task {ship['task_bytes'] / 1024:.1f} KiB pickled (mission text included); its result "
+        f"{ship['result_bytes_shared_dir'] / 1024:.1f} KiB (shared DIR) or "
+        f"{ship['result_bytes_remote'] / 1024:.1f} KiB (remote worker, full report)"
+    )
     if "noop_round_trip_ms" in last:
-        console.print(f"round trip through the scheduler: no-op task {last['noop_round_trip_ms']:.1f} ms; a task "
-                      f"carrying a task spec and returning a result {last['task_round_trip_ms']:.1f} ms "
-                      f"(a replay: {loop['replay_s_mean']:.1f} s)")
-    console.print("[dim]start-up and warm-up replays are outside the timing; 2 shared cores: compare within a run."
-                  "[/dim]")
+        console.print(
+            f"round trip through the scheduler: no-op task {last['noop_round_trip_ms']:.1f} ms; a task "
+            f"carrying a task spec and returning a result {last['task_round_trip_ms']:.1f} ms "
+            f"(a replay: {loop['replay_s_mean']:.1f} s)"
+        )
+    console.print(
+        "[dim]start-up and warm-up replays are outside the timing; 2 shared cores: compare within a run.[/dim]"
+    )
