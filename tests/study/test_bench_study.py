@@ -18,8 +18,21 @@ pytestmark = pytest.mark.timeout(300)
 
 
 def test_every_way_runs_in_every_round_in_a_rotated_order(capsys: pytest.CaptureFixture[str]) -> None:
-    argv = ["bench", "study", "--replays", "2", "--duration", "3", "--workers", "2", "--rounds", "2",
-            "--round-trips", "3", "--json"]
+    argv = [
+        "bench",
+        "study",
+        "--replays",
+        "2",
+        "--duration",
+        "3",
+        "--workers",
+        "2",
+        "--rounds",
+        "2",
+        "--round-trips",
+        "3",
+        "--json",
+    ]
     assert cli.main(argv) == 0
     figures = json.loads(capsys.readouterr().out)
     rounds = figures["rounds_detail"]
@@ -38,14 +51,34 @@ def test_every_way_runs_in_every_round_in_a_rotated_order(capsys: pytest.Capture
 
 def test_the_table_says_the_goal_and_whether_the_machine_was_busy(capsys: pytest.CaptureFixture[str]) -> None:
     def way(wall: float, others: float) -> dict[str, float]:
-        return {"wall_s": wall, "per_min": 60.0 / wall, "replay_cpu_s_mean": 1.0, "replay_cores": 0.5,
-                "other_cores": others, "tables_and_summary_s": 0.1, "replay_s_mean": wall}
+        return {
+            "wall_s": wall,
+            "per_min": 60.0 / wall,
+            "replay_cpu_s_mean": 1.0,
+            "replay_cores": 0.5,
+            "other_cores": others,
+            "tables_and_summary_s": 0.1,
+            "replay_s_mean": wall,
+        }
 
     loop = {**way(10.0, 0.0), "speedup": 1.0, "speedup_per_round": [1.0], "busy_machine": False}
-    two = {**way(5.2, 0.5), "workers": 2, "startup_s": 3.0, "speedup": 1.92, "speedup_per_round": [1.92],
-           "busy_machine": True}
-    figures = {"mission": "demo", "replays": 2, "duration_s": 4.0, "rounds": 1, "loop": loop, "cluster": [two],
-               "ship": {"task_bytes": 1024, "result_bytes_shared_dir": 2048, "result_bytes_remote": 4096}}
+    two = {
+        **way(5.2, 0.5),
+        "workers": 2,
+        "startup_s": 3.0,
+        "speedup": 1.92,
+        "speedup_per_round": [1.92],
+        "busy_machine": True,
+    }
+    figures = {
+        "mission": "demo",
+        "replays": 2,
+        "duration_s": 4.0,
+        "rounds": 1,
+        "loop": loop,
+        "cluster": [two],
+        "ship": {"task_bytes": 1024, "result_bytes_shared_dir": 2048, "result_bytes_remote": 4096},
+    }
     bench.print_figures(figures)
     out = capsys.readouterr().out
     assert "2 workers ÷ one process: 1.92× — meets the goal ≥ 1.8×" in out
