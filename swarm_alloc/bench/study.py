@@ -1,10 +1,12 @@
 """``swarm-alloc bench study``: how studies scale on this machine, and what a task costs to ship.
 
 The same N replays (one mission, seeds 1…N, the first ``--duration`` s of mission time) are run three ways:
-one after another in this process (:func:`swarm_alloc.study.task.run_task` in a loop — no Dask at all), and as
+one after another in one process (:func:`swarm_alloc.study.task.run_task` in a loop — no Dask at all), and as
 a study on a Dask ``LocalCluster`` with 1 worker and with 2 workers (``--workers``), one thread and one replay
 at a time per worker, numerical libraries on one thread, no Dask profiler — the cluster a study makes
-(:func:`swarm_alloc.study.runner.local_cluster`).
+(:func:`swarm_alloc.study.runner.local_cluster`). The loop's process is a fresh one started as a worker is (spawned,
+with :data:`~swarm_alloc.study.runner.WORKER_ENV`; its replays' fleets inherit it): the same code in the same
+settings, and no Dask scheduler's threads beside it (this process hosts the clusters' schedulers).
 
 What is timed, so that the speed-up is the replays' alone:
 
@@ -15,6 +17,18 @@ What is timed, so that the speed-up is the replays' alone:
   submitted to the last result saved (the tables and the summary, written after, are reported apart);
 - the speed-up of a way is, per round, the loop's wall time over the way's; reported: the median over the
   rounds (and each round's).
+
+Whether a shortfall is the machine's or the runner's: a way's speed-up is exactly the product of two factors,
+
+    speed-up = (replay cores of the way ÷ the loop's)  ×  (replay CPU s of the loop ÷ the way's)
+               ``cpu_share``                               ``cpu_efficiency``
+
+the CPU the way's replays got (what the load leaves, and what the way can use) and how much CPU its replays
+needed (a runner that adds work to each replay shows there, below 1). ``workers_busy`` is the share of the
+workers' time (wall × workers) spent inside replays (per-task overhead, shipping and a tail where a worker waits
+show there, below 1); ``saturated``: the machine's cores were all busy during the way (ours and the others'
+≥ :data:`SATURATED` of them), so that the ways competed with other processes for CPU and the speed-up says
+how the machine was shared rather than how the runner scales.
 
 Beside the times, what makes them trustworthy or not: the replays' CPU seconds (station and fleet, as each
 worker measured them), the cores they kept busy, and the cores busy *outside* them on the machine during the
@@ -28,10 +42,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
+import os
 import pickle
 import statistics
 import tempfile
 import time
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -41,6 +60,8 @@ SPEEDUP_GOAL = 1.8
 WARM_UP_S = 10.0
 #: cores busy outside the replays above which a way's figure is flagged as taken on a busy machine
 BUSY_CORES = 0.3
+#: share of the machine's cores busy (ours and the others') from which a way ran on a saturated machine
+SATURATED = 0.9
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -105,33 +126,81 @@ class _Machine:
         self.busy_s, self.own_s = busy - self._busy0, own - self._own0
 
 
-def _figures(way: str, wall: float, cpu: list[float | None], machine: _Machine, replays: int) -> dict[str, Any]:
-    """One way's figures in one round: wall time, replays per minute, CPU and cores (ours and the others')."""
-    replay_cpu = sum(c for c in cpu if c is not None)
-    own = machine.own_s if way != "loop" else 0.0  # the loop's own CPU is the replays'
+def _figures(
+    way: str, wall: float, outcomes: list[tuple[float | None, float | None]], machine: _Machine, workers: int
+) -> dict[str, Any]:
+    """One way's figures in one round from its replays' (CPU s, wall s): wall time, replays per minute, CPU and
+    cores (ours and the others'), the workers' busy share and whether the machine was saturated."""
+    replay_cpu = sum(c for c, _ in outcomes if c is not None)
+    inside = sum(w for _, w in outcomes if w is not None)
+    cores = os.cpu_count() or 1
     return {
         "way": way,
         "wall_s": wall,
-        "per_min": 60.0 * replays / wall,
-        "replay_cpu_s_mean": replay_cpu / max(1, len(cpu)),
+        "per_min": 60.0 * len(outcomes) / wall,
+        "replay_cpu_s_mean": replay_cpu / max(1, len(outcomes)),
         "replay_cores": replay_cpu / wall,
-        "other_cores": max(0.0, machine.busy_s - replay_cpu - own) / wall,
+        "other_cores": max(0.0, machine.busy_s - replay_cpu - machine.own_s) / wall,
+        "machine_cores": machine.busy_s / wall,
+        "workers_busy": inside / (wall * workers),
+        "saturated": machine.busy_s / wall >= SATURATED * cores,
     }
 
 
-def _run_loop(study: Any, root: Path) -> dict[str, Any]:
+def _loop(tasks: list[Any], root: str) -> list[dict[str, Any]]:
+    """The loop way, in the loop's process: every task with :func:`~swarm_alloc.study.task.run_task`, in order."""
     from swarm_alloc.study.task import run_task
 
+    return [run_task(task, str(Path(root) / task.folder)) for task in tasks]
+
+
+def _process_settings() -> tuple[int, str | None]:
+    """(process id, OPENBLAS_NUM_THREADS) of the process this runs in."""
+    return os.getpid(), os.environ.get("OPENBLAS_NUM_THREADS")
+
+
+@contextmanager
+def _environ(values: dict[str, str]) -> Iterator[None]:
+    """This process's environment with ``values`` set, for a child started meanwhile; restored after."""
+    saved = {name: os.environ.get(name) for name in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
+
+
+def loop_process() -> ProcessPoolExecutor:
+    """The loop's process: one, spawned as a LocalCluster's worker is (a fresh interpreter, numerical libraries
+    on one thread: :data:`~swarm_alloc.study.runner.WORKER_ENV`, which its replays' fleets inherit), started
+    before it returns."""
+    from swarm_alloc.study.runner import WORKER_ENV
+
+    with _environ(WORKER_ENV):
+        pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        try:
+            pool.submit(_warm).result()  # the process starts now, while the environment holds
+        except BaseException:
+            pool.shutdown(cancel_futures=True)
+            raise
+    return pool
+
+
+def _run_loop(study: Any, root: Path, pool: ProcessPoolExecutor) -> dict[str, Any]:
     machine = _Machine()
     machine.start()
     started = time.perf_counter()
-    outcomes = [run_task(task, str(root / task.folder)) for task in study.tasks]
+    outcomes = pool.submit(_loop, list(study.tasks), str(root)).result()
     wall = time.perf_counter() - started
     machine.stop()
     if not all(o["ok"] for o in outcomes):
         bad = next(o for o in outcomes if not o["ok"])
         raise RuntimeError(f"a replay of the benchmark failed: {bad['error']}")
-    figures = _figures("loop", wall, [o["cpu_s"] for o in outcomes], machine, len(outcomes))
+    figures = _figures("loop", wall, [(o["cpu_s"], o["wall_s"]) for o in outcomes], machine, 1)
     figures["replay_s_mean"] = statistics.fmean(o["wall_s"] for o in outcomes)
     figures["compact"] = outcomes[0]
     return figures
@@ -155,7 +224,7 @@ def _run_cluster(study: Any, root: Path, client: Any, count: int) -> dict[str, A
     if result.failures:
         raise RuntimeError(f"a replay of the benchmark failed: {result.failures[0].error}")
     wall = max(stamps) - started
-    figures = _figures(f"workers-{count}", wall, [o.cpu_s for o in outcomes], machine, len(study.tasks))
+    figures = _figures(f"workers-{count}", wall, [(o.cpu_s, o.wall_s) for o in outcomes], machine, count)
     figures["tables_and_summary_s"] = result.wall_s - wall
     return figures
 
@@ -184,10 +253,10 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
         "goal_speedup_2_workers": SPEEDUP_GOAL,
     }
     clusters: dict[int, tuple[Any, Any, float]] = {}
-    with tempfile.TemporaryDirectory(prefix="swarm-alloc-bench-study-") as scratch:
+    with tempfile.TemporaryDirectory(prefix="swarm-alloc-bench-study-") as scratch, loop_process() as pool:
         root = Path(scratch)
         try:
-            _warm_replay(warm_task, str(root / "warm-loop"))
+            pool.submit(_warm_replay, warm_task, str(root / "warm-loop")).result()
             for count in counts:
                 cluster_started = time.perf_counter()
                 cluster, client = _local_cluster(count)
@@ -216,7 +285,7 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
                     if way:
                         entry[name] = _run_cluster(study, root / f"round-{r}" / name, clusters[way][1], way)
                     else:
-                        entry[name] = _run_loop(study, root / f"round-{r}" / name)
+                        entry[name] = _run_loop(study, root / f"round-{r}" / name, pool)
                 per_round.append(entry)
             compact = per_round[0]["loop"].pop("compact")
             for entry in per_round[1:]:
@@ -227,6 +296,7 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
                 summary = _summary(per_round, f"workers-{count}")
                 summary["workers"] = count
                 summary["startup_s"] = clusters[count][2]
+                summary["diagnosis"] = diagnosis(summary, rounds)
                 if count == max(counts):
                     summary.update(_shipping(clusters[count][1], study.tasks[0], compact, args.round_trips))
                 figures["cluster"].append(summary)
@@ -252,11 +322,49 @@ def _summary(per_round: list[dict[str, dict[str, Any]]], way: str) -> dict[str, 
     summary: dict[str, Any] = {
         key: statistics.median(run[key] for run in runs) for key in runs[0] if isinstance(runs[0][key], float)
     }
-    speedups = [entry["loop"]["wall_s"] / entry[way]["wall_s"] for entry in per_round]
+    loops = [entry["loop"] for entry in per_round]
+    speedups = [loop["wall_s"] / run["wall_s"] for loop, run in zip(loops, runs, strict=True)]
+    # speed-up = cpu_share × cpu_efficiency, round by round (module docstring)
+    shares = [run["replay_cores"] / loop["replay_cores"] for loop, run in zip(loops, runs, strict=True)]
+    efficiency = [loop["replay_cpu_s_mean"] / run["replay_cpu_s_mean"] for loop, run in zip(loops, runs, strict=True)]
     summary["speedup"] = statistics.median(speedups)
     summary["speedup_per_round"] = speedups
+    summary["cpu_share"] = statistics.median(shares)
+    summary["cpu_share_per_round"] = shares
+    summary["cpu_efficiency"] = statistics.median(efficiency)
+    summary["cpu_efficiency_per_round"] = efficiency
+    summary["saturated_rounds"] = (
+        sum(bool(run["saturated"]) or bool(loop["saturated"]) for loop, run in zip(loops, runs, strict=True))
+        if way != "loop"
+        else sum(bool(run["saturated"]) for run in runs)
+    )
     summary["busy_machine"] = max(run["other_cores"] for run in runs) > BUSY_CORES
     return summary
+
+
+def diagnosis(entry: dict[str, Any], rounds: int, goal: float = SPEEDUP_GOAL) -> str:
+    """What a cluster way's speed-up (its :func:`_summary`) says, in one line: the goal met, or which of the
+    machine's load, the runner's CPU, idle workers or slower replays explains the shortfall."""
+    workers = int(entry["workers"])
+    if entry["speedup"] >= goal:
+        return f"meets the goal: {entry['speedup']:.2f}× ≥ {goal:g}×"
+    if entry["saturated_rounds"]:
+        return (
+            f"the machine's load: its cores were all busy in {entry['saturated_rounds']} of {rounds} round(s) "
+            f"(the loop's or this way's), so the replays got only {entry['cpu_share']:.2f}× the loop's CPU; "
+            f"per replay they needed {1 / entry['cpu_efficiency']:.2f}× its CPU"
+        )
+    if entry["cpu_efficiency"] < 0.9:
+        return f"the runner: a replay in a worker needs {1 / entry['cpu_efficiency']:.2f}× the CPU of one in the loop"
+    if entry["workers_busy"] < 0.9:
+        return (
+            f"the runner: the workers spent only {entry['workers_busy']:.0%} of their time in replays "
+            "(per-task overhead, shipping, scheduling or the last tasks' tail)"
+        )
+    return (
+        f"the replays: at the loop's CPU per replay and busy workers, {workers} replays at once kept only "
+        f"{entry['cpu_share']:.2f}× the loop's cores busy (they wait for each other's CPU or for I/O)"
+    )
 
 
 def _local_cluster(workers: int) -> tuple[Any, Any]:
@@ -348,6 +456,13 @@ def print_figures(figures: dict[str, Any]) -> None:
     if two is not None:
         verdict = "meets" if two["speedup"] >= SPEEDUP_GOAL else "misses"
         console.print(f"2 workers ÷ one process: {two['speedup']:.2f}× — {verdict} the goal ≥ {SPEEDUP_GOAL:g}×")
+    for entry in figures["cluster"]:
+        if "cpu_share" in entry:
+            console.print(
+                f"{entry['workers']} worker(s): speed-up {entry['speedup']:.2f}× = CPU share "
+                f"{entry['cpu_share']:.2f} × CPU efficiency {entry['cpu_efficiency']:.2f}; workers busy "
+                f"{entry['workers_busy']:.0%} of their time — {entry['diagnosis']}"
+            )
     if loop["busy_machine"] or any(e["busy_machine"] for e in figures["cluster"]):
         console.print(
             f"[yellow]the machine was busy: other processes kept more than {BUSY_CORES:g} cores busy "

@@ -47,6 +47,43 @@ def test_every_way_runs_in_every_round_in_a_rotated_order(capsys: pytest.Capture
         assert entry["replay_cpu_s_mean"] > 0 and entry["replay_cores"] > 0 and entry["other_cores"] >= 0
         assert entry["per_min"] == pytest.approx(60.0 * 2 / entry["wall_s"])
     assert "noop_round_trip_ms" in figures["cluster"][-1] and figures["ship"]["task_bytes"] > 0
+    # the speed-up is the CPU share times the CPU efficiency, round by round, and the verdict says which fell short
+    for speedup, share, efficiency in zip(
+        two["speedup_per_round"], two["cpu_share_per_round"], two["cpu_efficiency_per_round"], strict=True
+    ):
+        assert speedup == pytest.approx(share * efficiency)
+    for entry in (r[way] for r in rounds for way in r):
+        assert 0 < entry["workers_busy"] <= 1.0 and isinstance(entry["saturated"], bool)
+        assert entry["machine_cores"] >= entry["replay_cores"]
+    assert two["diagnosis"] == bench.diagnosis(two, 2)
+
+
+def test_the_loop_runs_in_a_fresh_process_with_the_workers_numerical_settings() -> None:
+    import os
+
+    before = os.environ.get("OPENBLAS_NUM_THREADS")
+    with bench.loop_process() as pool:
+        pid, blas = pool.submit(bench._process_settings).result()
+    assert pid != os.getpid() and blas == "1"
+    assert os.environ.get("OPENBLAS_NUM_THREADS") == before  # this process's environment is left as it was
+
+
+def test_the_diagnosis_names_what_fell_short() -> None:
+    base = {
+        "workers": 2,
+        "speedup": 1.4,
+        "cpu_share": 1.5,
+        "cpu_efficiency": 0.95,
+        "workers_busy": 0.97,
+        "saturated_rounds": 0,
+    }
+    assert bench.diagnosis({**base, "speedup": 1.85}, 3).startswith("meets the goal")
+    assert bench.diagnosis({**base, "saturated_rounds": 2}, 3).startswith(
+        "the machine's load: its cores were all busy in 2 of 3 round(s)"
+    )
+    assert "1.25× the CPU" in bench.diagnosis({**base, "cpu_efficiency": 0.8}, 3)
+    assert "only 80% of their time" in bench.diagnosis({**base, "workers_busy": 0.8}, 3)
+    assert bench.diagnosis(base, 3).startswith("the replays:")
 
 
 def test_the_table_says_the_goal_and_whether_the_machine_was_busy(capsys: pytest.CaptureFixture[str]) -> None:
