@@ -154,8 +154,15 @@ def _run_locked(
         raise
     tables, html = _write_outputs(study, out_dir, records, failures)
     ordered = [outcomes[t.key] for t in study.tasks if t.key in outcomes]
-    return StudyResult(out_dir, ordered, tables, html, time.perf_counter() - started, worker_count,
-                       [o for o in ordered if o.status == "failed"])
+    return StudyResult(
+        out_dir,
+        ordered,
+        tables,
+        html,
+        time.perf_counter() - started,
+        worker_count,
+        [o for o in ordered if o.status == "failed"],
+    )
 
 
 def _run_tasks(
@@ -178,8 +185,7 @@ def _run_tasks(
     def submit(task: TaskSpec) -> Any:
         attempts[task.key] = attempts.get(task.key, 0) + 1
         folder = str((out_dir / "replays" / task.folder).resolve()) if shared else None
-        future = client.submit(run_task, task, folder, key=f"replay-{task.task_id}-a{attempts[task.key]}",
-                               pure=False)
+        future = client.submit(run_task, task, folder, key=f"replay-{task.task_id}-a{attempts[task.key]}", pure=False)
         task_of[future.key] = task
         return future
 
@@ -189,8 +195,13 @@ def _run_tasks(
         try:
             outcome: dict[str, Any] = future.result()
         except Exception as error:  # the scheduler gave up on it: KilledWorker, a lost connection, …
-            outcome = {"ok": False, "key": task.key, "error": f"{type(error).__name__}: {error}", "worker": None,
-                       "wall_s": None}
+            outcome = {
+                "ok": False,
+                "key": task.key,
+                "error": f"{type(error).__name__}: {error}",
+                "worker": None,
+                "wall_s": None,
+            }
         future.release()
         if outcome.get("ok"):
             record = _save_result(out_dir, task, outcome, attempts[task.key], shared)
@@ -205,8 +216,14 @@ def _run_tasks(
         else:
             failures[task.key] = {**outcome, "attempts": attempts[task.key], "task_id": task.task_id}
             bar.done(task, ok=False)
-            yield TaskOutcome(task, "failed", attempts[task.key], str(outcome.get("error")), outcome.get("wall_s"),
-                              outcome.get("cpu_s"))
+            yield TaskOutcome(
+                task,
+                "failed",
+                attempts[task.key],
+                str(outcome.get("error")),
+                outcome.get("wall_s"),
+                outcome.get("cpu_s"),
+            )
 
 
 def _save_result(out_dir: Path, task: TaskSpec, outcome: dict[str, Any], attempts: int, shared: bool) -> dict[str, Any]:
@@ -220,9 +237,15 @@ def _save_result(out_dir: Path, task: TaskSpec, outcome: dict[str, Any], attempt
     record = {
         "format": RESULT_FORMAT,
         "key": task.key,
-        "task": {"task_id": task.task_id, "mission": task.mission, "config": task.config,
-                 "config_index": task.config_index, "params": dict(task.params), "seed": task.seed,
-                 "duration_s": task.duration_s},
+        "task": {
+            "task_id": task.task_id,
+            "mission": task.mission,
+            "config": task.config,
+            "config_index": task.config_index,
+            "params": dict(task.params),
+            "seed": task.seed,
+            "duration_s": task.duration_s,
+        },
         "attempts": attempts,
         "code": outcome.get("code"),
         "worker": outcome.get("worker"),
@@ -319,8 +342,15 @@ def local_cluster(workers: int) -> Any:
     dist = _distributed()  # first: importing it adds its defaults to dask's config, which the ``with`` restores
     dask: Any = importlib.import_module("dask")
     with dask.config.set(WORKER_CONFIG):
-        return dist.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                 dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR, env=WORKER_ENV)
+        return dist.LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:0",
+            silence_logs=logging.ERROR,
+            env=WORKER_ENV,
+        )
 
 
 def _distributed() -> Any:
@@ -355,9 +385,16 @@ class _Progress:
                 TimeRemainingColumn,
             )
 
-            self._bar = Progress(TextColumn("replays"), BarColumn(), MofNCompleteColumn(),
-                                 TextColumn("{task.fields[tail]}"), TimeElapsedColumn(), TextColumn("eta"),
-                                 TimeRemainingColumn(), console=Console(stderr=True))
+            self._bar = Progress(
+                TextColumn("replays"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TextColumn("{task.fields[tail]}"),
+                TimeElapsedColumn(),
+                TextColumn("eta"),
+                TimeRemainingColumn(),
+                console=Console(stderr=True),
+            )
             self._bar.start()
             self._task = self._bar.add_task("study", total=self.total, tail="")
         return self
