@@ -189,7 +189,7 @@ def _run_tasks(
         task_of[future.key] = task
         return future
 
-    pending = as_completed([submit(t) for t in todo])
+    pending = as_completed([submit(t) for t in longest_first(todo)])
     for future in pending:
         task = task_of.pop(future.key)
         try:
@@ -224,6 +224,34 @@ def _run_tasks(
                 outcome.get("wall_s"),
                 outcome.get("cpu_s"),
             )
+
+
+def expected_cost(task: TaskSpec) -> float:
+    """A task's expected work, drone-seconds: the mission time it replays (its ``duration_s``, else the mission's
+    ``[timing] duration_s``, default 1800 s) × its drones — each step looks at every drone and each cycle plans
+    for all of them."""
+    import tomllib
+
+    try:
+        mission = tomllib.loads(task.mission_text)
+    except tomllib.TOMLDecodeError:
+        return 0.0
+    fleet = mission.get("fleet", {})
+    drones = len(fleet.get("drones", [])) if isinstance(fleet, dict) else 0
+    timing = mission.get("timing", {})
+    default = timing.get("duration_s", 1800.0) if isinstance(timing, dict) else 1800.0
+    seconds = task.duration_s if task.duration_s is not None else default
+    return float(seconds) * max(1, drones)
+
+
+def longest_first(tasks: list[TaskSpec]) -> list[TaskSpec]:
+    """The order to submit ``tasks`` in: by :func:`expected_cost`, largest first (ties in the study's order).
+
+    Dask starts the tasks of a study in the order they were submitted, so that the long replays do not come last
+    and leave the other workers idle while one finishes: with tasks of unequal length (a grid over missions and
+    durations) the study ends sooner; with equal ones nothing changes."""
+    costs = {task.key: expected_cost(task) for task in tasks}
+    return sorted(tasks, key=lambda task: -costs[task.key])
 
 
 def _save_result(out_dir: Path, task: TaskSpec, outcome: dict[str, Any], attempts: int, shared: bool) -> dict[str, Any]:
