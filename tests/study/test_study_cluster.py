@@ -40,8 +40,21 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, lis
     folder = tmp_path_factory.mktemp("cluster")
     address_file = folder / "scheduler.json"
     scheduler = subprocess.Popen(
-        [DASK, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file",
-         str(address_file)], cwd=folder, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, text=True,
+        [
+            DASK,
+            "scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--no-dashboard",
+            "--scheduler-file",
+            str(address_file),
+        ],
+        cwd=folder,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        text=True,
     )
     workers: list[subprocess.Popen[str]] = []
     try:
@@ -52,11 +65,28 @@ def cluster(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, lis
             time.sleep(0.2)
         address = json.loads(address_file.read_text())["address"]
         for k in range(2):
-            workers.append(subprocess.Popen(
-                [DASK, "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard", "--name",
-                 f"w{k}", "--local-directory", str(folder / f"w{k}")],
-                cwd=folder, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, text=True,
-            ))
+            workers.append(
+                subprocess.Popen(
+                    [
+                        DASK,
+                        "worker",
+                        address,
+                        "--nworkers",
+                        "1",
+                        "--nthreads",
+                        "1",
+                        "--no-dashboard",
+                        "--name",
+                        f"w{k}",
+                        "--local-directory",
+                        str(folder / f"w{k}"),
+                    ],
+                    cwd=folder,
+                    stdout=subprocess.DEVNULL,
+                    stderr=subprocess.DEVNULL,
+                    text=True,
+                )
+            )
         from distributed import Client
 
         with Client(address, timeout=60) as client:
@@ -83,8 +113,19 @@ def test_a_study_runs_on_a_cluster_of_separately_started_scheduler_and_workers(
 ) -> None:
     address, workers = cluster
     out = tmp_path / "results"
-    study = LineProcess.swarm_alloc("study", str(CI_STUDY), "--out", str(out), "--scheduler", address,
-                                    "--seeds", "1", "--duration", "40", "--no-progress")
+    study = LineProcess.swarm_alloc(
+        "study",
+        str(CI_STUDY),
+        "--out",
+        str(out),
+        "--scheduler",
+        address,
+        "--seeds",
+        "1",
+        "--duration",
+        "40",
+        "--no-progress",
+    )
     assert study.popen.wait(240) == 0, "\n".join(study.seen[-40:])
     with (out / "replays.csv").open(newline="") as stream:
         replays = list(csv.DictReader(stream))
