@@ -135,6 +135,9 @@ def test_a_study_runs_on_a_cluster_of_separately_started_scheduler_and_workers(
     for folder in (out / "replays").iterdir():
         result = json.loads((folder / "result.json").read_text())
         ran_in.add(int(str(result["worker"]).rsplit(":", 1)[1]))
+        # the workers do not share DIR: each replay's reports came back with its result and were written here
+        report = json.loads((folder / "report.json").read_text())
+        assert report["cycles"] == result["report"]["cycles"] and (folder / "report.html").stat().st_size > 0
     assert ran_in and ran_in <= _descendants(workers), (ran_in, _descendants(workers))
     # the cycle table holds each replay's cycles, as a local run writes it
     with (out / "cycles.csv").open(newline="") as stream:
