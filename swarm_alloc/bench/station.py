@@ -36,13 +36,27 @@ import numpy as np
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--drones", type=int, default=50, help="drones in the latency fleet (default: %(default)s)")
-    parser.add_argument("--classes", type=int, default=4,
-                        help="task classes (≥ 4: survey-10's four and copies of them; default: %(default)s)")
+    parser.add_argument(
+        "--classes",
+        type=int,
+        default=4,
+        help="task classes (≥ 4: survey-10's four and copies of them; default: %(default)s)",
+    )
     parser.add_argument("--cycles", type=int, default=20, help="timed cycles (default: %(default)s)")
-    parser.add_argument("--gap", type=float, default=15.0, metavar="S",
-                        help="virtual seconds flown between two timed cycles (default: %(default)s)")
-    parser.add_argument("--replay-s", type=float, default=900.0, metavar="S",
-                        help="mission seconds of the survey-10 replay (default: %(default)s; 0 skips it)")
+    parser.add_argument(
+        "--gap",
+        type=float,
+        default=15.0,
+        metavar="S",
+        help="virtual seconds flown between two timed cycles (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--replay-s",
+        type=float,
+        default=900.0,
+        metavar="S",
+        help="mission seconds of the survey-10 replay (default: %(default)s; 0 skips it)",
+    )
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
 
 
@@ -117,14 +131,31 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
     with Store.open(workdir / "bench.db") as store:
         session = open_session(store, mission, seed=mission.seed, resume=False, config={"bench": True})
         async with GroundLink("udpin:127.0.0.1:0") as link:
-            args = ["--scenario", str(scenario), "--gcs", f"127.0.0.1:{link.local_port}", "--lockstep",
-                    "--status-s", "0", "--rate", str(REPLAY_POSITION_HZ)]
+            args = [
+                "--scenario",
+                str(scenario),
+                "--gcs",
+                f"127.0.0.1:{link.local_port}",
+                "--lockstep",
+                "--status-s",
+                "0",
+                "--rate",
+                str(REPLAY_POSITION_HZ),
+            ]
             with start_fleet(args, timeout=60.0) as fleet:
                 driver = await _meet_fleet(link, mission)
                 station = Station(
-                    mission, link=link, driver=driver, operator=SimOperator(model),
-                    estimator=session.estimator, store=store, session_id=session.session_id, seed=mission.seed,
-                    truth=None, duration_s=1e9, settings=StationSettings(held_out=0),
+                    mission,
+                    link=link,
+                    driver=driver,
+                    operator=SimOperator(model),
+                    estimator=session.estimator,
+                    store=store,
+                    session_id=session.session_id,
+                    seed=mission.seed,
+                    truth=None,
+                    duration_s=1e9,
+                    settings=StationSettings(held_out=0),
                 )
                 for _ in range(5):
                     await driver.advance(1.0)
@@ -150,9 +181,13 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                 fleet.stop()
     seconds = np.array(wall)
     return {
-        "drones": mission.n, "classes": mission.m, "cycles": cycles,
-        "p50_s": float(np.percentile(seconds, 50)), "p95_s": float(np.percentile(seconds, 95)),
-        "max_s": float(seconds.max()), "mean_units_planned": float(np.mean(units)),
+        "drones": mission.n,
+        "classes": mission.m,
+        "cycles": cycles,
+        "p50_s": float(np.percentile(seconds, 50)),
+        "p95_s": float(np.percentile(seconds, 95)),
+        "max_s": float(seconds.max()),
+        "mean_units_planned": float(np.mean(units)),
         "mean_missions_uploaded": float(np.mean(uploads)),
         # the new cycle (situation → plan → uploads started) and, before it, learning the last answer and storing it
         "plan_and_upload_p50_s": float(np.percentile(planning, 50)),
@@ -176,10 +211,14 @@ def _replay_speed(seconds: float, workdir: Path, mode: str | None = None) -> dic
     result = run_replay(str(source), seed=None, out_dir=out, duration=seconds, progress=False)
     timing = result.report["timing"]
     return {
-        "mission": "survey-10", "mode": result.report["mission"]["mode"], "drones": result.report["mission"]["n"],
+        "mission": "survey-10",
+        "mode": result.report["mission"]["mode"],
+        "drones": result.report["mission"]["n"],
         "mission_s": seconds,
-        "wall_s": timing["wall_s"], "station_loop_wall_s": timing["station_loop_wall_s"],
-        "speed_x": timing["speed_x"], "speed_x_with_startup_and_report": seconds / timing["wall_s"],
+        "wall_s": timing["wall_s"],
+        "station_loop_wall_s": timing["station_loop_wall_s"],
+        "speed_x": timing["speed_x"],
+        "speed_x_with_startup_and_report": seconds / timing["wall_s"],
         "cycles": result.report["summary"]["cycles"],
     }
 
@@ -226,31 +265,47 @@ def run(args: argparse.Namespace) -> int:
     table.add_column("measure")
     table.add_column("value", justify="right")
     table.add_column("goal", justify="right")
-    table.add_row(f"decision cycle, {cycle['drones']} drones × {cycle['classes']} classes, p50",
-                  f"{cycle['p50_s']:.3f} s", "")
+    table.add_row(
+        f"decision cycle, {cycle['drones']} drones × {cycle['classes']} classes, p50", f"{cycle['p50_s']:.3f} s", ""
+    )
     table.add_row("decision cycle p95", f"{cycle['p95_s']:.3f} s", "< 0.25 s" if cycle["drones"] <= 50 else "< 1 s")
     table.add_row("decision cycle max", f"{cycle['max_s']:.3f} s", "")
-    table.add_row("… p50 of: plan + uploads / learn the last answer + store it",
-                  f"{cycle['plan_and_upload_p50_s']:.3f} / {cycle['learn_and_store_p50_s']:.3f} s", "")
+    table.add_row(
+        "… p50 of: plan + uploads / learn the last answer + store it",
+        f"{cycle['plan_and_upload_p50_s']:.3f} / {cycle['learn_and_store_p50_s']:.3f} s",
+        "",
+    )
     if cycle["choices"]:
         picks = cycle["choices"]
         hit = sum(c["budget_hit"] for c in picks)
-        table.add_row("experiment choice p50 (plans scored × particles; budget hit)",
-                      f"{np.median([c['wall_s'] for c in picks]):.3f} s ({picks[-1]['plans_evaluated']}/"
-                      f"{picks[-1]['plans']} × {picks[-1]['particles']}; {hit}/{len(picks)})", "")
-    table.add_row("units planned / missions uploaded per cycle",
-                  f"{cycle['mean_units_planned']:.0f} / {cycle['mean_missions_uploaded']:.0f}", "")
+        table.add_row(
+            "experiment choice p50 (plans scored × particles; budget hit)",
+            f"{np.median([c['wall_s'] for c in picks]):.3f} s ({picks[-1]['plans_evaluated']}/"
+            f"{picks[-1]['plans']} × {picks[-1]['particles']}; {hit}/{len(picks)})",
+            "",
+        )
+    table.add_row(
+        "units planned / missions uploaded per cycle",
+        f"{cycle['mean_units_planned']:.0f} / {cycle['mean_missions_uploaded']:.0f}",
+        "",
+    )
     for key in ("replay", "replay_normal_mode"):
         if key not in figures:
             continue
         replay = figures[key]
-        table.add_row(f"replay speed, {replay['mission']} ({replay['drones']} drones, {replay['mission_s']:.0f} s,"
-                      f" {replay['mode']} mode, {replay['cycles']} cycles)", f"{replay['speed_x']:.0f}× real time",
-                      "≥ 60×")
-        table.add_row("… including fleet start-up and the report",
-                      f"{replay['speed_x_with_startup_and_report']:.0f}×", "")
+        table.add_row(
+            f"replay speed, {replay['mission']} ({replay['drones']} drones, {replay['mission_s']:.0f} s,"
+            f" {replay['mode']} mode, {replay['cycles']} cycles)",
+            f"{replay['speed_x']:.0f}× real time",
+            "≥ 60×",
+        )
+        table.add_row(
+            "… including fleet start-up and the report", f"{replay['speed_x_with_startup_and_report']:.0f}×", ""
+        )
     console = Console()
     console.print(table)
-    console.print(f"cycle estimator: {cycle['estimator']} ({cycle['mode']} mode)" + (f" — {cycle['note']}"
-                                                                                     if cycle["note"] else ""))
+    console.print(
+        f"cycle estimator: {cycle['estimator']} ({cycle['mode']} mode)"
+        + (f" — {cycle['note']}" if cycle["note"] else "")
+    )
     return 0
