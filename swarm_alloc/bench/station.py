@@ -9,7 +9,9 @@ Two measurements, each against a ``sitl_mock`` fleet running as a subprocess on 
    per-drone missions → every drone's upload acknowledged and its mission started. Between two timed cycles
    the fleet flies ``--gap`` virtual seconds so that each cycle has new positions and new missions.
    p50 / p95 / max over ``--cycles`` cycles, and how much of a cycle planned the new one and uploaded it
-   (situation, decision, missions, uploads) and how much learned the last answer and stored it.
+   (situation, decision, missions, uploads) and how much learned the last answer and stored it; and where each
+   cycle's time goes, part by part (:data:`PARTS`, which add up to the cycle, and :data:`SUBPARTS` within them):
+   the calls of that one station timed (wrapped on its instances), p50, mean and mean share of a cycle.
 2. **Replay speed** of ``survey-10`` (10 drones): ``--replay-s`` seconds of mission time replayed end to end
    (fleet, station, simulated operator, store, report), as simulated seconds per wall second.
 
@@ -118,6 +120,127 @@ def _more_classes(kinds: list[str], rest: str, classes: int) -> tuple[list[str],
     return kinds, "".join(own) + "".join(added) + tail
 
 
+#: the parts of a timed cycle, in the order it runs them (they add up to the cycle), and what each one is
+PARTS = {
+    "look": "the fleet's telemetry taken in (Station.look)",
+    "finish": "the last cycle ended: its review rated by the operator, learned, stored with the estimator's state",
+    "situation": "the situation {a, b} (planning.situation: smoothing, capacities)",
+    "decide": "the decision core's plan (DecisionCore.decide: the estimate that plans, the experiment choice)",
+    "store_plan": "the plan and the uploads stored (Store.record_plan, record_uploads)",
+    "missions": "the plan turned into per-drone missions (planning.routes: units, routes, items)",
+    "uploads": "every drone's mission uploaded and started (Flight.fly)",
+    "question": "the rest of the new cycle: the question picked and put, the log",
+}
+#: the parts within ``finish`` and ``decide``
+SUBPARTS = {
+    "learn": "finish: the estimator learns the rating (DecisionCore.learn)",
+    "estimator_state": "finish: the estimator's state for the store (Estimator.state)",
+    "store_rating": "finish: the rating and that state stored, committed (Store.record_rating)",
+    "planning_estimate": (
+        "decide: the estimate that plans chosen afresh (PlanningEstimate.choose; after an answer to a question, in "
+        "finish's review instead)"
+    ),
+    "choose": "decide: the estimator's experiment choice (choose: candidate plans, their scores)",
+    "regret": "decide: the expected regret of the experiment (DecisionCore.expected_regret)",
+}
+
+
+class _Parts:
+    """Wall seconds spent in named calls of one station, summed per timed cycle: each call is wrapped on its
+    instance (``wrap``), so only that station's calls count, and only between ``start`` and ``stop``."""
+
+    def __init__(self) -> None:
+        self.cycles: list[dict[str, float]] = []
+        self._now: dict[str, float] | None = None
+
+    def wrap(self, owner: Any, name: str, part: str) -> None:
+        function = getattr(owner, name)
+
+        def add(started: float) -> None:
+            if self._now is not None:
+                self._now[part] = self._now.get(part, 0.0) + time.perf_counter() - started
+
+        if asyncio.iscoroutinefunction(function):
+
+            async def timed_async(*args: Any, **kwargs: Any) -> Any:
+                started = time.perf_counter()
+                try:
+                    return await function(*args, **kwargs)
+                finally:
+                    add(started)
+
+            setattr(owner, name, timed_async)
+        else:
+
+            def timed(*args: Any, **kwargs: Any) -> Any:
+                started = time.perf_counter()
+                try:
+                    return function(*args, **kwargs)
+                finally:
+                    add(started)
+
+            setattr(owner, name, timed)
+
+    def start(self) -> None:
+        self._now = {}
+
+    def stop(self, total: float) -> None:
+        """End a cycle of ``total`` wall seconds: its parts (:data:`PARTS`, :data:`SUBPARTS`) from the calls."""
+        now, self._now = self._now or {}, None
+        get = now.get
+        parts = {
+            "look": get("look", 0.0),
+            "finish": get("finish", 0.0),
+            "situation": get("situation", 0.0),
+            "decide": get("decide", 0.0),
+            "store_plan": get("record_plan", 0.0) + get("record_uploads", 0.0),
+            "missions": get("fly", 0.0) - get("uploads", 0.0) - get("record_uploads", 0.0),
+            "uploads": get("uploads", 0.0),
+        }
+        parts["question"] = get("start_cycle", 0.0) - sum(
+            parts[k] for k in ("situation", "decide", "store_plan", "missions", "uploads")
+        )
+        parts.update({k: get(k, 0.0) for k in SUBPARTS})
+        parts["other"] = total - sum(parts[k] for k in PARTS)
+        self.cycles.append(parts)
+
+    def summary(self) -> dict[str, dict[str, float]]:
+        """Per part: the median and the mean over the cycles (s), and the mean share of a cycle."""
+        totals = [sum(c[k] for k in (*PARTS, "other")) for c in self.cycles]  # each cycle's wall time
+        return {
+            part: {
+                "p50_s": float(np.median([c[part] for c in self.cycles])),
+                "mean_s": float(np.mean([c[part] for c in self.cycles])),
+                "share": float(
+                    np.mean([c[part] / t if t > 0 else 0.0 for c, t in zip(self.cycles, totals, strict=True)])
+                ),
+            }
+            for part in (*PARTS, "other", *SUBPARTS)
+        }
+
+
+def _instrument(station: Any, store: Any, parts: _Parts) -> None:
+    """Wrap the calls of one station that make up a cycle's :data:`PARTS` and :data:`SUBPARTS`."""
+    for name, part in (
+        ("look", "look"),
+        ("_finish_cycle", "finish"),
+        ("_start_cycle", "start_cycle"),
+        ("_situation", "situation"),
+        ("_fly", "fly"),
+    ):
+        parts.wrap(station, name, part)
+    parts.wrap(station.flight, "fly", "uploads")
+    parts.wrap(station.core, "decide", "decide")
+    parts.wrap(station.core, "learn", "learn")
+    parts.wrap(station.core, "expected_regret", "regret")
+    parts.wrap(station.core.learner, "choose", "choose")
+    parts.wrap(station.core.estimator, "state", "estimator_state")
+    if station.core.planning is not None:
+        parts.wrap(station.core.planning, "choose", "planning_estimate")
+    for name in ("record_plan", "record_uploads", "record_rating"):
+        parts.wrap(store, name, "store_rating" if name == "record_rating" else name)
+
+
 async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdir: Path) -> dict[str, Any]:
     from link import GroundLink
     from sitl_mock.process import start_fleet
@@ -157,6 +280,8 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                     duration_s=1e9,
                     settings=StationSettings(held_out=0),
                 )
+                parts = _Parts()
+                _instrument(station, store, parts)
                 for _ in range(5):
                     await driver.advance(1.0)
                     station.look()
@@ -169,9 +294,11 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                 for _ in range(cycles):
                     await driver.advance(gap)  # one request: the fleet flies the whole gap
                     station.look()
+                    parts.start()
                     started = time.perf_counter()
                     record = await station.replan("bench")
                     wall.append(time.perf_counter() - started)
+                    parts.stop(wall[-1])
                     planning.append(record.replan_wall_s or 0.0)
                     units.append(record.units_planned)
                     uploads.append(sum(not u["skipped"] for u in record.uploads))
@@ -193,6 +320,7 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
         "plan_and_upload_p50_s": float(np.percentile(planning, 50)),
         "learn_and_store_p50_s": float(np.percentile(seconds - np.array(planning), 50)),
         "choices": choices,
+        "parts": parts.summary(),
     }
 
 
@@ -304,6 +432,24 @@ def run(args: argparse.Namespace) -> int:
         )
     console = Console()
     console.print(table)
+    parts = Table(title="where a cycle's time goes (p50 s, mean share of a cycle; indented: within the part above)")
+    parts.add_column("part")
+    parts.add_column("p50 s", justify="right")
+    parts.add_column("share", justify="right")
+    parts.add_column("what")
+    inside = {
+        "finish": ("learn", "estimator_state", "store_rating"),
+        "decide": ("planning_estimate", "choose", "regret"),
+    }
+    for part, what in [*PARTS.items(), ("other", "the rest of the cycle (the event loop, the record)")]:
+        figure = cycle["parts"][part]
+        parts.add_row(part, f"{figure['p50_s']:.3f}", f"{figure['share']:.0%}", what)
+        for sub in inside.get(part, ()):
+            figure = cycle["parts"][sub]
+            parts.add_row(
+                f"  {sub}", f"{figure['p50_s']:.3f}", f"{figure['share']:.0%}", SUBPARTS[sub].split(": ", 1)[1]
+            )
+    console.print(parts)
     console.print(
         f"cycle estimator: {cycle['estimator']} ({cycle['mode']} mode)"
         + (f" — {cycle['note']}" if cycle["note"] else "")
