@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from swarm_alloc.tp.plan import Potentials, TransportPlan, lazy_plan
+from swarm_alloc.tp.plan import Potentials, TransportPlan
 from swarm_alloc.tp.potentials import potentials_from_plan
 from swarm_alloc.tp.problem import MAX_VALUE, BalancedProblem, balance
 
@@ -32,9 +32,24 @@ SQUARES_BOUND = 0.99 * MAX_VALUE**2
 VDOT_CELLS = 4096
 
 
+_NDARRAY = np.ndarray
+_zeros = np.zeros
+_NEW = object.__new__
+_SET = object.__setattr__
+_INT64 = np.int64
+#: the bytes of one float64 1.0 in this machine's order: an all-ones float64 vector's bytes are this, repeated
+_ONE = np.ones(1).tobytes()
+#: up to this size the flows of an assignment are rows of a kept identity matrix (one ``take``)
+EYE_SIZE = 256
+
+
 def _all_ones(amounts: object, size: int) -> bool:
     """Whether ``amounts`` is certainly a numeric (size,) array of ones; False leaves it to the full check."""
-    if type(amounts) is not np.ndarray or amounts.shape != (size,) or amounts.dtype.kind not in "biuf":
+    if type(amounts) is not _NDARRAY or amounts.shape != (size,):
+        return False
+    if amounts.dtype is _FLOAT64:
+        return amounts.tobytes() == _ONE * size  # 1.0 has one bit pattern: exact, and one memcmp
+    if amounts.dtype.kind not in "biuf":
         return False
     if size <= 256:
         ones: int = amounts.tolist().count(1.0)  # a list's count: the cheapest exact test at this size
@@ -42,22 +57,26 @@ def _all_ones(amounts: object, size: int) -> bool:
     return bool(np.minimum.reduce(amounts) == 1.0 == np.maximum.reduce(amounts))
 
 
-_ROW_STARTS: dict[tuple[int, int], Ints] = {}
-
-
-def _row_starts(m: int, n: int) -> Ints:
-    """[0, n, 2n, …, (m − 1)·n], kept for the last few shapes (an array op is cheaper than a scalar one)."""
-    starts = _ROW_STARTS.get((m, n))
-    if starts is None:
-        if len(_ROW_STARTS) >= 32:
-            _ROW_STARTS.clear()
-        starts = _ROW_STARTS[m, n] = np.arange(0, m * n, n, dtype=np.intp)
-    return starts
-
-
 def _plain_number(dummy: object) -> bool:
-    """Whether a dummy value is a Python number in [−MAX_VALUE, MAX_VALUE] (NaN fails the comparison)."""
+    """Whether a dummy value is a Python float or int in [−MAX_VALUE, MAX_VALUE] (NaN fails the comparison)."""
     return (type(dummy) is float or type(dummy) is int) and -MAX_VALUE <= dummy <= MAX_VALUE
+
+
+#: (m, n) → (row starts [0, n, …, (m − 1)·n], the n×n identity), read-only, for the last few small shapes
+_LAYOUTS: dict[tuple[int, int], tuple[Ints, Ints]] = {}
+
+
+def _layout(m: int, n: int) -> tuple[Ints, Ints]:
+    """The row starts of an m×n matrix and the n×n int64 identity (m ≤ n ≤ ``EYE_SIZE``), made once per shape."""
+    layout = _LAYOUTS.get((m, n))
+    if layout is None:
+        if len(_LAYOUTS) >= 32:
+            _LAYOUTS.clear()
+        starts, eye = np.arange(0, m * n, n, dtype=np.intp), np.eye(n, dtype=np.int64)
+        starts.setflags(write=False)
+        eye.setflags(write=False)
+        layout = _LAYOUTS[m, n] = (starts, eye)
+    return layout
 
 
 def solve_ones(
@@ -70,50 +89,100 @@ def solve_ones(
     ``value`` itself is the TP's optimum (the dummy's |m − n| units add a constant).  The checks of the
     full path hold here too: the amounts are exactly 1, and Σ value² ≤ :data:`SQUARES_BOUND` proves every value
     finite and in range (anything else — NaN, inf, a value near the edge — goes to the full path, which names
-    it).  The potentials are computed on first access from a copy of the matrix, as the full path does.
+    it).  The potentials are computed on first access from a copy of the matrix's bytes taken now, as the full
+    path keeps its own matrix.  At 10×10 every step costs about as much as one array call (0.2–0.5 µs), the
+    assignment itself ≈ 2 µs: the steps are as few as the checks and the plan allow.
     """
-    if type(value) is not np.ndarray or value.dtype is not _FLOAT64 or value.ndim != 2:
+    if type(value) is not _NDARRAY or value.dtype is not _FLOAT64 or value.ndim != 2:
         return None
     m, n = value.shape
-    if not (m and n and _plain_number(unserved_value) and _plain_number(unmet_value)):
+    if not m or not n:
         return None
-    if not (_all_ones(supply, m) and _all_ones(demand, n)):
-        return None
-    cost = np.negative(value) if maximize else value.copy()  # our own minimization matrix, kept for the potentials
-    if cost.size <= VDOT_CELLS:
-        if not np.vdot(cost, cost) <= SQUARES_BOUND:
+    # the dummy values: plain numbers in range (NaN fails the comparison)
+    if type(unserved_value) is not float or type(unmet_value) is not float:
+        if not (_plain_number(unserved_value) and _plain_number(unmet_value)):
             return None
-    elif not -MAX_VALUE <= np.minimum.reduce(cost, axis=None) <= np.maximum.reduce(cost, axis=None) <= MAX_VALUE:
+    elif not (-MAX_VALUE <= unserved_value <= MAX_VALUE and -MAX_VALUE <= unmet_value <= MAX_VALUE):
         return None
-    rows, cols = linear_sum_assignment(cost)
+    # amounts: float64 vectors of ones (the bytes of m ones: exact, one memcmp), else the general test
+    ones = _ONE * m
+    plain = type(supply) is _NDARRAY and supply.dtype is _FLOAT64 and supply.ndim == 1 and supply.tobytes() == ones
+    if not plain and not _all_ones(supply, m):
+        return None
+    if n != m:
+        ones = _ONE * n
+    plain = type(demand) is _NDARRAY and demand.dtype is _FLOAT64 and demand.ndim == 1 and demand.tobytes() == ones
+    if not plain and not _all_ones(demand, n):
+        return None
+    if m * n <= VDOT_CELLS:
+        if not np.vdot(value, value) <= SQUARES_BOUND:
+            return None
+    elif not -MAX_VALUE <= np.minimum.reduce(value, axis=None) <= np.maximum.reduce(value, axis=None) <= MAX_VALUE:
+        return None
+    # the problem as solved, kept for the potentials (a caller may reuse its array): small, its bytes (scipy negates
+    # a copy of its own for a maximization); large, our own minimization matrix (one copy of the matrix, not two)
+    if m * n <= VDOT_CELLS:
+        copy: bytes | Floats = value.tobytes()
+        rows, cols = linear_sum_assignment(value, maximize)
+    else:
+        copy = np.negative(value) if maximize else value.copy()
+        rows, cols = linear_sum_assignment(copy)
     # the matched cells' flat indices i·n + j, one index for the flows and the objective (rows = 0…m−1 unless m > n)
-    cells = cols + _row_starts(m, n) if m <= n else rows * n + cols
-    flows = np.zeros((m, n), dtype=np.int64)
-    flows.put(cells, 1)
-    objective = math.fsum(value.take(cells).tolist())
-    unserved = np.zeros(m, dtype=np.int64)
-    unmet = np.zeros(n, dtype=np.int64)
-    if m > n:
-        unserved += 1
-        unserved[rows] = 0
-        objective += float(unserved_value) * (m - n)  # type: ignore[arg-type]
-    elif n > m:
-        unmet += 1
-        unmet[cols] = 0
-        objective += float(unmet_value) * (n - m)  # type: ignore[arg-type]
+    if m <= n <= EYE_SIZE:
+        starts, eye = _layout(m, n)
+        cells = cols + starts
+        flows: NDArray[np.int64] = eye.take(cols, axis=0)  # row i: the unit vector of column cols[i]
+    else:
+        cells = cols + np.arange(0, m * n, n) if m <= n else rows * n + cols
+        flows = _zeros((m, n), _INT64)
+        flows.put(cells, 1)
+    objective = math.fsum(value.reshape(-1)[cells].tolist())
+    unserved = _zeros(m, _INT64)
+    if m == n:
+        unmet = unserved  # both all zeros: one (read-only by the plan's contract) array serves both
+    else:
+        unmet = _zeros(n, _INT64)
+        if m > n:
+            unserved += 1
+            unserved[rows] = 0
+            objective += float(unserved_value) * (m - n)  # type: ignore[arg-type]
+        else:
+            unmet += 1
+            unmet[cols] = 0
+            objective += float(unmet_value) * (n - m)  # type: ignore[arg-type]
+    plan: TransportPlan = _NEW(TransportPlan)  # lazy_plan's work, inline: a call less on the hot path
+    _SET(plan, "__dict__", {
+        "flows": flows, "objective": objective + 0.0, "method": "assignment", "unserved_supply": unserved,
+        "unmet_demand": unmet, "maximize": maximize, "duality_gap": 0.0, "iterations": 0, "_potentials": None,
+        "_source": (_ones_potentials, (copy, flows, unserved, unmet, maximize, unserved_value, unmet_value)),
+    })  # fmt: skip
+    return plan
 
-    def potentials() -> Potentials:
-        problem = balance(np.negative(cost) if maximize else cost, np.ones(m), np.ones(n), maximize,
-                          unserved_value, unmet_value)  # type: ignore[arg-type]
-        full = np.zeros(problem.cost.shape)
-        full[:m, :n] = flows
-        if problem.dummy_col:
-            full[:m, n] = unserved
-        if problem.dummy_row:
-            full[m, :n] = unmet
-        return problem.caller_potentials(*potentials_from_plan(problem.cost, full))
 
-    return lazy_plan(flows, objective + 0.0, "assignment", unserved, unmet, maximize, potentials)
+def _ones_potentials(
+    copy: bytes | Floats,
+    flows: NDArray[np.int64],
+    unserved: NDArray[np.int64],
+    unmet: NDArray[np.int64],
+    maximize: bool,
+    unserved_value: float,
+    unmet_value: float,
+) -> Potentials:
+    """The caller's potentials of a :func:`solve_ones` plan, from the ``copy`` :func:`solve_ones` kept: the value
+    matrix's bytes (small), or its own minimization matrix (m, n)."""
+    m, n = flows.shape
+    if isinstance(copy, bytes):
+        value = np.frombuffer(copy, dtype=np.float64).reshape(m, n)
+    else:
+        value = np.negative(copy) if maximize else copy
+    problem = balance(value, np.ones(m), np.ones(n), maximize, unserved_value, unmet_value)
+    full = np.zeros(problem.cost.shape)
+    full[:m, :n] = flows
+    if problem.dummy_col:
+        full[:m, n] = unserved
+    if problem.dummy_row:
+        full[m, :n] = unmet
+    return problem.caller_potentials(*potentials_from_plan(problem.cost, full))
 
 
 def solve_assignment(

@@ -35,19 +35,6 @@ class TransportPlan:
         iterations: the iterations the method ran (0 where the solver does not report them).
     """
 
-    __slots__ = (
-        "_potentials",
-        "_source",
-        "duality_gap",
-        "flows",
-        "iterations",
-        "maximize",
-        "method",
-        "objective",
-        "unmet_demand",
-        "unserved_supply",
-    )
-
     flows: NDArray[np.int64]
     objective: float
     method: str
@@ -73,23 +60,17 @@ class TransportPlan:
         potentials: Callable[[], Potentials] | None = None,
     ) -> None:
         """Potentials are given directly, or (both ``None``) by ``potentials``, called once on first access."""
-        setattr_ = object.__setattr__
-        setattr_(self, "flows", flows)
-        setattr_(self, "objective", objective)
-        setattr_(self, "method", method)
-        setattr_(self, "unserved_supply", unserved_supply)
-        setattr_(self, "unmet_demand", unmet_demand)
-        setattr_(self, "maximize", maximize)
-        setattr_(self, "duality_gap", duality_gap)
-        setattr_(self, "iterations", iterations)
         if row_potentials is not None and col_potentials is not None:
-            setattr_(self, "_potentials", (row_potentials, col_potentials))
-            setattr_(self, "_source", None)
+            pair, source = (row_potentials, col_potentials), None
         elif potentials is not None:
-            setattr_(self, "_potentials", None)
-            setattr_(self, "_source", potentials)
+            pair, source = None, (potentials, ())
         else:
             raise TypeError("TransportPlan needs row_potentials and col_potentials, or potentials=")
+        _SET(self, "__dict__", {
+            "flows": flows, "objective": objective, "method": method, "unserved_supply": unserved_supply,
+            "unmet_demand": unmet_demand, "maximize": maximize, "duality_gap": duality_gap, "iterations": iterations,
+            "_potentials": pair, "_source": source,
+        })  # fmt: skip
 
     def __reduce__(self) -> tuple[type[TransportPlan], tuple[object, ...]]:
         """Pickle with the potentials computed (a lazy source is a closure)."""
@@ -114,15 +95,17 @@ class TransportPlan:
         raise AttributeError(f"TransportPlan is read-only (tried to set {name})")
 
     _potentials: Potentials | None
-    _source: Callable[[], Potentials] | None
+    #: (function, its arguments) that computes the potentials on first access; None once they are known
+    _source: tuple[Callable[..., Potentials], tuple[object, ...]] | None
 
     def _get_potentials(self) -> Potentials:
         potentials = self._potentials
         if potentials is None:
             assert self._source is not None  # __init__ sets one of the two
-            potentials = self._source()
-            object.__setattr__(self, "_potentials", potentials)
-            object.__setattr__(self, "_source", None)
+            function, arguments = self._source
+            potentials = function(*arguments)
+            self.__dict__["_potentials"] = potentials
+            self.__dict__["_source"] = None
         return potentials
 
     @property
@@ -155,33 +138,4 @@ class TransportPlan:
         )
 
 
-_SLOTS = {name: TransportPlan.__dict__[name].__set__ for name in TransportPlan.__slots__}
-_SET_FLOWS, _SET_OBJECTIVE, _SET_METHOD = _SLOTS["flows"], _SLOTS["objective"], _SLOTS["method"]
-_SET_UNSERVED, _SET_UNMET, _SET_MAXIMIZE = _SLOTS["unserved_supply"], _SLOTS["unmet_demand"], _SLOTS["maximize"]
-_SET_GAP, _SET_ITERATIONS = _SLOTS["duality_gap"], _SLOTS["iterations"]
-_SET_POTENTIALS, _SET_SOURCE = _SLOTS["_potentials"], _SLOTS["_source"]
-
-
-def lazy_plan(
-    flows: NDArray[np.int64],
-    objective: float,
-    method: str,
-    unserved_supply: NDArray[np.int64],
-    unmet_demand: NDArray[np.int64],
-    maximize: bool,
-    potentials: Callable[[], Potentials],
-) -> TransportPlan:
-    """``TransportPlan(flows, objective, None, None, method, …, potentials=potentials)`` for the hot path of
-    small solves: the slots are set directly (half the cost of ``__init__``'s checks and ``object.__setattr__``)."""
-    plan: TransportPlan = object.__new__(TransportPlan)
-    _SET_FLOWS(plan, flows)
-    _SET_OBJECTIVE(plan, objective)
-    _SET_METHOD(plan, method)
-    _SET_UNSERVED(plan, unserved_supply)
-    _SET_UNMET(plan, unmet_demand)
-    _SET_MAXIMIZE(plan, maximize)
-    _SET_GAP(plan, 0.0)
-    _SET_ITERATIONS(plan, 0)
-    _SET_POTENTIALS(plan, None)
-    _SET_SOURCE(plan, potentials)
-    return plan
+_SET = object.__setattr__

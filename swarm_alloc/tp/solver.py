@@ -70,7 +70,9 @@ def solve_transport(
     """
     if warm_start is None and (method == "auto" or method == "assignment"):
         # the hot path of small re-solves: all ones, plain arrays (None: anything else, for the full path)
-        plan = _solve_ones()(value, supply, demand, maximize, unserved_value, unmet_value)
+        plan = (_solve_ones_cache[0] if _solve_ones_cache else _solve_ones())(
+            value, supply, demand, maximize, unserved_value, unmet_value
+        )
         if plan is not None:
             return plan
     if method not in METHODS:
