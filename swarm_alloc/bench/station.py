@@ -134,7 +134,7 @@ PARTS = {
 #: the parts within ``finish`` and ``decide``
 SUBPARTS = {
     "learn": "finish: the estimator learns the rating (DecisionCore.learn)",
-    "estimator_state": "finish: the estimator's state for the store (Estimator.state)",
+    "estimator_state": "finish (and question): the estimator's state for the store (Estimator.state)",
     "store_rating": "finish: the rating and that state stored, committed (Store.record_rating)",
     "planning_estimate": (
         "decide: the estimate that plans chosen afresh (PlanningEstimate.choose; after an answer to a question, in "
@@ -142,6 +142,9 @@ SUBPARTS = {
     ),
     "choose": "decide: the estimator's experiment choice (choose: candidate plans, their scores)",
     "regret": "decide: the expected regret of the experiment (DecisionCore.expected_regret)",
+    "compare": "question: a comparison chosen (DecisionCore.compare: the estimator's choose_comparison)",
+    "learn_question": "question: the estimator learns the answer (DecisionCore.learn_question)",
+    "store_event": "question: the answer stored with the estimator's state (Store.record_event, any event)",
 }
 
 
@@ -233,12 +236,19 @@ def _instrument(station: Any, store: Any, parts: _Parts) -> None:
     parts.wrap(station.core, "decide", "decide")
     parts.wrap(station.core, "learn", "learn")
     parts.wrap(station.core, "expected_regret", "regret")
+    parts.wrap(station.core, "compare", "compare")
+    parts.wrap(station.core, "learn_question", "learn_question")
     parts.wrap(station.core.learner, "choose", "choose")
     parts.wrap(station.core.estimator, "state", "estimator_state")
     if station.core.planning is not None:
         parts.wrap(station.core.planning, "choose", "planning_estimate")
-    for name in ("record_plan", "record_uploads", "record_rating"):
-        parts.wrap(store, name, "store_rating" if name == "record_rating" else name)
+    for name, part in (
+        ("record_plan", "record_plan"),
+        ("record_uploads", "record_uploads"),
+        ("record_rating", "store_rating"),
+        ("record_event", "store_event"),
+    ):
+        parts.wrap(store, name, part)
 
 
 async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdir: Path) -> dict[str, Any]:
@@ -321,6 +331,7 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
         "learn_and_store_p50_s": float(np.percentile(seconds - np.array(planning), 50)),
         "choices": choices,
         "parts": parts.summary(),
+        "parts_per_cycle": parts.cycles,  # the slow cycles' parts: what makes the p95
     }
 
 
@@ -440,6 +451,7 @@ def run(args: argparse.Namespace) -> int:
     inside = {
         "finish": ("learn", "estimator_state", "store_rating"),
         "decide": ("planning_estimate", "choose", "regret"),
+        "question": ("compare", "learn_question", "store_event"),
     }
     for part, what in [*PARTS.items(), ("other", "the rest of the cycle (the event loop, the record)")]:
         figure = cycle["parts"][part]

@@ -29,7 +29,10 @@ class FakeStation:
         self.clock = clock
         spend = self.spend
         self.store = SimpleNamespace(
-            record_plan=lambda: spend(0.01), record_uploads=lambda: spend(0.02), record_rating=lambda: spend(0.04)
+            record_plan=lambda: spend(0.01),
+            record_uploads=lambda: spend(0.02),
+            record_rating=lambda: spend(0.04),
+            record_event=lambda: spend(0.0015),
         )
         self.flight = SimpleNamespace(fly=self._uploads)
         learner = SimpleNamespace(choose=lambda: spend(0.3))
@@ -37,6 +40,8 @@ class FakeStation:
             decide=self._decide,
             learn=lambda: spend(0.05),
             expected_regret=lambda: spend(0.0),
+            compare=lambda: spend(0.25),
+            learn_question=lambda: spend(0.0005),
             learner=learner,
             estimator=SimpleNamespace(state=lambda: spend(0.06)),
             planning=SimpleNamespace(choose=lambda: spend(0.07)),
@@ -75,7 +80,10 @@ class FakeStation:
         self.core.decide()
         self.store.record_plan()
         await self._fly()
-        self.spend(0.003)  # the question
+        self.core.compare()
+        self.core.learn_question()
+        self.store.record_event()
+        self.spend(0.001)  # the rest of the question
 
     async def replan(self) -> None:
         self.look()
@@ -105,7 +113,7 @@ def test_each_part_is_the_time_of_its_calls_and_the_parts_add_up(monkeypatch: py
         "store_plan": 0.03,
         "missions": 0.04,
         "uploads": 0.2,
-        "question": 0.003,
+        "question": 0.253,
         "other": 0.004,
         "learn": 0.05,
         "estimator_state": 0.06,
@@ -113,12 +121,15 @@ def test_each_part_is_the_time_of_its_calls_and_the_parts_add_up(monkeypatch: py
         "planning_estimate": 0.07,
         "choose": 0.3,
         "regret": 0.0,
+        "compare": 0.25,
+        "learn_question": 0.0005,
+        "store_event": 0.0015,
     }
     for cycle in parts.cycles:
         assert cycle == pytest.approx(expected)
-        assert sum(cycle[k] for k in (*bench.PARTS, "other")) == pytest.approx(0.835)
+        assert sum(cycle[k] for k in (*bench.PARTS, "other")) == pytest.approx(1.085)
     summary = parts.summary()
-    assert summary["decide"]["p50_s"] == pytest.approx(0.4) and summary["decide"]["share"] == pytest.approx(0.4 / 0.835)
+    assert summary["decide"]["p50_s"] == pytest.approx(0.4) and summary["decide"]["share"] == pytest.approx(0.4 / 1.085)
 
 
 @pytest.mark.timeout(240)
