@@ -48,6 +48,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     time_.add_argument("--dt", type=float, default=None, metavar="S", help="physics step, virtual s (default 0.05)")
     time_.add_argument("--seed", type=int, default=None, help="seed of every random stream (default: scenario's, 0)")
     time_.add_argument("--duration", type=float, default=None, metavar="S", help="stop at this virtual time, s")
+    time_.add_argument("--virtual-timers", action="store_true",
+                       help="lockstep: mission-protocol timers and link delays on virtual time, not wall time")
     time_.add_argument("--keepalive-s", type=float, default=0.0, metavar="S",
                        help="lockstep: also send a HEARTBEAT every S wall seconds (outside the fault model)")
     faults = parser.add_argument_group("faults (seeded per vehicle and direction; --loss etc. set both directions)")
@@ -258,8 +260,11 @@ def build(args: argparse.Namespace) -> tuple[Any, Any, Any]:
         raise _fail("--duration", "a positive number of virtual seconds", args.duration)
     if args.mission_capacity is not None and not 1 <= args.mission_capacity <= 65534:
         raise _fail("--mission-capacity", "an integer in [1, 65534]", args.mission_capacity)
+    if args.virtual_timers and not args.lockstep:
+        raise _fail("--virtual-timers", "--lockstep as well (virtual timers need virtual time)", "no --lockstep")
     options = FleetOptions(lockstep=args.lockstep, position_rate_hz=args.rate,
-                           ardupilot_ready_s=args.ardupilot_ready_s, mission_capacity=args.mission_capacity)
+                           ardupilot_ready_s=args.ardupilot_ready_s, mission_capacity=args.mission_capacity,
+                           virtual_timers=args.virtual_timers)
     lifeline = sys.stdin.fileno() if args.exit_with_stdin and sys.stdin is not None else None
     config = RunConfig(gcs=gcs, listen=listen, shared_socket=args.shared_socket, speedup=args.speedup,
                        duration_s=args.duration, sign_key=key, status_s=args.status_s, keepalive_s=args.keepalive_s,
@@ -282,7 +287,7 @@ def run(args: argparse.Namespace) -> int:
     scenario, options, config = build(args)
     import time
 
-    fleet = Fleet(scenario, options, wall_start=time.monotonic())
+    fleet = Fleet(scenario, options, wall_start=0.0 if options.virtual_timers else time.monotonic())
     runner = FleetRunner(fleet, config, status_stream=sys.stderr)
     runner.open()
     previous: dict[int, Any] = {}

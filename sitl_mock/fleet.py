@@ -21,8 +21,18 @@ heartbeats outside the fault model and the summary). A span's telemetry leaves i
 per vehicle and virtual second at the default rates): a receiver with a small socket buffer loses part of a long
 span, so advance a few seconds at a time or enlarge its SO_RCVBUF.
 The advance and its ACK are simulation control, not radio: never lost, duplicated or reordered, and never
-ahead of a packet a vehicle's link still holds (delay): every vehicle's held packets are released at once, just
-before it; blackouts and dead vehicles still silence them.
+ahead of a packet a vehicle's socket has received or its link still holds (delay): every vehicle's socket is
+read and its held packets are released at once, just before it; blackouts and dead vehicles still silence them.
+
+**Barrier**: ``MAV_CMD_USER_2`` (31011), simulation control like the advance: no time passes, and its ACK
+(ACCEPTED in lockstep, DENIED otherwise) comes after the answers to everything the ground station sent before
+it — so a ground station knows when the fleet has nothing more to say.
+
+**Virtual timers** (``FleetOptions.virtual_timers``, lockstep only): what the vehicles and the links time by the
+wall clock otherwise — mission-protocol re-requests and repeated final ACKs, the fault model's delays and holds,
+the ArduPilot readiness delay — runs on virtual time instead. Then nothing the fleet does depends on wall-clock
+pacing: a packet held by a delay or a reordering leaves at the next advance or barrier (those of t = 0 at once),
+and a vehicle waiting for an upload item re-requests it when the advance it steps through reaches that time.
 
 **Sensed demand**: every ``1 / sensors.rate_hz`` virtual s each live vehicle sends, for each class k it senses,
 NAMED_VALUE_FLOAT ``name = f"demand.{k}"`` (k ≤ 999 fits the 10 characters), ``value`` = the open units of class
@@ -54,6 +64,8 @@ from sitl_mock.world import WorkField
 
 #: MAV_CMD_USER_1: the lockstep "advance virtual time" request
 MAV_CMD_ADVANCE = 31010
+#: MAV_CMD_USER_2: the lockstep barrier ("answer all I sent, then acknowledge this"; no time passes)
+MAV_CMD_SYNC = 31011
 #: the longest span one advance request may ask for, virtual s
 MAX_ADVANCE_S = 86_400.0
 #: random stream ids (third element of each Generator's seed)
@@ -72,6 +84,8 @@ class FleetOptions:
     position_rate_hz: float = 5.0
     ardupilot_ready_s: float = 3.0
     mission_capacity: int | None = None
+    #: lockstep: mission-protocol timers and link fault delays on virtual time (module docstring)
+    virtual_timers: bool = False
 
 
 class Fleet:
@@ -234,8 +248,12 @@ class Fleet:
         self.advance_requested_s += seconds
         target = math.floor(self.advance_requested_s / self.scenario.dt + 1e-6)
         out: list[Out] = []
+        deadline = self.deadline() if self.options.virtual_timers else None
         while self.steps < target:
             out.extend(self.step())
+            if deadline is not None and deadline <= self.t + 1e-9:  # only receiving or polling changes it
+                out.extend(self.poll(self.t))
+                deadline = self.deadline()
         self.advances += 1
         return out
 
@@ -262,6 +280,10 @@ class Fleet:
         kind = msg.get_type()
         if kind in ("COMMAND_LONG", "COMMAND_INT") and msg.command == MAV_CMD_ADVANCE:
             return self._advance_request(msg, recipients, via)
+        if kind in ("COMMAND_LONG", "COMMAND_INT") and msg.command == MAV_CMD_SYNC:
+            result = mavlink.MAV_RESULT_ACCEPTED if self.options.lockstep else mavlink.MAV_RESULT_DENIED
+            return self._through_link([(s, mavlink.MAVLink_command_ack_message(
+                MAV_CMD_SYNC, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())) for s in recipients])
         out: list[Out] = []
         t = self.t
         for sysid in recipients:

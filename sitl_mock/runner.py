@@ -32,7 +32,7 @@ from typing import Any, TextIO
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from sitl_mock.fleet import MAV_CMD_ADVANCE, Fleet
+from sitl_mock.fleet import MAV_CMD_ADVANCE, MAV_CMD_SYNC, Fleet
 from sitl_mock.framing import Framer
 from sitl_mock.link_faults import STREAM_DOWNLINK, STREAM_UPLINK, FaultyLink
 
@@ -55,11 +55,14 @@ Address = tuple[str, int]
 
 
 def is_clock_control(message: Any) -> bool:
-    """A lockstep advance or its ACK: simulation control, not radio traffic, so never lost, duplicated or
-    reordered; what any vehicle's link still holds goes just before it (it never overtakes a delayed packet).
-    Blackouts and dead vehicles still silence it."""
+    """A lockstep advance or barrier, or its ACK: simulation control, not radio traffic, so never lost,
+    duplicated or reordered; what any vehicle's socket has received and its link still holds goes just before it
+    (it never overtakes a delayed packet). Blackouts and dead vehicles still silence it."""
     kind = message.get_type()
-    return kind in ("COMMAND_LONG", "COMMAND_INT", "COMMAND_ACK") and message.command == MAV_CMD_ADVANCE
+    return kind in ("COMMAND_LONG", "COMMAND_INT", "COMMAND_ACK") and message.command in _CLOCK_COMMANDS
+
+
+_CLOCK_COMMANDS = frozenset({MAV_CMD_ADVANCE, MAV_CMD_SYNC})
 
 
 @dataclass(frozen=True)
@@ -142,6 +145,9 @@ class FleetRunner:
         self.lag_s = 0.0
         self.cpu_s = 0.0
         self._last_load = (clock(), time.process_time())
+        #: lockstep with virtual timers: the fleet's and the links' timers read virtual time (``fleet.t``)
+        self._virtual = fleet.options.lockstep and fleet.options.virtual_timers
+        self._draining = False
         #: why run() returned early: "lifeline" when the station that started the fleet is gone, else None
         self.orphaned: str | None = None
         self._parent = os.getppid()
@@ -291,6 +297,9 @@ class FleetRunner:
     # ------------------------------------------------------------------------------------------------ input
 
     def _read(self, endpoint: Endpoint, now: float) -> None:
+        """Take in the datagrams waiting on ``endpoint``'s socket (at most 256). A clock-control request takes in
+        what every other socket has received first, then what every link holds: the barrier sees all that was
+        sent before it."""
         for _ in range(256):
             try:
                 data, peer = endpoint.sock.recvfrom(65535)
@@ -307,7 +316,17 @@ class FleetRunner:
                 endpoint.uplink.counters.blackout += 1
                 continue
             for message in self._parse(endpoint, data):
-                if is_clock_control(message):  # what every vehicle's link holds is taken in first
+                if self._virtual:
+                    now = self.fleet.t
+                if is_clock_control(message):  # what every vehicle's socket and link holds is taken in first
+                    if not self._draining:
+                        self._draining = True
+                        try:
+                            for other in self.endpoints:
+                                if other is not endpoint:
+                                    self._read(other, now)
+                        finally:
+                            self._draining = False
                     for other in self.endpoints:
                         if other is not endpoint:
                             for held in other.uplink.release_all():
@@ -354,12 +373,14 @@ class FleetRunner:
     def _dispatch(self, endpoint: Endpoint, message: Any, now: float) -> None:
         if message.get_type() not in PERIODIC_TYPES:
             endpoint.counters.messages_in += 1
+        if self._virtual:
+            now = self.fleet.t
         try:
             outs = self.fleet.receive(message, endpoint.sysid, now)
         except Exception:  # a handler that fails on odd input must not stop the fleet
             endpoint.counters.handler_errors += 1
             return
-        self.send(outs, now)
+        self.send(outs, self.fleet.t if self._virtual else now)
 
     # ------------------------------------------------------------------------------------------------ loop
 
@@ -381,9 +402,12 @@ class FleetRunner:
         self._wall0 = now = self.clock()
         next_status = now + config.status_s if config.status_s > 0 else math.inf
         next_keepalive = now + config.keepalive_s if fleet.options.lockstep and config.keepalive_s > 0 else math.inf
-        self.send(fleet.start(), now)
+        self.send(fleet.start(), fleet.t if self._virtual else now)
+        if self._virtual:  # t = 0 ends with a barrier: a delay held back, on virtual time, until an advance
+            self._send_packets([(endpoint, endpoint.downlink.release_all()) for endpoint in self.endpoints])
         while not self._stop.is_set():
             now = self.clock()
+            timed = fleet.t if self._virtual else now  # the time of the fleet's and the links' timers
             if not fleet.options.lockstep:
                 target = self._target_steps(now)
                 budget_end = now + STEP_BUDGET_S
@@ -396,14 +420,14 @@ class FleetRunner:
             if self._reached_duration():
                 break
             deadline = fleet.deadline()
-            if deadline is not None and now >= deadline:
-                self.send(fleet.poll(now), now, wall_paced=True)
+            if deadline is not None and timed >= deadline:
+                self.send(fleet.poll(timed), timed, wall_paced=True)
             for endpoint in self.endpoints:  # held (delayed, reordered) packets whose time has come
-                if (d := endpoint.downlink.deadline()) is not None and d <= now:
-                    self._send_packets([(endpoint, endpoint.downlink.due(now))])
-                if (d := endpoint.uplink.deadline()) is not None and d <= now:
-                    for message in endpoint.uplink.due(now):
-                        self._dispatch(endpoint, message, now)
+                if (d := endpoint.downlink.deadline()) is not None and d <= timed:
+                    self._send_packets([(endpoint, endpoint.downlink.due(timed))])
+                if (d := endpoint.uplink.deadline()) is not None and d <= timed:
+                    for message in endpoint.uplink.due(timed):
+                        self._dispatch(endpoint, message, timed)
             if now >= next_status:
                 self._status(now)
                 next_status = now + config.status_s
@@ -415,12 +439,13 @@ class FleetRunner:
                 wake.append(self._wall0 + (fleet.steps + 1) * fleet.dt / config.speedup)
             elif not fleet.options.lockstep:
                 wake.append(now)
-            if (deadline := fleet.deadline()) is not None:
-                wake.append(deadline)
-            for endpoint in self.endpoints:
-                for link in (endpoint.uplink, endpoint.downlink):
-                    if (d := link.deadline()) is not None:
-                        wake.append(d)
+            if not self._virtual:  # virtual timers fall due only as virtual time moves, when a request comes
+                if (deadline := fleet.deadline()) is not None:
+                    wake.append(deadline)
+                for endpoint in self.endpoints:
+                    for link in (endpoint.uplink, endpoint.downlink):
+                        if (d := link.deadline()) is not None:
+                            wake.append(d)
             timeout = max(0.0, min(wake) - self.clock())
             for key, _ in self.selector.select(timeout):
                 if key.data is None:
@@ -582,7 +607,8 @@ def start_in_process(scenario: Any, options: Any = None, config: RunConfig | Non
     """Bind a fleet's sockets and run it in a background thread; returns once the sockets are bound."""
     from sitl_mock.fleet import FleetOptions
 
-    fleet = Fleet(scenario, options or FleetOptions(), wall_start=clock())
+    options = options or FleetOptions()
+    fleet = Fleet(scenario, options, wall_start=0.0 if options.virtual_timers else clock())
     runner = FleetRunner(fleet, config or RunConfig(gcs=None, listen=("127.0.0.1", 0)), clock=clock)
     runner.open()
     return RunningFleet(runner)

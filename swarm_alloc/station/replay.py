@@ -5,15 +5,18 @@
 1. writes the fleet's scenario from the mission file (``scenario.toml``, :mod:`swarm_alloc.mission.scenario_export`);
 2. opens the station's link on a free loopback port (recording ``session.tlog``) and starts ``sitl_mock`` as a
    subprocess in ``--lockstep`` mode talking to it;
-3. runs :class:`~swarm_alloc.station.shell.Station` with a :class:`~swarm_alloc.station.shell.LockstepDriver` — the
+3. runs :class:`~swarm_alloc.station.shell.Station` with a :class:`~swarm_alloc.station.clock.LockstepDriver` — the
    station's clock is the fleet's virtual time, advanced step by step as fast as the machine allows — and the
-   mission's simulated operator, persisting into ``station.db``;
+   mission's simulated operator, persisting into ``station.db``. The link's timers run on that virtual time too
+   (its clock is the driver's ``FakeClock``, the fleet runs ``--virtual-timers``), and the station's link calls
+   let it pass while they wait (:class:`~swarm_alloc.station.clock.PacedLink`): a timeout costs no wall time;
 4. stops the fleet (which writes ``fleet-summary.json``: the truth over time, units done and by whom), and writes
    ``report.json`` + ``report.html`` (:mod:`swarm_alloc.station.report`) and each drone's last mission as QGC WPL 110
    (``missions/drone-<sysid>.waypoints``) and QGC ``.plan``.
 
-The same mission and seed give the same ``report.json`` apart from its ``timing`` section: virtual time only
-moves when the station says so, every random stream is seeded, and wall-clock figures live in ``timing``.
+The same mission and seed give the same ``report.json`` apart from its ``timing`` section (and each cycle's
+``replan_wall_s``): virtual time only moves when the station says so, no timer of the station, the link or the
+fleet reads the wall clock, every random stream is seeded, and wall-clock figures live in ``timing``.
 """
 
 from __future__ import annotations
@@ -123,6 +126,9 @@ class _Run:
     loop_wall_s: float
     #: a real-autopilot fleet's description (None: the lockstep sitl_mock fleet)
     fleet: dict[str, Any] | None = None
+    #: lockstep advances made while link calls waited, and barriers asked for (None: not a lockstep fleet)
+    wait_steps: int | None = None
+    barriers: int | None = None
 
 
 async def _replay(
@@ -138,7 +144,9 @@ async def _replay(
     kept: Any | None = None,
 ) -> _Run:
     from link import GroundLink
+    from link.clock import FakeClock
     from sitl_mock.process import start_fleet
+    from swarm_alloc.station.clock import PacedLink
     from swarm_alloc.station.scenario_export import write_scenario
     from swarm_alloc.station.shell import Station
 
@@ -149,17 +157,19 @@ async def _replay(
     total = mission.timing.duration_s if duration is None else float(duration)
     with Store.open(out_dir / "station.db") as store:
         session = open_session(store, mission, seed=seed, resume=False, config={"replay": True, "seed": seed})
-        async with GroundLink("udpin:127.0.0.1:0", tlog=out_dir / "session.tlog") as link:
+        clock = FakeClock()
+        async with GroundLink("udpin:127.0.0.1:0", tlog=out_dir / "session.tlog", clock=clock) as link:
             fleet_args = [
                 "--scenario", str(scenario_path), "--gcs", f"127.0.0.1:{link.local_port}", "--lockstep",
+                "--virtual-timers",
                 "--seed", str(seed), "--summary", str(summary_path), "--rate", str(REPLAY_POSITION_HZ),
                 "--status-s", "0",
             ]
             with start_fleet(fleet_args) as fleet:
-                driver = await _meet_fleet(link, mission)
+                driver = await _meet_fleet(link, mission, clock)
                 with _progress(progress, total) as advance:
                     station = Station(
-                        mission, link=link, driver=driver, operator=operator or SimOperator(model),
+                        mission, link=PacedLink(link, driver), driver=driver, operator=operator or SimOperator(model),
                         estimator=session.estimator, store=store, session_id=session.session_id, seed=seed,
                         truth=truth, duration_s=total, settings=settings or replay_settings(mission),
                         on_step=advance, log=log, kept_models=kept,
@@ -171,14 +181,13 @@ async def _replay(
                 mission_files = _export_missions(station, out_dir / "missions")
                 status = fleet.stop()
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
-    return _Run(station, records, summary, mission_files, status, driver.steps, driver.now(), loop_wall)
+    return _Run(station, records, summary, mission_files, status, driver.steps, driver.now(), loop_wall,
+                wait_steps=driver.wait_steps, barriers=driver.barriers)
 
 
 def replay_settings(mission: Any) -> Any:
-    """The station's settings for a replay: 1 s lockstep steps; 2 s when the link drops or delays packets,
-    since each lost advance request or acknowledgement costs the link's 1.5 s command timeout in wall time
-    (longer steps burst more telemetry than the station's socket buffers hold, and lose the acknowledgement
-    that way instead)."""
+    """The station's settings for a replay: 1 s lockstep steps; 2 s when the link drops or delays packets (fewer
+    looks; longer steps would burst more telemetry than the station's socket buffers hold)."""
     from swarm_alloc.station.shell import StationSettings
 
     faults = mission.faults
@@ -186,11 +195,14 @@ def replay_settings(mission: Any) -> Any:
     return StationSettings(step_s=2.0, min_cycle_s=10.0) if lossy else StationSettings()
 
 
-async def _meet_fleet(link: Any, mission: Any) -> Any:
-    """Wait for the fleet's first HEARTBEATs and return the lockstep driver.
+async def _meet_fleet(link: Any, mission: Any, clock: Any | None = None) -> Any:
+    """Wait for the fleet's first HEARTBEATs and return the lockstep driver (on ``clock``, the link's
+    ``FakeClock`` of a fleet with virtual timers; None: a link on the wall clock).
 
     In lockstep the fleet sends one HEARTBEAT per vehicle at t = 0 and then waits; on a lossy link some are
-    lost, so the vehicles not heard yet are waited for while advancing virtual time a second at a time (at most
+    lost. On the wall clock the vehicles are waited for 3 s each; with a clock, once one is heard (within
+    ``_FIRST_HEARTBEAT_WALL_S``: the fleet process is up) a barrier brings in the others that came through. The
+    vehicles not heard yet are then waited for while advancing virtual time a second at a time (at most
     ``_MEET_S``). Vehicles never heard count as lost from the start.
     """
     from link import LinkError
@@ -198,17 +210,34 @@ async def _meet_fleet(link: Any, mission: Any) -> Any:
     from swarm_alloc.station.clock import LockstepDriver
 
     sysids = [d.sysid for d in mission.drones]
-    found = await asyncio.gather(*(link.wait_vehicle(s, timeout=3.0) for s in sysids), return_exceptions=True)
-    heard = [s for s, r in zip(sysids, found, strict=True) if not isinstance(r, BaseException)]
-    if not heard:
+    if clock is None:
+        found = await asyncio.gather(*(link.wait_vehicle(s, timeout=3.0) for s in sysids), return_exceptions=True)
+        for result in found:
+            if isinstance(result, BaseException) and not isinstance(result, LinkError):
+                raise result
+    else:  # the link's clock stands still: these wait for the first HEARTBEAT in wall time
+        waits = [asyncio.ensure_future(link.wait_vehicle(s, timeout=_MEET_S)) for s in sysids]
+        try:
+            await asyncio.wait(waits, timeout=_FIRST_HEARTBEAT_WALL_S, return_when=asyncio.FIRST_COMPLETED)
+        finally:
+            for wait in waits:
+                wait.cancel()
+            await asyncio.gather(*waits, return_exceptions=True)
+    if not link.vehicles():
         raise StationError(f"no vehicle of the replay's fleet answered ({', '.join(map(str, sysids))})")
-    for result in found:
-        if isinstance(result, BaseException) and not isinstance(result, LinkError):
-            raise result
     doomed = {f.sysid for f in mission.faults.vehicle_lost}
     doomed |= {s for b in mission.faults.blackouts for s in (b.sysids or sysids)}
-    avoid = [s for s in sysids if s in doomed or s not in heard]
-    driver = LockstepDriver(link, heard + [s for s in sysids if s not in heard], avoid=avoid)
+
+    def driver_for(heard: list[int]) -> LockstepDriver:
+        avoid = [s for s in sysids if s in doomed or s not in heard]
+        order = heard + [s for s in sysids if s not in heard]
+        if clock is None:
+            return LockstepDriver(link, order, avoid=avoid)
+        return LockstepDriver(link, order, avoid=avoid, clock=clock, packets_out=lambda: link.stats().packets_out)
+
+    if clock is not None:
+        await driver_for([s for s in sysids if s in link.vehicles()]).sync()  # every HEARTBEAT of t = 0 is in
+    driver = driver_for([s for s in sysids if s in link.vehicles()])
     waited = 0.0
     while waited < _MEET_S and any(s not in link.vehicles() for s in sysids):
         await driver.advance(1.0)
@@ -220,6 +249,8 @@ async def _meet_fleet(link: Any, mission: Any) -> Any:
 REPLAY_POSITION_HZ = 1.0
 #: how long (virtual s) a replay waits for vehicles whose first HEARTBEAT was lost
 _MEET_S = 5.0
+#: how long (wall s) a replay waits for the first HEARTBEAT of its fleet (a process that is up already)
+_FIRST_HEARTBEAT_WALL_S = 10.0
 
 
 class _progress:
@@ -323,6 +354,8 @@ def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str,
         "station_loop_wall_s": run.loop_wall_s,
         "speed_x": run.sim_s / run.loop_wall_s if run.loop_wall_s > 0 else None,
         "lockstep_steps": run.lockstep_steps,
+        "lockstep_wait_steps": run.wait_steps,
+        "lockstep_barriers": run.barriers,
         "plan_and_upload_wall_s_p50": float(np.percentile(replans, 50)) if replans else None,
         "plan_and_upload_wall_s_p95": float(np.percentile(replans, 95)) if replans else None,
         "fleet_exit_status": run.fleet_status,
