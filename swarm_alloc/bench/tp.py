@@ -218,84 +218,105 @@ def ours(method: str, potentials: bool = False) -> Solver:
     return solve
 
 
-def pot_emd(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
+# Each peer is made by a factory that imports its library once, as a caller of it would at the top of a module:
+# an import statement in the timed call costs ≈ 1 µs (``from package import name`` runs importlib's Python
+# fromlist code), which was 10 % of scipy's 10×10 assignment.
+
+
+def pot_emd_solver() -> Solver:
     import ot
 
-    # costs shifted to be non-negative: with −value POT reports some small problems infeasible (and returns junk)
-    flows = ot.emd(supply, demand, value.max() - value, numItermax=10**9)
-    return flows, float((flows * value).sum())
+    def pot_emd(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
+        # costs shifted to be non-negative: with −value POT reports some small problems infeasible (and junk)
+        flows = ot.emd(supply, demand, value.max() - value, numItermax=10**9)
+        return flows, float((flows * value).sum())
+
+    return pot_emd
 
 
-def ortools_flow(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
+def ortools_solver() -> Solver:
     import numpy as np
     from ortools.graph.python import min_cost_flow
 
-    m, n = value.shape
-    smcf = min_cost_flow.SimpleMinCostFlow()
-    tails = np.repeat(np.arange(m, dtype=np.int32), n)
-    heads = np.tile(np.arange(m, m + n, dtype=np.int32), m)
-    costs = np.rint((value.max() - value) * ORTOOLS_SCALE).astype(np.int64).ravel()
-    capacity = np.full(m * n, int(max(supply.max(), demand.max())), dtype=np.int64)
-    arcs = smcf.add_arcs_with_capacity_and_unit_cost(tails, heads, capacity, costs)
-    smcf.set_nodes_supplies(np.arange(m + n, dtype=np.int32), np.concatenate([supply, -demand]).astype(np.int64))
-    status = smcf.solve()
-    if status != smcf.OPTIMAL:
-        raise RuntimeError(f"OR-Tools: status {status}")
-    flows = np.asarray(smcf.flows(arcs)).reshape(m, n)
-    return flows, float((flows * value).sum())
+    def ortools_flow(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
+        m, n = value.shape
+        smcf = min_cost_flow.SimpleMinCostFlow()
+        tails = np.repeat(np.arange(m, dtype=np.int32), n)
+        heads = np.tile(np.arange(m, m + n, dtype=np.int32), m)
+        costs = np.rint((value.max() - value) * ORTOOLS_SCALE).astype(np.int64).ravel()
+        capacity = np.full(m * n, int(max(supply.max(), demand.max())), dtype=np.int64)
+        arcs = smcf.add_arcs_with_capacity_and_unit_cost(tails, heads, capacity, costs)
+        smcf.set_nodes_supplies(np.arange(m + n, dtype=np.int32), np.concatenate([supply, -demand]).astype(np.int64))
+        status = smcf.solve()
+        if status != smcf.OPTIMAL:
+            raise RuntimeError(f"OR-Tools: status {status}")
+        flows = np.asarray(smcf.flows(arcs)).reshape(m, n)
+        return flows, float((flows * value).sum())
+
+    return ortools_flow
 
 
-def highs_lp(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
+def highs_solver() -> Solver:
     import numpy as np
 
     from swarm_alloc.tp.highs import solve_lp
 
-    flows, _, _, _ = solve_lp(np.ascontiguousarray(-value), supply, demand)
-    return flows, float((flows * value).sum())
+    def highs_lp(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
+        flows, _, _, _ = solve_lp(np.ascontiguousarray(-value), supply, demand)
+        return flows, float((flows * value).sum())
+
+    return highs_lp
 
 
-def scipy_linprog(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
+def linprog_solver() -> Solver:
     import numpy as np
     from scipy.optimize import linprog
     from scipy.sparse import coo_array
 
-    m, n = value.shape
-    cells = np.arange(m * n)
-    rows = np.concatenate([cells // n, m + cells % n])
-    a_eq = coo_array((np.ones(2 * m * n), (rows, np.concatenate([cells, cells]))), shape=(m + n, m * n)).tocsr()
-    result = linprog(-value.ravel(), A_eq=a_eq, b_eq=np.concatenate([supply, demand]), bounds=(0, None))
-    if result.status != 0:
-        raise RuntimeError(f"linprog: {result.message}")
-    flows = np.asarray(result.x).reshape(m, n)
-    return flows, float((flows * value).sum())
+    def scipy_linprog(value: Any, supply: Any, demand: Any) -> tuple[Any, float]:
+        m, n = value.shape
+        cells = np.arange(m * n)
+        rows = np.concatenate([cells // n, m + cells % n])
+        a_eq = coo_array((np.ones(2 * m * n), (rows, np.concatenate([cells, cells]))), shape=(m + n, m * n)).tocsr()
+        result = linprog(-value.ravel(), A_eq=a_eq, b_eq=np.concatenate([supply, demand]), bounds=(0, None))
+        if result.status != 0:
+            raise RuntimeError(f"linprog: {result.message}")
+        flows = np.asarray(result.x).reshape(m, n)
+        return flows, float((flows * value).sum())
+
+    return scipy_linprog
 
 
-def scipy_assignment(value: Any, supply: Any, demand: Any, maximize: bool = True) -> tuple[Any, float]:
+def scipy_assignment_solver() -> Callable[..., tuple[Any, float]]:
+    """scipy's ``linear_sum_assignment``, its flows (float (m, n)) and objective: ``solve(value, a, b, maximize)``."""
     import numpy as np
     from scipy.optimize import linear_sum_assignment
 
-    r, c = linear_sum_assignment(value, maximize=maximize)
-    flows = np.zeros(value.shape)
-    flows[r, c] = 1.0
-    return flows, float(value[r, c].sum())
+    def scipy_assignment(value: Any, supply: Any, demand: Any, maximize: bool = True) -> tuple[Any, float]:
+        r, c = linear_sum_assignment(value, maximize=maximize)
+        flows = np.zeros(value.shape)
+        flows[r, c] = 1.0
+        return flows, float(value[r, c].sum())
+
+    return scipy_assignment
 
 
 COLD_SOLVERS: list[tuple[str, bool, Callable[[], Solver]]] = [
     ("ours: auto", True, lambda: ours("auto")),
     ("ours: network-simplex", True, lambda: ours("network-simplex")),
     ("ours: highs", True, lambda: ours("highs")),
-    ("POT ot.emd", False, lambda: pot_emd),
-    ("OR-Tools min-cost flow", False, lambda: ortools_flow),
-    ("HiGHS (presolve off)", False, lambda: highs_lp),
-    ("scipy linprog", False, lambda: scipy_linprog),
+    ("POT ot.emd", False, pot_emd_solver),
+    ("OR-Tools min-cost flow", False, ortools_solver),
+    ("HiGHS (presolve off)", False, highs_solver),
+    ("scipy linprog", False, linprog_solver),
 ]
 ASSIGNMENT_SOLVERS: list[tuple[str, bool, Callable[[], Solver]]] = [
     ("ours: auto", True, lambda: ours("auto")),
     ("ours: auto + potentials", True, lambda: ours("auto", potentials=True)),
     ("ours: network-simplex", True, lambda: ours("network-simplex")),
-    ("scipy linear_sum_assignment", False, lambda: scipy_assignment),
-    ("POT ot.emd", False, lambda: pot_emd),
-    ("OR-Tools min-cost flow", False, lambda: ortools_flow),
+    ("scipy linear_sum_assignment", False, scipy_assignment_solver),
+    ("POT ot.emd", False, pot_emd_solver),
+    ("OR-Tools min-cost flow", False, ortools_solver),
 ]
 
 
@@ -475,7 +496,7 @@ def resolve_steppers(value: Any, first: tuple[Any, Any]) -> dict[str, tuple[bool
         state["u"], state["v"] = log["u"], log["v"]
         return flows
 
-    cold_ours = ours("auto")
+    cold_ours, pot_emd, ortools_flow = ours("auto"), pot_emd_solver(), ortools_solver()
     steppers = {
         "ours: TransportSolver (warm)": (True, Stepper(solver.solve)),
         "ours: solve_transport (cold)": (True, Stepper(lambda a, b: cold_ours(value, a, b))),
@@ -550,6 +571,7 @@ def bench_assignment_goal(sizes: list[int], *, seed: int, budget_s: float = 0.6)
         plan = solve_transport(value, supply, demand, maximize=maximize)
         return plan.flows, plan.objective
 
+    scipy_assignment = scipy_assignment_solver()
     results: list[Result] = []
     for n in sizes:
         rng = np.random.default_rng([seed, n, 1414])
@@ -582,11 +604,23 @@ def bench_assignment_goal(sizes: list[int], *, seed: int, budget_s: float = 0.6)
             cpu_ratio = statistics.median(cpu["ours"]) / max(statistics.median(cpu["scipy"]), 1e-12)
             verdict = "meets" if ratio <= ASSIGNMENT_GOAL else "misses"
             size = f"{n}×{n} {sense}"
-            results.append(Result(GOAL_WORKLOAD, size, "ours: solve_transport (auto)", True, ours_s, batches * batch,
-                                  ratio, correct, f"goal ≤ {ASSIGNMENT_GOAL:g}: {verdict}",
-                                  {"cpu_time_ratio": cpu_ratio}))
-            results.append(Result(GOAL_WORKLOAD, size, "scipy linear_sum_assignment", False, peer_s, batches * batch,
-                                  1.0, True))
+            results.append(
+                Result(
+                    GOAL_WORKLOAD,
+                    size,
+                    "ours: solve_transport (auto)",
+                    True,
+                    ours_s,
+                    batches * batch,
+                    ratio,
+                    correct,
+                    f"goal ≤ {ASSIGNMENT_GOAL:g}: {verdict}",
+                    {"cpu_time_ratio": cpu_ratio},
+                )
+            )
+            results.append(
+                Result(GOAL_WORKLOAD, size, "scipy linear_sum_assignment", False, peer_s, batches * batch, 1.0, True)
+            )
     return results
 
 

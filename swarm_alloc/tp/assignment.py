@@ -33,13 +33,14 @@ VDOT_CELLS = 4096
 
 
 _NDARRAY = np.ndarray
+_vdot = np.vdot
 _zeros = np.zeros
 _NEW = object.__new__
 _SET = object.__setattr__
 _INT64 = np.int64
 #: the bytes of one float64 1.0 in this machine's order: an all-ones float64 vector's bytes are this, repeated
 _ONE = np.ones(1).tobytes()
-#: up to this size the flows of an assignment are rows of a kept identity matrix (one ``take``)
+#: up to this many columns (and VDOT_CELLS cells) the flows of an assignment are rows of a kept identity matrix
 EYE_SIZE = 256
 
 
@@ -62,20 +63,22 @@ def _plain_number(dummy: object) -> bool:
     return (type(dummy) is float or type(dummy) is int) and -MAX_VALUE <= dummy <= MAX_VALUE
 
 
-#: (m, n) → (row starts [0, n, …, (m − 1)·n], the n×n identity), read-only, for the last few small shapes
+#: (m, n) → (the n×n int64 identity, m zeros; both read-only), for the last few small shapes (m ≤ n ≤ EYE_SIZE)
 _LAYOUTS: dict[tuple[int, int], tuple[Ints, Ints]] = {}
 
 
 def _layout(m: int, n: int) -> tuple[Ints, Ints]:
-    """The row starts of an m×n matrix and the n×n int64 identity (m ≤ n ≤ ``EYE_SIZE``), made once per shape."""
+    """The n×n int64 identity and an int64 vector of m zeros (m ≤ n ≤ ``EYE_SIZE``), made once per shape and
+    read-only: every plan of the shape takes its flows' rows from the one and has the other as its (all-zero)
+    unserved supply and unmet demand of a square problem."""
     layout = _LAYOUTS.get((m, n))
     if layout is None:
         if len(_LAYOUTS) >= 32:
             _LAYOUTS.clear()
-        starts, eye = np.arange(0, m * n, n, dtype=np.intp), np.eye(n, dtype=np.int64)
-        starts.setflags(write=False)
+        eye, zeros = np.eye(n, dtype=np.int64), np.zeros(m, dtype=np.int64)
         eye.setflags(write=False)
-        layout = _LAYOUTS[m, n] = (starts, eye)
+        zeros.setflags(write=False)
+        layout = _LAYOUTS[m, n] = (eye, zeros)
     return layout
 
 
@@ -114,8 +117,9 @@ def solve_ones(
     plain = type(demand) is _NDARRAY and demand.dtype is _FLOAT64 and demand.ndim == 1 and demand.tobytes() == ones
     if not plain and not _all_ones(demand, n):
         return None
+    flat = value.ravel()  # a view (a copy if the caller's matrix is not C-contiguous)
     if m * n <= VDOT_CELLS:
-        if not np.vdot(value, value) <= SQUARES_BOUND:
+        if not _vdot(flat, flat) <= SQUARES_BOUND:
             return None
     elif not -MAX_VALUE <= np.minimum.reduce(value, axis=None) <= np.maximum.reduce(value, axis=None) <= MAX_VALUE:
         return None
@@ -127,21 +131,21 @@ def solve_ones(
     else:
         copy = np.negative(value) if maximize else value.copy()
         rows, cols = linear_sum_assignment(copy)
-    # the matched cells' flat indices i·n + j, one index for the flows and the objective (rows = 0…m−1 unless m > n)
-    if m <= n <= EYE_SIZE:
-        starts, eye = _layout(m, n)
-        cells = cols + starts
-        flows: NDArray[np.int64] = eye.take(cols, axis=0)  # row i: the unit vector of column cols[i]
+    if m <= n <= EYE_SIZE and m * n <= VDOT_CELLS:
+        eye, zeros = _LAYOUTS.get((m, n)) or _layout(m, n)
+        flows: NDArray[np.int64] = eye.take(cols, 0)  # row i: the unit vector of column cols[i]
+        objective = float(_vdot(flows, flat))  # Σ value·flows: the m matched values, summed by BLAS
     else:
+        # the matched cells' flat indices i·n + j (rows = 0…m−1 unless m > n)
         cells = cols + np.arange(0, m * n, n) if m <= n else rows * n + cols
         flows = _zeros((m, n), _INT64)
         flows.put(cells, 1)
-    objective = math.fsum(value.reshape(-1)[cells].tolist())
-    unserved = _zeros(m, _INT64)
+        objective = math.fsum(flat[cells].tolist())
+        zeros = _zeros(m, _INT64)
     if m == n:
-        unmet = unserved  # both all zeros: one (read-only by the plan's contract) array serves both
+        unserved = unmet = zeros  # all zeros: one read-only array (shared between plans up to EYE_SIZE)
     else:
-        unmet = _zeros(n, _INT64)
+        unserved, unmet = _zeros(m, _INT64), _zeros(n, _INT64)
         if m > n:
             unserved += 1
             unserved[rows] = 0
@@ -154,7 +158,7 @@ def solve_ones(
     _SET(plan, "__dict__", {
         "flows": flows, "objective": objective + 0.0, "method": "assignment", "unserved_supply": unserved,
         "unmet_demand": unmet, "maximize": maximize, "duality_gap": 0.0, "iterations": 0, "_potentials": None,
-        "_source": (_ones_potentials, (copy, flows, unserved, unmet, maximize, unserved_value, unmet_value)),
+        "_source": (_ones_potentials, copy, flows, unserved, unmet, maximize, unserved_value, unmet_value),
     })  # fmt: skip
     return plan
 

@@ -14,7 +14,8 @@ class TransportPlan:
     """An optimal (or, for ``"fictitious-play"``, approximate) integral plan of a transportation problem.
 
     Rows are task classes (supply ``a``, shape (m,)), columns are drones (demand ``b``, shape (n,)).
-    Read-only; the arrays are the plan's own (do not modify them).
+    Read-only: do not modify its arrays (an assignment's all-zero ``unserved_supply`` and ``unmet_demand`` of a
+    square problem are one read-only array, shared by the plans of its size up to 64×64).
 
     Attributes:
         flows: int64 (m, n), a vertex (basic) solution; never contains the dummy row/column that closes an
@@ -63,7 +64,7 @@ class TransportPlan:
         if row_potentials is not None and col_potentials is not None:
             pair, source = (row_potentials, col_potentials), None
         elif potentials is not None:
-            pair, source = None, (potentials, ())
+            pair, source = None, (potentials,)
         else:
             raise TypeError("TransportPlan needs row_potentials and col_potentials, or potentials=")
         _SET(self, "__dict__", {
@@ -95,15 +96,15 @@ class TransportPlan:
         raise AttributeError(f"TransportPlan is read-only (tried to set {name})")
 
     _potentials: Potentials | None
-    #: (function, its arguments) that computes the potentials on first access; None once they are known
-    _source: tuple[Callable[..., Potentials], tuple[object, ...]] | None
+    #: (function, *its arguments) that computes the potentials on first access; None once they are known
+    _source: tuple[object, ...] | None
 
     def _get_potentials(self) -> Potentials:
         potentials = self._potentials
         if potentials is None:
             assert self._source is not None  # __init__ sets one of the two
-            function, arguments = self._source
-            potentials = function(*arguments)
+            function: Callable[..., Potentials] = self._source[0]  # type: ignore[assignment]
+            potentials = function(*self._source[1:])
             self.__dict__["_potentials"] = potentials
             self.__dict__["_source"] = None
         return potentials

@@ -39,8 +39,15 @@ def test_the_hot_path_finds_the_optimum_with_its_certificate(shape: tuple[int, i
         ones_m, ones_n = np.ones(shape[0]), np.ones(shape[1])
         plan = solve_ones(value, ones_m, ones_n, maximize, unserved, unmet)
         assert plan is not None and plan.method == "assignment"
-        reference = solve_transport(value, ones_m.tolist(), ones_n.tolist(), maximize=maximize, method="highs",
-                                    unserved_value=unserved, unmet_value=unmet)
+        reference = solve_transport(
+            value,
+            ones_m.tolist(),
+            ones_n.tolist(),
+            maximize=maximize,
+            method="highs",
+            unserved_value=unserved,
+            unmet_value=unmet,
+        )
         assert plan.objective == pytest.approx(reference.objective, rel=1e-12, abs=1e-9)
         certify(plan, value, maximize, unserved, unmet)
         public = solve_transport(value, ones_m, ones_n, maximize=maximize, unserved_value=unserved, unmet_value=unmet)
@@ -154,3 +161,18 @@ def test_the_warm_solver_refuses_integers_beyond_float64_by_name_and_index() -> 
         TransportSolver([[1.0], [10**400]])
     with pytest.raises(InvalidProblemError, match=r"demand\[0\]: .* got an integer of about 10\*\*309"):
         TransportSolver([[1.0]]).solve([1], [10**309])
+
+
+def test_plans_of_the_hot_path_own_their_flows_and_share_only_read_only_zeros() -> None:
+    rng = np.random.default_rng(11)
+    first = solve_transport(rng.uniform(0, 10, (5, 5)), np.ones(5), np.ones(5))
+    second = solve_transport(rng.uniform(0, 10, (5, 5)), np.ones(5), np.ones(5))
+    assert first.flows is not second.flows and first.flows.flags.writeable
+    first.flows[:] = 0  # a caller's scribbling on its own plan's flows reaches no other plan
+    assert second.flows.sum() == 5
+    for zeros in (first.unserved_supply, first.unmet_demand, second.unmet_demand):
+        assert zeros.tolist() == [0] * 5 and not zeros.flags.writeable
+        with pytest.raises(ValueError, match="read-only"):
+            zeros[0] = 1
+    wide = solve_transport(rng.uniform(0, 10, (3, 5)), np.ones(3), np.ones(5))
+    assert wide.unmet_demand.sum() == 2 and wide.unserved_supply.tolist() == [0, 0, 0]
