@@ -55,8 +55,15 @@ from swarm_alloc.mission.model import (
 )
 
 #: the frames and commands this module writes (and :func:`validate_items` accepts)
-FRAMES = frozenset({MAV_FRAME_GLOBAL, MAV_FRAME_MISSION, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_INT,
-                    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT})
+FRAMES = frozenset(
+    {
+        MAV_FRAME_GLOBAL,
+        MAV_FRAME_MISSION,
+        MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        MAV_FRAME_GLOBAL_INT,
+        MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    }
+)
 COMMANDS = frozenset({MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_RETURN_TO_LAUNCH, MAV_CMD_NAV_TAKEOFF})
 #: a drone this high above home (m) is airborne: its mission gets no takeoff
 AIRBORNE_ALT_M = 1.0
@@ -261,15 +268,29 @@ def mission_items(
         items.append(_item(0, MAV_FRAME_GLOBAL, MAV_CMD_NAV_WAYPOINT, drone.home, drone.home.alt))
     if not airborne and units:
         items.append(
-            _item(len(items), MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV_CMD_NAV_TAKEOFF, start, units[0].altitude_m,
-                  param4=math.nan)
+            _item(
+                len(items),
+                MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                MAV_CMD_NAV_TAKEOFF,
+                start,
+                units[0].altitude_m,
+                param4=math.nan,
+            )
         )
     seq_units: dict[int, int] = {}
     for unit in units:
         seq = len(items)
         items.append(
-            _item(seq, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, MAV_CMD_NAV_WAYPOINT, unit.position, unit.altitude_m,
-                  param1=unit.hold_s, param2=unit.acceptance_m, param4=math.nan)
+            _item(
+                seq,
+                MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                MAV_CMD_NAV_WAYPOINT,
+                unit.position,
+                unit.altitude_m,
+                param1=unit.hold_s,
+                param2=unit.acceptance_m,
+                param4=math.nan,
+            )
         )
         seq_units[seq] = unit.uid
     items.append(_item(len(items), MAV_FRAME_MISSION, MAV_CMD_NAV_RETURN_TO_LAUNCH, None, 0.0))
