@@ -91,7 +91,10 @@ def test_px4_and_ardupilot_items_have_the_documented_shape(mission) -> None:  # 
     plan = plan_missions(mission, np.array([[2, 2]]), units)
     px4, ardupilot = plan.by_sysid()[1], plan.by_sysid()[2]
     assert [i.command for i in px4.items] == [
-        MAV_CMD_NAV_TAKEOFF, MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_WAYPOINT, MAV_CMD_NAV_RETURN_TO_LAUNCH,
+        MAV_CMD_NAV_TAKEOFF,
+        MAV_CMD_NAV_WAYPOINT,
+        MAV_CMD_NAV_WAYPOINT,
+        MAV_CMD_NAV_RETURN_TO_LAUNCH,
     ]
     home = ardupilot.items[0]
     assert home.command == MAV_CMD_NAV_WAYPOINT and home.frame == 0 and home.z == pytest.approx(400.0)
@@ -113,8 +116,9 @@ def test_an_airborne_drone_gets_no_takeoff_and_starts_where_it_is(mission) -> No
     o = mission.origin
     units = [unit(0, o, 100, 0), unit(1, o, 900, 0)]
     here = o.offset(300, 300)
-    plan = plan_missions(mission, np.array([[1, 1]]), units, positions=[here, mission.drones[1].home],
-                         airborne=[True, False])
+    plan = plan_missions(
+        mission, np.array([[1, 1]]), units, positions=[here, mission.drones[1].home], airborne=[True, False]
+    )
     first = plan.by_sysid()[1]
     assert first.items[0].command == MAV_CMD_NAV_WAYPOINT and first.start == here
     assert MAV_CMD_NAV_TAKEOFF not in [i.command for i in first.items]
@@ -129,8 +133,9 @@ def test_units_are_dropped_until_the_route_fits_the_energy(mission) -> None:  # 
     kept = fitted.missions[0]
     assert [u.uid for u in fitted.dropped] == [2]  # the far unit saves the most
     assert kept.energy_wh <= budget and sorted(u.uid for u in kept.units) == [0, 1]
-    assert kept.energy_wh == pytest.approx(route_cost(mission.drones[0], o.offset(0, 0), kept.units, airborne=False)[1],
-                                           rel=1e-3)
+    assert kept.energy_wh == pytest.approx(
+        route_cost(mission.drones[0], o.offset(0, 0), kept.units, airborne=False)[1], rel=1e-3
+    )
 
 
 def test_items_build_link_mission_items_that_link_accepts() -> None:
@@ -199,7 +204,10 @@ def test_plan_export_is_strict_json_with_home_outside_the_items(mission, tmp_pat
     assert items[1]["params"][3] is None and items[1]["params"][0] == 10.0
     written = write_mission_files(mission, plan, tmp_path / "out", prefix="cycle-1-")
     assert sorted(p.name for p in written) == [
-        "cycle-1-drone-1.plan", "cycle-1-drone-1.waypoints", "cycle-1-drone-2.plan", "cycle-1-drone-2.waypoints",
+        "cycle-1-drone-1.plan",
+        "cycle-1-drone-1.waypoints",
+        "cycle-1-drone-2.plan",
+        "cycle-1-drone-2.waypoints",
     ]
     assert all(p.read_text().strip() for p in written)
 
@@ -212,8 +220,10 @@ def test_any_plan_gives_valid_missions_using_each_unit_once() -> None:
     units = work_units(mission)
 
     @settings(max_examples=40, deadline=None)
-    @given(st.lists(st.integers(0, 4), min_size=mission.m * mission.n, max_size=mission.m * mission.n),
-           st.integers(0, len(units) - 1))
+    @given(
+        st.lists(st.integers(0, 4), min_size=mission.m * mission.n, max_size=mission.m * mission.n),
+        st.integers(0, len(units) - 1),
+    )
     def check(cells: list[int], cut: int) -> None:
         flows = np.array(cells, dtype=np.int64).reshape(mission.m, mission.n)
         open_units = units[cut : cut + 40]
