@@ -142,32 +142,38 @@ def assign_units(
     shortfall = [0] * m
     excluded = set(taken)
     drone_lat, drone_lon = _coordinates(positions)
+    by_class: list[list[WorkUnit]] = [[] for _ in range(m)]
+    for u in open_units:
+        if 0 <= u.class_index < m and u.uid not in excluded:
+            by_class[u.class_index].append(u)
     for i in range(m):
-        quota = {j: int(flows[i, j]) for j in range(n) if flows[i, j] > 0}
-        if not quota:
+        drones = np.flatnonzero(flows[i] > 0)
+        if not drones.size:
             continue
-        free = [u for u in open_units if u.class_index == i and u.uid not in excluded]
-        wanted = sum(quota.values())
+        quota = [int(flows[i, j]) for j in drones.tolist()]  # per drone of ``drones``
+        free = by_class[i]
+        wanted = sum(quota)
         if free:
-            drones = np.array(list(quota), dtype=np.int64)
             unit_lat, unit_lon = _coordinates([u.position for u in free])
             # (drone, unit) distances, then the pairs in the order of (distance, drone, uid, unit index)
             dist = distances_m(drone_lat[drones, None], drone_lon[drones, None], unit_lat[None, :], unit_lon[None, :])
             uids = np.array([u.uid for u in free], dtype=np.int64)
             rows, cols = np.indices(dist.shape)
-            order = np.lexsort((cols.ravel(), uids[cols.ravel()], drones[rows.ravel()], dist.ravel()))
-            used: set[int] = set()
-            for pair in order.tolist():
-                j, k = int(drones[pair // len(free)]), pair % len(free)
-                uid = free[k].uid
-                if quota[j] > 0 and uid not in used:
-                    chosen[j].append(free[k])
-                    used.add(uid)
-                    quota[j] -= 1
+            order = np.lexsort((cols.ravel(), uids[cols.ravel()], rows.ravel(), dist.ravel()))
+            # one flag per uid (a uid listed twice is one unit), the pairs as plain ints: the greedy loop is lean
+            first: dict[int, int] = {}
+            same = [first.setdefault(u.uid, k) for k, u in enumerate(free)]
+            used = [False] * len(free)
+            owners = drones.tolist()
+            for row, k in zip((order // len(free)).tolist(), (order % len(free)).tolist(), strict=True):
+                if quota[row] and not used[same[k]]:
+                    used[same[k]] = True
+                    chosen[owners[row]].append(free[k])
+                    quota[row] -= 1
                     wanted -= 1
                     if wanted == 0:
                         break
-        shortfall[i] = sum(quota.values())
+        shortfall[i] = sum(quota)
     return chosen, shortfall
 
 
@@ -176,9 +182,15 @@ def order_route(start: GeoPoint, units: Sequence[WorkUnit], end: GeoPoint) -> li
     if len(units) <= 1:
         return list(units)
     points = [start, *(u.position for u in units), end]
-    count = len(points)
     lat, lon = _coordinates(points)
     dist = distances_m(lat[:, None], lon[:, None], lat[None, :], lon[None, :]).tolist()
+    return [units[k - 1] for k in _tour(dist)[1:-1]]
+
+
+def _tour(dist: list[list[float]]) -> list[int]:
+    """:func:`order_route`'s path over the distances (m) ``dist[p][q]`` between its points — the start (0), the
+    units (1 … count − 2) and the end (count − 1): the points in visiting order, start and end included."""
+    count = len(dist)
     # nearest neighbour from the start (node 0); the end is node count − 1
     order = [0]
     left = set(range(1, count - 1))
@@ -199,7 +211,31 @@ def order_route(start: GeoPoint, units: Sequence[WorkUnit], end: GeoPoint) -> li
                 if after < before - 1e-9:
                     order[a : b + 1] = reversed(order[a : b + 1])
                     improved = True
-    return [units[k - 1] for k in order[1:-1]]
+    return order
+
+
+def _route_distances(
+    starts: Sequence[GeoPoint], chosen: Sequence[Sequence[WorkUnit]], ends: Sequence[GeoPoint]
+) -> dict[int, list[list[float]]]:
+    """Per drone j with units: the distances (m) between its route's points — ``starts[j]``, its ``chosen[j]``
+    units, ``ends[j]`` — as :func:`order_route` takes them, every drone's in one :func:`distances_m` call."""
+    drones = [j for j, units in enumerate(chosen) if units]
+    points = [p for j in drones for p in (starts[j], *(u.position for u in chosen[j]), ends[j])]
+    if not points:
+        return {}
+    lat, lon = _coordinates(points)
+    sizes = [len(chosen[j]) + 2 for j in drones]
+    offsets = np.cumsum([0, *sizes[:-1]])
+    # every (p, q) pair of one route's points, route after route, row after row
+    first = np.concatenate([o + np.repeat(np.arange(c), c) for o, c in zip(offsets, sizes, strict=True)])
+    second = np.concatenate([o + np.tile(np.arange(c), c) for o, c in zip(offsets, sizes, strict=True)])
+    flat = distances_m(lat[first], lon[first], lat[second], lon[second]).tolist()
+    out: dict[int, list[list[float]]] = {}
+    at = 0
+    for j, c in zip(drones, sizes, strict=True):
+        out[j] = [flat[at + r * c : at + (r + 1) * c] for r in range(c)]
+        at += c * c
+    return out
 
 
 def route_cost(
@@ -210,6 +246,13 @@ def route_cost(
     unit's altitude) instead of climbing from the ground."""
     points = [start, *(u.position for u in units), drone.home]
     length = sum(points[k].distance_to(points[k + 1]) for k in range(len(points) - 1))
+    return _cost(drone, units, length, airborne=airborne, start_alt_m=start_alt_m)
+
+
+def _cost(
+    drone: Drone, units: Sequence[WorkUnit], length: float, *, airborne: bool, start_alt_m: float | None = None
+) -> tuple[float, float, float]:
+    """:func:`route_cost` of a route whose horizontal ``length`` (m) is known."""
     if not units:
         return length, 0.0, 0.0
     climb = 0.0 if airborne else units[0].altitude_m
@@ -227,16 +270,32 @@ def fit_energy(
 ) -> tuple[list[WorkUnit], list[WorkUnit]]:
     """Drop units — each time the one whose removal saves the most energy — until the route fits in
     ``available_wh``. Returns (kept in order, dropped)."""
+    cost = route_cost(drone, start, units, airborne=airborne)
+    kept, dropped, _ = _fitted(drone, start, units, available_wh, cost, airborne=airborne)
+    return kept, dropped
+
+
+def _fitted(
+    drone: Drone,
+    start: GeoPoint,
+    units: list[WorkUnit],
+    available_wh: float,
+    cost: tuple[float, float, float],
+    *,
+    airborne: bool,
+) -> tuple[list[WorkUnit], list[WorkUnit], tuple[float, float, float]]:
+    """:func:`fit_energy` of a route of known :func:`route_cost` ``cost``, and the kept route's cost."""
     kept = list(units)
     dropped: list[WorkUnit] = []
-    while kept and route_cost(drone, start, kept, airborne=airborne)[1] > available_wh:
+    while kept and cost[1] > available_wh:
         best = min(
             range(len(kept)),
             key=lambda k: (route_cost(drone, start, kept[:k] + kept[k + 1 :], airborne=airborne)[1], k),
         )
         dropped.append(kept.pop(best))
         kept = order_route(start, kept, drone.home)
-    return kept, dropped
+        cost = route_cost(drone, start, kept, airborne=airborne)
+    return kept, dropped, cost
 
 
 # --------------------------------------------------------------------------------------------- items
@@ -367,20 +426,26 @@ def plan_missions(
     chosen, shortfall = assign_units(flyable, open_units, where, taken=taken)
     missions: list[DroneMission] = []
     all_dropped: list[WorkUnit] = []
+    distances = _route_distances(where, chosen, [d.home for d in mission.drones])
     for j, drone in enumerate(mission.drones):
         if not chosen[j]:
             continue
         start = where[j]
-        route = order_route(start, chosen[j], drone.home)
+        # order_route and route_cost on the distances of every route at once (the same numbers bit for bit)
+        dist = distances[j]
+        order = _tour(dist) if len(chosen[j]) > 1 else list(range(len(dist)))
+        route = [chosen[j][k - 1] for k in order[1:-1]]
+        length = sum(dist[order[k]][order[k + 1]] for k in range(len(order) - 1))
+        cost = _cost(drone, route, length, airborne=flying[j])
         dropped: list[WorkUnit] = []
         if available_wh is not None:
-            route, dropped = fit_energy(drone, start, route, float(available_wh[j]), airborne=flying[j])
+            route, dropped, cost = _fitted(drone, start, route, float(available_wh[j]), cost, airborne=flying[j])
         all_dropped += dropped
         if not route:
             continue
         items, seq_units = mission_items(drone, start, route, airborne=flying[j])
         validate_items(items)
-        length, energy, duration = route_cost(drone, start, route, airborne=flying[j])
+        length, energy, duration = cost
         missions.append(
             DroneMission(
                 sysid=drone.sysid,

@@ -257,3 +257,66 @@ def test_distances_are_the_geodesys_bit_for_bit() -> None:
     expected = [haversine_m(*p) for p in zip(lat1.tolist(), lon1.tolist(), lat2.tolist(), lon2.tolist(), strict=True)]
     assert distances_m(lat1, lon1, lat2, lon2).tolist() == expected
     assert distances_m(lat1[:3, None], lon1[:3, None], lat2[None, :4], lon2[None, :4]).shape == (3, 4)
+
+
+def _greedy_reference(
+    flows: np.ndarray, open_units: list[WorkUnit], positions: list[GeoPoint], taken: set[int]
+) -> tuple[list[list[WorkUnit]], list[int]]:
+    """assign_units as its docstring says it, the slow way: per class every (distance, drone, uid, unit order)
+    pair from geodesy's distance, sorted, taken while the drone wants units and the uid is free."""
+    m, n = flows.shape
+    chosen: list[list[WorkUnit]] = [[] for _ in range(n)]
+    shortfall = []
+    for i in range(m):
+        free = [u for u in open_units if u.class_index == i and u.uid not in taken]
+        quota = {j: int(flows[i, j]) for j in range(n) if flows[i, j] > 0}
+        pairs = sorted((positions[j].distance_to(u.position), j, u.uid, k) for j in quota for k, u in enumerate(free))
+        used: set[int] = set()
+        for _d, j, uid, k in pairs:
+            if quota[j] > 0 and uid not in used:
+                chosen[j].append(free[k])
+                used.add(uid)
+                quota[j] -= 1
+        shortfall.append(sum(quota.values()))
+    return chosen, shortfall
+
+
+def test_units_are_assigned_as_the_plain_greedy_assigns_them() -> None:
+    origin = GeoPoint(47.0, 8.0, 0.0)
+    rng = np.random.default_rng(14)
+    for _trial in range(200):
+        m, n = int(rng.integers(1, 4)), int(rng.integers(1, 8))
+        grid = lambda: (float(rng.integers(-4, 5)) * 100, float(rng.integers(-4, 5)) * 100)  # noqa: E731  ties
+        units = [
+            unit(int(rng.integers(0, 25)), origin, *grid(), int(rng.integers(0, m + 1)))  # some uids twice
+            for _ in range(int(rng.integers(0, 30)))
+        ]
+        positions = [origin.offset(*grid()) for _ in range(n)]
+        flows = rng.integers(0, 4, size=(m, n))
+        taken = set(rng.integers(0, 25, size=3).tolist())
+        got = assign_units(flows, units, positions, taken=taken)
+        assert got == _greedy_reference(flows, units, positions, taken)
+
+
+def test_the_plan_flies_the_routes_order_route_fit_energy_and_route_cost_give_drone_by_drone() -> None:
+    from swarm_alloc.planning.routes import fit_energy
+
+    mission = load_mission(find_mission("demo"))
+    units = work_units(mission)
+    rng = np.random.default_rng(3)
+    for _trial in range(30):
+        flows = rng.integers(0, 4, size=(mission.m, mission.n))
+        wh = rng.uniform(20.0, 400.0, size=mission.n).tolist()
+        airborne = (rng.uniform(size=mission.n) < 0.3).tolist()
+        where = [d.home.offset(float(rng.uniform(-300, 300)), float(rng.uniform(-300, 300))) for d in mission.drones]
+        plan = plan_missions(mission, flows, units, positions=where, airborne=airborne, available_wh=wh)
+        capable = np.array([[i in d.capabilities for d in mission.drones] for i in range(mission.m)])
+        chosen, _ = assign_units(np.where(capable, flows, 0), units, where)
+        expected = {}
+        for j, drone in enumerate(mission.drones):
+            route = order_route(where[j], chosen[j], drone.home)
+            route, _dropped = fit_energy(drone, where[j], route, wh[j], airborne=airborne[j])
+            if route:
+                expected[drone.sysid] = (route, route_cost(drone, where[j], route, airborne=airborne[j]))
+        got = {dm.sysid: (list(dm.units), (dm.length_m, dm.energy_wh, dm.duration_s)) for dm in plan.missions}
+        assert got == expected  # the same units in the same order, the same floats bit for bit
