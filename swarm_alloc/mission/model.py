@@ -170,7 +170,8 @@ class LearningSpec:
     mode, how many candidate plans the estimator may choose among per cycle; ``experiment_budget``: the expected
     regret (a share) up to which an experiment is flown, beyond it the experiment is asked about, not flown;
     ``questions_per_hour``: the operator-time budget for questions about plans not flown (station clock);
-    ``questions``: their kinds, asked in turn (``"rating"``, ``"comparison"``); ``corrections``: the operator
+    ``questions``: their kinds, asked in turn (``"rating"``, ``"comparison"``; None: the station's default —
+    comparisons when the estimator takes them, else ratings); ``corrections``: the operator
     may reject a new plan and give their own, which is flown (the simulated operator does when it rates it bad)."""
 
     estimator: str = "bayes"
@@ -179,7 +180,7 @@ class LearningSpec:
     candidates: int = 20
     experiment_budget: float = 0.02
     questions_per_hour: float = 60.0
-    questions: tuple[str, ...] = ("rating",)
+    questions: tuple[str, ...] | None = None
     corrections: bool = False
     options: Mapping[str, Any] = field(default_factory=dict)
 

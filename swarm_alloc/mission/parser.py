@@ -312,7 +312,8 @@ def _operator(
 def _learning(ln: s.LearningTable) -> LearningSpec:
     return LearningSpec(estimator=ln.estimator, mode=ln.mode, prior=ln.prior, candidates=ln.candidates,
                         experiment_budget=ln.experiment_budget, questions_per_hour=ln.questions_per_hour,
-                        questions=tuple(ln.questions), corrections=ln.corrections, options=dict(ln.options))
+                        questions=None if ln.questions is None else tuple(ln.questions),
+                        corrections=ln.corrections, options=dict(ln.options))
 
 
 def _faults(

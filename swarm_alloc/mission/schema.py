@@ -172,7 +172,7 @@ class LearningTable(Table, kw_only=True, frozen=True):
     candidates: Annotated[int, Meta(ge=1)] = 20
     experiment_budget: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.02
     questions_per_hour: Annotated[float, Meta(ge=0.0)] = 60.0
-    questions: list[QuestionKind] = msgspec.field(default_factory=lambda: ["rating"])
+    questions: list[QuestionKind] | None = None
     corrections: bool = False
     options: dict[str, Any] = msgspec.field(default_factory=dict)
 

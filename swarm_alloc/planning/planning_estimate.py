@@ -13,7 +13,9 @@ decision core therefore plans with the candidate that the posterior expects to d
     X_k, X*_c:     the best plans for (a, b) under candidate k and under draw c
 
 With no answer yet the posterior is the prior, whose centre is C0: the prior plans. The estimate that planned so
-far stays unless another candidate is better by ``margin``, so the plan does not flicker between near-equals.
+far stays unless another candidate is better by ``margin`` and by :data:`SURE` standard errors of the paired
+difference (same draws, same situations), so the plan does not flicker between near-equals nor follow a few lucky
+draws.
 The work is bounded: draws × situations solves per choice, fewer of both on large problems (:data:`WORK_CELLS`).
 """
 
@@ -34,6 +36,8 @@ SCORE_DRAWS, FIELD_SITUATIONS, GENERIC_SITUATIONS, CANDIDATE_DRAWS = 32, 6, 2, 0
 WORK_CELLS = 400
 #: how much lower (a share) another candidate's expected regret must be to replace the estimate that planned
 MARGIN = 0.002
+#: … and by this many standard errors of the paired difference (the draws are few: a lucky draw must not switch)
+SURE = 2.0
 
 BestPlan = Callable[[ArrayLike, ArrayLike, ArrayLike], Ints]
 Sampler = Callable[[int], Floats]
@@ -80,17 +84,23 @@ class PlanningEstimate:
         if CANDIDATE_DRAWS:
             candidates += list(np.asarray(sample(CANDIDATE_DRAWS), dtype=np.float64))
         draws = np.asarray(sample(self.draws), dtype=np.float64)
-        scores = np.zeros(len(candidates))
+        regrets = []  # per (situation, draw): (K,) relative regrets of the candidates
         for a, b in situations:
             plans = np.stack([self.best_plan(c, a, b) for c in candidates]).astype(np.float64)  # (K, m, n)
             for c in draws:
                 best = float((c * self.best_plan(c, a, b)).sum())
                 if best != 0.0:
                     values = np.einsum("kij,ij->k", plans, c)
-                    scores += np.maximum(0.0, best - values) / abs(best)
-        scores /= len(situations) * len(draws)
+                    regrets.append(np.maximum(0.0, best - values) / abs(best))
+        if not regrets:
+            return self.current
+        table = np.array(regrets)  # (N, K)
+        scores = table.mean(axis=0)
         self.last_scores = scores.tolist()
         k = int(np.argmin(scores))
-        if scores[k] < scores[0] - self.margin:
+        # paired over the same draws and situations: the gain over the estimate that planned, and its noise
+        gain = table[:, 0] - table[:, k]
+        noise = float(gain.std(ddof=1) / np.sqrt(gain.size)) if gain.size > 1 else 0.0
+        if float(gain.mean()) > self.margin + SURE * noise:
             self.current = candidates[k]
         return self.current

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.learning.estimators import ESTIMATORS
 from swarm_alloc.planning.decision import QUESTION_KINDS, Decision, DecisionCore, Question
 
 
@@ -39,10 +40,20 @@ class QuestionBudget:
         self.asked += 1
 
 
-class QuestionPicker:
-    """Which question (if any) a cycle asks: ``kinds`` in turn, within ``budget``."""
+def default_kinds(estimator_name: str) -> tuple[str, ...]:
+    """The questions a mission that names none asks: comparisons — one answer can halve the posterior, and people
+    answer them easily — when its estimator takes them, else ratings."""
+    cls = ESTIMATORS.get(estimator_name)
+    return ("comparison",) if cls is None or cls.takes_comparisons else ("rating",)
 
-    def __init__(self, core: DecisionCore, kinds: Sequence[str], budget: QuestionBudget) -> None:
+
+class QuestionPicker:
+    """Which question (if any) a cycle asks: ``kinds`` in turn (None: :func:`default_kinds` of the core's
+    estimator), within ``budget``."""
+
+    def __init__(self, core: DecisionCore, kinds: Sequence[str] | None, budget: QuestionBudget) -> None:
+        if kinds is None:
+            kinds = default_kinds(core.estimator.name)
         for kind in kinds:
             if kind not in QUESTION_KINDS:
                 raise InvalidProblemError(f"questions: expected kinds among {', '.join(QUESTION_KINDS)}, "

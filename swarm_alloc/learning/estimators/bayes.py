@@ -60,6 +60,7 @@ from swarm_alloc.learning.estimators.choice_report import ChoiceReport, entropy_
 from swarm_alloc.learning.estimators.comparisons import coin_toss_pair, feasible_plan
 from swarm_alloc.learning.estimators.cone_fit import fit_centre, fit_cones
 from swarm_alloc.learning.estimators.directions import (
+    PRIOR_ANGLES,
     DirectionPrior,
     vmf_concentration,
     vmf_log_normalizer,
@@ -122,7 +123,8 @@ class BayesEstimator:
         tolerance: the indifference band τ if known, or ``"learn"`` (on :data:`TOLERANCE_GRID`).
         half_life: ratings after which an old rating counts half (default max(100, 30·d)); ``inf`` never forgets.
         change_threshold: the CUSUM level that declares a change of preferences (nats); ``inf`` disables it.
-        prior_angle: how far (degrees) the prior's direction is typically off the truth.
+        prior_angle: how far (degrees) the prior's direction is typically off the truth, or ``"learn"`` (the
+            default): a scale mixture over :data:`~swarm_alloc.learning.estimators.directions.PRIOR_ANGLES`.
         prior_trust: the vMF share of the prior mixture (the rest is uniform).
         samples_per_candidate: posterior samples whose plans are candidates in :meth:`choose` (12, or 4 if d > 12).
         move_steps: Metropolis–Hastings steps per rejuvenation (3, or 2 if d > 12).
@@ -133,6 +135,8 @@ class BayesEstimator:
     """
 
     name = "bayes"
+    #: comparisons are one bit each, with their own flip rate
+    takes_comparisons = True
 
     def __init__(
         self,
@@ -147,7 +151,7 @@ class BayesEstimator:
         tolerance: float | str = 0.0,
         half_life: float | None = None,
         change_threshold: float = 8.0,
-        prior_angle: float = 60.0,
+        prior_angle: float | str = "learn",
         prior_trust: float = 0.8,
         samples_per_candidate: int | None = None,
         move_steps: int | None = None,
@@ -166,7 +170,7 @@ class BayesEstimator:
             "tolerance": tolerance,
             "half_life": float(half_life) if half_life is not None else float(max(100, 30 * d)),
             "change_threshold": float(change_threshold),
-            "prior_angle": float(prior_angle),
+            "prior_angle": prior_angle if isinstance(prior_angle, str) else float(prior_angle),
             "prior_trust": float(prior_trust),
             "samples_per_candidate": int(samples_per_candidate)
             if samples_per_candidate is not None
@@ -186,7 +190,8 @@ class BayesEstimator:
             r0 = reduced_vector(c0)
             mean = r0 if np.linalg.norm(r0) > 0 else None
         self._setup_grids()
-        self._prior = DirectionPrior(d, mean, self.options["prior_angle"], self.options["prior_trust"])
+        angle = self.options["prior_angle"]
+        self._prior = DirectionPrior(d, mean, PRIOR_ANGLES if angle == "learn" else angle, self.options["prior_trust"])
         self._guide_kappa = vmf_concentration(d, GUIDED_ANGLE)
         self._guide_log_norm = vmf_log_normalizer(d, self._guide_kappa)
         self._rng = np.random.default_rng(self.seed)
@@ -230,6 +235,9 @@ class BayesEstimator:
             raise InvalidProblemError(f"tolerance: expected a number ≥ 0 or 'learn', got {tol!r}")
         if not o["half_life"] > 0:
             raise InvalidProblemError(f"half_life: expected a positive number of ratings, got {o['half_life']!r}")
+        angle = o["prior_angle"]
+        if angle != "learn" and not (isinstance(angle, float) and 0.0 < angle < 90.0):
+            raise InvalidProblemError(f"prior_angle: expected degrees in (0, 90) or 'learn', got {angle!r}")
         if not 0.0 < o["prior_trust"] < 1.0:
             raise InvalidProblemError(f"prior_trust: expected a share in (0, 1), got {o['prior_trust']!r}")
         if o["samples_per_candidate"] < 0 or o["move_steps"] < 1:

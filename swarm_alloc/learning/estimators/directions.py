@@ -7,11 +7,12 @@ rejection method; every function takes a numpy ``Generator``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
-from scipy.special import gammaln, ive
+from scipy.special import gammaln, ive, logsumexp
 
 Floats = NDArray[np.float64]
 
@@ -101,19 +102,31 @@ def vmf_sample(rng: np.random.Generator, mu: Floats, kappa: float, count: int) -
     return w[:, None] * mu[None, :] + np.sqrt(np.clip(1.0 - w**2, 0.0, None))[:, None] * v
 
 
-class DirectionPrior:
-    """A prior over directions: uniform, or the mixture ``trust``·vMF(μ, κ) + (1 − ``trust``)·uniform.
+#: the angles (degrees) of the prior's scale mixture when how far off it is must be learned: a ladder, one vMF
+#: each, equally weighted — in high dimension a single vMF puts nearly all its mass at its typical angle, so a
+#: prior 9° off the truth under a single 60° vMF would have every particle 60° away
+PRIOR_ANGLES = (4.0, 8.0, 16.0, 32.0, 64.0)
 
-    The uniform share keeps a wrong prior from ruling the truth out.
+
+class DirectionPrior:
+    """A prior over directions: uniform, or ``trust``·(a mixture of vMF(μ, κ_a) over the angles a) + (1 − ``trust``)·
+    uniform.
+
+    The angles are how far the prior's direction μ is typically off the truth: one angle, or a ladder
+    (:data:`PRIOR_ANGLES`) whose components the evidence weighs — the prior's accuracy is learned. The uniform
+    share keeps a wrong prior from ruling the truth out.
     """
 
-    def __init__(self, d: int, mean: Floats | None = None, angle_deg: float = 60.0, trust: float = 0.8) -> None:
+    def __init__(
+        self, d: int, mean: Floats | None = None, angle_deg: float | Sequence[float] = 60.0, trust: float = 0.8
+    ) -> None:
         self.d = d
         self.mean = None if mean is None else mean / np.linalg.norm(mean)
-        self.angle_deg = angle_deg
+        angles = [float(angle_deg)] if isinstance(angle_deg, int | float) else [float(a) for a in angle_deg]
+        self.angles = tuple(angles)
         self.trust = trust if mean is not None else 0.0
-        self.kappa = vmf_concentration(d, angle_deg) if mean is not None else 0.0
-        self._log_vmf_norm = vmf_log_normalizer(d, self.kappa)
+        self.kappas: Floats = np.array([vmf_concentration(d, a) for a in angles] if mean is not None else [0.0])
+        self._log_vmf_norms: Floats = np.array([vmf_log_normalizer(d, float(k)) for k in self.kappas])
         self._log_uniform = -log_sphere_area(d)
 
     def sample(self, rng: np.random.Generator, count: int) -> Floats:
@@ -121,15 +134,20 @@ class DirectionPrior:
         if self.mean is None:
             return uniform_directions(rng, count, self.d)
         from_vmf = rng.uniform(size=count) < self.trust
+        component = rng.integers(self.kappas.size, size=count)
         out = uniform_directions(rng, count, self.d)
-        k = int(from_vmf.sum())
-        if k:
-            out[from_vmf] = vmf_sample(rng, self.mean, self.kappa, k)
+        for c, kappa in enumerate(self.kappas):
+            chosen = from_vmf & (component == c)
+            k = int(chosen.sum())
+            if k:
+                out[chosen] = vmf_sample(rng, self.mean, float(kappa), k)
         return out
 
     def log_density(self, x: Floats) -> Floats:
         """log density at the rows of x (K, d) (unit vectors)."""
         if self.mean is None:
             return np.full(x.shape[0], self._log_uniform)
-        log_v = self._log_vmf_norm + self.kappa * (x @ self.mean)
-        return np.logaddexp(math.log(self.trust) + log_v, math.log1p(-self.trust) + self._log_uniform)
+        log_v = self._log_vmf_norms[None, :] + (x @ self.mean)[:, None] * self.kappas[None, :]
+        log_mix = logsumexp(log_v, axis=1) - math.log(self.kappas.size)
+        out: Floats = np.logaddexp(math.log(self.trust) + log_mix, math.log1p(-self.trust) + self._log_uniform)
+        return out

@@ -61,6 +61,8 @@ class SeedEstimator:
     """
 
     name = "seed"
+    #: eq. (14) has no use for a comparison (:data:`COMPARISONS_UNSUPPORTED`)
+    takes_comparisons = False
 
     def __init__(
         self,
