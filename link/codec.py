@@ -24,9 +24,9 @@ from fastcrc import crc16
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from link.errors import InvalidSetting
-from link.frames import Decoder, decoders, encoders
+from link.frames import Decoder, Encoder, decoders, encoders
 
-__all__ = ["CodecStats", "MavCodec", "Message", "mavlink", "signing_timestamp"]
+__all__ = ["CodecStats", "MavCodec", "Message", "Packed", "mavlink", "signing_timestamp"]
 
 #: A decoded MAVLink message (an instance of one of the dialect's generated ``MAVLink_*_message`` classes).
 Message = Any
@@ -86,6 +86,39 @@ class CodecStats:
     bad_signatures: int
     unknown_packets: int
     bytes_in: int
+
+
+class Packed:
+    """A message of scalar fields whose payload is packed already: ``MavCodec.encode`` frames ``payload`` (the
+    bytes of ``cls``'s fields in wire order, untrimmed) without the message object. The message itself is made
+    from the payload on first use, so a ``Packed`` reads as the message it stands for (``get_type()``, fields).
+
+    What the mission upload answers each request with: the fields packed straight from the mission item, not a
+    pymavlink message built and then read back field by field to be packed."""
+
+    __slots__ = ("_message", "cls", "payload")
+
+    def __init__(self, cls: Any, payload: bytes) -> None:
+        self.cls = cls
+        self.payload = payload
+        self._message: Message = None
+
+    @property
+    def message(self) -> Message:
+        """The pymavlink message of these fields (made once, on first use)."""
+        if self._message is None:
+            decoder = _DECODERS[self.cls.id]
+            values = decoder.unpack(self.payload)
+            self._message = self.cls(*(values if decoder.reshape is None else decoder.reshape(values)))
+        return self._message
+
+    def __getattr__(self, name: str) -> Any:  # what a Packed does not have, its message has
+        if name == "_message":  # (not set yet: an object made without __init__, e.g. by copy)
+            raise AttributeError(name)
+        return getattr(self.message, name)
+
+    def __repr__(self) -> str:
+        return f"Packed({self.message})"
 
 
 class MavCodec:
@@ -158,18 +191,35 @@ class MavCodec:
         """The wire bytes of ``message`` from our identity (next sequence number, signed if signing).
 
         The bytes pymavlink's ``pack`` makes; a message of scalar fields only (most of what the link sends) is
-        framed here (``link.frames.encoders``) without pymavlink's per-packet objects, and is left unchanged.
+        framed here (``link.frames.encoders``) without pymavlink's per-packet objects, and is left unchanged; a
+        ``Packed`` message is framed from its payload.
         """
         mav = self._mav
-        encoder = _ENCODERS.get(type(message))
+        kind = type(message)
+        encoder: Encoder | None
+        if kind is Packed:
+            encoder = _ENCODERS[message.cls]
+            payload = message.payload
+        else:
+            encoder = _ENCODERS.get(kind)
+            payload = b"" if encoder is None else encoder.payload(message)
         if encoder is None:
             data: bytes = message.pack(mav)
         else:
-            payload = encoder.payload(message).rstrip(b"\x00") or b"\x00"  # MAVLink 2 trims trailing zeros
+            payload = payload.rstrip(b"\x00") or b"\x00"  # MAVLink 2 trims trailing zeros
             signing = mav.signing
             msg_id = encoder.msg_id
-            head = _HEADER_V2.pack(_MAGIC_V2, len(payload), _SIGNED if signing.sign_outgoing else 0, 0, mav.seq,
-                                   mav.srcSystem, mav.srcComponent, msg_id & 0xFFFF, msg_id >> 16)
+            head = _HEADER_V2.pack(
+                _MAGIC_V2,
+                len(payload),
+                _SIGNED if signing.sign_outgoing else 0,
+                0,
+                mav.seq,
+                mav.srcSystem,
+                mav.srcComponent,
+                msg_id & 0xFFFF,
+                msg_id >> 16,
+            )
             data = head + payload
             data += _CRC.pack(_crc16(data[1:] + encoder.extra, 0xFFFF))
             if signing.sign_outgoing:  # link id, timestamp (6 bytes), first 6 bytes of sha256(key + all before)

@@ -6,7 +6,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
-from link.codec import Message, mavlink
+from link.codec import Message, Packed, mavlink
 from link.errors import InvalidMission
 
 __all__ = [
@@ -17,6 +17,7 @@ __all__ = [
     "item_from_message",
     "item_to_message",
     "items_equivalent",
+    "packed_item",
     "validate_mission",
 ]
 
@@ -141,6 +142,37 @@ def item_to_message(item: MissionItem, target_system: int, target_component: int
         item.z,
         item.mission_type,
     )
+
+
+_ITEM_INT = mavlink.MAVLink_mission_item_int_message
+_PACK_ITEM_INT = _ITEM_INT.unpacker.pack
+assert _ITEM_INT.ordered_fieldnames == [  # the wire order packed_item follows (pymavlink's generated class)
+    "param1", "param2", "param3", "param4", "x", "y", "z", "seq", "command", "target_system", "target_component",
+    "frame", "current", "autocontinue", "mission_type",
+]  # fmt: skip
+
+
+def packed_item(item: MissionItem, target_system: int, target_component: int) -> Packed:
+    """:func:`item_to_message` as a :class:`~link.codec.Packed` message: the fields packed straight from ``item``
+    (the same bytes on the wire; the message object only if something reads its fields)."""
+    payload = _PACK_ITEM_INT(
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x,
+        item.y,
+        item.z,
+        item.seq,
+        item.command,
+        target_system,
+        target_component,
+        item.frame,
+        item.current,
+        item.autocontinue,
+        item.mission_type,
+    )
+    return Packed(_ITEM_INT, payload)
 
 
 def item_from_message(message: Message) -> MissionItem:

@@ -45,7 +45,7 @@ from link.errors import (
     RemoteProtocolError,
     TransferCancelled,
 )
-from link.mission import MissionItem, item_from_message, item_to_message, validate_mission
+from link.mission import MissionItem, item_from_message, packed_item, validate_mission
 
 __all__ = [
     "HANDSHAKE_RETRIES",
@@ -119,8 +119,6 @@ class State(enum.Enum):
     DONE = "done"
     FAILED = "failed"
     CANCELLED = "cancelled"
-
-
 
 
 class Step(NamedTuple):
@@ -336,9 +334,9 @@ class MissionUpload(_Machine):
             self._requested[seq] = True
         self._highest_requested = max(self._highest_requested, seq)
         self.retries = 0  # the vehicle is working on it: a fresh retry budget
-        # made when requested, as a plain loop does: a message per item held for the whole upload (10 vehicles ×
-        # 200 items: 6000 objects) would set off the garbage collector's full passes mid-transfer
-        item = item_to_message(self.items[seq], self.peer.target_system, self.peer.target_component)
+        # packed when requested, as a plain loop makes its message: a message per item held for the whole upload
+        # (10 vehicles × 200 items: 6000 objects) would set off the garbage collector's full passes mid-transfer
+        item = packed_item(self.items[seq], self.peer.target_system, self.peer.target_component)
         return self._arm(now, ITEM_TIMEOUT_S, (item,))
 
     def _on_ack(self, message: Message, now: float) -> Step:

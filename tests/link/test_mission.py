@@ -11,7 +11,8 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from link import MissionItem, items_equivalent
-from link.mission import item_from_message, item_to_message
+from link.codec import MavCodec
+from link.mission import item_from_message, item_to_message, packed_item
 
 
 def test_waypoint_stores_degrees_as_int_e7() -> None:
@@ -21,8 +22,11 @@ def test_waypoint_stores_degrees_as_int_e7() -> None:
 
 
 @given(
-    lat=st.floats(-90, 90), lon=st.floats(-180, 180), alt=st.floats(-500, 10_000, width=32),
-    hold=st.floats(0, 3600, width=32), seq=st.integers(0, 65535),
+    lat=st.floats(-90, 90),
+    lon=st.floats(-180, 180),
+    alt=st.floats(-500, 10_000, width=32),
+    hold=st.floats(0, 3600, width=32),
+    seq=st.integers(0, 65535),
 )
 def test_an_item_survives_the_wire_unchanged(lat: float, lon: float, alt: float, hold: float, seq: int) -> None:
     item = MissionItem.waypoint(seq, lat, lon, alt, hold_s=hold)
@@ -41,9 +45,23 @@ def test_ardupilot_style_download_is_equivalent_to_the_upload() -> None:
 
 def test_a_float32_legacy_coordinate_is_equivalent_but_a_real_difference_is_not() -> None:
     sent = MissionItem.waypoint(1, 47.3977419, 8.5455938, 25.0)
-    f32 = mavlink.MAVLink_mission_item_message(255, 190, 1, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                                               mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0, 0, 0, 0, 47.3977419, 8.5455938,
-                                               25, 0)
+    f32 = mavlink.MAVLink_mission_item_message(
+        255,
+        190,
+        1,
+        mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+        mavlink.MAV_CMD_NAV_WAYPOINT,
+        0,
+        1,
+        0,
+        0,
+        0,
+        0,
+        47.3977419,
+        8.5455938,
+        25,
+        0,
+    )
     mav = mavlink.MAVLink(None, 1, 1)
     back = item_from_message(mavlink.MAVLink(None).parse_buffer(f32.pack(mav))[0])
     assert back.x != sent.x and items_equivalent(sent, back)
@@ -58,3 +76,24 @@ def test_nan_params_compare_equal_to_nan_only() -> None:
     sent = replace(MissionItem.waypoint(0, 1.0, 2.0, 3.0), param4=math.nan)
     assert items_equivalent(sent, sent)
     assert not items_equivalent(sent, replace(sent, param4=0.0))
+
+
+@given(
+    lat=st.floats(-90, 90),
+    lon=st.floats(-180, 180),
+    alt=st.floats(-500, 10_000, width=32),
+    param=st.floats(allow_nan=True, allow_infinity=False, width=32),
+    seq=st.integers(0, 65535),
+    mission_type=st.integers(0, 2),
+    signed=st.booleans(),
+)
+def test_a_packed_item_is_on_the_wire_what_its_message_is_and_reads_as_it(
+    lat: float, lon: float, alt: float, param: float, seq: int, mission_type: int, signed: bool
+) -> None:
+    item = replace(MissionItem.waypoint(seq, lat, lon, alt), param3=param, mission_type=mission_type)
+    key = bytes(range(32)) if signed else None
+    ours, theirs = (MavCodec(255, 190, sign_key=key, wall_time=lambda: 1.6e9) for _ in range(2))
+    packed, message = packed_item(item, 7, 1), item_to_message(item, 7, 1)
+    assert ours.encode(packed) == theirs.encode(message)
+    assert packed.get_type() == "MISSION_ITEM_INT" and packed.target_system == 7 and packed.seq == seq
+    assert item_from_message(packed) == item or math.isnan(param)
