@@ -61,13 +61,14 @@ class Autopilot:
     """A vehicle with its mission server, telemetry schedule and command handling."""
 
     def __init__(self, spec: VehicleSpec, flavor: Flavor, *, position_rate_hz: float = 5.0,
-                 ready_at: float = 0.0, capacity: dict[int, int] | None = None) -> None:
+                 ready_at: float = 0.0, capacity: dict[int, int] | None = None,
+                 streams_off: frozenset[int] = frozenset()) -> None:
         self.sysid = spec.sysid
         self.flavor = flavor
         self.vehicle = Vehicle(spec, flavor.first_item)
         self.server = MissionServer(spec.sysid, ardupilot=flavor.name == "ardupilot", home_item=self.home_item,
                                     capacity=capacity, ready_at=ready_at)
-        self.schedule = TelemetrySchedule(position_rate_hz)
+        self.schedule = TelemetrySchedule(position_rate_hz, streams_off)
         self.link = LinkStats()
         self.telemetry = TelemetryBuilder(self.vehicle, flavor, self._mission_ids, self._mission_total, self.link)
         self.params = ParameterServer(self.vehicle, flavor.name)

@@ -41,6 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     net.add_argument("--shared-socket", action="store_true", help="one socket for the whole fleet (routing by sysid)")
     net.add_argument("--sign-key", default=None, metavar="HEX", help="MAVLink 2 signing key (64 hex digits)")
     net.add_argument("--rate", type=float, default=5.0, metavar="HZ", help="GLOBAL_POSITION_INT rate, Hz")
+    net.add_argument("--no-stream", default=None, metavar="NAMES",
+                     help="telemetry streams that start off, e.g. GPS_RAW_INT,HOME_POSITION (MAVLink names)")
     time_ = parser.add_argument_group("time")
     time_.add_argument("--speedup", type=float, default=1.0, metavar="K", help="virtual time runs K× wall time")
     time_.add_argument("--lockstep", action="store_true",
@@ -80,6 +82,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 # ---------------------------------------------------------------------------------------------------- parsing
+
+
+def _streams(names: str | None) -> frozenset[int]:
+    """--no-stream: MAVLink message names of telemetry streams → their ids."""
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from sitl_mock.telemetry import DEFAULT_RATES_HZ
+
+    if not names:
+        return frozenset()
+    known = {mavlink.mavlink_map[i].msgname: i for i in DEFAULT_RATES_HZ}
+    ids = []
+    for name in names.split(","):
+        if name.strip().upper() not in known:
+            raise _fail("--no-stream", f"names among {', '.join(sorted(known))}", name)
+        ids.append(known[name.strip().upper()])
+    return frozenset(ids)
 
 
 def _fail(option: str, expected: str, got: object) -> ScenarioError:
@@ -264,7 +283,7 @@ def build(args: argparse.Namespace) -> tuple[Any, Any, Any]:
         raise _fail("--virtual-timers", "--lockstep as well (virtual timers need virtual time)", "no --lockstep")
     options = FleetOptions(lockstep=args.lockstep, position_rate_hz=args.rate,
                            ardupilot_ready_s=args.ardupilot_ready_s, mission_capacity=args.mission_capacity,
-                           virtual_timers=args.virtual_timers)
+                           virtual_timers=args.virtual_timers, streams_off=_streams(args.no_stream))
     lifeline = sys.stdin.fileno() if args.exit_with_stdin and sys.stdin is not None else None
     config = RunConfig(gcs=gcs, listen=listen, shared_socket=args.shared_socket, speedup=args.speedup,
                        duration_s=args.duration, sign_key=key, status_s=args.status_s, keepalive_s=args.keepalive_s,

@@ -86,6 +86,8 @@ class FleetOptions:
     mission_capacity: int | None = None
     #: lockstep: mission-protocol timers and link fault delays on virtual time (module docstring)
     virtual_timers: bool = False
+    #: telemetry streams (message ids) that start switched off (``sitl_mock.telemetry``)
+    streams_off: frozenset[int] = frozenset()
 
 
 class Fleet:
@@ -102,7 +104,7 @@ class Fleet:
         for spec in scenario.vehicles:
             self.autopilots[spec.sysid] = Autopilot(
                 spec, self.flavor, position_rate_hz=options.position_rate_hz,
-                ready_at=wall_start + options.ardupilot_ready_s, capacity=capacity)
+                ready_at=wall_start + options.ardupilot_ready_s, capacity=capacity, streams_off=options.streams_off)
         self.sysids = tuple(self.autopilots)
         first = scenario.vehicles[0]
         self.origin = (first.home_lat, first.home_lon)

@@ -5,6 +5,8 @@ BATTERY_STATUS 1, EXTENDED_SYS_STATE 1, MISSION_CURRENT 1, GPS_RAW_INT 1, HOME_P
 MAV_CMD_SET_MESSAGE_INTERVAL (interval µs; -1 stops a stream, 0 restores its default). The sensed demand
 (NAMED_VALUE_FLOAT) is paced by the scenario's sensor rate and built by the fleet. Due times advance in whole
 intervals of virtual time, so the telemetry of a virtual span is the same however fast it is simulated.
+``FleetOptions.streams_off`` (``--no-stream``) starts some streams switched off (a replay's ground station reads
+neither GPS_RAW_INT nor HOME_POSITION, and BATTERY_STATUS only repeats SYS_STATUS's battery).
 """
 
 from __future__ import annotations
@@ -63,11 +65,12 @@ class LinkStats:
 class TelemetrySchedule:
     """Per message id: the interval (virtual s, None: off) and the next due time."""
 
-    def __init__(self, position_rate_hz: float = 5.0) -> None:
+    def __init__(self, position_rate_hz: float = 5.0, off: frozenset[int] = frozenset()) -> None:
+        """``off``: message ids that start switched off (MAV_CMD_SET_MESSAGE_INTERVAL can still start them)."""
         self.defaults = dict(DEFAULT_RATES_HZ)
         self.defaults[mavlink.MAVLINK_MSG_ID_GLOBAL_POSITION_INT] = position_rate_hz
         self.intervals: dict[int, float | None] = {
-            msg_id: (1.0 / hz if hz > 0 else None) for msg_id, hz in self.defaults.items()
+            msg_id: (1.0 / hz if hz > 0 and msg_id not in off else None) for msg_id, hz in self.defaults.items()
         }
         self.next_due: dict[int, float] = dict.fromkeys(self.intervals, 0.0)
         self._earliest = 0.0

@@ -163,7 +163,7 @@ async def _replay(
                 "--scenario", str(scenario_path), "--gcs", f"127.0.0.1:{link.local_port}", "--lockstep",
                 "--virtual-timers",
                 "--seed", str(seed), "--summary", str(summary_path), "--rate", str(REPLAY_POSITION_HZ),
-                "--status-s", "0",
+                "--status-s", "0", "--no-stream", ",".join(REPLAY_STREAMS_OFF),
             ]
             with start_fleet(fleet_args) as fleet:
                 driver = await _meet_fleet(link, mission, clock)
@@ -247,6 +247,9 @@ async def _meet_fleet(link: Any, mission: Any, clock: Any | None = None) -> Any:
 
 #: GLOBAL_POSITION_INT per virtual second in replays: the station looks once a second, more only costs time
 REPLAY_POSITION_HZ = 1.0
+#: telemetry the station never reads (GPS_RAW_INT, HOME_POSITION) or reads twice (BATTERY_STATUS repeats the
+#: battery of SYS_STATUS), not streamed in replays: ~20 % fewer packets to build, send, decode and record
+REPLAY_STREAMS_OFF = ("GPS_RAW_INT", "HOME_POSITION", "BATTERY_STATUS")
 #: how long (virtual s) a replay waits for vehicles whose first HEARTBEAT was lost
 _MEET_S = 5.0
 #: how long (wall s) a replay waits for the first HEARTBEAT of its fleet (a process that is up already)
