@@ -1,12 +1,14 @@
 """``swarm-alloc bench study``: how studies scale on this machine, and what a task costs to ship.
 
-The same N replays (one mission, seeds 1…N, the first ``--duration`` s of mission time) are run three ways:
-one after another in one process (:func:`swarm_alloc.study.task.run_task` in a loop — no Dask at all), and as
-a study on a Dask ``LocalCluster`` with 1 worker and with 2 workers (``--workers``), one thread and one replay
-at a time per worker, numerical libraries on one thread, no Dask profiler — the cluster a study makes
-(:func:`swarm_alloc.study.runner.local_cluster`). The loop's process is a fresh one started as a worker is (spawned,
-with :data:`~swarm_alloc.study.runner.WORKER_ENV`; its replays' fleets inherit it): the same code in the same
-settings, and no Dask scheduler's threads beside it (this process hosts the clusters' schedulers).
+The same N replays (one mission, seeds 1…N, the first ``--duration`` s of mission time) are run four ways:
+one after another in one process (:func:`swarm_alloc.study.task.run_task` in a loop — no Dask at all), as a
+study on a Dask ``LocalCluster`` with 1 worker and with 2 workers (``--workers``), one thread and one replay at a
+time per worker, numerical libraries on one thread, no Dask profiler — the cluster a study makes
+(:func:`swarm_alloc.study.runner.local_cluster`) — and, the control that tells Dask from the machine, on a pool of
+2 plain processes (``--processes``: the same tasks, one at a time per process, longest first, no Dask). The
+loop's process and the plain ones are fresh, started as a worker is (spawned, with
+:data:`~swarm_alloc.study.runner.WORKER_ENV`; their replays' fleets inherit it): the same code in the same
+settings, and no Dask scheduler's threads beside them (this process hosts the clusters' schedulers).
 
 What is timed, so that the speed-up is the replays' alone:
 
@@ -49,7 +51,7 @@ import statistics
 import tempfile
 import time
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -69,6 +71,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--replays", type=int, default=6, metavar="N", help="replays per way and round (6)")
     parser.add_argument("--duration", type=float, default=120.0, metavar="S", help="mission time per replay, s (120)")
     parser.add_argument("--workers", default="1,2", metavar="LIST", help="LocalCluster sizes to try (1,2)")
+    parser.add_argument(
+        "--processes",
+        default="2",
+        metavar="LIST",
+        help="plain process pools to try, no Dask: the control of the workers' figure (2; '' none)",
+    )
     parser.add_argument("--rounds", type=int, default=3, metavar="R", help="rounds of every way, interleaved (3)")
     parser.add_argument("--round-trips", type=int, default=40, metavar="K", help="no-op tasks timed (40)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
@@ -174,20 +182,37 @@ def _environ(values: dict[str, str]) -> Iterator[None]:
                 os.environ[name] = value
 
 
-def loop_process() -> ProcessPoolExecutor:
-    """The loop's process: one, spawned as a LocalCluster's worker is (a fresh interpreter, numerical libraries
-    on one thread: :data:`~swarm_alloc.study.runner.WORKER_ENV`, which its replays' fleets inherit), started
-    before it returns."""
+def loop_process(processes: int = 1) -> ProcessPoolExecutor:
+    """The loop's process (or a pool of ``processes`` plain processes): spawned as a LocalCluster's worker is (a
+    fresh interpreter, numerical libraries on one thread: :data:`~swarm_alloc.study.runner.WORKER_ENV`, which
+    their replays' fleets inherit), started before it returns."""
     from swarm_alloc.study.runner import WORKER_ENV
 
     with _environ(WORKER_ENV):
-        pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"))
+        pool = ProcessPoolExecutor(processes, mp_context=multiprocessing.get_context("spawn"))
         try:
-            pool.submit(_warm).result()  # the process starts now, while the environment holds
+            pool.submit(_warm).result()  # the processes start now, while the environment holds
         except BaseException:
             pool.shutdown(cancel_futures=True)
             raise
     return pool
+
+
+def _run_processes(study: Any, root: Path, pool: ProcessPoolExecutor, count: int) -> dict[str, Any]:
+    """The control way: the tasks on ``count`` plain processes (one task each at a time, longest first), no Dask."""
+    from swarm_alloc.study.runner import longest_first
+
+    machine = _Machine()
+    machine.start()
+    started = time.perf_counter()
+    futures = [pool.submit(_loop, [task], str(root)) for task in longest_first(list(study.tasks))]
+    outcomes = [o for future in futures for o in future.result()]
+    wall = time.perf_counter() - started
+    machine.stop()
+    if not all(o["ok"] for o in outcomes):
+        bad = next(o for o in outcomes if not o["ok"])
+        raise RuntimeError(f"a replay of the benchmark failed: {bad['error']}")
+    return _figures(f"processes-{count}", wall, [(o["cpu_s"], o["wall_s"]) for o in outcomes], machine, count)
 
 
 def _run_loop(study: Any, root: Path, pool: ProcessPoolExecutor) -> dict[str, Any]:
@@ -244,6 +269,7 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
     study = study_of(int(args.replays), float(args.duration))
     warm_task = study_of(1, min(WARM_UP_S, float(args.duration))).tasks[0]
     counts = [int(w) for w in str(args.workers).split(",") if w.strip()]
+    plain = [int(w) for w in str(getattr(args, "processes", "")).split(",") if w.strip()]
     rounds = max(1, int(args.rounds))
     figures: dict[str, Any] = {
         "mission": args.mission,
@@ -253,10 +279,15 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
         "goal_speedup_2_workers": SPEEDUP_GOAL,
     }
     clusters: dict[int, tuple[Any, Any, float]] = {}
+    pools: dict[int, ProcessPoolExecutor] = {}
     with tempfile.TemporaryDirectory(prefix="swarm-alloc-bench-study-") as scratch, loop_process() as pool:
         root = Path(scratch)
         try:
             pool.submit(_warm_replay, warm_task, str(root / "warm-loop")).result()
+            for count in plain:
+                pools[count] = loop_process(count)
+                # a warm-up replay in every process: as many at once as there are processes
+                wait([pools[count].submit(_warm_replay, warm_task, str(root / f"warm-p{count}")) for _ in range(count)])
             for count in counts:
                 cluster_started = time.perf_counter()
                 cluster, client = _local_cluster(count)
@@ -276,27 +307,36 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
                 ]  # a task on every worker, at once
                 client.gather(warming)
                 clusters[count] = (cluster, client, startup)
-            ways: list[int] = [0, *counts]  # 0: the loop
+            ways = ["loop", *(f"workers-{c}" for c in counts), *(f"processes-{c}" for c in plain)]
             per_round: list[dict[str, dict[str, Any]]] = []
             for r in range(rounds):
                 entry: dict[str, dict[str, Any]] = {}
-                for way in ways[r % len(ways) :] + ways[: r % len(ways)]:
-                    name = f"workers-{way}" if way else "loop"
-                    if way:
-                        entry[name] = _run_cluster(study, root / f"round-{r}" / name, clusters[way][1], way)
+                for name in ways[r % len(ways) :] + ways[: r % len(ways)]:
+                    kind, _, size = name.partition("-")
+                    folder = root / f"round-{r}" / name
+                    if kind == "workers":
+                        entry[name] = _run_cluster(study, folder, clusters[int(size)][1], int(size))
+                    elif kind == "processes":
+                        entry[name] = _run_processes(study, folder, pools[int(size)], int(size))
                     else:
-                        entry[name] = _run_loop(study, root / f"round-{r}" / name, pool)
+                        entry[name] = _run_loop(study, folder, pool)
                 per_round.append(entry)
             compact = per_round[0]["loop"].pop("compact")
             for entry in per_round[1:]:
                 entry["loop"].pop("compact")
             figures["loop"] = _summary(per_round, "loop")
+            figures["processes"] = []
+            for count in plain:
+                summary = _summary(per_round, f"processes-{count}")
+                summary["processes"] = count
+                figures["processes"].append(summary)
             figures["cluster"] = []
             for count in counts:
                 summary = _summary(per_round, f"workers-{count}")
                 summary["workers"] = count
                 summary["startup_s"] = clusters[count][2]
-                summary["diagnosis"] = diagnosis(summary, rounds)
+                control = next((c for c in figures["processes"] if c["processes"] == count), None)
+                summary["diagnosis"] = diagnosis(summary, rounds, control=control)
                 if count == max(counts):
                     summary.update(_shipping(clusters[count][1], study.tasks[0], compact, args.round_trips))
                 figures["cluster"].append(summary)
@@ -306,6 +346,8 @@ def bench_study(args: argparse.Namespace) -> dict[str, Any]:
             for cluster, client, _ in reversed(clusters.values()):
                 client.close()
                 cluster.close()
+            for processes in pools.values():
+                processes.shutdown()
         task_bytes = len(pickle.dumps(study.tasks[0]))
         full = run_task(study.tasks[0], None)
         figures["ship"] = {
@@ -342,12 +384,25 @@ def _summary(per_round: list[dict[str, dict[str, Any]]], way: str) -> dict[str, 
     return summary
 
 
-def diagnosis(entry: dict[str, Any], rounds: int, goal: float = SPEEDUP_GOAL) -> str:
+def diagnosis(
+    entry: dict[str, Any], rounds: int, goal: float = SPEEDUP_GOAL, control: dict[str, Any] | None = None
+) -> str:
     """What a cluster way's speed-up (its :func:`_summary`) says, in one line: the goal met, or which of the
-    machine's load, the runner's CPU, idle workers or slower replays explains the shortfall."""
+    machine's load, the runner's CPU, idle workers or slower replays explains the shortfall; with ``control``
+    (the summary of as many plain processes, no Dask), whether Dask is what falls short."""
     workers = int(entry["workers"])
     if entry["speedup"] >= goal:
         return f"meets the goal: {entry['speedup']:.2f}× ≥ {goal:g}×"
+    if control is not None:
+        return (
+            f"{_shortfall(entry, rounds, workers)}; {workers} plain processes (no Dask): {control['speedup']:.2f}×"
+            + (", so Dask is what falls short" if control["speedup"] >= goal else ", so Dask is not what falls short")
+        )
+    return _shortfall(entry, rounds, workers)
+
+
+def _shortfall(entry: dict[str, Any], rounds: int, workers: int) -> str:
+    """Which factor explains a speed-up below the goal (:func:`diagnosis`)."""
     if entry["saturated_rounds"]:
         return (
             f"the machine's load: its cores were all busy in {entry['saturated_rounds']} of {rounds} round(s) "
@@ -439,6 +494,18 @@ def print_figures(figures: dict[str, Any]) -> None:
         "–",
         "–",
     )
+    for entry in figures.get("processes", []):
+        rounds = ", ".join(f"{x:.2f}" for x in entry["speedup_per_round"])
+        table.add_row(
+            f"plain processes, {entry['processes']} (no Dask)",
+            f"{entry['wall_s']:.1f}",
+            f"{entry['per_min']:.1f}",
+            f"{entry['speedup']:.2f} ({rounds})",
+            f"{entry['replay_cpu_s_mean']:.2f}",
+            f"{entry['replay_cores']:.2f} / {entry['other_cores']:.2f}",
+            "–",
+            "–",
+        )
     for entry in figures["cluster"]:
         rounds = ", ".join(f"{s:.2f}" for s in entry["speedup_per_round"])
         table.add_row(

@@ -36,7 +36,8 @@ def test_every_way_runs_in_every_round_in_a_rotated_order(capsys: pytest.Capture
     assert cli.main(argv) == 0
     figures = json.loads(capsys.readouterr().out)
     rounds = figures["rounds_detail"]
-    assert [list(entry) for entry in rounds] == [["loop", "workers-2"], ["workers-2", "loop"]]
+    ways = [["loop", "workers-2", "processes-2"], ["workers-2", "processes-2", "loop"]]
+    assert [list(entry) for entry in rounds] == ways
     assert figures["rounds"] == 2 and figures["replays"] == 2 and figures["goal_speedup_2_workers"] == 1.8
     (two,) = figures["cluster"]
     expected = [r["loop"]["wall_s"] / r["workers-2"]["wall_s"] for r in rounds]
@@ -55,7 +56,12 @@ def test_every_way_runs_in_every_round_in_a_rotated_order(capsys: pytest.Capture
     for entry in (r[way] for r in rounds for way in r):
         assert 0 < entry["workers_busy"] <= 1.0 and isinstance(entry["saturated"], bool)
         assert entry["machine_cores"] >= entry["replay_cores"]
-    assert two["diagnosis"] == bench.diagnosis(two, 2)
+    (control,) = figures["processes"]  # the same tasks on two plain processes, no Dask
+    assert control["processes"] == 2
+    assert control["speedup_per_round"] == pytest.approx(
+        [r["loop"]["wall_s"] / r["processes-2"]["wall_s"] for r in rounds]
+    )
+    assert two["diagnosis"] == bench.diagnosis(two, 2, control=control)
 
 
 def test_the_loop_runs_in_a_fresh_process_with_the_workers_numerical_settings() -> None:
@@ -84,6 +90,12 @@ def test_the_diagnosis_names_what_fell_short() -> None:
     assert "1.25× the CPU" in bench.diagnosis({**base, "cpu_efficiency": 0.8}, 3)
     assert "only 80% of their time" in bench.diagnosis({**base, "workers_busy": 0.8}, 3)
     assert bench.diagnosis(base, 3).startswith("the replays:")
+    control = {"speedup": 1.9}
+    assert bench.diagnosis(base, 3, control=control).endswith(
+        "plain processes (no Dask): 1.90×, so Dask is what falls short"
+    )
+    control["speedup"] = 1.3
+    assert bench.diagnosis(base, 3, control=control).endswith("so Dask is not what falls short")
 
 
 def test_the_table_says_the_goal_and_whether_the_machine_was_busy(capsys: pytest.CaptureFixture[str]) -> None:
