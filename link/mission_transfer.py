@@ -121,6 +121,9 @@ class State(enum.Enum):
     CANCELLED = "cancelled"
 
 
+_IDLE, _COUNTING, _SENDING = State.IDLE, State.COUNTING, State.SENDING
+
+
 class Step(NamedTuple):
     """What a machine wants now: ``send`` these messages, and be polled again at ``deadline`` (None: finished).
 
@@ -128,6 +131,11 @@ class Step(NamedTuple):
 
     send: tuple[Message, ...] = ()
     deadline: float | None = None
+
+
+#: ``_new_step(Step, (send, deadline))``: a Step made by tuple's own constructor (the named tuple's ``__new__`` is
+#: a Python function; this is on the path of every request of an upload)
+_new_step = tuple.__new__
 
 
 @dataclass(frozen=True)
@@ -206,10 +214,10 @@ class _Machine:
         self.deadline = now + timeout
         if send:
             self._last_sent = send
-        return Step(send, self.deadline)
+        return _new_step(Step, (send, self.deadline))
 
     def _wait(self) -> Step:
-        return Step((), self.deadline)
+        return _new_step(Step, ((), self.deadline))
 
     def _fail(self, error: LinkError, send: tuple[Message, ...] = ()) -> Step:
         self.state = State.FAILED
@@ -300,11 +308,12 @@ class MissionUpload(_Machine):
 
     def handle(self, message: Message, now: float) -> Step:
         """Feed one message (any message: what is not ours is ignored)."""
-        if self.done or self.state is State.IDLE:
-            return Step((), self.deadline)
+        state = self.state
+        if state is not _SENDING and state is not _COUNTING:  # not started, or over
+            return _new_step(Step, ((), self.deadline))
         msg_id = message.get_msgId()
         if msg_id not in (_REQUEST_INT, _REQUEST, _ACK, _COUNT) or not self.peer.accepts(message):
-            return self._wait()
+            return _new_step(Step, ((), self.deadline))
         if message.mission_type != self.mission_type:
             return self._wait()
         if msg_id == _ACK:
@@ -327,17 +336,21 @@ class MissionUpload(_Machine):
                 RemoteProtocolError(f"requested mission item {seq} of {len(self.items)}", self.sysid),
                 (self._ack(_INVALID_SEQUENCE),),
             )
-        self.state = State.SENDING
-        if self._requested[seq]:
+        self.state = _SENDING
+        requested = self._requested
+        if requested[seq]:
             self._duplicates += 1
         else:
-            self._requested[seq] = True
-        self._highest_requested = max(self._highest_requested, seq)
+            requested[seq] = True
+        if seq > self._highest_requested:
+            self._highest_requested = seq
         self.retries = 0  # the vehicle is working on it: a fresh retry budget
         # packed when requested, as a plain loop makes its message: a message per item held for the whole upload
         # (10 vehicles × 200 items: 6000 objects) would set off the garbage collector's full passes mid-transfer
-        item = packed_item(self.items[seq], self.peer.target_system, self.peer.target_component)
-        return self._arm(now, ITEM_TIMEOUT_S, (item,))
+        peer = self.peer
+        send = self._last_sent = (packed_item(self.items[seq], peer.target_system, peer.target_component),)
+        deadline = self.deadline = now + ITEM_TIMEOUT_S  # what _arm does, inline on this path
+        return _new_step(Step, (send, deadline))
 
     def _on_ack(self, message: Message, now: float) -> Step:
         result = message.type

@@ -31,7 +31,7 @@ class TransferMachine(Protocol):
     @property
     def done(self) -> bool: ...
 
-    def start(self, now: float) -> Step: ...
+    def start(self, now: float) -> Step: ...  # every Step of a finished machine has deadline None
 
     def handle(self, message: Message, now: float) -> Step: ...
 
@@ -59,15 +59,12 @@ class TransferDriver:
         send, sysid = self._send, self.sysid
         for message in step.send:
             send(sysid, message)
-        if self.machine.done:
-            self.stop()
-            if not self.future.done():
-                self.future.set_result(None)
-            return
         deadline = step.deadline
-        if deadline is None:
+        if deadline is None:  # a finished machine asks for no deadline: only then can it be done
             self.stop()
             self._deadline = None
+            if self.machine.done and not self.future.done():
+                self.future.set_result(None)
         elif self._timer is None or self._deadline is None or deadline < self._deadline:
             # a later deadline keeps the armed timer: it fires early, polls, and re-arms (no churn per packet)
             if self._timer is not None:

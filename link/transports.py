@@ -185,7 +185,8 @@ class _UdpTransport(Transport):
                 return
             except OSError:  # e.g. an ICMP error for an earlier send: nothing to read, nothing to do
                 return
-            receiver.on_datagram(bytes(view[:size]), (str(addr[0]), int(addr[1])))
+            # (host, port) as is for IPv4; IPv6's (host, port, flow, scope) cut to the pair
+            receiver.on_datagram(bytes(view[:size]), addr if len(addr) == 2 else (addr[0], addr[1]))
             if self._sock is None:  # the receiver closed the link
                 return
 
@@ -249,8 +250,7 @@ class _UdpTransport(Transport):
         sock.close()
 
 
-async def _bound_udp_socket(loop: asyncio.AbstractEventLoop, host: str, port: int,
-                            family: int = 0) -> socket.socket:
+async def _bound_udp_socket(loop: asyncio.AbstractEventLoop, host: str, port: int, family: int = 0) -> socket.socket:
     """A non-blocking UDP socket bound to (``host``, ``port``): the first address of the name that binds, as
     ``loop.create_datagram_endpoint`` does; the last error if none does."""
     infos = await loop.getaddrinfo(host, port, family=family, type=socket.SOCK_DGRAM)
