@@ -164,6 +164,7 @@ async def _replay(
                 "--virtual-timers",
                 "--seed", str(seed), "--summary", str(summary_path), "--rate", str(REPLAY_POSITION_HZ),
                 "--status-s", "0", "--no-stream", ",".join(REPLAY_STREAMS_OFF),
+                *(["--shared-socket"] if _clean_link(mission) else []),
             ]
             with start_fleet(fleet_args) as fleet:
                 driver = await _meet_fleet(link, mission, clock)
@@ -193,6 +194,15 @@ def replay_settings(mission: Any) -> Any:
     faults = mission.faults
     lossy = faults.loss > 0 or faults.duplicate > 0 or faults.reorder > 0 or faults.delay_ms > 0
     return StationSettings(step_s=2.0, min_cycle_s=10.0) if lossy else StationSettings()
+
+
+def _clean_link(mission: Any) -> bool:
+    """Whether the mission's link loses, duplicates, reorders, delays and blacks out nothing. Then the fleet
+    serves every vehicle from one socket (``--shared-socket``): the station receives the same packets in the same
+    order, in a third of the datagrams (each one costs a send, a wake-up and a receive on both sides); a faulty
+    link keeps one socket — one fault model — per vehicle."""
+    faults = mission.faults
+    return not (faults.loss or faults.duplicate or faults.reorder or faults.delay_ms or faults.blackouts)
 
 
 async def _meet_fleet(link: Any, mission: Any, clock: Any | None = None) -> Any:
@@ -292,14 +302,18 @@ def _export_missions(station: Any, folder: Path) -> list[Path]:
     return write_mission_files(station.mission, MissionPlan(missions, (0,) * station.m), folder)
 
 
-def _truth_at(history: list[dict[str, Any]], t: float, m: int) -> list[float]:
+def _truth_series(history: list[dict[str, Any]], times: list[float], m: int) -> list[list[float]]:
+    """The fleet's true open units per class (m,) in force at each of ``times`` (ascending), from its truth
+    history (ascending ``t``); NaN before the first entry. One pass over both."""
+    out: list[list[float]] = []
     current: list[float] = [math.nan] * m
-    for entry in history:
-        if entry["t"] <= t + 1e-9:
-            current = [float(v) for v in entry["demand"]][:m]
-        else:
-            break
-    return current
+    k = 0
+    for t in times:
+        while k < len(history) and history[k]["t"] <= t + 1e-9:
+            current = [float(v) for v in history[k]["demand"]][:m]
+            k += 1
+        out.append(current)
+    return out
 
 
 def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str, Any]:
@@ -310,7 +324,7 @@ def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str,
     times = [t for t, _raw, _smooth in station.series]
     raw = [r for _t, r, _s in station.series]
     smoothed = [s for _t, _r, s in station.series]
-    truth = [_truth_at(history, t, m) for t in times]
+    truth = _truth_series(history, times, m)
     cycles = []
     for record in run.records:
         data = record.as_json()
