@@ -335,15 +335,16 @@ class MavCodec:
                 self._bad_bytes += len(frame)
                 continue
             msgbuf = bytearray(frame)
-            message._signed = signed
-            if signed:
+            if signed:  # (the class's __init__ made it unsigned, with flags 0: only what differs is set)
+                message._signed = True
                 message._link_id = frame[-13]
             message._msgbuf = msgbuf
             message._payload = msgbuf[6:crc_end]
             message._crc = crc
             header = message._header  # the class's __init__ made it with the id: the rest as pymavlink sets it
             header.mlen, header.seq, header.srcSystem, header.srcComponent = mlen, seq, sysid, compid
-            header.incompat_flags, header.compat_flags = flags, compat
+            if flags or compat:
+                header.incompat_flags, header.compat_flags = flags, compat
             good.append(message)
             size_in += len(frame)
         self._packets_in += len(good)
