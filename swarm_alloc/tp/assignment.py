@@ -27,8 +27,8 @@ _FLOAT64 = np.dtype(np.float64)
 #: Σ value² ≤ this proves every |value| < MAX_VALUE: each square is at most the sum, and the 1 % margin covers
 #: the sum's rounding (relative error ≤ size·2⁻⁵³).  NaN and ±inf make the sum NaN or inf and fail it.
 SQUARES_BOUND = 0.99 * MAX_VALUE**2
-#: up to this many cells the range check is one ``vdot`` (a single pass); above, a min and a max — BLAS runs a
-#: long dot product on threads that then spin beside the assignment (+40 % CPU at 1000×1000)
+#: the range check is one ``vdot`` per this many cells (a single pass): BLAS runs a longer dot product on threads
+#: that then spin beside the assignment (+40 % CPU at 1000×1000; 40 000 cells took 2.6 ms instead of 10 µs)
 VDOT_CELLS = 4096
 
 
@@ -118,20 +118,24 @@ def solve_ones(
     if not plain and not _all_ones(demand, n):
         return None
     flat = value.ravel()  # a view (a copy if the caller's matrix is not C-contiguous)
-    if m * n <= VDOT_CELLS:
+    size = m * n
+    if size <= VDOT_CELLS:
         if not _vdot(flat, flat) <= SQUARES_BOUND:
             return None
-    elif not -MAX_VALUE <= np.minimum.reduce(value, axis=None) <= np.maximum.reduce(value, axis=None) <= MAX_VALUE:
-        return None
+    else:  # in pieces of VDOT_CELLS, each one BLAS call on one thread (a third of a min and a max at 100×100)
+        for start in range(0, size, VDOT_CELLS):
+            piece = flat[start : start + VDOT_CELLS]
+            if not _vdot(piece, piece) <= SQUARES_BOUND:
+                return None
     # the problem as solved, kept for the potentials (a caller may reuse its array): small, its bytes (scipy negates
     # a copy of its own for a maximization); large, our own minimization matrix (one copy of the matrix, not two)
-    if m * n <= VDOT_CELLS:
+    if size <= VDOT_CELLS:
         copy: bytes | Floats = value.tobytes()
         rows, cols = linear_sum_assignment(value, maximize)
     else:
         copy = np.negative(value) if maximize else value.copy()
         rows, cols = linear_sum_assignment(copy)
-    if m <= n <= EYE_SIZE and m * n <= VDOT_CELLS:
+    if m <= n <= EYE_SIZE and size <= VDOT_CELLS:
         eye, zeros = _LAYOUTS.get((m, n)) or _layout(m, n)
         flows: NDArray[np.int64] = eye.take(cols, 0)  # row i: the unit vector of column cols[i]
         objective = float(_vdot(flows, flat))  # Σ value·flows: the m matched values, summed by BLAS

@@ -83,7 +83,7 @@ def test_values_near_the_edge_of_the_range_are_solved_by_the_full_path() -> None
     certify(plan, value, True, 0.0, 0.0)
 
 
-@pytest.mark.parametrize("size", [3, 64, 100])  # the range check by vdot (≤ VDOT_CELLS cells) and by min/max
+@pytest.mark.parametrize("size", [3, 64, 100])  # the range check by one vdot (≤ VDOT_CELLS cells) and by pieces
 @pytest.mark.parametrize(
     ("bad", "says"),
     [
@@ -176,3 +176,14 @@ def test_plans_of_the_hot_path_own_their_flows_and_share_only_read_only_zeros() 
             zeros[0] = 1
     wide = solve_transport(rng.uniform(0, 10, (3, 5)), np.ones(3), np.ones(5))
     assert wide.unmet_demand.sum() == 2 and wide.unserved_supply.tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize("cell", [0, VDOT_CELLS - 1, VDOT_CELLS, 2 * VDOT_CELLS + 7, 120 * 120 - 1])
+@pytest.mark.parametrize("bad", [np.inf, 2e15])
+def test_the_range_check_of_a_large_assignment_sees_every_piece(cell: int, bad: float) -> None:
+    value = np.random.default_rng(cell).uniform(-10, 10, (120, 120))
+    assert solve_ones(value, np.ones(120), np.ones(120), True, 0.0, 0.0) is not None
+    value.flat[cell] = bad
+    assert solve_ones(value, np.ones(120), np.ones(120), True, 0.0, 0.0) is None  # the full path names it
+    with pytest.raises(InvalidProblemError, match=rf"value\[{cell // 120}, {cell % 120}\]"):
+        solve_transport(value, np.ones(120), np.ones(120))
