@@ -40,8 +40,6 @@ _SET = object.__setattr__
 _INT64 = np.int64
 #: the bytes of one float64 1.0 in this machine's order: an all-ones float64 vector's bytes are this, repeated
 _ONE = np.ones(1).tobytes()
-#: up to this many columns (and VDOT_CELLS cells) the flows of an assignment are rows of a kept identity matrix
-EYE_SIZE = 256
 
 
 def _all_ones(amounts: object, size: int) -> bool:
@@ -63,22 +61,27 @@ def _plain_number(dummy: object) -> bool:
     return (type(dummy) is float or type(dummy) is int) and -MAX_VALUE <= dummy <= MAX_VALUE
 
 
-#: (m, n) → (the n×n int64 identity, m zeros; both read-only), for the last few small shapes (m ≤ n ≤ EYE_SIZE)
-_LAYOUTS: dict[tuple[int, int], tuple[Ints, Ints]] = {}
+#: (n, maximize) → (the n×n int64 identity, read-only; the attributes every n×n plan of that sense shares) for
+#: the last few sizes of square assignments of at most VDOT_CELLS cells
+_LAYOUTS: dict[tuple[int, bool], tuple[Ints, dict[str, object]]] = {}
 
 
-def _layout(m: int, n: int) -> tuple[Ints, Ints]:
-    """The n×n int64 identity and an int64 vector of m zeros (m ≤ n ≤ ``EYE_SIZE``), made once per shape and
-    read-only: every plan of the shape takes its flows' rows from the one and has the other as its (all-zero)
-    unserved supply and unmet demand of a square problem."""
-    layout = _LAYOUTS.get((m, n))
+def _layout(n: int, maximize: bool) -> tuple[Ints, dict[str, object]]:
+    """The n×n int64 identity (read-only: every n×n plan takes its flows' rows from it), and the attributes of an
+    n×n plan but its flows, objective and potentials' source — its all-zero unserved supply and unmet demand one
+    read-only array, the same for every plan of the size."""
+    layout = _LAYOUTS.get((n, maximize))
     if layout is None:
         if len(_LAYOUTS) >= 32:
             _LAYOUTS.clear()
-        eye, zeros = np.eye(n, dtype=np.int64), np.zeros(m, dtype=np.int64)
+        eye, zeros = np.eye(n, dtype=np.int64), np.zeros(n, dtype=np.int64)
         eye.setflags(write=False)
         zeros.setflags(write=False)
-        layout = _LAYOUTS[m, n] = (eye, zeros)
+        shared: dict[str, object] = {
+            "method": "assignment", "unserved_supply": zeros, "unmet_demand": zeros, "maximize": maximize,
+            "duality_gap": 0.0, "iterations": 0, "_potentials": None,
+        }  # fmt: skip
+        layout = _LAYOUTS[n, maximize] = (eye, shared)
     return layout
 
 
@@ -135,30 +138,32 @@ def solve_ones(
     else:
         copy = np.negative(value) if maximize else value.copy()
         rows, cols = linear_sum_assignment(copy)
-    if m <= n <= EYE_SIZE and size <= VDOT_CELLS:
-        eye, zeros = _LAYOUTS.get((m, n)) or _layout(m, n)
+    if m == n and size <= VDOT_CELLS:  # the common small case: every attribute but three made once per size
+        eye, shared = _LAYOUTS.get((n, maximize)) or _layout(n, maximize)
         flows: NDArray[np.int64] = eye.take(cols, 0)  # row i: the unit vector of column cols[i]
-        objective = float(_vdot(flows, flat))  # Σ value·flows: the m matched values, summed by BLAS
-    else:
-        # the matched cells' flat indices i·n + j (rows = 0…m−1 unless m > n)
-        cells = cols + np.arange(0, m * n, n) if m <= n else rows * n + cols
-        flows = _zeros((m, n), _INT64)
-        flows.put(cells, 1)
-        objective = math.fsum(flat[cells].tolist())
-        zeros = _zeros(m, _INT64)
-    if m == n:
-        unserved = unmet = zeros  # all zeros: one read-only array (shared between plans up to EYE_SIZE)
-    else:
-        unserved, unmet = _zeros(m, _INT64), _zeros(n, _INT64)
-        if m > n:
-            unserved += 1
-            unserved[rows] = 0
-            objective += float(unserved_value) * (m - n)  # type: ignore[arg-type]
-        else:
-            unmet += 1
-            unmet[cols] = 0
-            objective += float(unmet_value) * (n - m)  # type: ignore[arg-type]
-    plan: TransportPlan = _NEW(TransportPlan)  # lazy_plan's work, inline: a call less on the hot path
+        state = shared.copy()
+        state["flows"] = flows
+        state["objective"] = float(_vdot(flows, flat)) + 0.0  # Σ value·flows: the m matched values, by BLAS
+        zeros = shared["unserved_supply"]
+        state["_source"] = (_ones_potentials, copy, flows, zeros, zeros, maximize, unserved_value, unmet_value)
+        plan: TransportPlan = _NEW(TransportPlan)
+        _SET(plan, "__dict__", state)
+        return plan
+    # the matched cells' flat indices i·n + j (rows = 0…m−1 unless m > n)
+    cells = cols + np.arange(0, m * n, n) if m <= n else rows * n + cols
+    flows = _zeros((m, n), _INT64)
+    flows.put(cells, 1)
+    objective = math.fsum(flat[cells].tolist())
+    unserved, unmet = _zeros(m, _INT64), _zeros(n, _INT64)
+    if m > n:
+        unserved += 1
+        unserved[rows] = 0
+        objective += float(unserved_value) * (m - n)  # type: ignore[arg-type]
+    elif n > m:
+        unmet += 1
+        unmet[cols] = 0
+        objective += float(unmet_value) * (n - m)  # type: ignore[arg-type]
+    plan = _NEW(TransportPlan)
     _SET(plan, "__dict__", {
         "flows": flows, "objective": objective + 0.0, "method": "assignment", "unserved_supply": unserved,
         "unmet_demand": unmet, "maximize": maximize, "duality_gap": 0.0, "iterations": 0, "_potentials": None,
