@@ -40,10 +40,20 @@ RESULT_FORMAT = "swarm-alloc-study-result/1"
 #: sets by default (said here so that a changed Dask config cannot make 2 workers × 2 BLAS threads fight for
 #: 2 cores); the replay's fleet subprocess inherits it
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-#: the Dask settings of a LocalCluster's workers: no statistical profiler — a thread sampling every worker thread's
-#: stack every 10 ms for the dashboard, which a study never reads (a few % of a replay's CPU, and GIL hand-overs
-#: on the lockstep's critical path)
-WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+#: the Dask settings of a LocalCluster (its scheduler, nannies and workers):
+#: - no statistical profiler — a thread sampling every worker thread's stack every 10 ms for the dashboard, which a
+#:   study never reads (a few % of a replay's CPU, and GIL hand-overs on the lockstep's critical path);
+#: - no ``MALLOC_TRIM_THRESHOLD_`` in the workers' environment (Dask's nanny sets 65536 so that freed memory goes
+#:   back to the system at once): with it glibc's malloc hands the pages of every freed numpy array back and faults
+#:   them in again — 4× the page faults of a replay, ≈ 5 % more CPU per replay, measured; a replay's process is
+#:   short-lived and small;
+#: - the event loops' tick every 1 s, not 20 ms (a callback that only measures how late the loop is): it cost an
+#:   idle worker 1.9 % of a core and this process (scheduler, nannies) 3.3 %, 0.8 % and 1.2 % at 1 s, measured.
+WORKER_CONFIG: dict[str, Any] = {
+    "distributed.worker.profile.enabled": False,
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,  # None: Dask does not set it
+    "distributed.admin.tick.interval": "1s",
+}
 
 
 @dataclass

@@ -157,19 +157,30 @@ if __name__ == "__main__":
     from distributed import Client
 
     def settings():
-        return os.environ.get("OPENBLAS_NUM_THREADS"), dask.config.get("distributed.worker.profile.enabled")
+        return (os.environ.get("OPENBLAS_NUM_THREADS"), dask.config.get("distributed.worker.profile.enabled"),
+                os.environ.get("MALLOC_TRIM_THRESHOLD_"), dask.config.get("distributed.admin.tick.interval"))
 
     with Client(cluster) as client:
         print(json.dumps({"workers": list(client.run(settings).values()),
-                          "client_timeout": dask.config.get("distributed.comm.timeouts.connect")}))
+                          "client_timeout": dask.config.get("distributed.comm.timeouts.connect"),
+                          "client_tick": dask.config.get("distributed.admin.tick.interval"),
+                          "client_trim": os.environ.get("MALLOC_TRIM_THRESHOLD_")}))
     cluster.close()
 """
 
 
-def test_a_local_cluster_runs_its_workers_with_one_blas_thread_and_no_profiler(tmp_path: Path) -> None:
+def test_a_local_cluster_runs_its_workers_with_one_blas_thread_no_profiler_and_no_malloc_trimming(
+    tmp_path: Path,
+) -> None:
     script = tmp_path / "cluster_settings.py"
     script.write_text(SCRIPT, encoding="utf-8")
     done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=True)
     answer = json.loads(done.stdout.strip().splitlines()[-1])
-    # and this process's dask config still has distributed's defaults (the profiler setting was only for workers)
-    assert answer == {"workers": [["1", False]], "client_timeout": "30s"}
+    # the workers: one BLAS thread, no profiler, no malloc trim threshold, a 1 s tick; and this process's dask
+    # config still has distributed's defaults (the settings were only for the cluster), its environment no trim
+    assert answer == {
+        "workers": [["1", False, None, "1s"]],
+        "client_timeout": "30s",
+        "client_tick": "20ms",
+        "client_trim": None,
+    }
