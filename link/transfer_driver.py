@@ -24,14 +24,15 @@ MIN_TIMER_S = 0.005
 
 
 class TransferMachine(Protocol):
-    """What :class:`TransferDriver` runs: one of :mod:`link.mission_transfer`'s state machines."""
+    """What :class:`TransferDriver` runs: one of :mod:`link.mission_transfer`'s state machines. A machine that is
+    ``done`` asks for no deadline (its Steps have ``deadline`` None): the driver asks ``done`` only then."""
 
     error: LinkError | None
 
     @property
     def done(self) -> bool: ...
 
-    def start(self, now: float) -> Step: ...  # every Step of a finished machine has deadline None
+    def start(self, now: float) -> Step: ...
 
     def handle(self, message: Message, now: float) -> Step: ...
 
