@@ -14,7 +14,9 @@ return; what the upload itself allocates, and the collections that sets off, are
 * ``listen``: one fleet whose vehicles listen on their own ports; every station reaches out to every vehicle
   (MAVSDK with one ``udpout://`` connection each), so all three talk to the very same vehicles.
 
-Ratios are ours / the peer's (< 1: we are faster), printed beside the goals. The machine is shared: noisy.
+Ratios are ours / the peer's (< 1: we are faster), printed beside the goals. The machine is shared: noisy; the
+CPU time of the loop's thread per upload (ours and the plain loop's, who do all their work there) is reported
+beside, as a steadier figure (``cpu_ratios``; the goals are on wall time).
 """
 
 from __future__ import annotations
@@ -43,18 +45,27 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--vehicles", type=int, default=10, help="vehicles in the concurrent case, default 10")
     parser.add_argument("--flavor", choices=("px4", "ardupilot"), default="px4", help="sitl_mock flavor")
     parser.add_argument("--clients", default=",".join(CLIENTS), help=f"comma-separated subset of {CLIENTS}")
-    parser.add_argument("--topology", choices=("gcs", "listen"), default="gcs",
-                        help="gcs: each station gets the fleet sending to its one UDP port (the usual setup); "
-                             "listen: one fleet listens and all stations reach out to every vehicle")
-    parser.add_argument("--max-s", type=float, default=900.0,
-                        help="give up (printing where every thread is) after this long, s; default 900")
+    parser.add_argument(
+        "--topology",
+        choices=("gcs", "listen"),
+        default="gcs",
+        help="gcs: each station gets the fleet sending to its one UDP port (the usual setup); "
+        "listen: one fleet listens and all stations reach out to every vehicle",
+    )
+    parser.add_argument(
+        "--max-s",
+        type=float,
+        default=900.0,
+        help="give up (printing where every thread is) after this long, s; default 900",
+    )
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
 
 
 def waypoint_rows(n: int, sysid: int) -> list[Row]:
     """(seq, frame, command, current, autocontinue, hold, x, y, z) of an n-item waypoint mission."""
-    return [(i, 6, 16, int(i == 0), 1, 0.0, 473977000 + 100 * i + sysid, 85456000 - 100 * i, 20.0 + i % 5)
-            for i in range(n)]
+    return [
+        (i, 6, 16, int(i == 0), 1, 0.0, 473977000 + 100 * i + sysid, 85456000 - 100 * i, 20.0 + i % 5) for i in range(n)
+    ]
 
 
 # ---------------------------------------------------------------- the three ground stations
@@ -84,8 +95,23 @@ class LinkStation:
         """The missions as this station takes them: ``MissionItem`` lists."""
         from link import MissionItem
 
-        return {s: [MissionItem(seq=r[0], frame=r[1], command=r[2], current=r[3], autocontinue=r[4], param1=r[5],
-                                x=r[6], y=r[7], z=r[8]) for r in rows] for s, rows in missions.items()}
+        return {
+            s: [
+                MissionItem(
+                    seq=r[0],
+                    frame=r[1],
+                    command=r[2],
+                    current=r[3],
+                    autocontinue=r[4],
+                    param1=r[5],
+                    x=r[6],
+                    y=r[7],
+                    z=r[8],
+                )
+                for r in rows
+            ]
+            for s, rows in missions.items()
+        }
 
     async def upload(self, items: dict[int, Any]) -> None:
         await asyncio.gather(*(self.gl.upload_mission(s, items[s], skip_unchanged=False) for s in items))
@@ -149,9 +175,27 @@ class MavsdkStation:
         """The missions as this station takes them: ``mission_raw.MissionItem`` lists."""
         from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
-        return {s: [RawItem(seq=r[0], frame=r[1], command=r[2], current=r[3], autocontinue=r[4], param1=r[5],
-                            param2=0.0, param3=0.0, param4=0.0, x=r[6], y=r[7], z=r[8], mission_type=0)
-                    for r in rows] for s, rows in missions.items()}
+        return {
+            s: [
+                RawItem(
+                    seq=r[0],
+                    frame=r[1],
+                    command=r[2],
+                    current=r[3],
+                    autocontinue=r[4],
+                    param1=r[5],
+                    param2=0.0,
+                    param3=0.0,
+                    param4=0.0,
+                    x=r[6],
+                    y=r[7],
+                    z=r[8],
+                    mission_type=0,
+                )
+                for r in rows
+            ]
+            for s, rows in missions.items()
+        }
 
     async def upload(self, items: dict[int, Any]) -> None:
         await asyncio.gather(*(self.plugins[s].upload_mission(items[s]) for s in items))
@@ -266,13 +310,18 @@ class PlainStation:
                 rows = missions[sysid]
                 if kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST") and message.seq < len(rows):
                     r = rows[message.seq]
-                    item = m.MAVLink_mission_item_int_message(sysid, 1, r[0], r[1], r[2], r[3], r[4], r[5], 0, 0, 0,
-                                                              r[6], r[7], r[8], 0)
+                    item = m.MAVLink_mission_item_int_message(
+                        sysid, 1, r[0], r[1], r[2], r[3], r[4], r[5], 0, 0, 0, r[6], r[7], r[8], 0
+                    )
                     self.send(item, self.addresses[sysid])
                     last_item[sysid] = item
                     last_sent[sysid] = time.monotonic()
-                elif kind == "MISSION_ACK" and message.type == 0 and last_item.get(sysid) is not None \
-                        and last_item[sysid].seq == len(rows) - 1:  # not a late repeat of the last upload's ACK
+                elif (
+                    kind == "MISSION_ACK"
+                    and message.type == 0
+                    and last_item.get(sysid) is not None
+                    and last_item[sysid].seq == len(rows) - 1
+                ):  # not a late repeat of the last upload's ACK
                     pending.discard(sysid)
             now = time.monotonic()
             for sysid in pending:  # silent for the protocol's timeout: the last item again, or COUNT if none
@@ -304,8 +353,9 @@ def _goal_lines(medians: dict[str, dict[str, float]], vehicles: int) -> list[str
         if key in ours and key in theirs:
             ratio = ours[key] / theirs[key]
             what = f"{key.replace('x', '×')}{' concurrently' if case.startswith('N') else ''}"
-            lines.append(f"goal {what} ≤ {most:g} × {PEER_NAMES[peer]}: {ratio:.2f} × "
-                         f"({'met' if ratio <= most else 'NOT met'})")
+            lines.append(
+                f"goal {what} ≤ {most:g} × {PEER_NAMES[peer]}: {ratio:.2f} × ({'met' if ratio <= most else 'NOT met'})"
+            )
     return lines
 
 
@@ -315,22 +365,30 @@ STATIONS: dict[str, type[Station]] = {"link": LinkStation, "mavsdk": MavsdkStati
 SETTLE_S = 0.02
 
 
-async def _cases(stations: dict[str, Station], sysids: dict[str, list[int]], cases: tuple[tuple[int, int], ...],
-                 reps: int, raw: dict[str, dict[str, list[float]]]) -> None:
-    """Every case ``reps`` times per station, the stations taking turns run by run (the order rotating)."""
+async def _cases(
+    stations: dict[str, Station],
+    sysids: dict[str, list[int]],
+    cases: tuple[tuple[int, int], ...],
+    reps: int,
+    raw: dict[str, dict[str, list[float]]],
+    cpu: dict[str, dict[str, list[float]]],
+) -> None:
+    """Every case ``reps`` times per station, the stations taking turns run by run (the order rotating); ``raw``
+    gets each upload's wall time, ``cpu`` the CPU time of this (the event loop's) thread during it."""
     names = list(stations)
     for vehicles, items in cases:
         key = f"{vehicles}x{items}"
         missions = {c: stations[c].prepare({s: waypoint_rows(items, s) for s in sysids[c][:vehicles]}) for c in names}
         for rep in range(reps):
-            for client in names[rep % len(names):] + names[: rep % len(names)]:
+            for client in names[rep % len(names) :] + names[: rep % len(names)]:
                 station = stations[client]
                 await asyncio.sleep(SETTLE_S)
                 station.settle()
                 gc.collect()  # no station pays for the garbage another one (or its own preparation) left
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.thread_time()
                 await asyncio.wait_for(station.upload(missions[client]), UPLOAD_TIMEOUT_S)
                 raw[client].setdefault(key, []).append(time.perf_counter() - start)
+                cpu[client].setdefault(key, []).append(time.thread_time() - start_cpu)
 
 
 async def _main(args: argparse.Namespace) -> dict[str, Any]:
@@ -347,6 +405,7 @@ async def _main(args: argparse.Namespace) -> dict[str, Any]:
     cases = tuple((min(v, args.vehicles), n) for v, n in CASES)
     common = ["--drones", str(args.vehicles), "--flavor", args.flavor, "--status-s", "0", "--ardupilot-ready-s", "0"]
     raw: dict[str, dict[str, list[float]]] = {c: {} for c in clients}
+    cpu: dict[str, dict[str, list[float]]] = {c: {} for c in clients}
     stations = {c: STATIONS[c]() for c in clients}
     try:
         with ExitStack() as fleets:
@@ -366,7 +425,7 @@ async def _main(args: argparse.Namespace) -> dict[str, Any]:
                 await station.wait(sysids[client])
                 station.settle()
                 await station.upload(station.prepare({s: waypoint_rows(5, s) for s in sysids[client]}))  # warm-up
-            await _cases(stations, sysids, cases, args.reps, raw)
+            await _cases(stations, sysids, cases, args.reps, raw, cpu)
     finally:
         for station in stations.values():
             await station.close()
@@ -375,9 +434,27 @@ async def _main(args: argparse.Namespace) -> dict[str, Any]:
     for peer in ("mavsdk", "pymavlink"):
         if "link" in medians and peer in medians:
             ratios[f"link/{peer}"] = {k: medians["link"][k] / medians[peer][k] for k in medians["link"]}
-    return {"benchmark": "upload", "topology": args.topology, "reps": args.reps, "flavor": args.flavor,
-            "cases": [f"{v}x{n}" for v, n in cases], "median_s": medians, "times_s": raw, "ratios": ratios,
-            "goals": _goal_lines(medians, args.vehicles)}
+    # CPU of the loop's thread: all of the work of our link and of the plain loop (MAVSDK works in threads of its
+    # own: not comparable), steadier than wall time when other processes come and go on the machine
+    cpu_medians = {c: {k: statistics.median(v) for k, v in r.items()} for c, r in cpu.items()}
+    cpu_ratios = {}
+    if "link" in cpu_medians and "pymavlink" in cpu_medians:
+        cpu_ratios["link/pymavlink"] = {
+            k: cpu_medians["link"][k] / max(cpu_medians["pymavlink"][k], 1e-9) for k in cpu_medians["link"]
+        }
+    return {
+        "benchmark": "upload",
+        "topology": args.topology,
+        "reps": args.reps,
+        "flavor": args.flavor,
+        "cases": [f"{v}x{n}" for v, n in cases],
+        "median_s": medians,
+        "times_s": raw,
+        "ratios": ratios,
+        "goals": _goal_lines(medians, args.vehicles),
+        "thread_cpu_median_s": cpu_medians,
+        "cpu_ratios": cpu_ratios,
+    }
 
 
 def run(args: argparse.Namespace) -> int:
@@ -395,8 +472,10 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    table = Table(title=f"mission upload, median of {args.reps} runs taken in turns, same missions, {args.flavor} "
-                        f"fleet, topology {args.topology} (shared machine: noisy)")
+    table = Table(
+        title=f"mission upload, median of {args.reps} runs taken in turns, same missions, {args.flavor} "
+        f"fleet, topology {args.topology} (shared machine: noisy)"
+    )
     table.add_column("case")
     for client in result["median_s"]:
         table.add_column(f"{client} ms", justify="right")
@@ -410,4 +489,7 @@ def run(args: argparse.Namespace) -> int:
     console.print(table)
     for line in result["goals"]:
         console.print(line)
+    for ratio, by_case in result["cpu_ratios"].items():
+        figures = ", ".join(f"{case} {value:.2f}" for case, value in by_case.items())
+        console.print(f"CPU time of the loop's thread per upload, {ratio} (steadier than wall time): {figures}")
     return 0

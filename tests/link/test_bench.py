@@ -12,12 +12,17 @@ pytestmark = pytest.mark.timeout(180)
 
 
 def _bench(*args: str, quiet: bool = False) -> dict[str, object]:
-    done = subprocess.run([sys.executable, "-m", "swarm_alloc", "bench", *args, "--json"], capture_output=True,
-                          text=True, timeout=170, check=False)
+    done = subprocess.run(
+        [sys.executable, "-m", "swarm_alloc", "bench", *args, "--json"],
+        capture_output=True,
+        text=True,
+        timeout=170,
+        check=False,
+    )
     assert done.returncode == 0, f"bench {' '.join(args)} exited {done.returncode}:\n{done.stderr[-3000:]}"
     if quiet:  # what a user reads is the figures: no peer's debug or info log beside them
         assert not [line for line in done.stderr.splitlines() if "Debug]" in line or "Info ]" in line], done.stderr
-    result: dict[str, object] = json.loads(done.stdout[done.stdout.index("{"):])
+    result: dict[str, object] = json.loads(done.stdout[done.stdout.index("{") :])
     return result
 
 
@@ -29,6 +34,10 @@ def test_bench_upload_times_all_three_stations_on_every_case() -> None:
         assert set(times) == {"1x20", "1x200", "2x200"} and all(t > 0 for t in times.values())
     ratios = result["ratios"]
     assert isinstance(ratios, dict) and set(ratios) == {"link/mavsdk", "link/pymavlink"}
+    cpu = result["cpu_ratios"]
+    assert (
+        isinstance(cpu, dict) and set(cpu) == {"link/pymavlink"} and all(r > 0 for r in cpu["link/pymavlink"].values())
+    )
 
 
 def test_bench_telemetry_compares_the_ingest_path_with_the_raw_parser() -> None:
