@@ -18,6 +18,7 @@ import asyncio
 import collections
 import contextlib
 import os
+import select
 import socket
 from dataclasses import dataclass
 from typing import Protocol
@@ -141,6 +142,7 @@ class _UdpTransport(Transport):
         self._backlog: collections.deque[tuple[bytes, Address]] = collections.deque()
         self._backlog_bytes = 0
         self._peers: dict[Address, None] = {}
+        self._pending: select.poll | None = None  # polls the socket without waiting: is another datagram there?
         if endpoint.kind == "udpout":
             self._peers[(endpoint.host, endpoint.port)] = None
 
@@ -171,13 +173,16 @@ class _UdpTransport(Transport):
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, UDP_RECEIVE_BUFFER_BYTES)
         self._sock, self._loop, self._receiver = sock, loop, receiver
         self.local_port = int(sock.getsockname()[1])
+        if hasattr(select, "poll"):  # (not on Windows: there a wake-up ends with a read that finds nothing)
+            self._pending = select.poll()
+            self._pending.register(sock.fileno(), select.POLLIN)
         loop.add_reader(sock.fileno(), self._readable)
 
     def _readable(self) -> None:
         sock, receiver = self._sock, self._receiver
         if sock is None or receiver is None:
             return
-        buffer, view = self._buffer, self._view
+        buffer, view, pending = self._buffer, self._view, self._pending
         for _ in range(self.READ_BATCH):
             try:
                 size, addr = sock.recvfrom_into(buffer)
@@ -188,6 +193,8 @@ class _UdpTransport(Transport):
             # (host, port) as is for IPv4; IPv6's (host, port, flow, scope) cut to the pair
             receiver.on_datagram(bytes(view[:size]), addr if len(addr) == 2 else (addr[0], addr[1]))
             if self._sock is None:  # the receiver closed the link
+                return
+            if pending is not None and not pending.poll(0):  # nothing more now: no read that fails (≈ 3 µs)
                 return
 
     def send(self, data: bytes, address: Address | None = None) -> None:
