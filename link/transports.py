@@ -247,6 +247,7 @@ class _UdpTransport(Transport):
         if sock is None:
             return
         receiver, self._receiver = self._receiver, None
+        self._pending = None
         if self._loop is not None:
             self._loop.remove_reader(sock.fileno())
             self._loop.remove_writer(sock.fileno())
