@@ -120,12 +120,12 @@ def solve_ones(
     plain = type(demand) is _NDARRAY and demand.dtype is _FLOAT64 and demand.ndim == 1 and demand.tobytes() == ones
     if not plain and not _all_ones(demand, n):
         return None
-    flat = value.ravel()  # a view (a copy if the caller's matrix is not C-contiguous)
     size = m * n
     if size <= VDOT_CELLS:
-        if not _vdot(flat, flat) <= SQUARES_BOUND:
+        if not _vdot(value, value) <= SQUARES_BOUND:
             return None
     else:  # in pieces of VDOT_CELLS, each one BLAS call on one thread (a third of a min and a max at 100×100)
+        flat = value.ravel()  # a view (a copy if the caller's matrix is not C-contiguous)
         for start in range(0, size, VDOT_CELLS):
             piece = flat[start : start + VDOT_CELLS]
             if not _vdot(piece, piece) <= SQUARES_BOUND:
@@ -143,7 +143,7 @@ def solve_ones(
         flows: NDArray[np.int64] = eye.take(cols, 0)  # row i: the unit vector of column cols[i]
         state = shared.copy()
         state["flows"] = flows
-        state["objective"] = float(_vdot(flows, flat)) + 0.0  # Σ value·flows: the m matched values, by BLAS
+        state["objective"] = float(_vdot(flows, value)) + 0.0  # Σ value·flows: the m matched values, by BLAS
         zeros = shared["unserved_supply"]
         state["_source"] = (_ones_potentials, copy, flows, zeros, zeros, maximize, unserved_value, unmet_value)
         plan: TransportPlan = _NEW(TransportPlan)
@@ -153,7 +153,7 @@ def solve_ones(
     cells = cols + np.arange(0, m * n, n) if m <= n else rows * n + cols
     flows = _zeros((m, n), _INT64)
     flows.put(cells, 1)
-    objective = math.fsum(flat[cells].tolist())
+    objective = math.fsum(value.take(cells).tolist())
     unserved, unmet = _zeros(m, _INT64), _zeros(n, _INT64)
     if m > n:
         unserved += 1
