@@ -31,8 +31,10 @@ it — so a ground station knows when the fleet has nothing more to say.
 **Virtual timers** (``FleetOptions.virtual_timers``, lockstep only): what the vehicles and the links time by the
 wall clock otherwise — mission-protocol re-requests and repeated final ACKs, the fault model's delays and holds,
 the ArduPilot readiness delay — runs on virtual time instead. Then nothing the fleet does depends on wall-clock
-pacing: a packet held by a delay or a reordering leaves at the next advance or barrier (those of t = 0 at once),
-and a vehicle waiting for an upload item re-requests it when the advance it steps through reaches that time.
+pacing: every packet a faulty link lets through (whatever its delay, 0 included) is held until the next advance
+or barrier (those of t = 0 leave at once), which releases them in order of their virtual release times, each
+vehicle's in one datagram; a vehicle waiting for an upload item re-requests it when the advance it steps through
+reaches that time.
 
 **Sensed demand**: every ``1 / sensors.rate_hz`` virtual s each live vehicle sends, for each class k it senses,
 NAMED_VALUE_FLOAT ``name = f"demand.{k}"`` (k ≤ 999 fits the 10 characters), ``value`` = the open units of class

@@ -7,7 +7,9 @@ matter for a deterministic lockstep replay: the fate of the n-th non-periodic pa
 the vehicle, the direction and n.
 
 Delays are wall time (the link is real UDP); a reordered packet is held ``REORDER_HOLD_S`` (or twice the
-delay, whichever is longer) so that the packets after it overtake it.
+delay, whichever is longer) so that the packets after it overtake it. On virtual time (``virtual``, a lockstep
+fleet with virtual timers) the same times order the held packets, and all of them leave at the next advance or
+barrier.
 """
 
 from __future__ import annotations
@@ -40,8 +42,11 @@ class LinkCounters:
 class FaultyLink:
     """Decides the fate of packets; :meth:`submit` returns what goes through now, :meth:`due` what is released."""
 
-    def __init__(self, faults: LinkFaults, seed: int, sysid: int, stream: int) -> None:
+    def __init__(self, faults: LinkFaults, seed: int, sysid: int, stream: int, *, virtual: bool = False) -> None:
+        """``virtual``: a lockstep fleet's link on virtual time — every packet that passes is held until the next
+        advance or barrier takes everything out (:meth:`release_all`), whatever its delay."""
         self.faults = faults
+        self.virtual = virtual
         self.rng = np.random.default_rng([seed, sysid, stream])
         self.rng_periodic = np.random.default_rng([seed, sysid, stream + PERIODIC_OFFSET])
         self.counters = LinkCounters()
@@ -70,7 +75,7 @@ class FaultyLink:
         for _ in range(copies):
             self._order += 1
             heapq.heappush(self._queue, (now + delay, self._order, packet))
-        return self.due(now)
+        return [] if self.virtual else self.due(now)
 
     def submit_in_order(self, packet: Any, now: float) -> list[Any]:
         """Pass a packet that must not be lost (simulation control): no loss or duplicate, and it never overtakes

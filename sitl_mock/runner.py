@@ -48,6 +48,10 @@ MAX_PEERS = 8
 RECEIVE_BUFFER_BYTES = 1 << 20
 #: the most bytes of packets joined into one outgoing datagram (within an Ethernet MTU: 1500 − IP and UDP headers)
 MAX_DATAGRAM_BYTES = 1472
+#: the same with virtual timers: what a vehicle says in one advance or barrier leaves in one datagram, so a
+#: receiver takes it in at once — the tasks that an answer wakes run after the rest of that burst, whatever the
+#: wall-clock pace (loopback carries datagrams of up to 64 KiB)
+VIRTUAL_DATAGRAM_BYTES = 60_000
 #: wall-paced traffic of a ground station (and our answers): its own fault stream, not in the summary's counts
 PERIODIC_TYPES = frozenset({"HEARTBEAT", "TIMESYNC", "SYSTEM_TIME", "PING", "RADIO_STATUS"})
 
@@ -187,8 +191,8 @@ class FleetRunner:
             port = base + index if base else 0
             stream_id = group if group is not None else 0
             endpoint = Endpoint(self._socket(port), group, self._parser(),
-                                FaultyLink(faults.uplink, seed, stream_id, STREAM_UPLINK),
-                                FaultyLink(faults.downlink, seed, stream_id, STREAM_DOWNLINK))
+                                FaultyLink(faults.uplink, seed, stream_id, STREAM_UPLINK, virtual=self._virtual),
+                                FaultyLink(faults.downlink, seed, stream_id, STREAM_DOWNLINK, virtual=self._virtual))
             if self.config.gcs is not None:
                 endpoint.peers.append(self.config.gcs)
             self.endpoints.append(endpoint)
@@ -267,6 +271,7 @@ class FleetRunner:
         current: Endpoint | None = None
         chunk: list[bytes] = []
         size = 0
+        limit = VIRTUAL_DATAGRAM_BYTES if self._virtual else MAX_DATAGRAM_BYTES
         for endpoint, packets in passing:
             if endpoint is not current:
                 if current is not None and chunk:
@@ -274,7 +279,7 @@ class FleetRunner:
                     chunk, size = [], 0
                 current = endpoint
             for packet in packets:
-                if chunk and size + len(packet) > MAX_DATAGRAM_BYTES:
+                if chunk and size + len(packet) > limit:
                     self._sendto(endpoint, b"".join(chunk))
                     chunk, size = [], 0
                 chunk.append(packet)
@@ -422,7 +427,7 @@ class FleetRunner:
             deadline = fleet.deadline()
             if deadline is not None and timed >= deadline:
                 self.send(fleet.poll(timed), timed, wall_paced=True)
-            for endpoint in self.endpoints:  # held (delayed, reordered) packets whose time has come
+            for endpoint in () if self._virtual else self.endpoints:  # held packets whose time has come
                 if (d := endpoint.downlink.deadline()) is not None and d <= timed:
                     self._send_packets([(endpoint, endpoint.downlink.due(timed))])
                 if (d := endpoint.uplink.deadline()) is not None and d <= timed:

@@ -10,8 +10,9 @@ A :class:`TimeDriver` gives the station clock (``now()``, s) and lets time pass 
   as the machine allows.
 
 In a replay the link's own timers (command and transfer timeouts, its heartbeat and liveness ticks) run on the
-same virtual time: the link is given the driver's :class:`~link.clock.FakeClock`, which moves only when the fleet
-has stepped, and the station's link calls go through :class:`PacedLink`. While they wait — for an answer lost on
+same virtual time: the link is given the driver's :class:`~link.clock.FakeClock`, which moves only with the
+fleet (at each advance, just before the request goes out), and the station's link calls go through
+:class:`PacedLink`. While they wait — for an answer lost on
 the way, say — the driver lets virtual time pass (:meth:`LockstepDriver.paced`): first a barrier
 (``MAV_CMD_USER_2``, 31011: the fleet answers everything sent before it, then acknowledges; no time passes) until
 nothing more is said, then an advance of :data:`WAIT_STEP_S` of virtual time, over and over. So a timeout costs
@@ -129,6 +130,8 @@ class LockstepDriver:
         self._lock = asyncio.Lock()  # one request to the master at a time
         self._waiting: set[asyncio.Future[Any]] = set()
         self._pump: asyncio.Task[None] | None = None
+        self._idle = asyncio.Event()  # set while no request to the master is in flight
+        self._idle.set()
 
     def now(self) -> float:
         return self._now if self.clock is None else self.clock.now()
@@ -159,6 +162,13 @@ class LockstepDriver:
             self._now += seconds
 
     async def _to_master(self, command: int, *params: float) -> None:
+        self._idle.clear()
+        try:
+            await self._request(command, *params)
+        finally:
+            self._idle.set()
+
+    async def _request(self, command: int, *params: float) -> None:
         while self.order:
             master = self.order[0]
             try:
@@ -189,6 +199,9 @@ class LockstepDriver:
                         self._pump.result()  # re-raises what stopped it (no master left)
                     self._pump = asyncio.create_task(self._let_time_pass(), name="lockstep waits")
                 await asyncio.wait({task, self._pump}, return_when=asyncio.FIRST_COMPLETED)
+            # an answer that came amid an advance's burst: the caller goes on once the whole burst is in (so
+            # what it reads of the link's telemetry next does not depend on how fast the burst arrives)
+            await self._idle.wait()
             return task.result()
         except BaseException:
             task.cancel()
