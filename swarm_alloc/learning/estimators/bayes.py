@@ -24,7 +24,8 @@ rebuilt from the prior and the recent ratings.
 Experiment mode.  For every candidate situation, the plans of the posterior mean and of a few posterior samples
 are candidate plans; the one shown maximizes the expected information of its rating (the mutual information of the
 binary rating and c, with the learned error rates), P(acceptable) estimated on an equally weighted resample of the
-particles.  The work is bounded: ``choose_budget`` caps the reduced costs computed (cells of the candidate plans ×
+particles.  The work is bounded: :data:`SOLVE_CELLS` caps the plans solved (cells × solves: a large fleet offers
+its first candidates only), ``choose_budget`` the reduced costs computed (cells of the candidate plans ×
 particles tested: deterministic, so a seeded replay stays reproducible on any machine), ``choose_budget_s`` the
 wall-clock seconds (off by default: a live station may set it, a replay then depends on the machine).  Over a
 budget, fewer particles are tested per plan first (down to :data:`MIN_CHOOSE_PARTICLES`), then fewer plans (the
@@ -66,6 +67,7 @@ from swarm_alloc.learning.estimators.directions import (
     vmf_log_normalizer,
     vmf_sample,
 )
+from swarm_alloc.learning.estimators.great_circle import HalfSpaces, circle_move
 from swarm_alloc.tp.optimality import (
     NUMERIC_SLACK,
     CertificateStack,
@@ -99,12 +101,21 @@ GUIDE_COMPARISONS = 400
 #: comparisons enter the cone fit only above this dimension d (below, the particles find their intersection
 #: alone, and a fit's pull cost a 3×4 learner of comparisons a third of its coincidence at 30 answers)
 GUIDE_COMPARISONS_ABOVE = 12
+#: the plans :meth:`BayesEstimator.choose` and :meth:`BayesEstimator.choose_comparison` may solve: cells × solves,
+#: the first candidates' first (a 200-drone fleet offers a few of its candidate situations, a small one all of them)
+SOLVE_CELLS = 100_000
+#: the particles are lost when the cone fit's log posterior beats the best of them by this much (nats) …
+LOST_NATS = 3.0
+#: … and then restart around it (a vMF cloud this many degrees wide, not one point: moves the ratings reject would
+#: leave copies of one point), with this many more moves
+RESEED_ANGLE = 3.0
+RESEED_STEPS = 12
 #: particles (an equally weighted resample) on which :meth:`BayesEstimator.choose` scores candidate plans
 CHOOSE_PARTICLES = 500
 #: the fewest particles a budget leaves per scored plan before it drops plans instead
 MIN_CHOOSE_PARTICLES = 100
 #: the default ``choose_budget``: reduced costs (candidate plans' cells × particles) one choice may compute
-CHOOSE_BUDGET = 40_000_000
+CHOOSE_BUDGET = 10_000_000
 
 # the four outcome counts kept per particle and tolerance level
 _OK_GOOD, _OK_BAD, _NO_GOOD, _NO_BAD = 0, 1, 2, 3
@@ -194,6 +205,7 @@ class BayesEstimator:
         self._prior = DirectionPrior(d, mean, PRIOR_ANGLES if angle == "learn" else angle, self.options["prior_trust"])
         self._guide_kappa = vmf_concentration(d, GUIDED_ANGLE)
         self._guide_log_norm = vmf_log_normalizer(d, self._guide_kappa)
+        self._reseed_kappa = vmf_concentration(d, RESEED_ANGLE)
         self._rng = np.random.default_rng(self.seed)
         k = self.options["particles"]
         self._particles: Floats = self._prior.sample(self._rng, k)
@@ -212,11 +224,14 @@ class BayesEstimator:
         self._diffs: list[Floats] = []
         self._diff_times: list[int] = []
         self._cmp_counts: Floats = np.zeros((k, 2))  # per particle: forgetting-weighted (agree, disagree)
+
         self.observations = 0
         self._cusum = 0.0
         self._window_start = 0
         self.changes: list[int] = []
         self.moves = 0
+        #: rejuvenations that restarted the particles from the cone fit
+        self.reseeds = 0
         #: what the last :meth:`choose` evaluated (None before the first)
         self.last_choice: ChoiceReport | None = None
 
@@ -289,6 +304,13 @@ class BayesEstimator:
     def _log_ml_all(self, counts: Floats, cmp: Floats) -> Floats:
         """log marginal likelihood of every remembered answer (ratings and comparisons) per particle, (K,)."""
         return self._log_ml(counts) + self._cmp_log_ml(cmp)
+
+    def _comparisons(self) -> HalfSpaces | None:
+        """The remembered comparisons as a :class:`HalfSpaces` family (forgetting-weighted), None without any."""
+        if not self._diffs:
+            return None
+        ages = self.observations - 1 - np.array(self._diff_times, dtype=np.float64)
+        return HalfSpaces(np.array(self._diffs), self._lambda**ages, self._cmp_logp, self._cmp_log_prior)
 
     def _weights(self) -> Floats:
         """Normalized importance weights of the particles, (K,)."""
@@ -507,9 +529,12 @@ class BayesEstimator:
     def choose_comparison(self, candidates: Sequence[Situation]) -> tuple[int, Ints, Ints]:
         """The candidate situation and two feasible plans for it whose comparison is expected to teach most: the
         pair, among the DTP plans of the posterior mean and of posterior samples, whose answer is the nearest
-        to a coin toss under the posterior (on an equally weighted resample of the particles)."""
+        to a coin toss under the posterior (on an equally weighted resample of the particles). The plans solved are
+        bounded: at most :data:`SOLVE_CELLS` cells × solves, the first candidates' first (deterministic)."""
         checked = check_candidates(self.m, self.n, candidates)
         directions = self._sample_directions(max(4, self.options["samples_per_candidate"]))
+        fits = max(1, SOLVE_CELLS // (self.m * self.n * len(directions)))
+        checked = checked[:fits]
         values = [matrix_from_reduced(c, self.m, self.n, self._base) for c in directions]
         w = self._weights()
         size = min(CHOOSE_PARTICLES, w.size)
@@ -622,7 +647,35 @@ class BayesEstimator:
         centred = particles - particles.mean(axis=0)
         cov = centred.T @ centred / max(1, k - 1) + 1e-6 * np.eye(self.d)
         chol = np.linalg.cholesky(cov)
-        for _ in range(steps):
+        comparisons = self._comparisons()
+        # particles that lost the small set the half-space answers leave (a random walk or a great circle from far
+        # outside rarely meets it) start again from the cone fit inside it, and the exact moves spread them
+        moves = steps
+        if (comparisons is not None and guide is not None
+                and float(self.log_posterior(guide[None, :])[0]) > float((logml + logp).max()) + LOST_NATS):
+            particles = vmf_sample(self._rng, guide, self._reseed_kappa, k)
+            counts = self._history_counts(particles)
+            cmp = self._history_cmp(particles)
+            logml = self._log_ml_all(counts, cmp)
+            logp = self._prior.log_density(particles)
+            moves += RESEED_STEPS
+            self.reseeds += 1
+        for step in range(moves):
+            # with half-space answers the moves alternate, a great circle and the random-walk/prior/guided one (a
+            # restart's extra moves are all great circles)
+            if comparisons is not None and (step % 2 == 0 or step >= steps):
+                # exact along a great circle for the comparisons; the rest of the target (prior, ratings) by MH
+                proposal = circle_move(self._rng, particles, [comparisons])
+                p_counts = self._history_counts(proposal)
+                p_logp = self._prior.log_density(proposal)
+                log_alpha = (self._log_ml(p_counts) + p_logp) - (self._log_ml(counts) + logp)
+                accept = np.log(self._rng.uniform(size=k)) < log_alpha
+                particles[accept] = proposal[accept]
+                counts[accept] = p_counts[accept]
+                cmp[accept] = self._history_cmp(proposal[accept])
+                logp[accept] = p_logp[accept]
+                logml = self._log_ml_all(counts, cmp)
+                continue
             proposal = particles + self._step * (self._rng.normal(size=particles.shape) @ chol.T)
             proposal /= np.linalg.norm(proposal, axis=1, keepdims=True)
             # independent proposals — from the prior, or guided by eq. (14)'s direction of the good plans — let
@@ -681,6 +734,7 @@ class BayesEstimator:
         checked = check_candidates(self.m, self.n, candidates)
         directions = self._sample_directions(self.options["samples_per_candidate"])
         values = [matrix_from_reduced(c, self.m, self.n, self._base) for c in directions]
+        solvable = max(1, SOLVE_CELLS // (self.m * self.n * len(values)))
         budget_s = self.options["choose_budget_s"]
         plans: list[Ints] = []
         owner: list[int] = []
@@ -688,6 +742,8 @@ class BayesEstimator:
         for k, (a, b) in enumerate(checked):
             if budget_s is not None and plans and time.perf_counter() - started > 0.5 * budget_s:
                 timed_out = True  # half the time is for scoring: the candidates left are not offered
+                break
+            if k >= solvable:
                 break
             seen: set[bytes] = set()
             for value in values:
@@ -731,7 +787,8 @@ class BayesEstimator:
         self.last_choice = ChoiceReport(
             candidates=len(checked), candidates_planned=owner[-1] + 1, plans=len(plans), plans_evaluated=done,
             particles=size, evaluated=done * size, cells=done * size * cells,
-            budget_hit=timed_out or done < len(plans) or size < min(CHOOSE_PARTICLES, w.size),
+            budget_hit=timed_out or done < len(plans) or size < min(CHOOSE_PARTICLES, w.size)
+            or owner[-1] + 1 < len(checked),
             wall_s=time.perf_counter() - started, chosen=owner[best],
         )
         return owner[best], plans[best]
@@ -741,9 +798,10 @@ class BayesEstimator:
     def state(self) -> dict[str, Any]:
         """JSON-serializable state; :meth:`from_state` restores it exactly (the same future outputs).
 
-        Version 3 adds the comparisons (corrections are a good rating and a comparison). Version 2: the particle
-        arrays are packed (:func:`~swarm_alloc.learning.estimators.base.pack_array`: a
-        swarm's state holds millions of floats), and the fresh prior draws are left out (the seed redraws them).
+        Version 3 adds the comparisons
+        (corrections are a good rating and a comparison). Version 2: the particle arrays are packed
+        (:func:`~swarm_alloc.learning.estimators.base.pack_array`: a swarm's state holds millions of floats), and the
+        fresh prior draws are left out (the seed redraws them).
         """
         return {
             "name": self.name,
@@ -763,11 +821,13 @@ class BayesEstimator:
             "diffs": [d.tolist() for d in self._diffs],
             "diff_times": list(self._diff_times),
             "cmp_counts": pack_array(self._cmp_counts),
+
             "observations": self.observations,
             "cusum": self._cusum,
             "window_start": self._window_start,
             "changes": list(self.changes),
             "moves": self.moves,
+            "reseeds": self.reseeds,
             "rng": rng_state(self._rng),
         }
 
@@ -799,5 +859,6 @@ class BayesEstimator:
         est._window_start = int(state["window_start"])
         est.changes = [int(c) for c in state["changes"]]
         est.moves = int(state["moves"])
+        est.reseeds = int(state.get("reseeds", 0))
         est._rng = rng_from_state(state["rng"])
         return est
