@@ -64,7 +64,7 @@ class FaultyLink:
         lose, duplicate, reorder = (self.rng_periodic if periodic else self.rng).random(3)
         if lose < faults.loss:
             counters.lost += 1
-            return self.due(now)
+            return [] if self.virtual else self.due(now)
         copies = 2 if duplicate < faults.dup else 1
         counters.passed += 1
         counters.duplicated += copies - 1

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Callable
 from typing import Any
@@ -122,3 +123,26 @@ def test_with_virtual_timers_the_same_exchange_gives_the_same_packets_whatever_t
     assert first == second
     assert first[0][-1] == "MISSION_ACK:"
     assert first[1]["link"]["1"]["downlink"]["lost"] > 0 and first[1]["link"]["1"]["uplink"]["lost"] > 0
+
+
+def test_with_virtual_timers_what_a_vehicle_says_in_an_advance_leaves_in_one_datagram(
+    fleet_factory: Callable[..., Any], client_factory: Callable[..., Any]
+) -> None:
+    lossy = LinkFaults(loss=0.4, dup=0.1, reorder=0.2, delay_ms=20.0)
+    running = fleet_factory(sysids=[1, 2], faults=Faults(downlink=lossy), seed=5, options=VIRTUAL)
+    client, master = client_factory(running.ports[1]), client_factory(running.ports[2])
+    client.hello()
+    control(master, 2, MAV_CMD_SYNC)  # the fleet knows both peers
+    client.send(M.MAVLink_mission_count_message(1, 1, 3, 0))  # answered as the advance starts, then held
+    master.send(M.MAVLink_command_long_message(2, 1, MAV_CMD_ADVANCE, 0, 5.0, 1, 0, 0, 0, 0, 0))
+    master.wait_for("COMMAND_ACK", lambda m: m.command == MAV_CMD_ADVANCE)
+    client.sock.settimeout(0.5)
+    datagrams: list[list[str]] = []
+    with contextlib.suppress(TimeoutError):
+        while True:
+            data = client.sock.recv(65535)
+            datagrams.append([m.get_type() for m in client.parser.parse_buffer(data) or []])
+    # a packet lost on the way releases nothing early: vehicle 1's answer and 5 s of its telemetry, one datagram
+    assert len(datagrams) == 1 and len(datagrams[0]) > 10, datagrams
+    assert "MISSION_REQUEST_INT" in datagrams[0]
+    assert running.runner.counters()["downlink_lost"] > 0
