@@ -40,9 +40,12 @@ class QuestionBudget:
         self.asked += 1
 
 
-def default_kinds(estimator_name: str) -> tuple[str, ...]:
-    """The questions a mission that names none asks: comparisons — one answer can halve the posterior, and people
-    answer them easily — when its estimator takes them, else ratings."""
+def default_kinds(estimator_name: str, mode: str) -> tuple[str, ...]:
+    """The questions a mission that names none asks: none in normal mode (the fleet flies the best plan and the
+    operator rates it); in experiment mode comparisons — one answer can halve the posterior, and people answer them
+    easily — when its estimator takes them, else ratings."""
+    if mode != "experiment":
+        return ()
     cls = ESTIMATORS.get(estimator_name)
     return ("comparison",) if cls is None or cls.takes_comparisons else ("rating",)
 
@@ -53,7 +56,7 @@ class QuestionPicker:
 
     def __init__(self, core: DecisionCore, kinds: Sequence[str] | None, budget: QuestionBudget) -> None:
         if kinds is None:
-            kinds = default_kinds(core.estimator.name)
+            kinds = default_kinds(core.estimator.name, core.mode)
         for kind in kinds:
             if kind not in QUESTION_KINDS:
                 raise InvalidProblemError(f"questions: expected kinds among {', '.join(QUESTION_KINDS)}, "

@@ -29,6 +29,7 @@ import asyncio
 import contextlib
 import json
 import logging
+import time
 from importlib import resources
 from typing import Any
 
@@ -71,7 +72,9 @@ class ConsoleServer:
         self.driver = station.driver if isinstance(station.driver, PausableDriver) else PausableDriver(station.driver)
         station.driver = self.driver  # the console can stop the station's clock (pause)
         self.pause = FleetPause(station, self.driver)
-        self.view = ConsoleView(station, station.link)
+        # heartbeat ages on the link's own clock (a replay's is the fleet's virtual time; a link without one: monotonic)
+        link_clock = getattr(station.link, "clock", None)
+        self.view = ConsoleView(station, station.link, time.monotonic if link_clock is None else link_clock.now)
         self.guard: Guard | None = None
         self._runner: web.AppRunner | None = None
         self._sockets: set[web.WebSocketResponse] = set()

@@ -25,8 +25,9 @@ def _mission(tmp: Path, estimator: str) -> Path:
 
 
 def test_the_default_kinds_follow_what_the_estimator_can_learn_from() -> None:
-    assert default_kinds("bayes") == ("comparison",)
-    assert default_kinds("seed") == ("rating",)
+    assert default_kinds("bayes", "experiment") == ("comparison",)
+    assert default_kinds("seed", "experiment") == ("rating",)
+    assert default_kinds("bayes", "normal") == default_kinds("seed", "normal") == ()
 
 
 @pytest.mark.parametrize(("estimator", "kind"), [("bayes", "comparison"), ("seed", "rating")])

@@ -110,6 +110,8 @@ LOST_NATS = 3.0
 #: leave copies of one point), with this many more moves
 RESEED_ANGLE = 3.0
 RESEED_STEPS = 12
+#: … on problems up to this dimension d (above, a restart's moves cost a station cycle seconds: 50 drones, d = 200)
+RESEED_MAX_D = 64
 #: particles (an equally weighted resample) on which :meth:`BayesEstimator.choose` scores candidate plans
 CHOOSE_PARTICLES = 500
 #: the fewest particles a budget leaves per scored plan before it drops plans instead
@@ -651,7 +653,7 @@ class BayesEstimator:
         # particles that lost the small set the half-space answers leave (a random walk or a great circle from far
         # outside rarely meets it) start again from the cone fit inside it, and the exact moves spread them
         moves = steps
-        if (comparisons is not None and guide is not None
+        if (comparisons is not None and guide is not None and self.d <= RESEED_MAX_D
                 and float(self.log_posterior(guide[None, :])[0]) > float((logml + logp).max()) + LOST_NATS):
             particles = vmf_sample(self._rng, guide, self._reseed_kappa, k)
             counts = self._history_counts(particles)
