@@ -16,6 +16,12 @@ when given.  When the effective sample size falls below K/2 the particles are re
 Metropolis–Hastings steps (a random walk on the sphere shaped by the particles' covariance) whose acceptance
 re-tests every remembered plan for the proposals in one batch (:class:`~swarm_alloc.tp.optimality.CertificateStack`).
 
+Comparisons are half-spaces of c, and the moves that follow them are exact: a hit-and-run step along a random
+great circle draws from the comparisons' piecewise-constant likelihood (:mod:`.great_circle`), alternating with
+the random-walk/prior/guided steps, the prior and the ratings by a Metropolis–Hastings correction; particles that
+lost the comparisons' small set (the cone fit far more probable than all of them) restart in a narrow cloud around
+the cone fit.
+
 Drift.  Old ratings fade with a half-life (``half_life`` ratings), and a CUSUM of log(P_fresh(q) / P_post(q)) —
 how much better a fresh draw from the prior predicts each rating than the posterior — detects a change of
 preferences: past ``change_threshold`` the ratings before the CUSUM's last zero are dropped and the posterior is
@@ -800,10 +806,9 @@ class BayesEstimator:
     def state(self) -> dict[str, Any]:
         """JSON-serializable state; :meth:`from_state` restores it exactly (the same future outputs).
 
-        Version 3 adds the comparisons
-        (corrections are a good rating and a comparison). Version 2: the particle arrays are packed
-        (:func:`~swarm_alloc.learning.estimators.base.pack_array`: a swarm's state holds millions of floats), and the
-        fresh prior draws are left out (the seed redraws them).
+        Version 3 adds the comparisons (corrections are a good rating and a comparison). Version 2: the particle
+        arrays are packed (:func:`~swarm_alloc.learning.estimators.base.pack_array`: a swarm's state holds millions
+        of floats), and the fresh prior draws are left out (the seed redraws them).
         """
         return {
             "name": self.name,
