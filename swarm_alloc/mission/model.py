@@ -256,7 +256,7 @@ MAV_MISSION_TYPE_MISSION = 0
 @dataclass(frozen=True)
 class MissionItem:
     """One mission item of a drone, with exactly the fields of MISSION_ITEM_INT (so that
-    ``link.MissionItem(**asdict(item))`` builds the wire form): x, y = latitude, longitude × 1e7 (ints) in global
+    ``link.MissionItem(**vars(item))`` builds the wire form): x, y = latitude, longitude × 1e7 (ints) in global
     frames; z in m."""
 
     seq: int
