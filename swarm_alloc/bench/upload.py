@@ -38,6 +38,13 @@ UPLOAD_TIMEOUT_S = 120.0
 PLAIN_SYSID = 250
 
 Row = tuple[int, int, int, int, int, float, int, int, float]
+#: the mission item fields a Row holds, in its order
+ROW_FIELDS = ("seq", "frame", "command", "current", "autocontinue", "param1", "x", "y", "z")
+
+
+def row_fields(row: Row) -> dict[str, Any]:
+    """A Row as mission item keyword arguments."""
+    return dict(zip(ROW_FIELDS, row, strict=True))
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -95,23 +102,7 @@ class LinkStation:
         """The missions as this station takes them: ``MissionItem`` lists."""
         from link import MissionItem
 
-        return {
-            s: [
-                MissionItem(
-                    seq=r[0],
-                    frame=r[1],
-                    command=r[2],
-                    current=r[3],
-                    autocontinue=r[4],
-                    param1=r[5],
-                    x=r[6],
-                    y=r[7],
-                    z=r[8],
-                )
-                for r in rows
-            ]
-            for s, rows in missions.items()
-        }
+        return {s: [MissionItem(**row_fields(r)) for r in rows] for s, rows in missions.items()}
 
     async def upload(self, items: dict[int, Any]) -> None:
         await asyncio.gather(*(self.gl.upload_mission(s, items[s], skip_unchanged=False) for s in items))
@@ -176,24 +167,7 @@ class MavsdkStation:
         from mavsdk.plugins.mission_raw import MissionItem as RawItem
 
         return {
-            s: [
-                RawItem(
-                    seq=r[0],
-                    frame=r[1],
-                    command=r[2],
-                    current=r[3],
-                    autocontinue=r[4],
-                    param1=r[5],
-                    param2=0.0,
-                    param3=0.0,
-                    param4=0.0,
-                    x=r[6],
-                    y=r[7],
-                    z=r[8],
-                    mission_type=0,
-                )
-                for r in rows
-            ]
+            s: [RawItem(**row_fields(r), param2=0.0, param3=0.0, param4=0.0, mission_type=0) for r in rows]
             for s, rows in missions.items()
         }
 

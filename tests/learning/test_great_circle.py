@@ -25,7 +25,7 @@ def test_one_flipped_half_space_keeps_its_posterior_share() -> None:
     family = _family(g, 0.25)
     particles = _uniform(rng, 4000, 3)
     for _ in range(15):
-        particles = circle_move(rng, particles, [family])
+        particles = circle_move(rng, particles, family)
     assert np.allclose(np.linalg.norm(particles, axis=1), 1.0)
     assert float((particles @ g[0] >= 0).mean()) == pytest.approx(0.75, abs=0.03)
 
@@ -37,7 +37,7 @@ def test_confident_answers_gather_every_particle_inside_their_intersection_and_s
     family = _family(normals, 1e-6)
     particles = _uniform(rng, 500, d)
     for _ in range(30):
-        particles = circle_move(rng, particles, [family])
+        particles = circle_move(rng, particles, family)
     inside = (particles @ normals.T >= 0).all(axis=1)
     assert inside.mean() > 0.99
     # spread, not collapsed on one point

@@ -446,13 +446,11 @@ class BayesEstimator:
     def _history_cmp(self, directions: Floats) -> Floats:
         """The comparisons' (agree, disagree) counts (K, 2) for the given directions, forgetting-weighted."""
         out = np.zeros((directions.shape[0], 2))
-        if not self._diffs:
+        comparisons = self._comparisons()
+        if comparisons is None:
             return out
-        ages = self.observations - 1 - np.array(self._diff_times, dtype=np.float64)
-        weight = self._lambda**ages
-        agree = (directions @ np.array(self._diffs).T >= -NUMERIC_SLACK).astype(np.float64)  # (K, C)
-        out[:, 0] = agree @ weight
-        out[:, 1] = float(weight.sum()) - out[:, 0]
+        out[:, 0] = comparisons.agree(directions, NUMERIC_SLACK)
+        out[:, 1] = float(comparisons.weights.sum()) - out[:, 0]
         return out
 
     def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
@@ -541,8 +539,7 @@ class BayesEstimator:
         bounded: at most :data:`SOLVE_CELLS` cells × solves, the first candidates' first (deterministic)."""
         checked = check_candidates(self.m, self.n, candidates)
         directions = self._sample_directions(max(4, self.options["samples_per_candidate"]))
-        fits = max(1, SOLVE_CELLS // (self.m * self.n * len(directions)))
-        checked = checked[:fits]
+        checked = checked[: self._solvable(len(directions))]
         values = [matrix_from_reduced(c, self.m, self.n, self._base) for c in directions]
         w = self._weights()
         size = min(CHOOSE_PARTICLES, w.size)
@@ -673,7 +670,7 @@ class BayesEstimator:
             # restart's extra moves are all great circles)
             if comparisons is not None and (step % 2 == 0 or step >= steps):
                 # exact along a great circle for the comparisons; the rest of the target (prior, ratings) by MH
-                proposal = circle_move(self._rng, particles, [comparisons])
+                proposal = circle_move(self._rng, particles, comparisons)
                 p_counts = self._history_counts(proposal)
                 p_logp = self._prior.log_density(proposal)
                 log_alpha = (self._log_ml(p_counts) + p_logp) - (self._log_ml(counts) + logp)
@@ -735,6 +732,11 @@ class BayesEstimator:
         rows = [self.posterior_mean(), *extra, *self._particles[np.unique(picks)]]
         return np.array(rows)
 
+    def _solvable(self, directions: int) -> int:
+        """How many candidate situations a choice may solve plans for, ``directions`` plans each (:data:`SOLVE_CELLS`;
+        at least one)."""
+        return max(1, SOLVE_CELLS // (self.m * self.n * directions))
+
     def choose(self, candidates: Sequence[Situation]) -> tuple[int, Ints]:
         """The candidate situation and plan whose rating is expected to be most informative, within the budgets
         (module docstring); :attr:`last_choice` reports the work done."""
@@ -742,7 +744,7 @@ class BayesEstimator:
         checked = check_candidates(self.m, self.n, candidates)
         directions = self._sample_directions(self.options["samples_per_candidate"])
         values = [matrix_from_reduced(c, self.m, self.n, self._base) for c in directions]
-        solvable = max(1, SOLVE_CELLS // (self.m * self.n * len(values)))
+        solvable = self._solvable(len(values))
         budget_s = self.options["choose_budget_s"]
         plans: list[Ints] = []
         owner: list[int] = []

@@ -7,16 +7,15 @@ in θ with 2N breakpoints. :func:`circle_move` sorts them, weighs each arc by it
 draws θ exactly from that conditional — in high dimension, where a random walk or a proposal from the prior finds
 the small set the answers leave only by chance, this keeps every particle inside it.
 
-Families: each is a set of normals (N, d) with weights (N,) (forgetting) and its own flip-rate grid; the log
-likelihood of a family is logsumexp_f (a log(1 − ε_f) + (W − a) log ε_f + log π_f) with a the weighted count of
-half-spaces the direction satisfies and W their total weight. The move is exact for the product of the families'
-likelihoods and the uniform measure on the sphere; any other factor of the target (a prior, ratings) is corrected
-by the caller's Metropolis–Hastings step: the proposal is symmetric up to that product.
+The answers are normals (N, d) with weights (N,) (forgetting) and a flip-rate grid; their log likelihood is
+logsumexp_f (a log(1 − ε_f) + (W − a) log ε_f + log π_f) with a the weighted count of half-spaces the direction
+satisfies and W their total weight. The move is exact for that likelihood and the uniform measure on the sphere;
+any other factor of the target (a prior, ratings) is corrected by the caller's Metropolis–Hastings step: the
+proposal is symmetric up to that likelihood.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +30,7 @@ FLAT = 1e-12
 
 @dataclass(frozen=True)
 class HalfSpaces:
-    """One family of half-space answers g · c ≥ 0: ``normals`` (N, d), ``weights`` (N,), and the flip-rate grid's
+    """Half-space answers g · c ≥ 0: ``normals`` (N, d), ``weights`` (N,), and the flip-rate grid's
     ``log_outcome`` (2, F) = (log(1 − ε_f), log ε_f) and ``log_prior`` (F,) (normalized)."""
 
     normals: Floats
@@ -40,59 +39,49 @@ class HalfSpaces:
     log_prior: Floats
 
     def log_likelihood(self, agree: Floats) -> Floats:
-        """The family's log likelihood for weighted agree counts of any shape (…)."""
+        """The log likelihood for weighted agree counts of any shape (…)."""
         total = float(self.weights.sum())
         a = np.asarray(agree, dtype=np.float64)[..., None]
         terms = a * self.log_outcome[0] + (total - a) * self.log_outcome[1] + self.log_prior
         out: Floats = logsumexp(terms, axis=-1)
         return out
 
-    def agree(self, directions: Floats) -> Floats:
-        """Weighted count of the half-spaces each direction (K, d) satisfies, (K,)."""
-        ok = (directions @ self.normals.T >= 0.0).astype(np.float64)
+    def agree(self, directions: Floats, slack: float = 0.0) -> Floats:
+        """Weighted count of the half-spaces each direction (K, d) satisfies (g · c ≥ −``slack``), (K,)."""
+        ok = (directions @ self.normals.T >= -slack).astype(np.float64)
         out: Floats = ok @ self.weights
         return out
 
 
-def circle_move(rng: np.random.Generator, particles: Floats, families: Sequence[HalfSpaces]) -> Floats:
-    """One exact Gibbs step of every particle (K, d) along its own random great circle, for the product of the
-    families' likelihoods (module docstring); the new unit particles (K, d)."""
+def circle_move(rng: np.random.Generator, particles: Floats, answers: HalfSpaces) -> Floats:
+    """One exact Gibbs step of every particle (K, d) along its own random great circle, for the answers'
+    likelihood (module docstring); the new unit particles (K, d)."""
     k, d = particles.shape
-    live = [f for f in families if f.normals.shape[0]]
-    if not live or d < 2:
+    if not answers.normals.shape[0] or d < 2:
         return particles.copy()
     q = rng.normal(size=(k, d))
     q -= np.sum(q * particles, axis=1, keepdims=True) * particles
     q /= np.linalg.norm(q, axis=1, keepdims=True)
-    stops: list[Floats] = []  # every family's 2N stops, in family order: (K, 2N) each
-    blocks: list[Floats] = []  # the change of that family's agree count at each of its stops
-    starts: list[Floats] = []  # its agree count at θ = 0, (K,)
-    for f in live:
-        a = particles @ f.normals.T  # (K, N)
-        b = q @ f.normals.T
-        flat = (np.abs(a) < FLAT) & (np.abs(b) < FLAT)
-        phi = np.arctan2(b, a)
-        # g · c(θ) = R cos(θ − φ) turns ≥ 0 at φ − π/2 and < 0 at φ + π/2, as θ grows
-        stops.append(np.mod(np.concatenate([phi - 0.5 * np.pi, phi + 0.5 * np.pi], axis=1), 2.0 * np.pi))
-        w = np.where(flat, 0.0, f.weights[None, :])
-        blocks.append(np.concatenate([w, -w], axis=1))
-        starts.append((a >= 0.0).astype(np.float64) @ f.weights)
-    at = np.concatenate(stops, axis=1)  # (K, S)
+    a = particles @ answers.normals.T  # (K, N)
+    b = q @ answers.normals.T
+    flat = (np.abs(a) < FLAT) & (np.abs(b) < FLAT)
+    phi = np.arctan2(b, a)
+    # g · c(θ) = R cos(θ − φ) turns ≥ 0 at φ − π/2 and < 0 at φ + π/2, as θ grows: 2N stops, each changing the
+    # agree count by ± its weight
+    at = np.mod(np.concatenate([phi - 0.5 * np.pi, phi + 0.5 * np.pi], axis=1), 2.0 * np.pi)  # (K, 2N)
+    w = np.where(flat, 0.0, answers.weights[None, :])
+    delta = np.concatenate([w, -w], axis=1)
     order = np.argsort(at, axis=1)
-    # arcs: [0, t_1), [t_1, t_2), …, [t_S, 2π); arc s + 1's agree count is the start plus the changes up to t_s
+    # arcs: [0, t_1), [t_1, t_2), …, [t_2N, 2π); arc s + 1's agree count is the count at θ = 0 plus the changes
+    # up to t_s
     bounds = np.concatenate([np.zeros((k, 1)), np.take_along_axis(at, order, axis=1), np.full((k, 1), 2.0 * np.pi)],
                             axis=1)
-    lengths = np.diff(bounds, axis=1)  # (K, S + 1)
-    log_weight = np.log(np.maximum(lengths, 1e-300))
-    offset = 0
-    for f, block, start in zip(live, blocks, starts, strict=True):
-        delta = np.zeros_like(at)
-        delta[:, offset : offset + block.shape[1]] = block
-        offset += block.shape[1]
-        running = np.cumsum(np.take_along_axis(delta, order, axis=1), axis=1)
-        counts = start[:, None] + np.concatenate([np.zeros((k, 1)), running], axis=1)
-        # the running sum's rounding must not leave [0, W]
-        log_weight = log_weight + f.log_likelihood(np.clip(counts, 0.0, float(f.weights.sum())))
+    lengths = np.diff(bounds, axis=1)  # (K, 2N + 1)
+    running = np.cumsum(np.take_along_axis(delta, order, axis=1), axis=1)
+    counts = answers.agree(particles)[:, None] + np.concatenate([np.zeros((k, 1)), running], axis=1)
+    # the running sum's rounding must not leave [0, W]
+    log_weight = np.log(np.maximum(lengths, 1e-300)) + answers.log_likelihood(
+        np.clip(counts, 0.0, float(answers.weights.sum())))
     log_weight[lengths <= 0.0] = -np.inf
     # the Gumbel-max trick draws one arc per particle in proportion to its weight
     arc = np.argmax(log_weight + rng.gumbel(size=log_weight.shape), axis=1)
@@ -101,4 +90,3 @@ def circle_move(rng: np.random.Generator, particles: Floats, families: Sequence[
     out: Floats = np.cos(theta)[:, None] * particles + np.sin(theta)[:, None] * q
     out /= np.linalg.norm(out, axis=1, keepdims=True)
     return out
-
