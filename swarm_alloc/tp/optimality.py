@@ -23,6 +23,8 @@ from functools import cached_property
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy import sparse
+from scipy.sparse import csgraph
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.tp.reduced_lpp import reduced_matrix
@@ -36,7 +38,7 @@ NUMERIC_SLACK = 1e-9
 #: elements per temporary array of the batched test (directions are taken in chunks to stay below it)
 CHUNK_ELEMENTS = 1_000_000
 #: constraint rows per plan that screen the directions of a later chunk before a plan is tested in full
-SCREEN_ROWS = 24
+SCREEN_ROWS = 12
 #: directions of the first chunk, whose every row is computed to pick the screening rows
 PROBE_DIRECTIONS = 16
 
@@ -222,8 +224,45 @@ class PlanCertificate:
         group = (component[:m, None] * p + component[None, m:]).ravel()
         group[tree] = -1
         equality = support.ravel() & ~tree
-        return cls((m, n), group, equality, p, component, np.array(parent, dtype=np.int64), cell_parent,
-                   np.array(depth, dtype=np.int64))
+        return cls(
+            (m, n),
+            group,
+            equality,
+            p,
+            component,
+            np.array(parent, dtype=np.int64),
+            cell_parent,
+            np.array(depth, dtype=np.int64),
+        )
+
+    @classmethod
+    def many(cls, plans: Sequence[ArrayLike]) -> list[PlanCertificate]:
+        """The certificates of many (m, n) plans of one shape, built together (:func:`_forests`): the same as
+        :meth:`of` one by one, field for field, at a fraction of the time for a few dozen plans or more."""
+        arrays = [np.asarray(x) for x in plans]
+        if not arrays:
+            return []
+        shapes = {x.shape for x in arrays}
+        if len(shapes) != 1:
+            raise InvalidProblemError(f"plans: expected plans of one shape, got {sorted(shapes)}")
+        x = np.stack(arrays)
+        if x.ndim != 3 or x.shape[1] < 2 or x.shape[2] < 2:
+            raise InvalidProblemError(f"plan: expected an (m, n) array with m, n ≥ 2, got shape {x.shape[1:]}")
+        if (x < 0).any():
+            raise InvalidProblemError("plan: expected nonnegative flows")
+        s_count, m, n = x.shape
+        support = x > 0
+        component, parent, parent_cell, depth, components = _forests(support)
+        tree = np.zeros((s_count, m * n), dtype=bool)
+        s_tree, node = np.nonzero(parent_cell >= 0)
+        tree[s_tree, parent_cell[s_tree, node]] = True
+        group = (component[:, :m, None] * components[:, None, None] + component[:, None, m:]).reshape(s_count, -1)
+        group[tree] = -1
+        equality = support.reshape(s_count, -1) & ~tree
+        return [
+            cls((m, n), group[k], equality[k], int(components[k]), component[k], parent[k], parent_cell[k], depth[k])
+            for k in range(s_count)
+        ]
 
     @cached_property
     def reduced_costs(self) -> Floats:
@@ -244,6 +283,67 @@ class PlanCertificate:
         return np.ascontiguousarray(full[:, free])
 
 
+def _forests(support: Bools) -> tuple[Ints, Ints, Ints, Ints, Ints]:
+    """The forests :meth:`PlanCertificate.of` builds, for S supports (S, m, n) at once, node for node the same.
+
+    Returns (component, parent, parent_cell, depth), each int64 (S, m + n), and the components per plan p (S,).
+    The components are numbered in the order of their smallest node (rows first), as ``of``'s loop over the start
+    nodes numbers them; the search is level by level: a node's parent is its neighbour one level up that ``of``'s
+    queue holds first, and the queue order of a level is (the parent's queue order, the node's index).
+    """
+    s_count, m, n = support.shape
+    nodes = m + n
+    plan, row, col = np.nonzero(support)
+    graph = sparse.csr_matrix(
+        (np.ones(plan.size, dtype=np.int8), (plan * nodes + row, plan * nodes + m + col)),
+        shape=(s_count * nodes, s_count * nodes),
+    )
+    _count, labels = csgraph.connected_components(graph, directed=False)
+    # a component's root is its smallest node: the first of its label in node order
+    _, roots = np.unique(labels, return_index=True)
+    roots.sort()
+    first_root = np.searchsorted(roots, np.arange(s_count) * nodes)
+    root_number = np.arange(roots.size) - first_root[roots // nodes]
+    label_number = np.empty(labels.max(initial=-1) + 1, dtype=np.int64)
+    label_number[labels[roots]] = root_number
+    component = label_number[labels].reshape(s_count, nodes)
+    components = np.bincount(roots // nodes, minlength=s_count).astype(np.int64)
+    depth = np.full((s_count, nodes), -1, dtype=np.int64)
+    depth.flat[roots] = 0
+    parent = np.full((s_count, nodes), -1, dtype=np.int64)
+    parent_cell = np.full((s_count, nodes), -1, dtype=np.int64)
+    rank = np.zeros((s_count, nodes), dtype=np.int64)  # queue order within a level (compared within a plan)
+    big = np.iinfo(np.int64).max
+    level = 0
+    while True:
+        # every component with support is rooted at a row: rows at even levels, columns at odd ones
+        if level % 2 == 0:
+            edges = support & (depth[:, :m, None] == level) & (depth[:, None, m:] < 0)
+            keys = np.where(edges, rank[:, :m, None], big)
+            via = keys.argmin(axis=1)  # (S, n): the row each column is reached from
+            s_new, j_new = np.nonzero(edges.any(axis=1))
+            from_node = via[s_new, j_new]
+            new = m + j_new
+            cells = from_node * n + j_new
+        else:
+            edges = support & (depth[:, m:][:, None, :] == level) & (depth[:, :m, None] < 0)
+            keys = np.where(edges, rank[:, None, m:], big)
+            via = keys.argmin(axis=2)  # (S, m): the column each row is reached from
+            s_new, new = np.nonzero(edges.any(axis=2))
+            col_from = via[s_new, new]
+            from_node = m + col_from
+            cells = new * n + col_from
+        if s_new.size == 0:
+            break
+        depth[s_new, new] = level + 1
+        parent[s_new, new] = from_node
+        parent_cell[s_new, new] = cells
+        order = np.lexsort((new, rank[s_new, from_node], s_new))
+        rank[s_new[order], new[order]] = np.arange(order.size)
+        level += 1
+    return component, parent, parent_cell, depth, components
+
+
 class CertificateStack:
     """Many plans' certificates, stacked for one batched test against many directions.
 
@@ -260,7 +360,9 @@ class CertificateStack:
     """
 
     def __init__(self, plans: Sequence[ArrayLike | PlanCertificate]) -> None:
-        certificates = [c if isinstance(c, PlanCertificate) else PlanCertificate.of(c) for c in plans]
+        given = [c for c in plans if not isinstance(c, PlanCertificate)]
+        built = iter(PlanCertificate.many(given) if len(given) > 1 else [PlanCertificate.of(c) for c in given])
+        certificates = [c if isinstance(c, PlanCertificate) else next(built) for c in plans]
         if not certificates:
             raise InvalidProblemError("plans: expected at least one plan")
         shapes = {c.shape for c in certificates}
@@ -288,12 +390,21 @@ class CertificateStack:
         depth = np.stack([c.depth for c in certificates])
         cell = np.stack([c.parent_cell for c in certificates])
         below = (parent >= 0) & node_live
-        self._levels: list[tuple[Ints, Ints, Ints]] = []
+        # the potentials' rows: the roots first (potential 0), then the nodes level by level, so that each level's
+        # potentials are one block of rows written in place (position[s·(m + n) + node] is a node's row)
+        position = np.zeros(self.size * nodes, dtype=np.int64)
+        filled = int(self.size * nodes - below.sum())
+        position[np.flatnonzero(~below.ravel())] = np.arange(filled)
+        self._levels: list[tuple[int, int, Ints, Ints]] = []
         for level in range(1, int(depth.max(initial=0)) + 1):
             s, node = np.nonzero(below & (depth == level))
+            flat = s * nodes + node
+            position[flat] = np.arange(filled, filled + flat.size)
             self._levels.append(
-                (s * nodes + node, s * nodes + parent[s, node], free_of_cell[cell[s, node]])
+                (filled, filled + flat.size, position[s * nodes + parent[s, node]], free_of_cell[cell[s, node]])
             )
+            filled += flat.size
+        self._roots = int(self.size * nodes - below.sum())
         # the constraint rows: cells between live nodes (not tree cells), and the cycle-closing cells again (r ≥ 0)
         groups = np.stack([c.group for c in certificates])  # (S, m·n)
         equality = np.stack([c.equality for c in certificates])
@@ -309,8 +420,8 @@ class CertificateStack:
         order = np.lexsort((key, plan_of))  # stable: by plan, then by arc
         plan_of, cells, signs, key = plan_of[order], cells[order], signs[order], key[order]
         self._row_free: Ints = free_of_cell[cells]
-        self._row_u: Ints = plan_of * nodes + cells // n
-        self._row_v: Ints = plan_of * nodes + m + cells % n
+        self._row_u: Ints = position[plan_of * nodes + cells // n]
+        self._row_v: Ints = position[plan_of * nodes + m + cells % n]
         self._signs: Floats = signs
         first = np.ones(plan_of.size, dtype=bool)
         first[1:] = (plan_of[1:] != plan_of[:-1]) | (key[1:] != key[:-1])
@@ -339,8 +450,10 @@ class CertificateStack:
 
         Directions are taken in chunks.  The first chunk computes every constraint row; it also picks, per plan,
         the :data:`SCREEN_ROWS` rows of its self-arcs most often violated there.  Each later chunk computes those
-        rows first and only the plans that survive them in full: exact (a violated self-arc row is a negative
-        cycle at every tolerance up to the largest), and cheap when most plans are optimal for few directions.
+        rows first and then every row only of the (plan, direction) pairs that survive them: exact (a violated
+        self-arc row is a negative cycle at every tolerance up to the largest), and cheap when most plans are
+        optimal for few directions.  Every weight is computed by the same operations whichever pairs are, so the
+        answer does not depend on the chunks.
         """
         d = np.asarray(directions, dtype=np.float64)
         if d.ndim == 1:
@@ -355,6 +468,7 @@ class CertificateStack:
         # the first chunk (every row computed) is kept short: it only has to show which rows screen best
         bounds = [0, *range(min(chunk, PROBE_DIRECTIONS), k, chunk), k]
         screen: Ints | None = None
+        has_rows = self._plan_rows[1:] > self._plan_rows[:-1]
         for s, stop in itertools.pairwise(bounds):
             part = d[s:stop]
             values, pot, slack = self._potentials(part)
@@ -365,33 +479,40 @@ class CertificateStack:
                     out[level, :, s:stop] = self._decide(seg_min + tau, None)
                 screen = self._screen_rows(weights, top)
                 continue
-            alive = self._survivors(values, pot, slack, screen, top)
-            out[:, :, s:stop] = False
-            out[:, self._plan_rows[1:] == self._plan_rows[:-1], s:stop] = True  # no constraint rows
-            if alive.size == 0:
+            out[:, has_rows, s:stop] = False  # plans without constraint rows stay optimal everywhere
+            plans, ks = np.nonzero(self._survivors(values, pot, slack, screen, top) & has_rows[:, None])
+            if plans.size == 0:
                 continue
-            rows = _ranges(self._plan_rows, alive)
-            weights = self._weights(values, pot, slack, rows)
-            segs = _ranges(self._plan_segs, alive)
-            # the alive plans' segments start where their rows do, in the compacted order of the rows
-            lengths = self._plan_rows[alive + 1] - self._plan_rows[alive]
-            shift = np.repeat(np.cumsum(lengths) - lengths - self._plan_rows[alive], np.diff(self._plan_segs)[alive])
-            seg_min = np.minimum.reduceat(weights, self._starts[segs] + shift, axis=0)
+            lengths = self._plan_rows[plans + 1] - self._plan_rows[plans]
+            rows = _ranges(self._plan_rows, plans)
+            column = np.repeat(ks, lengths)
+            weights = self._pair_weights(values, pot, slack, rows, column)
+            # each pair's segments start where its plan's do, shifted to where the pair's rows begin
+            segs = _ranges(self._plan_segs, plans)
+            offsets = np.cumsum(lengths) - lengths - self._plan_rows[plans]
+            seg_min = np.minimum.reduceat(
+                weights, self._starts[segs] + np.repeat(offsets, np.diff(self._plan_segs)[plans])
+            )[:, None]
+            owner = np.repeat(np.arange(plans.size), np.diff(self._plan_segs)[plans])
             for level, tau in enumerate(taus):
-                out[level, alive, s:stop] = self._decide(seg_min + tau, (alive, segs))
+                got = _no_negative_cycle(seg_min + tau, owner, self._seg_group[segs], self.live_components[plans])
+                out[level, plans, s + ks] = got[:, 0]
         return out
 
     def _potentials(self, d: Floats) -> tuple[Floats, Floats, Floats]:
         """(values (d + 1, K): the directions with a zero appended for the first row and column; pot (S·(m + n), K):
-        every plan's potentials; slack (K,))."""
+        every plan's potentials, in the rows of ``_levels``; slack (K,))."""
         k = d.shape[0]
         m, n = self.shape
         values = np.zeros((self.dimension + 1, k))
         values[: self.dimension] = d.T
-        pot = np.zeros((self.size * (m + n), k))
-        for node, parent, free in self._levels:
+        pot = np.empty((self.size * (m + n), k))
+        pot[: self._roots] = 0.0
+        for start, stop, parent, free in self._levels:
             # u_i = c_ij − v_j (a row below column j), v_j = c_ij − u_i (a column below row i)
-            pot[node] = np.take(values, free, axis=0) - np.take(pot, parent, axis=0)
+            block = pot[start:stop]
+            np.take(values, free, axis=0, out=block)
+            block -= np.take(pot, parent, axis=0)
         return values, pot, NUMERIC_SLACK * np.abs(d).max(axis=1)
 
     def _weights(self, values: Floats, pot: Floats, slack: Floats, rows: Ints | None) -> Floats:
@@ -406,10 +527,28 @@ class CertificateStack:
         r -= other
         np.take(pot, v, axis=0, out=other)
         r -= other
-        r[signs < 0] *= -1.0
+        r *= signs[:, None]  # × ±1: exact
         # arc weight of each constraint row: slack − sign · r (a shortest-path arc P → Q of the shift graph)
         np.subtract(slack[None, :], r, out=r)
         return r
+
+    def _pair_weights(self, values: Floats, pot: Floats, slack: Floats, rows: Ints, column: Ints) -> Floats:
+        """(R,): the arc weight of constraint row ``rows[q]`` for direction ``column[q]`` — the operations of
+        :meth:`_weights`, element for element."""
+        k = values.shape[1]
+        index = self._row_free[rows] * k
+        index += column
+        r = values.ravel().take(index)
+        np.multiply(self._row_u[rows], k, out=index)
+        index += column
+        r -= pot.ravel().take(index)
+        np.multiply(self._row_v[rows], k, out=index)
+        index += column
+        r -= pot.ravel().take(index)
+        r *= self._signs[rows]  # × ±1: exact, as the sign flip of the other rows
+        out: Floats = slack.take(column)
+        out -= r
+        return out
 
     def _screen_rows(self, weights: Floats, top: float) -> Ints:
         """Per plan, the :data:`SCREEN_ROWS` self-arc rows most often violated (at tolerance ``top``) by the
@@ -424,47 +563,52 @@ class CertificateStack:
         rank = np.arange(order.size) - first
         return order[rank < SCREEN_ROWS]
 
-    def _survivors(self, values: Floats, pot: Floats, slack: Floats, screen: Ints, top: float) -> Ints:
-        """The plans with constraint rows that some direction leaves alive after the screening rows."""
-        has_rows = np.flatnonzero(self._plan_rows[1:] > self._plan_rows[:-1])
+    def _survivors(self, values: Floats, pot: Floats, slack: Floats, screen: Ints, top: float) -> Bools:
+        """(S, K): the (plan, direction) pairs that no screening row rules out."""
+        alive = np.ones((self.size, values.shape[1]), dtype=bool)
         if screen.size == 0:
-            return has_rows
+            return alive
         weights = self._weights(values, pot, slack, screen)
         plans = self._row_plan[screen]
         starts = np.flatnonzero(np.concatenate([[True], plans[1:] != plans[:-1]]))
-        dead = np.zeros(self.size, dtype=bool)
-        dead[plans[starts]] = (np.minimum.reduceat(weights, starts, axis=0) + top < 0.0).all(axis=1)
-        return has_rows[~dead[has_rows]]
+        alive[plans[starts]] = np.minimum.reduceat(weights, starts, axis=0) + top >= 0.0
+        return alive
 
     def _decide(self, seg_min: Floats, subset: tuple[Ints, Ints] | None) -> Bools:
         """(plans, K): no negative cycle in each plan's shift graph of arc weights ``seg_min`` (segments, K) —
         every plan's, or those of ``subset`` = (plans, their segments)."""
-        k = seg_min.shape[1]
         plans_in, segs_in = (np.arange(self.size), np.arange(self._seg_plan.size)) if subset is None else subset
         local = np.full(self.size, -1, dtype=np.int64)
         local[plans_in] = np.arange(plans_in.size)
-        seg_plan = local[self._seg_plan[segs_in]]
-        seg_group = self._seg_group[segs_in]
-        p_plan = self.live_components[plans_in]
-        p_of_seg = p_plan[seg_plan]
-        out = np.ones((plans_in.size, k), dtype=bool)
-        single = np.flatnonzero(p_of_seg == 1)
-        # one component: a single arc, from it to itself
-        out[seg_plan[single]] = seg_min[single] >= 0.0
-        for p in np.unique(p_of_seg[p_of_seg > 1]):
-            plans = np.flatnonzero(p_plan == p)
-            index = np.full(plans_in.size, -1, dtype=np.int64)
-            index[plans] = np.arange(plans.size)
-            segs = np.flatnonzero(p_of_seg == p)
-            graph = np.full((plans.size, p, p, k), np.inf)
-            g = seg_group[segs]
-            graph[index[seg_plan[segs]], g // p, g % p] = seg_min[segs]
-            # Floyd–Warshall: a negative cycle (some D_PP < 0) means no shifts satisfy the constraints
-            for via in range(p):
-                graph = np.minimum(graph, graph[:, :, via : via + 1, :] + graph[:, via : via + 1, :, :])
-            diag = graph[:, np.arange(p), np.arange(p), :]
-            out[plans] = (diag >= 0.0).all(axis=1)
-        return out
+        return _no_negative_cycle(
+            seg_min, local[self._seg_plan[segs_in]], self._seg_group[segs_in], self.live_components[plans_in]
+        )
+
+
+def _no_negative_cycle(seg_min: Floats, seg_owner: Ints, seg_group: Ints, components: Ints) -> Bools:
+    """(O, K): no negative cycle in each owner's shift graph — owner o has ``components[o]`` nodes, and segment g
+    (of ``seg_owner[g]``) the arc weights ``seg_min[g]`` (K,) from node ``seg_group[g] // p`` to ``% p``."""
+    k = seg_min.shape[1]
+    p_of_seg = components[seg_owner]
+    out = np.ones((components.size, k), dtype=bool)
+    single = np.flatnonzero(p_of_seg == 1)
+    # one component: a single arc, from it to itself
+    out[seg_owner[single]] = seg_min[single] >= 0.0
+    for p in np.flatnonzero(np.bincount(components, minlength=2)[2:]) + 2:
+        owners = np.flatnonzero(components == p)
+        index = np.full(components.size, -1, dtype=np.int64)
+        index[owners] = np.arange(owners.size)
+        segs = np.flatnonzero(p_of_seg == p)
+        # (from, to, owner, direction): the long axes innermost
+        graph = np.full((p, p, owners.size, k), np.inf)
+        g = seg_group[segs]
+        graph[g // p, g % p, index[seg_owner[segs]]] = seg_min[segs]
+        # Floyd–Warshall: a negative cycle (some D_PP < 0) means no shifts satisfy the constraints
+        for via in range(p):
+            graph = np.minimum(graph, graph[:, via : via + 1] + graph[via : via + 1, :])
+        diag = graph[np.arange(p), np.arange(p)]
+        out[owners] = (diag >= 0.0).all(axis=0)
+    return out
 
 
 def _ranges(bounds: Ints, which: Ints) -> Ints:
