@@ -225,9 +225,54 @@ class EventRecord:
     detail: dict[str, Any]
 
 
+#: strings in dicts at least this long go into the JSON text as they are when they need no escaping (json's own
+#: escape scan of a 200-drone estimator's packed particles, 13 MB of base64, was most of storing its state)
+VERBATIM_CHARS = 65_536
+
+
 def _dumps(value: Any) -> str:
+    """``value`` as compact JSON with sorted keys, the text of ``json.dumps`` character for character."""
+    verbatim: list[str] = []
+    hidden = _hide_verbatim(value, verbatim)
+    text = _plain_dumps(hidden)
+    for k, string in enumerate(verbatim):
+        marker = json.dumps(_marker(k))
+        if text.count(marker) != 1:  # a string of the value itself looks like a marker: write it the plain way
+            return _plain_dumps(value)
+        text = text.replace(marker, f'"{string}"')
+    return text
+
+
+def _plain_dumps(value: Any) -> str:
     # NaN and infinities stay (json writes NaN / Infinity and reads them back): estimator states hold them
     return json.dumps(value, separators=(",", ":"), sort_keys=True, default=jsonable)
+
+
+def _marker(k: int) -> str:
+    return f"\x00verbatim {k}\x00"
+
+
+def _hide_verbatim(value: Any, verbatim: list[str]) -> Any:
+    """``value`` with each long string of its (nested) dicts that JSON writes as it is — printable ASCII without
+    quotes or backslashes, as base64 is — replaced by a marker; the strings are appended to ``verbatim``."""
+    if type(value) is not dict:
+        return value
+    out: dict[Any, Any] = {}
+    for key, item in value.items():
+        if type(item) is str and len(item) >= VERBATIM_CHARS and _writes_as_is(item):
+            out[key] = _marker(len(verbatim))
+            verbatim.append(item)
+        else:
+            out[key] = _hide_verbatim(item, verbatim)
+    return out
+
+
+def _writes_as_is(string: str) -> bool:
+    """Whether ``json.dumps`` writes the string's characters unchanged (printable ASCII but ``"`` and ``\\``)."""
+    if not string.isascii():
+        return False
+    codes = np.frombuffer(string.encode("ascii"), dtype=np.uint8)
+    return not bool(((codes < 0x20) | (codes > 0x7E) | (codes == 0x22) | (codes == 0x5C)).any())
 
 
 def _array(value: ArrayLike) -> list[Any]:
@@ -266,8 +311,11 @@ class Store:
             connection.execute("PRAGMA foreign_keys=ON")
             version = int(connection.execute("PRAGMA user_version").fetchone()["user_version"])
             if version > SCHEMA_VERSION:
-                raise StoreError(where, f"schema version {version} is newer than this program's {SCHEMA_VERSION}: "
-                                 "open it with that version, or use another file")
+                raise StoreError(
+                    where,
+                    f"schema version {version} is newer than this program's {SCHEMA_VERSION}: "
+                    "open it with that version, or use another file",
+                )
             if where != ":memory:":
                 _quick_check(connection, where)
                 connection.execute("BEGIN IMMEDIATE")  # can it be written? (a read-only file or folder cannot)
@@ -412,8 +460,15 @@ class Store:
             )
 
     def record_event(
-        self, session_id: int, t: float, kind: str, sysid: int | None = None, detail: dict[str, Any] | None = None,
-        *, estimator: str | None = None, estimator_state: dict[str, Any] | None = None,
+        self,
+        session_id: int,
+        t: float,
+        kind: str,
+        sysid: int | None = None,
+        detail: dict[str, Any] | None = None,
+        *,
+        estimator: str | None = None,
+        estimator_state: dict[str, Any] | None = None,
     ) -> int:
         """Store one event (with the estimator's state after it, for an answer that is not a rating: committed
         together, and what ``--resume`` starts from); returns its id."""
@@ -423,9 +478,11 @@ class Store:
                 (session_id, float(t), kind, sysid, _dumps(detail or {})),
             )
             if estimator_state is not None:
-                self._db.execute("INSERT INTO estimator_states (session_id, rating_id, t, estimator, state_json)"
-                                 " VALUES (?, NULL, ?, ?, ?)", (session_id, float(t), estimator or "",
-                                                                _dumps(estimator_state)))
+                self._db.execute(
+                    "INSERT INTO estimator_states (session_id, rating_id, t, estimator, state_json)"
+                    " VALUES (?, NULL, ?, ?, ?)",
+                    (session_id, float(t), estimator or "", _dumps(estimator_state)),
+                )
             return int(cursor.lastrowid or 0)
 
     # -- ratings and estimator state -----------------------------------------------------------------------
@@ -505,18 +562,29 @@ class Store:
         try:
             state: dict[str, Any] = json.loads(row["state_json"])
         except ValueError as error:  # bytes damaged inside a page: quick_check sees pages, not their content
-            raise StoreError(self.path, f"the latest estimator state is damaged ({error}): start from a backup or "
-                                        "a new file") from None
+            raise StoreError(
+                self.path, f"the latest estimator state is damaged ({error}): start from a backup or a new file"
+            ) from None
         if not isinstance(state, dict):
-            raise StoreError(self.path, f"the latest estimator state is damaged (a JSON {type(state).__name__}, "
-                                        "expected an object): start from a backup or a new file")
+            raise StoreError(
+                self.path,
+                f"the latest estimator state is damaged (a JSON {type(state).__name__}, "
+                "expected an object): start from a backup or a new file",
+            )
         return str(row["estimator"]), state
 
     # -- models: presets for later sessions ----------------------------------------------------------------
 
     def save_model(
-        self, session_id: int, *, operator: str, matrix: ArrayLike, answers: int, t: float,
-        label: str | None = None, final: bool = False,
+        self,
+        session_id: int,
+        *,
+        operator: str,
+        matrix: ArrayLike,
+        answers: int,
+        t: float,
+        label: str | None = None,
+        final: bool = False,
     ) -> int:
         """Keep the matrix C (m, n) session ``session_id`` learned for ``operator`` (on the session's mission) from
         ``answers`` answers, at station-clock ``t`` s; ``final``: the session's last estimate, else a periodic
@@ -535,15 +603,31 @@ class Store:
             cursor = self._db.execute(
                 "INSERT INTO models (session_id, operator, mission, m, n, matrix_json, answers, t, created, label,"
                 " final) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (session_id, operator, record.mission, record.m, record.n, _dumps(rows), int(answers), float(t),
-                 time.time(), text, int(final)),
+                (
+                    session_id,
+                    operator,
+                    record.mission,
+                    record.m,
+                    record.n,
+                    _dumps(rows),
+                    int(answers),
+                    float(t),
+                    time.time(),
+                    text,
+                    int(final),
+                ),
             )
             model_id = int(cursor.lastrowid or 0)
         self.checkpoint()
         return model_id
 
     def models(
-        self, operator: str, mission: str, *, shape: tuple[int, int] | None = None, limit: int = 20,
+        self,
+        operator: str,
+        mission: str,
+        *,
+        shape: tuple[int, int] | None = None,
+        limit: int = 20,
         every: bool = False,
     ) -> list[ModelRecord]:
         """The models kept for ``operator`` on ``mission`` (of ``shape`` (m, n) if given), most recent first, at
@@ -558,12 +642,20 @@ class Store:
         if shape is not None:
             where, args = where + " AND m = ? AND n = ?", [*args, shape[0], shape[1]]
         if every:
-            ids = [int(r["id"]) for r in self._db.execute(
-                f"SELECT id FROM models WHERE {where} ORDER BY id DESC LIMIT ?", (*args, limit))]
+            ids = [
+                int(r["id"])
+                for r in self._db.execute(
+                    f"SELECT id FROM models WHERE {where} ORDER BY id DESC LIMIT ?", (*args, limit)
+                )
+            ]
         else:
-            newest = [(int(r["id"]), int(r["session_id"])) for r in self._db.execute(
-                f"SELECT MAX(id) AS id, session_id FROM models WHERE {where} GROUP BY session_id ORDER BY id DESC",
-                tuple(args))]
+            newest = [
+                (int(r["id"]), int(r["session_id"]))
+                for r in self._db.execute(
+                    f"SELECT MAX(id) AS id, session_id FROM models WHERE {where} GROUP BY session_id ORDER BY id DESC",
+                    tuple(args),
+                )
+            ]
             sessions = self._db.execute("SELECT id, resumed_from FROM sessions")
             parents = {int(r["id"]): r["resumed_from"] for r in sessions}
             ids = newest_per_lineage(newest, parents)[:limit]
@@ -577,8 +669,9 @@ class Store:
         try:
             return model_from_row(row)
         except (TypeError, ValueError) as error:  # bytes damaged inside a page: quick_check sees pages only
-            raise StoreError(self.path, f"model {model_id} is damaged ({error}): save it again, or use a backup"
-                             ) from None
+            raise StoreError(
+                self.path, f"model {model_id} is damaged ({error}): save it again, or use a backup"
+            ) from None
 
     # -- reading back --------------------------------------------------------------------------------------
 
@@ -670,12 +763,12 @@ def _rollback(db: sqlite3.Connection) -> None:
 #: SQLite's result codes → what the store's user should read (and do)
 _EXPLAINED = {
     "SQLITE_READONLY": "read-only ({error}): the station writes every plan and rating into it; make the file and "
-                       "its folder writable (SQLite adds -wal and -shm files there), or use another file",
+    "its folder writable (SQLite adds -wal and -shm files there), or use another file",
     "SQLITE_NOTADB": "not a usable SQLite database ({error}): use a station database, or a new file",
     "SQLITE_CORRUPT": "damaged ({error}): keep it for inspection and start from a backup or a new file "
-                      "(`sqlite3 FILE .recover` may salvage its rows)",
+    "(`sqlite3 FILE .recover` may salvage its rows)",
     "SQLITE_CANTOPEN": "cannot be opened ({error}): check the path, and that the file and its folder are "
-                       "writable (SQLite adds -wal and -shm files there)",
+    "writable (SQLite adds -wal and -shm files there)",
     "SQLITE_BUSY": "in use by another process ({error}): stop the other station, or use another file",
     "SQLITE_FULL": "cannot be written: the disk is full ({error})",
     "SQLITE_IOERR": "cannot be read or written ({error}): check the disk, or use another file",
@@ -729,8 +822,11 @@ def _quick_check(connection: sqlite3.Connection, path: str) -> None:
     findings = [line for row in rows for line in str(row[0]).splitlines() if line and not line.startswith("***")]
     if findings != ["ok"]:
         more = f"; {len(findings)} findings in all" if len(findings) > 1 else ""
-        raise StoreError(path, f"damaged (PRAGMA quick_check: {findings[0]}{more}): keep it for inspection and start "
-                               "from a backup or a new file (`sqlite3 FILE .recover` may salvage its rows)")
+        raise StoreError(
+            path,
+            f"damaged (PRAGMA quick_check: {findings[0]}{more}): keep it for inspection and start "
+            "from a backup or a new file (`sqlite3 FILE .recover` may salvage its rows)",
+        )
 
 
 def _session(row: sqlite3.Row) -> SessionRecord:
