@@ -6,7 +6,9 @@ Two measurements, each against a ``sitl_mock`` fleet running as a subprocess on 
    widened to that many drones (and work) and classes (copies of its four, in other places), its fleet in
    lockstep so virtual time stands still while one cycle is timed. One cycle =
    telemetry snapshot → situation {a, b} → DTP under the estimate (experiment mode: the estimator's choice) →
-   per-drone missions → every drone's upload acknowledged and its mission started. Between two timed cycles
+   per-drone missions → every drone's upload acknowledged and its mission started; what the cycle leaves for after
+   that (the last rating's commit with the estimator's state, the new cycle's question: chosen, answered, learned,
+   stored — :meth:`~swarm_alloc.station.shell.Station.settle`) is timed on its own ("after"). Between two timed cycles
    the fleet flies ``--gap`` virtual seconds so that each cycle has new positions and new missions.
    p50 / p95 / max over ``--cycles`` cycles, and how much of a cycle planned the new one and uploaded it
    (situation, decision, missions, uploads) and how much learned the last answer and stored it; and where each
@@ -123,29 +125,33 @@ def _more_classes(kinds: list[str], rest: str, classes: int) -> tuple[list[str],
 #: the parts of a timed cycle, in the order it runs them (they add up to the cycle), and what each one is
 PARTS = {
     "look": "the fleet's telemetry taken in (Station.look)",
-    "finish": "the last cycle ended: its review rated by the operator, learned, stored with the estimator's state",
+    "finish": "the last cycle ended: its review rated by the operator, learned, the estimator's state taken",
     "situation": "the situation {a, b} (planning.situation: smoothing, capacities)",
     "decide": "the decision core's plan (DecisionCore.decide: the estimate that plans, the experiment choice)",
     "store_plan": "the plan and the uploads stored (Store.record_plan, record_uploads)",
     "missions": "the plan turned into per-drone missions (planning.routes: units, routes, items)",
     "uploads": "every drone's mission uploaded and started (Flight.fly)",
-    "question": "the rest of the new cycle: the question picked and put, the log",
+    "question": "the rest of the new cycle (its question is asked after it)",
 }
 #: the parts within ``finish`` and ``decide``
 SUBPARTS = {
     "learn": "finish: the estimator learns the rating (DecisionCore.learn)",
-    "estimator_state": "finish (and question): the estimator's state for the store (Estimator.state)",
-    "store_rating": "finish: the rating and that state stored, committed (Store.record_rating)",
+    "estimator_state": "finish (and after: a question's): the estimator's state for the store (Estimator.state)",
+    "store_rating": "after: the rating and that state stored, committed (Store.record_rating)",
     "planning_estimate": (
         "decide: the estimate that plans chosen afresh (PlanningEstimate.choose; after an answer to a question, in "
         "finish's review instead)"
     ),
     "choose": "decide: the estimator's experiment choice (choose: candidate plans, their scores)",
     "regret": "decide: the expected regret of the experiment (DecisionCore.expected_regret)",
-    "compare": "question: a comparison chosen (DecisionCore.compare: the estimator's choose_comparison)",
-    "learn_question": "question: the estimator learns the answer (DecisionCore.learn_question)",
-    "store_event": "question: the answer stored with the estimator's state (Store.record_event, any event)",
+    "compare": "after: a comparison chosen (DecisionCore.compare: the estimator's choose_comparison)",
+    "learn_question": "after: the estimator learns the answer (DecisionCore.learn_question)",
+    "store_event": "after (and in the cycle): an event stored, an answer with the estimator's state (record_event)",
 }
+
+
+#: the calls of the work a cycle leaves for after its missions are started (Station.settle), as in SUBPARTS
+AFTER_PARTS = ("store_rating", "compare", "learn_question", "store_event", "estimator_state")
 
 
 class _Parts:
@@ -154,6 +160,8 @@ class _Parts:
 
     def __init__(self) -> None:
         self.cycles: list[dict[str, float]] = []
+        #: per cycle, the calls made after it (Station.settle: the last rating's commit, the question)
+        self.after: list[dict[str, float]] = []
         self._now: dict[str, float] | None = None
 
     def wrap(self, owner: Any, name: str, part: str) -> None:
@@ -206,6 +214,28 @@ class _Parts:
         parts.update({k: get(k, 0.0) for k in SUBPARTS})
         parts["other"] = total - sum(parts[k] for k in PARTS)
         self.cycles.append(parts)
+
+    def stop_after(self, total: float) -> None:
+        """End the work a cycle left for after its missions started (``total`` wall seconds): its calls."""
+        now, self._now = self._now or {}, None
+        calls = {k: now.get(k, 0.0) for k in AFTER_PARTS}
+        calls["other"] = total - sum(calls.values())
+        calls["total"] = total
+        self.after.append(calls)
+
+    def after_summary(self) -> dict[str, dict[str, float]]:
+        """Per part of the work after the cycles: the median and the mean (s)."""
+        return (
+            {
+                part: {
+                    "p50_s": float(np.median([c[part] for c in self.after])),
+                    "mean_s": float(np.mean([c[part] for c in self.after])),
+                }
+                for part in (*AFTER_PARTS, "other", "total")
+            }
+            if self.after
+            else {}
+        )
 
     def summary(self) -> dict[str, dict[str, float]]:
         """Per part: the median and the mean over the cycles (s), and the mean share of a cycle."""
@@ -297,6 +327,7 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                     station.look()
                 await station.replan("start")
                 wall: list[float] = []
+                after: list[float] = []
                 planning: list[float] = []
                 units: list[int] = []
                 uploads: list[int] = []
@@ -306,9 +337,15 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                     station.look()
                     parts.start()
                     started = time.perf_counter()
-                    record = await station.replan("bench")
+                    record = await station.replan("bench", settle=False)  # ends when every new mission is started
                     wall.append(time.perf_counter() - started)
                     parts.stop(wall[-1])
+                    # what the cycle left for after its missions started: the last rating's commit, the question
+                    parts.start()
+                    started = time.perf_counter()
+                    await station.settle()
+                    after.append(time.perf_counter() - started)
+                    parts.stop_after(after[-1])
                     planning.append(record.replan_wall_s or 0.0)
                     units.append(record.units_planned)
                     uploads.append(sum(not u["skipped"] for u in record.uploads))
@@ -317,6 +354,7 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                         choices.append(choice.as_dict())
                 fleet.stop()
     seconds = np.array(wall)
+    settled = np.array(after)
     return {
         "drones": mission.n,
         "classes": mission.m,
@@ -324,6 +362,11 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
         "p50_s": float(np.percentile(seconds, 50)),
         "p95_s": float(np.percentile(seconds, 95)),
         "max_s": float(seconds.max()),
+        # after the missions started, not in the cycle: the last rating's commit, the new cycle's question
+        "after_p50_s": float(np.percentile(settled, 50)),
+        "after_p95_s": float(np.percentile(settled, 95)),
+        "after_max_s": float(settled.max()),
+        "with_after_p95_s": float(np.percentile(seconds + settled, 95)),
         "mean_units_planned": float(np.mean(units)),
         "mean_missions_uploaded": float(np.mean(uploads)),
         # the new cycle (situation → plan → uploads started) and, before it, learning the last answer and storing it
@@ -332,6 +375,8 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
         "choices": choices,
         "parts": parts.summary(),
         "parts_per_cycle": parts.cycles,  # the slow cycles' parts: what makes the p95
+        "after_parts": parts.after_summary(),
+        "after_parts_per_cycle": parts.after,
     }
 
 
@@ -410,6 +455,12 @@ def run(args: argparse.Namespace) -> int:
     table.add_row("decision cycle p95", f"{cycle['p95_s']:.3f} s", "< 0.25 s" if cycle["drones"] <= 50 else "< 1 s")
     table.add_row("decision cycle max", f"{cycle['max_s']:.3f} s", "")
     table.add_row(
+        "after the cycle (last rating's commit, question) p50 / p95 / max",
+        f"{cycle['after_p50_s']:.3f} / {cycle['after_p95_s']:.3f} / {cycle['after_max_s']:.3f} s",
+        "",
+    )
+    table.add_row("cycle + after, p95", f"{cycle['with_after_p95_s']:.3f} s", "")
+    table.add_row(
         "… p50 of: plan + uploads / learn the last answer + store it",
         f"{cycle['plan_and_upload_p50_s']:.3f} / {cycle['learn_and_store_p50_s']:.3f} s",
         "",
@@ -449,9 +500,8 @@ def run(args: argparse.Namespace) -> int:
     parts.add_column("share", justify="right")
     parts.add_column("what")
     inside = {
-        "finish": ("learn", "estimator_state", "store_rating"),
+        "finish": ("learn", "estimator_state"),
         "decide": ("planning_estimate", "choose", "regret"),
-        "question": ("compare", "learn_question", "store_event"),
     }
     for part, what in [*PARTS.items(), ("other", "the rest of the cycle (the event loop, the record)")]:
         figure = cycle["parts"][part]
@@ -461,6 +511,9 @@ def run(args: argparse.Namespace) -> int:
             parts.add_row(
                 f"  {sub}", f"{figure['p50_s']:.3f}", f"{figure['share']:.0%}", SUBPARTS[sub].split(": ", 1)[1]
             )
+    for part, figure in cycle["after_parts"].items():
+        what = "the work after the cycle, in all" if part == "total" else SUBPARTS.get(part, "the rest of it")
+        parts.add_row(f"after: {part}", f"{figure['p50_s']:.3f}", "", what.split(": ", 1)[-1])
     console.print(parts)
     console.print(
         f"cycle estimator: {cycle['estimator']} ({cycle['mode']} mode)"

@@ -25,7 +25,7 @@ from __future__ import annotations
 import asyncio
 import math
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Awaitable, Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -218,21 +218,42 @@ class Station:
         self.sysids = [d.sysid for d in mission.drones]
         learning = mission.learning
         self.core = DecisionCore(
-            estimator, mode=learning.mode, candidates=max(1, int(learning.candidates)),
-            rng=np.random.default_rng([seed, 6]), first_cycle=first_cycle,
+            estimator,
+            mode=learning.mode,
+            candidates=max(1, int(learning.candidates)),
+            rng=np.random.default_rng([seed, 6]),
+            first_cycle=first_cycle,
             whole_decision=(estimator.m, estimator.n) == (self.m + 1, self.n + 1),
-            experiment_budget=learning.experiment_budget, conservative=True, prior=prior_matrix(mission),
+            experiment_budget=learning.experiment_budget,
+            conservative=True,
+            prior=prior_matrix(mission),
         )
-        self.picker = QuestionPicker(self.core, learning.questions,
-                                     QuestionBudget(learning.questions_per_hour, driver.now()))
-        self.presets = None if estimator.name not in ESTIMATORS else PresetKeeper(
-            store, session_id, operator=operator.name, mission=mission.name, core=self.core,
-            options=dict(learning.options), seed=seed, log=self.log,
-            event=lambda t, kind, detail: self._event(t, kind, None, detail), kept=kept_models)
-        self.rule = TriggerRule(TriggerSettings(
-            decision_period_s=mission.timing.decision_period_s, min_cycle_s=self.settings.min_cycle_s,
-            demand_threshold=mission.situation.demand_threshold,
-        ))
+        self.picker = QuestionPicker(
+            self.core, learning.questions, QuestionBudget(learning.questions_per_hour, driver.now())
+        )
+        self.presets = (
+            None
+            if estimator.name not in ESTIMATORS
+            else PresetKeeper(
+                store,
+                session_id,
+                operator=operator.name,
+                mission=mission.name,
+                core=self.core,
+                options=dict(learning.options),
+                seed=seed,
+                log=self.log,
+                event=lambda t, kind, detail: self._event(t, kind, None, detail),
+                kept=kept_models,
+            )
+        )
+        self.rule = TriggerRule(
+            TriggerSettings(
+                decision_period_s=mission.timing.decision_period_s,
+                min_cycle_s=self.settings.min_cycle_s,
+                demand_threshold=mission.situation.demand_threshold,
+            )
+        )
         self.units = {u.uid: u for u in work_units(mission, seed)}
         self.events: list[dict[str, Any]] = []
         self.fleet = FleetTracker(
@@ -240,8 +261,12 @@ class Station:
         )
         self.tracks = self.fleet.tracks
         self.flight = Flight(
-            link, attempts=self.settings.upload_attempts, paused=self._paused, event=self._event,
-            now=driver.now, log=self.log,
+            link,
+            attempts=self.settings.upload_attempts,
+            paused=self._paused,
+            event=self._event,
+            now=driver.now,
+            log=self.log,
         )
         self.situations = SituationBuilder(mission)
         self._snapshot = snapshot_of_homes(mission)
@@ -258,6 +283,9 @@ class Station:
         #: held while a cycle ends and the next is planned, and while a correction flies: one upload at a time
         self._cycle_lock = asyncio.Lock()
         self._blocked: str | None = None
+        #: what the cycle being made leaves for after its missions are started (:meth:`_new_cycle`)
+        self._after: list[Callable[[], Awaitable[None]]] = []
+        self._deferring = False
 
     @property
     def estimator(self) -> ExtendedLearner:
@@ -276,16 +304,15 @@ class Station:
         pending; returns the cycle records."""
         try:
             await self._warm_up()
-            await self._start_cycle("start" if self.core.next_cycle == 0 else "resume")
+            await self._new_cycle("start" if self.core.next_cycle == 0 else "resume")
             while self.driver.now() < self.duration_s - 1e-9:
                 await self.driver.advance(min(self.settings.step_s, self.duration_s - self.driver.now()))
                 trigger = self._step()
                 await self.flight.step_starts()
                 if trigger is not None and self.driver.now() < self.duration_s - 1e-9:
                     async with self._cycle_lock:
-                        await self._finish_cycle()
-                        await self._start_cycle(trigger)
-            await self._finish_cycle()
+                        await self._new_cycle(trigger)
+            await self._new_cycle(None)
             await self._answers_in()
             if self.presets is not None:
                 self.presets.save(self.driver.now(), final=True)
@@ -307,8 +334,9 @@ class Station:
         current = self._current
         if current is None or current.record.cycle != cycle:
             running = None if current is None else current.record.cycle
-            raise StationError(f"cycle {cycle} is not the running cycle ({running}): only a plan that is flying "
-                               "can be corrected")
+            raise StationError(
+                f"cycle {cycle} is not the running cycle ({running}): only a plan that is flying can be corrected"
+            )
         now = self.driver.now()
         shown = current.decision.flows
         decision = self._learn_correction(current.decision, corrected, now)
@@ -319,34 +347,79 @@ class Station:
         record.unserved = decision.unserved.tolist()
         record.units_planned = decision.units
         current.decision = decision
-        self._event(now, "correction", None, {"cycle": cycle, "shown": shown.tolist(),
-                                              "corrected": decision.flows.tolist()})
+        self._event(
+            now, "correction", None, {"cycle": cycle, "shown": shown.tolist(), "corrected": decision.flows.tolist()}
+        )
         await self._fly(decision, record, current.plan_id, now)
         self.rule.planned(now, self._levels(), decision.units)
         self.log(f"t={now:7.1f} s  cycle {cycle}: the operator's own plan flies ({decision.units} units)")
         return record
 
-    async def replan(self, trigger: str) -> CycleRecord:
+    async def replan(self, trigger: str, *, settle: bool = True) -> CycleRecord:
         """End the running cycle (its review is put to the operator) and plan a new one now; returns the new
         cycle's record (its uploads acknowledged and missions started). For callers that drive the station
-        themselves."""
+        themselves. With ``settle=False`` it returns as soon as the new missions are started, and what the cycle
+        leaves for after them (the last rating's commit, the new cycle's question) waits for :meth:`settle`,
+        which must come before anything else drives the station."""
         self.look()
         async with self._cycle_lock:
-            await self._finish_cycle()
-            await self._start_cycle(trigger)
+            await self._new_cycle(trigger, settle=settle)
         if self._current is None:  # pragma: no cover - _start_cycle always sets it
             raise StationError("no cycle was planned")
         return self._current.record
+
+    async def settle(self) -> None:
+        """Do, in order, what the last cycle left for after its missions were started (:meth:`_new_cycle`)."""
+        while self._after:
+            await self._after.pop(0)()
+
+    async def _new_cycle(self, trigger: str | None, *, settle: bool = True) -> None:
+        """End the running cycle and, with a ``trigger``, plan the next one. A simulated operator's answers come at
+        once; what they leave besides the learning — the rating's commit with the estimator's state, the new
+        cycle's question, asked, answered, learned and stored — waits until the new missions are started and is
+        then done (:meth:`settle`; later with ``settle=False``) in the order it came: the estimator sees the same
+        calls in the same order, and a drone's new mission no longer waits for the last rating's commit."""
+        self._deferring = True
+        try:
+            await self._finish_cycle()
+            if trigger is not None:
+                await self._start_cycle(trigger)
+        except BaseException:
+            self._deferring = False
+            await self.settle()  # what was left (a rating's commit) is still done
+            raise
+        self._deferring = False
+        if settle:
+            await self.settle()
+
+    def _after_cycle(self, work: Callable[[], None]) -> None:
+        """``work`` once the cycle being made has started its missions (:meth:`_new_cycle`); outside one (a
+        person's answer, which its own task brings whenever it comes) at once."""
+        if not self._deferring or self.operator.interactive:
+            work()
+            return
+
+        async def later() -> None:
+            work()
+
+        self._after.append(later)
 
     def snapshot(self) -> StationSnapshot:
         """What the console shows now (see :class:`StationSnapshot`)."""
         current = self._current
         return StationSnapshot(
-            t=float(self.driver.now()), cycle=self.core.next_cycle if current is None else current.record.cycle,
+            t=float(self.driver.now()),
+            cycle=self.core.next_cycle if current is None else current.record.cycle,
             current=None if current is None else current.record,
-            current_done=None if current is None else current.done, records=self.records, events=self.events,
-            tracks=self.tracks, units=self.units, done_by=self.fleet.done_by, series=self.series,
-            last_missions=self.last_missions, pending=tuple(self._pending),
+            current_done=None if current is None else current.done,
+            records=self.records,
+            events=self.events,
+            tracks=self.tracks,
+            units=self.units,
+            done_by=self.fleet.done_by,
+            series=self.series,
+            last_missions=self.last_missions,
+            pending=tuple(self._pending),
         )
 
     async def _warm_up(self) -> None:
@@ -358,8 +431,11 @@ class Station:
         end = min(self.duration_s, start + self.settings.warmup_s)
         patience = min(self.duration_s, start + 4 * self.settings.warmup_s)
         ready_by = min(self.duration_s, start + self.settings.ready_patience_s)
-        while (self.driver.now() < end - 1e-9 or (self._unread_classes() and self.driver.now() < patience)
-               or (self._unready() and self.driver.now() < ready_by)):
+        while (
+            self.driver.now() < end - 1e-9
+            or (self._unread_classes() and self.driver.now() < patience)
+            or (self._unready() and self.driver.now() < ready_by)
+        ):
             await self.driver.advance(self.settings.step_s)
             self.look()
             self.on_step(self.driver.now())
@@ -373,8 +449,12 @@ class Station:
         current = self._current
         done = np.zeros((self.m, self.n), np.int64) if current is None else current.done
         state = FleetState(
-            t=self.driver.now(), events=fired, levels=self._levels(), done_since=done.sum(axis=1),
-            plan_done=self.fleet.plan_done, open_work=lambda: bool(self.fleet.open_units(self.driver.now())),
+            t=self.driver.now(),
+            events=fired,
+            levels=self._levels(),
+            done_since=done.sum(axis=1),
+            plan_done=self.fleet.plan_done,
+            open_work=lambda: bool(self.fleet.open_units(self.driver.now())),
             flyable=self._flyable,
         )
         return self.rule.check(state)
@@ -434,8 +514,12 @@ class Station:
         self._blocked = line
         if blockers is not None and line is not None:
             self.log(f"t={now:7.1f} s  {line}")
-            self._event(now, "nothing_planned", None, {"classes": blockers.classes,
-                                                       "drones": {str(k): v for k, v in blockers.drones.items()}})
+            self._event(
+                now,
+                "nothing_planned",
+                None,
+                {"classes": blockers.classes, "drones": {str(k): v for k, v in blockers.drones.items()}},
+            )
 
     def _event(self, t: float, kind: str, sysid: int | None, detail: dict[str, Any]) -> None:
         self.events.append({"t": t, "kind": kind, "sysid": sysid, "detail": detail})
@@ -458,32 +542,57 @@ class Station:
         shown = decision.flows
         decision = await self._corrected(decision, now)
         record = CycleRecord(
-            cycle=decision.cycle, t_start=now, trigger=trigger, mode=decision.mode,
-            supply=decision.supply.tolist(), demand=decision.demand.tolist(), flows=decision.flows.tolist(),
-            objective=decision.objective, unserved=decision.unserved.tolist(),
-            lost=[t.sysid for t in self.tracks.values() if t.lost], units_planned=decision.units,
-            field_supply=decision.field_supply.tolist(), field_demand=decision.field_demand.tolist(),
-            experiment=decision.choice is not None, expected_regret=decision.expected_regret,
+            cycle=decision.cycle,
+            t_start=now,
+            trigger=trigger,
+            mode=decision.mode,
+            supply=decision.supply.tolist(),
+            demand=decision.demand.tolist(),
+            flows=decision.flows.tolist(),
+            objective=decision.objective,
+            unserved=decision.unserved.tolist(),
+            lost=[t.sysid for t in self.tracks.values() if t.lost],
+            units_planned=decision.units,
+            field_supply=decision.field_supply.tolist(),
+            field_demand=decision.field_demand.tolist(),
+            experiment=decision.choice is not None,
+            expected_regret=decision.expected_regret,
             corrected_from=None if np.array_equal(decision.flows, shown) else shown.tolist(),
         )
         plan_id = self.store.record_plan(
-            self.session_id, cycle=decision.cycle, t=now, trigger=trigger, mode=decision.mode,
-            supply=decision.supply, demand=decision.demand, flows=decision.flows, objective=decision.objective,
-            estimate=decision.estimate, sysids=self.sysids,
+            self.session_id,
+            cycle=decision.cycle,
+            t=now,
+            trigger=trigger,
+            mode=decision.mode,
+            supply=decision.supply,
+            demand=decision.demand,
+            flows=decision.flows,
+            objective=decision.objective,
+            estimate=decision.estimate,
+            sysids=self.sysids,
         )
         outcomes = await self._fly(decision, record, plan_id, now)
         record.replan_wall_s = time.perf_counter() - wall
         cycle = _Cycle(decision, record, plan_id, np.zeros((self.m, self.n), dtype=np.int64))
         self._current = cycle
         self.rule.planned(now, self._levels(), decision.units)
-        question = self.picker.pick(decision, now)
-        if question is not None:
-            await self._put(cycle, question)
-        self._explain(situation, decision.units, now)
-        self.log(
-            f"t={now:7.1f} s  cycle {decision.cycle:3d} ({trigger}): a={record.supply} b={record.demand}"
-            f" → {decision.units} units planned, {sum(o.ok for o in outcomes)}/{len(outcomes)} uploads ok"
-        )
+
+        async def ask() -> None:
+            # the question about plans not flown, once the missions fly
+            question = self.picker.pick(decision, now)
+            if question is not None:
+                await self._put(cycle, question)
+            self._explain(situation, decision.units, now)
+            self.log(
+                f"t={now:7.1f} s  cycle {decision.cycle:3d} ({trigger}): a={record.supply} b={record.demand}"
+                f" → {decision.units} units planned, {sum(o.ok for o in outcomes)}/{len(outcomes)} uploads ok"
+            )
+
+        if self._deferring:
+            self._after.append(ask)
+        else:
+            await ask()
 
     async def _fly(self, decision: Decision, record: CycleRecord, plan_id: int, now: float) -> list[UploadOutcome]:
         """Turn the decision's plan into each drone's mission, upload them all and start them; uploads recorded."""
@@ -497,8 +606,15 @@ class Station:
     def _record_uploads(self, record: CycleRecord, plan_id: int, outcomes: list[UploadOutcome], now: float) -> None:
         self.store.record_uploads(plan_id, [(o.sysid, o.items, o.ok, o.attempts, o.seconds, o.error) for o in outcomes])
         record.uploads = [
-            {"sysid": o.sysid, "items": o.items, "ok": o.ok, "attempts": o.attempts, "resent": o.resent,
-             "skipped": o.skipped, "error": o.error}
+            {
+                "sysid": o.sysid,
+                "items": o.items,
+                "ok": o.ok,
+                "attempts": o.attempts,
+                "resent": o.resent,
+                "skipped": o.skipped,
+                "error": o.error,
+            }
             for o in outcomes
         ]
         record.retries = sum(o.attempts - 1 + o.resent for o in outcomes)
@@ -520,8 +636,12 @@ class Station:
         record.done = cycle.done.tolist()
         record.units_done = int(cycle.done.sum())
         review = self.core.review(
-            cycle.decision, t=now, done=cycle.done, class_names=[c.name for c in self.mission.classes],
-            sysids=self.sysids, lost=record.lost,
+            cycle.decision,
+            t=now,
+            done=cycle.done,
+            class_names=[c.name for c in self.mission.classes],
+            sysids=self.sysids,
+            lost=record.lost,
         )
         record.effect = review.effect
         if self.truth is not None:
@@ -570,8 +690,13 @@ class Station:
         it bad, gives its own plan, which flies instead (a person corrects from the console)."""
         if not self.mission.learning.corrections or self.operator.interactive or not decision.units:
             return decision
-        review = self.core.review(decision, t=now, done=np.zeros((self.m, self.n), np.int64),
-                                  class_names=[c.name for c in self.mission.classes], sysids=self.sysids)
+        review = self.core.review(
+            decision,
+            t=now,
+            done=np.zeros((self.m, self.n), np.int64),
+            class_names=[c.name for c in self.mission.classes],
+            sysids=self.sysids,
+        )
         corrected = await self.operator.correct(review)
         if corrected is None:
             return decision
@@ -581,8 +706,9 @@ class Station:
     def _learn_correction(self, decision: Decision, corrected: Any, now: float) -> Decision:
         flown = self.core.learn_correction(decision, np.asarray(corrected, dtype=np.int64))
         if self.presets is not None and not np.array_equal(flown.flows, decision.flows):
-            self.presets.correction(decision.supply, decision.demand, decision.flows, flown.flows,
-                                    decision.estimate, now)
+            self.presets.correction(
+                decision.supply, decision.demand, decision.flows, flown.flows, decision.estimate, now
+            )
         return flown
 
     def _question_answered(self, cycle: _Cycle, question: Question, record: QuestionRecord, answer: str) -> None:
@@ -591,16 +717,24 @@ class Station:
         estimate = self.core.estimate()
         if self.core.learn_question(question, answer) and self.presets is not None:
             if question.kind == "rating":
-                self.presets.rating(question.supply, question.demand, question.plans[0], answer == "good", estimate,
-                                    now)
+                self.presets.rating(
+                    question.supply, question.demand, question.plans[0], answer == "good", estimate, now
+                )
             else:
                 first, second = question.plans if answer == "first" else question.plans[::-1]
                 self.presets.comparison(question.supply, question.demand, first, second, estimate, now)
         record.answer, record.t_answered = answer, now
         detail = {"cycle": cycle.record.cycle, **record.as_json()}
         self.events.append({"t": now, "kind": "question", "sysid": None, "detail": detail})
-        self.store.record_event(self.session_id, now, "question", None, detail, estimator=self.estimator.name,
-                                estimator_state=self.estimator.state())
+        self.store.record_event(
+            self.session_id,
+            now,
+            "question",
+            None,
+            detail,
+            estimator=self.estimator.name,
+            estimator_state=self.estimator.state(),
+        )
         self.log(f"t={now:7.1f} s  question ({question.kind}, not flown) in cycle {cycle.record.cycle}: {answer}")
 
     async def _answers_in(self) -> None:
@@ -618,17 +752,31 @@ class Station:
         now = self.driver.now()
         decision, record = cycle.decision, cycle.record
         if self.core.learn(decision, answer) and self.presets is not None:
-            self.presets.rating(decision.supply, decision.demand, decision.flows, answer == "good",
-                                decision.estimate, now)
+            self.presets.rating(
+                decision.supply, decision.demand, decision.flows, answer == "good", decision.estimate, now
+            )
         record.rating = answer
-        record.rating_id = self.store.record_rating(
-            self.session_id, cycle.plan_id, t=now, answer=answer, supply=decision.supply, demand=decision.demand,
-            flows=decision.flows, effect=review.effect, operator=self.operator.name,
-            estimator=self.estimator.name, estimator_state=self.estimator.state(),
-        )
-        if record.cycle in self._pending:
-            self._pending.remove(record.cycle)
-        self.log(f"t={now:7.1f} s  rating {record.rating_id} acknowledged: cycle {record.cycle} {answer}")
+        estimator, state = self.estimator.name, self.estimator.state()
+
+        def commit() -> None:
+            record.rating_id = self.store.record_rating(
+                self.session_id,
+                cycle.plan_id,
+                t=now,
+                answer=answer,
+                supply=decision.supply,
+                demand=decision.demand,
+                flows=decision.flows,
+                effect=review.effect,
+                operator=self.operator.name,
+                estimator=estimator,
+                estimator_state=state,
+            )
+            if record.cycle in self._pending:
+                self._pending.remove(record.cycle)
+            self.log(f"t={now:7.1f} s  rating {record.rating_id} acknowledged: cycle {record.cycle} {answer}")
+
+        self._after_cycle(commit)
 
     # -- scores against the simulated operator's truth ---------------------------------------------------
 
@@ -658,8 +806,7 @@ class Station:
         if self.m > 1 and self.n > 1:
             record.angle_deg = float(angle_between(estimate, true))
         if record.units_planned:
-            record.plan_regret = self._plan_regret(true, decision.field_supply, decision.field_demand,
-                                                   decision.flows)
+            record.plan_regret = self._plan_regret(true, decision.field_supply, decision.field_demand, decision.flows)
 
     def _plan_regret(self, true: np.ndarray, supply: np.ndarray, demand: np.ndarray, plan: np.ndarray) -> float:
         """(L*(X*) − L*(X)) / |L*(X*)| of plan X on {a, b} under the truth (X* its best plan there)."""

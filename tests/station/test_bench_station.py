@@ -20,14 +20,19 @@ def test_the_widened_mission_is_valid_with_unique_drones() -> None:
 
 @pytest.mark.timeout(240)
 def test_bench_station_times_cycles_that_upload_missions(capsys: pytest.CaptureFixture[str]) -> None:
-    status = cli.main(["bench", "station", "--drones", "12", "--cycles", "2", "--gap", "4", "--replay-s", "0",
-                       "--json"])
+    status = cli.main(
+        ["bench", "station", "--drones", "12", "--cycles", "2", "--gap", "4", "--replay-s", "0", "--json"]
+    )
     assert status == 0
     figures = json.loads(capsys.readouterr().out)
     cycle = figures["cycle"]
     assert cycle["drones"] == 12 and cycle["cycles"] == 2
     assert 0 < cycle["p50_s"] <= cycle["p95_s"] <= cycle["max_s"]
     assert cycle["mean_units_planned"] > 0 and cycle["mean_missions_uploaded"] > 0
+    # the last rating's commit comes after the new cycle's missions are started, and is timed there
+    assert cycle["parts"]["store_rating"]["mean_s"] == 0.0
+    assert cycle["after_parts"]["store_rating"]["mean_s"] > 0.0
+    assert len(cycle["after_parts_per_cycle"]) == 2 and 0.0 <= cycle["after_p50_s"] <= cycle["after_max_s"]
 
 
 def test_the_widened_mission_copies_classes_and_who_serves_them() -> None:
