@@ -89,11 +89,13 @@ class Learner(Protocol):
 
     def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None: ...
 
-    def observe_comparison(self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike,
-                           other: ArrayLike) -> None: ...
+    def observe_comparison(
+        self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike, other: ArrayLike
+    ) -> None: ...
 
-    def observe_correction(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike,
-                           corrected: ArrayLike) -> None: ...
+    def observe_correction(
+        self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike, corrected: ArrayLike
+    ) -> None: ...
 
     def choose(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, Ints]: ...
 
@@ -186,9 +188,7 @@ class PlanReview:
     open_units: np.ndarray | None = None
 
 
-def sub_situations(
-    rng: np.random.Generator, supply: Ints, demand: Ints, units: int, count: int
-) -> list[SupplyDemand]:
+def sub_situations(rng: np.random.Generator, supply: Ints, demand: Ints, units: int, count: int) -> list[SupplyDemand]:
     """``count`` balanced situations the fleet could fly now: as many units as the best plan serves (``units``),
     spread differently over the classes (a' ≤ a drawn without replacement from the open units) and over the drones
     (b' ≤ b likewise) — every third one with up to a third fewer units."""
@@ -248,8 +248,11 @@ class DecisionCore:
         self.regret_samples = regret_samples
         self.rng = rng if rng is not None else np.random.default_rng()
         self.next_cycle = first_cycle
-        self.planning = (PlanningEstimate(self.m, self.n, prior, self.best_plan, np.random.default_rng(
-            self.rng.integers(2**63))) if conservative else None)
+        self.planning = (
+            PlanningEstimate(self.m, self.n, prior, self.best_plan, np.random.default_rng(self.rng.integers(2**63)))
+            if conservative
+            else None
+        )
         # the estimator changed since the estimate that plans was chosen (before the first answer the prior plans)
         self._learned = prior is None
 
@@ -263,13 +266,19 @@ class DecisionCore:
         assert self.planning.current is not None
         return self.planning.current
 
+    def refresh(self) -> None:
+        """Choose the estimate that plans now if an answer moved the estimator since it was chosen — what the next
+        :meth:`estimate` would do first, with the same calls: a station calls it between cycles, so that the next
+        decision need not."""
+        if self.planning is not None and self._learned:
+            self.estimate()
+
     def swap(self, estimator: ExtendedLearner) -> None:
         """Plan and learn with ``estimator`` from now on (of the same shape: a preset model the operator is back
         to); the estimate that plans is chosen afresh."""
         learner: Learner = WholeDecision(estimator) if self.whole_decision else estimator
         if (learner.m, learner.n) != (self.m, self.n):
-            raise InvalidProblemError(f"estimator: expected one for {self.m} × {self.n}, got {learner.m} × "
-                                      f"{learner.n}")
+            raise InvalidProblemError(f"estimator: expected one for {self.m} × {self.n}, got {learner.m} × {learner.n}")
         self.estimator, self.learner = estimator, learner
         if self.planning is not None:
             self.planning.current = None
@@ -286,8 +295,9 @@ class DecisionCore:
             return whole_plan(value, supply, demand)
         return np.asarray(solve_transport(value, supply, demand).flows, dtype=np.int64)
 
-    def expected_regret(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike,
-                        above: float | None = None) -> float:
+    def expected_regret(
+        self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, above: float | None = None
+    ) -> float:
         """E_c[(L_c(X*_c) − L_c(X)) / |L_c(X*_c)|] for plan X (m, n) on {a, b}, over ``regret_samples`` draws of
         the learner's posterior (X*_c: the best plan under draw c; a draw with L_c(X*_c) = 0 counts 0).
 
@@ -322,8 +332,9 @@ class DecisionCore:
         choice: int | None = None
         regret: float | None = None
         question: Question | None = None
-        experiment = (self._experiment(a, b, shown_a, shown_b, int(flows.sum()), variants)
-                      if self.mode == "experiment" else None)
+        experiment = (
+            self._experiment(a, b, shown_a, shown_b, int(flows.sum()), variants) if self.mode == "experiment" else None
+        )
         if experiment is not None:
             index, plan, exp_a, exp_b = experiment
             if self.experiment_budget is None:
@@ -333,14 +344,32 @@ class DecisionCore:
                 if regret <= self.experiment_budget:
                     flows, shown_a, shown_b, choice = plan, exp_a, exp_b, index
                 else:
-                    question = Question(kind="rating", cycle=cycle, t=t, supply=exp_a, demand=exp_b, plans=(plan,),
-                                        expected_regret=regret)
+                    question = Question(
+                        kind="rating",
+                        cycle=cycle,
+                        t=t,
+                        supply=exp_a,
+                        demand=exp_b,
+                        plans=(plan,),
+                        expected_regret=regret,
+                    )
                     regret = None
         decision = Decision(
-            cycle=cycle, t=t, trigger=trigger, mode=self.mode, field_supply=a, field_demand=b,
-            supply=shown_a, demand=shown_b, flows=flows, estimate=estimate,
-            objective=float((estimate * flows).sum()), unserved=(a - flows.sum(axis=1)).astype(np.int64),
-            choice=choice, expected_regret=regret, question=question,
+            cycle=cycle,
+            t=t,
+            trigger=trigger,
+            mode=self.mode,
+            field_supply=a,
+            field_demand=b,
+            supply=shown_a,
+            demand=shown_b,
+            flows=flows,
+            estimate=estimate,
+            objective=float((estimate * flows).sum()),
+            unserved=(a - flows.sum(axis=1)).astype(np.int64),
+            choice=choice,
+            expected_regret=regret,
+            question=question,
         )
         self.next_cycle += 1
         return decision
@@ -350,15 +379,19 @@ class DecisionCore:
         one X serves."""
         if a.sum() == 0 or b.sum() == 0:
             zero = np.zeros((self.m, self.n), dtype=np.int64)
-            return zero, (a if self.whole_decision else np.zeros(self.m, np.int64)), (
-                b if self.whole_decision else np.zeros(self.n, np.int64))
+            return (
+                zero,
+                (a if self.whole_decision else np.zeros(self.m, np.int64)),
+                (b if self.whole_decision else np.zeros(self.n, np.int64)),
+            )
         flows = self.best_plan(estimate, a, b)
         if self.whole_decision:
             return flows, a, b
         return flows, flows.sum(axis=1).astype(np.int64), flows.sum(axis=0).astype(np.int64)
 
-    def _offered(self, a: Ints, b: Ints, shown_a: Ints, shown_b: Ints, units: int,
-                 variants: Variants | None) -> list[SupplyDemand]:
+    def _offered(
+        self, a: Ints, b: Ints, shown_a: Ints, shown_b: Ints, units: int, variants: Variants | None
+    ) -> list[SupplyDemand]:
         """The candidate situations of an experiment or a comparison: the decision's own first (the best plan
         serves ``units`` units of it)."""
         if variants is None:
@@ -419,8 +452,9 @@ class DecisionCore:
             self._learned = True
             return True
         if question.kind != "comparison":
-            raise InvalidProblemError(f"question.kind: expected one of {', '.join(QUESTION_KINDS)}, "
-                                      f"got {question.kind!r}")
+            raise InvalidProblemError(
+                f"question.kind: expected one of {', '.join(QUESTION_KINDS)}, got {question.kind!r}"
+            )
         if answer not in COMPARISON_ANSWERS:
             raise InvalidProblemError(f"answer: expected one of {', '.join(COMPARISON_ANSWERS)}, got {answer!r}")
         if answer not in ("first", "second"):
@@ -443,15 +477,23 @@ class DecisionCore:
         if not self._fits(x, decision.supply, decision.demand):
             raise InvalidProblemError(
                 "corrected: expected a plan for the decision's situation (rows "
-                + ("≤" if self.whole_decision else "=") + " supply, columns "
-                + ("≤" if self.whole_decision else "=") + " demand)")
+                + ("≤" if self.whole_decision else "=")
+                + " supply, columns "
+                + ("≤" if self.whole_decision else "=")
+                + " demand)"
+            )
         if not np.array_equal(x, decision.flows):
             self.learner.observe_correction(decision.supply, decision.demand, decision.flows, x)
             self._learned = True
         estimate = decision.estimate
-        return replace(decision, flows=x, objective=float((estimate * x).sum()),
-                       unserved=(decision.field_supply - x.sum(axis=1)).astype(np.int64), choice=None,
-                       expected_regret=None)
+        return replace(
+            decision,
+            flows=x,
+            objective=float((estimate * x).sum()),
+            unserved=(decision.field_supply - x.sum(axis=1)).astype(np.int64),
+            choice=None,
+            expected_regret=None,
+        )
 
     def review(
         self,
@@ -468,11 +510,22 @@ class DecisionCore:
         units ``done`` (m, n) while it flew."""
         estimate = self.estimate()
         return PlanReview(
-            cycle=decision.cycle, t=t, trigger=decision.trigger, mode=decision.mode,
-            class_names=tuple(class_names), sysids=tuple(sysids), supply=decision.supply,
-            demand=decision.demand, flows=decision.flows, effect=float((estimate * decision.flows).sum()),
-            estimate=estimate, done=np.asarray(done, dtype=np.int64).copy(), unserved=decision.unserved,
-            lost=tuple(lost), notes=tuple(notes), open_units=decision.field_supply,
+            cycle=decision.cycle,
+            t=t,
+            trigger=decision.trigger,
+            mode=decision.mode,
+            class_names=tuple(class_names),
+            sysids=tuple(sysids),
+            supply=decision.supply,
+            demand=decision.demand,
+            flows=decision.flows,
+            effect=float((estimate * decision.flows).sum()),
+            estimate=estimate,
+            done=np.asarray(done, dtype=np.int64).copy(),
+            unserved=decision.unserved,
+            lost=tuple(lost),
+            notes=tuple(notes),
+            open_units=decision.field_supply,
         )
 
     def learn(self, decision: Decision, answer: Answer) -> bool:

@@ -588,6 +588,8 @@ class Station:
                 f"t={now:7.1f} s  cycle {decision.cycle:3d} ({trigger}): a={record.supply} b={record.demand}"
                 f" → {decision.units} units planned, {sum(o.ok for o in outcomes)}/{len(outcomes)} uploads ok"
             )
+            if question is not None and not self.operator.interactive:
+                self.core.refresh()  # its answer is learned: the estimate that plans is chosen now, not at a trigger
 
         if self._deferring:
             self._after.append(ask)
