@@ -139,8 +139,8 @@ SUBPARTS = {
     "estimator_state": "finish (and after: a question's): the estimator's state for the store (Estimator.state)",
     "store_rating": "after: the rating and that state stored, committed (Store.record_rating)",
     "planning_estimate": (
-        "decide: the estimate that plans chosen afresh (PlanningEstimate.choose; after an answer to a question, in "
-        "finish's review instead)"
+        "decide: the estimate that plans chosen afresh (PlanningEstimate.choose; after a simulated operator's answer "
+        "to a question, after the cycle: DecisionCore.refresh)"
     ),
     "choose": "decide: the estimator's experiment choice (choose: candidate plans, their scores)",
     "regret": "decide: the expected regret of the experiment (DecisionCore.expected_regret)",
@@ -151,7 +151,7 @@ SUBPARTS = {
 
 
 #: the calls of the work a cycle leaves for after its missions are started (Station.settle), as in SUBPARTS
-AFTER_PARTS = ("store_rating", "compare", "learn_question", "store_event", "estimator_state")
+AFTER_PARTS = ("store_rating", "compare", "learn_question", "store_event", "estimator_state", "planning_estimate")
 
 
 class _Parts:
