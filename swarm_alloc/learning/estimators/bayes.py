@@ -16,11 +16,11 @@ when given.  When the effective sample size falls below K/2 the particles are re
 Metropolis–Hastings steps (a random walk on the sphere shaped by the particles' covariance) whose acceptance
 re-tests every remembered plan for the proposals in one batch (:class:`~swarm_alloc.tp.optimality.CertificateStack`).
 
-Comparisons are half-spaces of c, and the moves that follow them are exact: a hit-and-run step along a random
-great circle draws from the comparisons' piecewise-constant likelihood (:mod:`.great_circle`), alternating with
-the random-walk/prior/guided steps, the prior and the ratings by a Metropolis–Hastings correction; particles that
-lost the comparisons' small set (the cone fit far more probable than all of them) restart in a narrow cloud around
-the cone fit.
+Exact moves alternate with those steps (:mod:`.great_circle`): along a random great circle, a slice-sampling step
+for the whole posterior when ratings are remembered (their cones' intersection is far narrower than a random walk's
+steps in high dimension), and a Gibbs step from the comparisons' piecewise-constant likelihood when only comparisons
+are (the prior by a Metropolis–Hastings correction). Particles that lost the answers' small set (the cone fit far
+more probable than all of them) restart at the cone fit, and exact moves spread them.
 
 Drift.  Old ratings fade with a half-life (``half_life`` ratings), and a CUSUM of log(P_fresh(q) / P_post(q)) —
 how much better a fresh draw from the prior predicts each rating than the posterior — detects a change of
@@ -73,7 +73,7 @@ from swarm_alloc.learning.estimators.directions import (
     vmf_log_normalizer,
     vmf_sample,
 )
-from swarm_alloc.learning.estimators.great_circle import HalfSpaces, circle_move
+from swarm_alloc.learning.estimators.great_circle import HalfSpaces, circle_move, slice_move
 from swarm_alloc.tp.optimality import (
     NUMERIC_SLACK,
     CertificateStack,
@@ -112,9 +112,8 @@ GUIDE_COMPARISONS_ABOVE = 12
 SOLVE_CELLS = 100_000
 #: the particles are lost when the cone fit's log posterior beats the best of them by this much (nats) …
 LOST_NATS = 3.0
-#: … and then restart around it (a vMF cloud this many degrees wide, not one point: moves the ratings reject would
-#: leave copies of one point), with this many more moves
-RESEED_ANGLE = 3.0
+#: … and then restart at it, spread by this many more slice moves (a cloud around it, even 0.2° wide in d = 36, lies
+#: outside most of the narrow cones it sits in)
 RESEED_STEPS = 12
 #: … on problems up to this dimension d (above, a restart's moves cost a station cycle seconds: 50 drones, d = 200)
 RESEED_MAX_D = 64
@@ -213,7 +212,6 @@ class BayesEstimator:
         self._prior = DirectionPrior(d, mean, PRIOR_ANGLES if angle == "learn" else angle, self.options["prior_trust"])
         self._guide_kappa = vmf_concentration(d, GUIDED_ANGLE)
         self._guide_log_norm = vmf_log_normalizer(d, self._guide_kappa)
-        self._reseed_kappa = vmf_concentration(d, RESEED_ANGLE)
         self._rng = np.random.default_rng(self.seed)
         k = self.options["particles"]
         self._particles: Floats = self._prior.sample(self._rng, k)
@@ -355,20 +353,30 @@ class BayesEstimator:
         return mean / norm
 
     def direction(self) -> Floats:
-        """The point estimate (unit length): of the posterior mean, the cone fit (:meth:`_guide`) and the prior's
-        own direction, the one of highest posterior density.
+        """The point estimate (unit length): the posterior mean — the Bayes decision for a linear value, its plan
+        maximizes the posterior's expected worth — unless the particles are lost or the prior explains more.
 
-        Each candidate c is scored by log P(answers | c) + log π(c) (:meth:`log_posterior`). The prior's direction
-        is always a candidate, so the estimate that plans explains the history at least as well as the prior does.
-        In high dimension the cone fit finds the narrow intersection of the good plans' cones that the particles
-        miss — but it wins only once it explains enough more to pay for its distance from the prior (chosen by
-        the share of ratings explained, a fit to one or two cones flipped the estimate after one good rating).
+        Lost: the cone fit (:meth:`_guide`) or the prior's direction is more probable than every particle by more
+        than the gap between a posterior's mode and its typical draws (:meth:`_typical_gap`: in high dimension the
+        draws lie well below the mode, so a small gap is no sign of it); the prior explains more: its log posterior
+        beats the mean's. Then the candidate of highest posterior density plans, so the estimate that plans explains
+        the history at least as well as the prior does.
         """
         candidates = self._point_candidates()
         if len(candidates) == 1:
             return candidates[0]
         scores = self.log_posterior(np.stack(candidates))
+        particles = self._log_ml_all(self._counts, self._cmp_counts) + self._prior.log_density(self._particles)
+        lost = float(scores[1:].max()) > float(particles.max()) + self._typical_gap()
+        prior_better = self._prior.mean is not None and float(scores[-1]) > float(scores[0])
+        if not lost and not prior_better:
+            return candidates[0]
         return candidates[int(np.argmax(scores))]
+
+    def _typical_gap(self) -> float:
+        """How far (nats) below its mode a posterior's typical draws lie, about: d/2 plus 3 of its standard
+        deviations √(d/2) (a Gaussian's log density at its draws)."""
+        return self.d / 2 + 3.0 * math.sqrt(self.d / 2)
 
     def _point_candidates(self) -> list[Floats]:
         """The posterior mean, then the cone fit and the prior's direction when there are (and answers)."""
@@ -653,30 +661,36 @@ class BayesEstimator:
         cov = centred.T @ centred / max(1, k - 1) + 1e-6 * np.eye(self.d)
         chol = np.linalg.cholesky(cov)
         comparisons = self._comparisons()
-        # particles that lost the small set the half-space answers leave (a random walk or a great circle from far
-        # outside rarely meets it) start again from the cone fit inside it, and the exact moves spread them
+        # particles that lost the small set the answers leave (a random walk or a great circle from far outside rarely
+        # meets it) start again at the cone fit inside it, and the exact moves spread them
         moves = steps
         if (comparisons is not None and guide is not None and self.d <= RESEED_MAX_D
                 and float(self.log_posterior(guide[None, :])[0]) > float((logml + logp).max()) + LOST_NATS):
-            particles = vmf_sample(self._rng, guide, self._reseed_kappa, k)
-            counts = self._history_counts(particles)
-            cmp = self._history_cmp(particles)
+            particles = np.repeat(guide[None, :], k, axis=0)
+            counts = np.repeat(self._history_counts(guide[None, :]), k, axis=0)
+            cmp = np.repeat(self._history_cmp(guide[None, :]), k, axis=0)
             logml = self._log_ml_all(counts, cmp)
             logp = self._prior.log_density(particles)
             moves += RESEED_STEPS
             self.reseeds += 1
         for step in range(moves):
-            # with half-space answers the moves alternate, a great circle and the random-walk/prior/guided one (a
-            # restart's extra moves are all great circles)
-            if comparisons is not None and (step % 2 == 0 or step >= steps):
-                # exact along a great circle for the comparisons; the rest of the target (prior, ratings) by MH
+            # the moves alternate: an exact one along a great circle — a slice move for the whole posterior when
+            # ratings are remembered, a Gibbs step for the comparisons alone otherwise — and the random-walk/prior/
+            # guided one (a restart's extra moves are all exact)
+            if (self._plans or comparisons is not None) and (step % 2 == 0 or step >= steps):
+                if self._plans:
+                    particles, _ = slice_move(self._rng, particles, self.log_posterior, logml + logp)
+                    counts = self._history_counts(particles)
+                    cmp = self._history_cmp(particles)
+                    logml = self._log_ml_all(counts, cmp)
+                    logp = self._prior.log_density(particles)
+                    continue
+                assert comparisons is not None
+                # exact along a great circle for the comparisons; the prior by Metropolis–Hastings
                 proposal = circle_move(self._rng, particles, comparisons)
-                p_counts = self._history_counts(proposal)
                 p_logp = self._prior.log_density(proposal)
-                log_alpha = (self._log_ml(p_counts) + p_logp) - (self._log_ml(counts) + logp)
-                accept = np.log(self._rng.uniform(size=k)) < log_alpha
+                accept = np.log(self._rng.uniform(size=k)) < p_logp - logp
                 particles[accept] = proposal[accept]
-                counts[accept] = p_counts[accept]
                 cmp[accept] = self._history_cmp(proposal[accept])
                 logp[accept] = p_logp[accept]
                 logml = self._log_ml_all(counts, cmp)

@@ -5,13 +5,15 @@ u^t_i + v^t_j = c_ij on its support and u^t_i + v^t_j ≥ c_ij + μ − ξ_t els
 lets a plan rated good by mistake violate its cone.  With c the representative with zero first row and column,
 entries in [−1, 1], scaled by g·c̃ = 1 for a reference direction g (eq. 14's), the LP
 
-    minimize Σ_t ξ_t − MARGIN_WEIGHT · μ,   0 ≤ μ ≤ 1,
+    minimize Σ_t ξ_t − MARGIN_WEIGHT · μ,   FIT_MARGIN/√d ≤ μ ≤ 1,
 
-finds a direction in as many cones as it can, as deep inside as it can.  The Bayesian learner uses it to centre
+finds a direction in as many cones as it can, as deep inside as it can.  The margin never falls to 0: a fit on the
+cones' common boundary (where a plan rated good by mistake touches the others) would be "in" every cone and in
+none of them a hair away — a set of no volume, which no particle near it can share.  The Bayesian learner uses it to centre
 its guided proposals: in high dimension the intersection of the cones is far too small to be found by chance.
 
 With an ``anchor`` a (a unit direction: the prior's), the fit is the anchor's projection onto the cones instead:
-scaled by a·c̃ = 1, with a fixed small margin ANCHOR_MARGIN/√d and
+scaled by a·c̃ = 1, with the margin fixed at FIT_MARGIN/√d and
 
     minimize Σ_t ξ_t + ANCHOR_WEIGHT · ||c̃ − a||₁,
 
@@ -34,8 +36,8 @@ Floats = NDArray[np.float64]
 MARGIN_WEIGHT = 0.5
 #: with an anchor: the weight of the L1 distance to it against the slacks
 ANCHOR_WEIGHT = 0.05
-#: with an anchor: the margin every cone constraint keeps, times 1/√d
-ANCHOR_MARGIN = 0.02
+#: the least margin every cone constraint keeps, times 1/√d (with an anchor: the margin)
+FIT_MARGIN = 0.02
 
 
 def fit_cones(
@@ -135,11 +137,11 @@ def fit_cones(
         cost[mu] = -MARGIN_WEIGHT
     if tilt is not None:
         cost[:d] -= np.asarray(tilt, dtype=np.float64)
-        margin_bounds = (0.0, 1.0)
+        margin_bounds = (FIT_MARGIN / float(np.sqrt(d)), 1.0)
     else:
         # the margin is fixed; the distance to the anchor is what the fit pays for
         cost[mu + 1 :] = ANCHOR_WEIGHT
-        margin = ANCHOR_MARGIN / float(np.sqrt(d))
+        margin = FIT_MARGIN / float(np.sqrt(d))
         margin_bounds = (margin, margin)
     bounds = [(-1.0, 1.0)] * d + [(None, None)] * (P * per) + [(0.0, None)] * T + [margin_bounds]
     if anchor is not None:

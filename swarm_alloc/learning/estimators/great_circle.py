@@ -1,4 +1,4 @@
-"""Hit-and-run on the sphere for half-space answers: an exact Gibbs move along a random great circle.
+"""Hit-and-run on the sphere: exact moves along random great circles, for half-space answers and for any target.
 
 A comparison says sign(g · c) for one normal g (DESIGN §5), flipped at a rate learned on a grid. Along the great circle
 c(θ) = p cos θ + q sin θ through a particle p (q a random unit direction orthogonal to p), g · c(θ) =
@@ -10,12 +10,17 @@ the small set the answers leave only by chance, this keeps every particle inside
 The answers are normals (N, d) with weights (N,) (forgetting) and a flip-rate grid; their log likelihood is
 logsumexp_f (a log(1 − ε_f) + (W − a) log ε_f + log π_f) with a the weighted count of half-spaces the direction
 satisfies and W their total weight. The move is exact for that likelihood and the uniform measure on the sphere;
-any other factor of the target (a prior, ratings) is corrected by the caller's Metropolis–Hastings step: the
-proposal is symmetric up to that likelihood.
+any other factor of the target (a prior) is corrected by the caller's Metropolis–Hastings step: the proposal is
+symmetric up to that likelihood.
+
+Ratings are cones (a plan acceptable for c), whose intersections in high dimension are far narrower than a random
+walk's steps; :func:`slice_move` samples any target along a great circle by slice sampling, so it finds the slice
+of such a set that the circle crosses by shrinking its bracket, without a rejection.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -90,3 +95,46 @@ def circle_move(rng: np.random.Generator, particles: Floats, answers: HalfSpaces
     out: Floats = np.cos(theta)[:, None] * particles + np.sin(theta)[:, None] * q
     out /= np.linalg.norm(out, axis=1, keepdims=True)
     return out
+
+
+#: shrinkage steps after which a slice move leaves a particle where it is (the bracket is then ~2π·2⁻⁴⁰ wide)
+MAX_SHRINKS = 40
+
+
+def slice_move(rng: np.random.Generator, particles: Floats, log_target: Callable[[Floats], Floats],
+               current: Floats) -> tuple[Floats, Floats]:
+    """One slice-sampling step of every particle (K, d) along its own random great circle, for any target density
+    on the sphere: ``log_target(directions (K', d)) -> (K',)``, ``current`` its values at the particles (K,).
+
+    The level log y = log p(c) − Exp(1); the angle is drawn in a bracket [θ₀ − 2π, θ₀] around the whole circle,
+    which shrinks toward the particle (θ = 0, always in the slice) after every draw below the level — Murray,
+    Adams & MacKay's elliptical slice sampling, on a great circle. A random great circle through c and a draw from
+    the target restricted to it leave the target invariant (hit-and-run on the sphere), so the move is exact for
+    every factor of the posterior at once and never rejects; narrow sets cost more shrinks, not a stuck chain.
+    Returns the new particles (K, d) and their log target (K,)."""
+    k, d = particles.shape
+    q = rng.normal(size=(k, d))
+    q -= np.sum(q * particles, axis=1, keepdims=True) * particles
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    level = current - rng.exponential(size=k)
+    theta: Floats = np.asarray(rng.uniform(0.0, 2.0 * np.pi, size=k))
+    lo, hi = theta - 2.0 * np.pi, theta.copy()
+    out, out_logp = particles.copy(), current.copy()
+    active = np.arange(k)
+    for _ in range(MAX_SHRINKS):
+        t = theta[active]
+        cand = np.cos(t)[:, None] * particles[active] + np.sin(t)[:, None] * q[active]
+        cand /= np.linalg.norm(cand, axis=1, keepdims=True)
+        logp = log_target(cand)
+        ok = logp > level[active]
+        out[active[ok]] = cand[ok]
+        out_logp[active[ok]] = logp[ok]
+        rest = active[~ok]
+        below = theta[rest] < 0.0
+        lo[rest[below]] = theta[rest[below]]
+        hi[rest[~below]] = theta[rest[~below]]
+        theta[rest] = rng.uniform(lo[rest], hi[rest])
+        active = rest
+        if not active.size:
+            break
+    return out, out_logp
