@@ -95,14 +95,28 @@ def run_replay(
     if fleet == "arducopter":
         from swarm_alloc.station.real_replay import replay_arducopter
 
-        run = asyncio.run(replay_arducopter(
-            mission, seed, out_dir, duration, progress, settings, log, arducopter=arducopter, speedup=speedup,
-            first_instance=first_instance, operator=operator, console=console, chaos=chaos,
-        ))
+        run = asyncio.run(
+            replay_arducopter(
+                mission,
+                seed,
+                out_dir,
+                duration,
+                progress,
+                settings,
+                log,
+                arducopter=arducopter,
+                speedup=speedup,
+                first_instance=first_instance,
+                operator=operator,
+                console=console,
+                chaos=chaos,
+            )
+        )
     else:
         run = asyncio.run(
-            _replay(mission, seed, out_dir, duration, progress, settings, log, operator=operator, console=console,
-                    kept=kept)
+            _replay(
+                mission, seed, out_dir, duration, progress, settings, log, operator=operator, console=console, kept=kept
+            )
         )
     wall = time.perf_counter() - started
     report = build_report(mission, seed, run, wall)
@@ -160,20 +174,42 @@ async def _replay(
         clock = FakeClock()
         async with GroundLink("udpin:127.0.0.1:0", tlog=out_dir / "session.tlog", clock=clock) as link:
             fleet_args = [
-                "--scenario", str(scenario_path), "--gcs", f"127.0.0.1:{link.local_port}", "--lockstep",
+                "--scenario",
+                str(scenario_path),
+                "--gcs",
+                f"127.0.0.1:{link.local_port}",
+                "--lockstep",
                 "--virtual-timers",
-                "--seed", str(seed), "--summary", str(summary_path), "--rate", str(REPLAY_POSITION_HZ),
-                "--status-s", "0", "--no-stream", ",".join(REPLAY_STREAMS_OFF),
+                "--seed",
+                str(seed),
+                "--summary",
+                str(summary_path),
+                "--rate",
+                str(REPLAY_POSITION_HZ),
+                "--status-s",
+                "0",
+                "--no-stream",
+                ",".join(REPLAY_STREAMS_OFF),
                 *(["--shared-socket"] if _clean_link(mission) else []),
             ]
             with start_fleet(fleet_args) as fleet:
                 driver = await _meet_fleet(link, mission, clock)
                 with _progress(progress, total) as advance:
                     station = Station(
-                        mission, link=PacedLink(link, driver), driver=driver, operator=operator or SimOperator(model),
-                        estimator=session.estimator, store=store, session_id=session.session_id, seed=seed,
-                        truth=truth, duration_s=total, settings=settings or replay_settings(mission),
-                        on_step=advance, log=log, kept_models=kept,
+                        mission,
+                        link=PacedLink(link, driver),
+                        driver=driver,
+                        operator=operator or SimOperator(model),
+                        estimator=session.estimator,
+                        store=store,
+                        session_id=session.session_id,
+                        seed=seed,
+                        truth=truth,
+                        duration_s=total,
+                        settings=settings or replay_settings(mission),
+                        on_step=advance,
+                        log=log,
+                        kept_models=kept,
                     )
                     loop_started = time.perf_counter()
                     async with console(station) if console is not None else contextlib.nullcontext():
@@ -182,8 +218,18 @@ async def _replay(
                 mission_files = _export_missions(station, out_dir / "missions")
                 status = fleet.stop()
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
-    return _Run(station, records, summary, mission_files, status, driver.steps, driver.now(), loop_wall,
-                wait_steps=driver.wait_steps, barriers=driver.barriers)
+    return _Run(
+        station,
+        records,
+        summary,
+        mission_files,
+        status,
+        driver.steps,
+        driver.now(),
+        loop_wall,
+        wait_steps=driver.wait_steps,
+        barriers=driver.barriers,
+    )
 
 
 def replay_settings(mission: Any) -> Any:
@@ -249,7 +295,7 @@ async def _meet_fleet(link: Any, mission: Any, clock: Any | None = None) -> Any:
         await driver_for([s for s in sysids if s in link.vehicles()]).sync()  # every HEARTBEAT of t = 0 is in
     driver = driver_for([s for s in sysids if s in link.vehicles()])
     waited = 0.0
-    while waited < _MEET_S and any(s not in link.vehicles() for s in sysids):
+    while waited < _MEET_S and not set(sysids) <= link.vehicles().keys():  # one snapshot of the fleet per look
         await driver.advance(1.0)
         waited += 1.0
     return driver
@@ -280,8 +326,13 @@ class _progress:
             return lambda _t: None
         from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
-        self._bar = Progress(TextColumn("replay"), BarColumn(), TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
-                             TimeElapsedColumn(), transient=True)
+        self._bar = Progress(
+            TextColumn("replay"),
+            BarColumn(),
+            TextColumn("{task.completed:.0f}/{task.total:.0f} s"),
+            TimeElapsedColumn(),
+            transient=True,
+        )
         self._bar.start()
         self._task = self._bar.add_task("mission", total=self.total)
         return lambda t: self._bar.update(self._task, completed=t)
@@ -378,14 +429,23 @@ def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str,
         "fleet_exit_status": run.fleet_status,
     }
     homes = {d.sysid: [d.home.lat, d.home.lon] for d in mission.drones}
-    sites = [{"class": u.class_index, "lat": u.position.lat, "lon": u.position.lon,
-              "done_by": station.done_by.get(u.uid)} for u in station.units.values()]
+    sites = [
+        {"class": u.class_index, "lat": u.position.lat, "lon": u.position.lon, "done_by": station.done_by.get(u.uid)}
+        for u in station.units.values()
+    ]
     routes = {sysid: track.route for sysid, track in station.tracks.items()}
     report: dict[str, Any] = {
         "mission": {
-            "name": mission.name, "sha256": _sha(mission.path), "seed": seed, "m": mission.m, "n": mission.n,
-            "class_names": [c.name for c in mission.classes], "sysids": [d.sysid for d in mission.drones],
-            "estimator": station.estimator.name, "mode": mission.learning.mode, "duration_s": run.sim_s,
+            "name": mission.name,
+            "sha256": _sha(mission.path),
+            "seed": seed,
+            "m": mission.m,
+            "n": mission.n,
+            "class_names": [c.name for c in mission.classes],
+            "sysids": [d.sysid for d in mission.drones],
+            "estimator": station.estimator.name,
+            "mode": mission.learning.mode,
+            "duration_s": run.sim_s,
         },
         "summary": summary,
         "cycles": cycles,
@@ -447,8 +507,10 @@ def print_summary(result: ReplayResult) -> None:
     timing = report["timing"]
     mission = report["mission"]
     console = Console()
-    table = Table(title=f"replay of “{mission['name']}”, seed {mission['seed']}: {mission['m']} classes × "
-                        f"{mission['n']} drones, estimator {mission['estimator']} ({mission['mode']} mode)")
+    table = Table(
+        title=f"replay of “{mission['name']}”, seed {mission['seed']}: {mission['m']} classes × "
+        f"{mission['n']} drones, estimator {mission['estimator']} ({mission['mode']} mode)"
+    )
     table.add_column("what")
     table.add_column("value", justify="right")
 
@@ -458,27 +520,43 @@ def print_summary(result: ReplayResult) -> None:
     rows = [
         ("decision cycles", str(summary["cycles"])),
         ("triggers", ", ".join(f"{k} {v}" for k, v in summary["triggers"].items())),
-        ("ratings good / bad / skip / lost",
-         " / ".join(str(summary[f"ratings_{k}"]) for k in ("good", "bad", "skip", "lost"))),
+        (
+            "ratings good / bad / skip / lost",
+            " / ".join(str(summary[f"ratings_{k}"]) for k in ("good", "bad", "skip", "lost")),
+        ),
         ("coincidence first → final", f"{fmt(summary['first_coincidence'])} → {fmt(summary['final_coincidence'])}"),
-        ("held-out regret prior → final (worst)", f"{fmt(summary['prior_regret'])} → {fmt(summary['final_regret'])}"
-                                                  f" ({fmt(summary['worst_regret'])})"),
+        (
+            "held-out regret prior → final (worst)",
+            f"{fmt(summary['prior_regret'])} → {fmt(summary['final_regret'])} ({fmt(summary['worst_regret'])})",
+        ),
         ("mean regret of the plans flown", fmt(summary["mean_flown_regret"])),
-        ("experiments flown · questions (not flown) · corrections",
-         f"{summary['experiments_flown']} · {summary['questions']} · {summary['corrections']}"),
+        (
+            "experiments flown · questions (not flown) · corrections",
+            f"{summary['experiments_flown']} · {summary['questions']} · {summary['corrections']}",
+        ),
         ("final angle to the true matrix", f"{fmt(summary['final_angle_deg'], '.1f')}°"),
         ("work units done (fleet) / total", f"{summary['units_done_fleet']} / {summary['units_total']}"),
-        ("uploads (retries, failed)",
-         f"{summary['uploads']} ({summary['upload_retries']}, {summary['failed_uploads']})"),
-        ("drones lost at the end (episodes)",
-         f"{', '.join(map(str, summary['lost_drones'])) or 'none'} ({summary.get('lost_episodes', 0)})"),
-        ("demand RMSE raw → smoothed",
-         f"{fmt(summary['demand_rmse_raw'], '.2f')} → {fmt(summary['demand_rmse_smoothed'], '.2f')} units"),
-        ("mission time / wall time", f"{summary['mission_time_s']:.0f} s / {timing['wall_s']:.1f} s"
-                                     f" ({fmt(timing['speed_x'], '.0f')}× real time)"),
+        (
+            "uploads (retries, failed)",
+            f"{summary['uploads']} ({summary['upload_retries']}, {summary['failed_uploads']})",
+        ),
+        (
+            "drones lost at the end (episodes)",
+            f"{', '.join(map(str, summary['lost_drones'])) or 'none'} ({summary.get('lost_episodes', 0)})",
+        ),
+        (
+            "demand RMSE raw → smoothed",
+            f"{fmt(summary['demand_rmse_raw'], '.2f')} → {fmt(summary['demand_rmse_smoothed'], '.2f')} units",
+        ),
+        (
+            "mission time / wall time",
+            f"{summary['mission_time_s']:.0f} s / {timing['wall_s']:.1f} s"
+            f" ({fmt(timing['speed_x'], '.0f')}× real time)",
+        ),
     ]
     for name, value in rows:
         table.add_row(name, value)
     console.print(table)
-    console.print(f"report: {result.html_path}  ·  data: {result.json_path}"
-                  f"  ·  tlog: {result.out_dir / 'session.tlog'}")
+    console.print(
+        f"report: {result.html_path}  ·  data: {result.json_path}  ·  tlog: {result.out_dir / 'session.tlog'}"
+    )
