@@ -283,7 +283,9 @@ class Station:
         #: held while a cycle ends and the next is planned, and while a correction flies: one upload at a time
         self._cycle_lock = asyncio.Lock()
         self._blocked: str | None = None
-        #: what the cycle being made leaves for after its missions are started (:meth:`_new_cycle`)
+        #: what the cycle being made leaves for after its missions are started (:meth:`_new_cycle`): the commits
+        #: of the answers (first, in order), then the new cycle's question
+        self._commits: list[Callable[[], None]] = []
         self._after: list[Callable[[], Awaitable[None]]] = []
         self._deferring = False
 
@@ -370,8 +372,13 @@ class Station:
 
     async def settle(self) -> None:
         """Do, in order, what the last cycle left for after its missions were started (:meth:`_new_cycle`)."""
+        self._commit_answers()
         while self._after:
             await self._after.pop(0)()
+
+    def _commit_answers(self) -> None:
+        while self._commits:
+            self._commits.pop(0)()
 
     async def _new_cycle(self, trigger: str | None, *, settle: bool = True) -> None:
         """End the running cycle and, with a ``trigger``, plan the next one. A simulated operator's answers come at
@@ -386,7 +393,8 @@ class Station:
                 await self._start_cycle(trigger)
         except BaseException:
             self._deferring = False
-            await self.settle()  # what was left (a rating's commit) is still done
+            self._after.clear()  # a cycle that failed asks nothing
+            self._commit_answers()  # but the answers it learned are still committed
             raise
         self._deferring = False
         if settle:
@@ -398,11 +406,7 @@ class Station:
         if not self._deferring or self.operator.interactive:
             work()
             return
-
-        async def later() -> None:
-            work()
-
-        self._after.append(later)
+        self._commits.append(work)
 
     def snapshot(self) -> StationSnapshot:
         """What the console shows now (see :class:`StationSnapshot`)."""
