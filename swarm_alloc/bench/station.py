@@ -17,8 +17,8 @@ Two measurements, each against a ``sitl_mock`` fleet running as a subprocess on 
 2. **Replay speed** of ``survey-10`` (10 drones): ``--replay-s`` seconds of mission time replayed end to end
    (fleet, station, simulated operator, store, report), as simulated seconds per wall second.
 
-Goals: cycle p95 < 0.25 s at 50 drones and < 1 s at 200 drones (issue 14; also at 10 classes); replay ≥ 60×
-real time at 10 drones (issue 6). In experiment mode the estimator's choice runs within its budget: the figures
+Goals: cycle p95 < 0.25 s at 50 drones and < 1 s at 200 drones (issue 14; also at 10 classes); replay ≥ 150×
+real time at 10 drones (issue 14; issue 6 asked 60×). In experiment mode the estimator's choice runs within its budget: the figures
 say how much of the candidates it scored, on how many particles, and in how many cycles the budget cut the work.
 The machine is shared: run it twice and compare.
 """
@@ -487,7 +487,7 @@ def run(args: argparse.Namespace) -> int:
             f"replay speed, {replay['mission']} ({replay['drones']} drones, {replay['mission_s']:.0f} s,"
             f" {replay['mode']} mode, {replay['cycles']} cycles)",
             f"{replay['speed_x']:.0f}× real time",
-            "≥ 60×",
+            "≥ 150×",
         )
         table.add_row(
             "… including fleet start-up and the report", f"{replay['speed_x_with_startup_and_report']:.0f}×", ""
