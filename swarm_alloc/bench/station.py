@@ -18,8 +18,9 @@ Two measurements, each against a ``sitl_mock`` fleet running as a subprocess on 
    (fleet, station, simulated operator, store, report), as simulated seconds per wall second.
 
 Goals: cycle p95 < 0.25 s at 50 drones and < 1 s at 200 drones (issue 14; also at 10 classes); replay ≥ 150×
-real time at 10 drones (issue 14; issue 6 asked 60×). In experiment mode the estimator's choice runs within its budget: the figures
-say how much of the candidates it scored, on how many particles, and in how many cycles the budget cut the work.
+real time at 10 drones (issue 14; issue 6 asked 60×). In experiment mode the estimator's choice runs within its
+budget: the figures say how much of the candidates it scored, on how many particles, and in how many cycles the
+budget cut the work.
 The machine is shared: run it twice and compare.
 """
 
