@@ -137,7 +137,7 @@ PARTS = {
 #: the parts within ``finish`` and ``decide``
 SUBPARTS = {
     "learn": "finish: the estimator learns the rating (DecisionCore.learn)",
-    "estimator_state": "finish (and after: a question's): the estimator's state for the store (Estimator.state)",
+    "estimator_state": "finish (and after, for a question): the estimator's state for the store (Estimator.state)",
     "store_rating": "after: the rating and that state stored, committed (Store.record_rating)",
     "planning_estimate": (
         "decide: the estimate that plans chosen afresh (PlanningEstimate.choose; after a simulated operator's answer "
