@@ -112,8 +112,10 @@ GUIDE_COMPARISONS_ABOVE = 12
 SOLVE_CELLS = 100_000
 #: the particles are lost when the cone fit's log posterior beats the best of them by this much (nats) …
 LOST_NATS = 3.0
-#: … and then restart at it, spread by this many more slice moves (a cloud around it, even 0.2° wide in d = 36, lies
-#: outside most of the narrow cones it sits in)
+#: … and then restart around it, with this many more exact moves: in a vMF cloud this many degrees wide when only
+#: comparisons are remembered (half-spaces: the cloud lies inside them, each particle starts apart), at the point
+#: itself when ratings are (a cloud even 0.2° wide in d = 36 lies outside most of the narrow cones it sits in)
+RESEED_ANGLE = 3.0
 RESEED_STEPS = 12
 #: … on problems up to this dimension d (above, a restart's moves cost a station cycle seconds: 50 drones, d = 200)
 RESEED_MAX_D = 64
@@ -212,6 +214,7 @@ class BayesEstimator:
         self._prior = DirectionPrior(d, mean, PRIOR_ANGLES if angle == "learn" else angle, self.options["prior_trust"])
         self._guide_kappa = vmf_concentration(d, GUIDED_ANGLE)
         self._guide_log_norm = vmf_log_normalizer(d, self._guide_kappa)
+        self._reseed_kappa = vmf_concentration(d, RESEED_ANGLE)
         self._rng = np.random.default_rng(self.seed)
         k = self.options["particles"]
         self._particles: Floats = self._prior.sample(self._rng, k)
@@ -666,9 +669,10 @@ class BayesEstimator:
         moves = steps
         if (comparisons is not None and guide is not None and self.d <= RESEED_MAX_D
                 and float(self.log_posterior(guide[None, :])[0]) > float((logml + logp).max()) + LOST_NATS):
-            particles = np.repeat(guide[None, :], k, axis=0)
-            counts = np.repeat(self._history_counts(guide[None, :]), k, axis=0)
-            cmp = np.repeat(self._history_cmp(guide[None, :]), k, axis=0)
+            particles = (np.repeat(guide[None, :], k, axis=0) if self._plans
+                         else vmf_sample(self._rng, guide, self._reseed_kappa, k))
+            counts = self._history_counts(particles)
+            cmp = self._history_cmp(particles)
             logml = self._log_ml_all(counts, cmp)
             logp = self._prior.log_density(particles)
             moves += RESEED_STEPS

@@ -9,8 +9,9 @@ entries in [−1, 1], scaled by g·c̃ = 1 for a reference direction g (eq. 14's
 
 finds a direction in as many cones as it can, as deep inside as it can.  The margin never falls to 0: a fit on the
 cones' common boundary (where a plan rated good by mistake touches the others) would be "in" every cone and in
-none of them a hair away — a set of no volume, which no particle near it can share.  The Bayesian learner uses it to centre
-its guided proposals: in high dimension the intersection of the cones is far too small to be found by chance.
+none of them a hair away — a set of no volume, which no particle near it can share.  The Bayesian learner uses it
+to centre its guided proposals: in high dimension the intersection of the cones is far too small to be found by
+chance.
 
 With an ``anchor`` a (a unit direction: the prior's), the fit is the anchor's projection onto the cones instead:
 scaled by a·c̃ = 1, with the margin fixed at FIT_MARGIN/√d and
