@@ -141,7 +141,8 @@ def test_bench_station_reports_every_part_of_the_cycle(capsys: pytest.CaptureFix
     assert set(parts) == {*bench.PARTS, "other", *bench.SUBPARTS}
     assert sum(parts[k]["share"] for k in (*bench.PARTS, "other")) == pytest.approx(1.0)
     assert parts["other"]["mean_s"] >= -1e-6  # the named parts never exceed the cycle
-    for part in ("decide", "choose", "missions", "uploads", "finish", "store_rating"):
+    for part in ("decide", "choose", "missions", "uploads", "finish"):
         assert parts[part]["mean_s"] > 0, part
+    assert cycle["after_parts"]["store_rating"]["mean_s"] > 0  # the last rating's commit, after the new missions
     assert parts["decide"]["mean_s"] >= parts["choose"]["mean_s"] + parts["regret"]["mean_s"]
-    assert parts["finish"]["mean_s"] >= parts["learn"]["mean_s"] + parts["store_rating"]["mean_s"]
+    assert parts["finish"]["mean_s"] >= parts["learn"]["mean_s"] + parts["estimator_state"]["mean_s"]

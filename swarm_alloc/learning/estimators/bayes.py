@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -117,8 +117,9 @@ LOST_NATS = 3.0
 #: itself when ratings are (a cloud even 0.2° wide in d = 36 lies outside most of the narrow cones it sits in)
 RESEED_ANGLE = 3.0
 RESEED_STEPS = 12
-#: … on problems up to this dimension d (above, a restart's moves cost a station cycle seconds: 50 drones, d = 200)
-RESEED_MAX_D = 64
+#: restarts and slice moves run on problems up to this dimension d (above, their many evaluations cost a station
+#: cycle seconds: 50 drones, d = 200)
+EXACT_MAX_D = 64
 #: particles (an equally weighted resample) on which :meth:`BayesEstimator.choose` scores candidate plans
 CHOOSE_PARTICLES = 500
 #: the fewest particles a budget leaves per scored plan before it drops plans instead
@@ -218,6 +219,7 @@ class BayesEstimator:
         self._rng = np.random.default_rng(self.seed)
         k = self.options["particles"]
         self._particles: Floats = self._prior.sample(self._rng, k)
+        self._packed: tuple[Floats, dict[str, Any]] | None = None  # the particles and their pack_array
         self._counts: Floats = np.zeros((k, self._taus.size, 4))
         self._logml_ref: Floats = np.zeros(k)
         self._fresh: Floats = self._prior.sample(self._rng, 400)
@@ -369,8 +371,9 @@ class BayesEstimator:
         if len(candidates) == 1:
             return candidates[0]
         scores = self.log_posterior(np.stack(candidates))
-        particles = self._log_ml_all(self._counts, self._cmp_counts) + self._prior.log_density(self._particles)
-        lost = float(scores[1:].max()) > float(particles.max()) + self._typical_gap()
+        best_particle = float((self._log_ml_all(self._counts, self._cmp_counts)
+                               + self._prior.log_density(self._particles)).max())
+        lost = float(scores[1:].max()) > best_particle + self._typical_gap()
         prior_better = self._prior.mean is not None and float(scores[-1]) > float(scores[0])
         if not lost and not prior_better:
             return candidates[0]
@@ -660,14 +663,12 @@ class BayesEstimator:
         logml = self._log_ml_all(counts, cmp)
         logp = self._prior.log_density(particles)
         guide = self._guide()
-        centred = particles - particles.mean(axis=0)
-        cov = centred.T @ centred / max(1, k - 1) + 1e-6 * np.eye(self.d)
-        chol = np.linalg.cholesky(cov)
+        noise = self._walk_noise(particles)
         comparisons = self._comparisons()
         # particles that lost the small set the answers leave (a random walk or a great circle from far outside rarely
         # meets it) start again at the cone fit inside it, and the exact moves spread them
         moves = steps
-        if (comparisons is not None and guide is not None and self.d <= RESEED_MAX_D
+        if (comparisons is not None and guide is not None and self.d <= EXACT_MAX_D
                 and float(self.log_posterior(guide[None, :])[0]) > float((logml + logp).max()) + LOST_NATS):
             particles = (np.repeat(guide[None, :], k, axis=0) if self._plans
                          else vmf_sample(self._rng, guide, self._reseed_kappa, k))
@@ -681,8 +682,9 @@ class BayesEstimator:
             # the moves alternate: an exact one along a great circle — a slice move for the whole posterior when
             # ratings are remembered, a Gibbs step for the comparisons alone otherwise — and the random-walk/prior/
             # guided one (a restart's extra moves are all exact)
-            if (self._plans or comparisons is not None) and (step % 2 == 0 or step >= steps):
-                if self._plans:
+            slice_ok = bool(self._plans) and self.d <= EXACT_MAX_D
+            if (slice_ok or comparisons is not None) and (step % 2 == 0 or step >= steps):
+                if slice_ok:
                     particles, _ = slice_move(self._rng, particles, self.log_posterior, logml + logp)
                     counts = self._history_counts(particles)
                     cmp = self._history_cmp(particles)
@@ -699,7 +701,7 @@ class BayesEstimator:
                 logp[accept] = p_logp[accept]
                 logml = self._log_ml_all(counts, cmp)
                 continue
-            proposal = particles + self._step * (self._rng.normal(size=particles.shape) @ chol.T)
+            proposal = particles + self._step * noise()
             proposal /= np.linalg.norm(proposal, axis=1, keepdims=True)
             # independent proposals — from the prior, or guided by eq. (14)'s direction of the good plans — let
             # particles leave a wrong mode and find narrow cones; each kernel keeps the posterior invariant
@@ -738,6 +740,18 @@ class BayesEstimator:
         self._cmp_counts = cmp
         self._logml_ref = logml
         self.moves += 1
+
+    def _walk_noise(self, particles: Floats) -> Callable[[], Floats]:
+        """Draws (K, d) of N(0, Σ + 10⁻⁶ I), Σ the particles' (K, d) covariance: the random walk's steps. Above
+        d = K − 1 (a 200-drone fleet: d ≈ 2000, K = 600) Σ has rank < K and is drawn from its factor, without the
+        d × d matrix and its Cholesky factor (seconds there)."""
+        k = particles.shape[0]
+        centred = particles - particles.mean(axis=0)
+        if self.d >= k:
+            factor = centred / math.sqrt(max(1, k - 1))
+            return lambda: self._rng.normal(size=(k, k)) @ factor + 1e-3 * self._rng.normal(size=(k, self.d))
+        chol = np.linalg.cholesky(centred.T @ centred / max(1, k - 1) + 1e-6 * np.eye(self.d))
+        return lambda: self._rng.normal(size=(k, self.d)) @ chol.T
 
     # -- experiment mode -----------------------------------------------------------------------------------------
 
@@ -838,7 +852,7 @@ class BayesEstimator:
             "seed": self.seed,
             "options": dict(self.options),
             "base": None if self._base is None else self._base.tolist(),
-            "particles": pack_array(self._particles),
+            "particles": self._packed_particles(),
             "counts": pack_array(self._counts),
             "logml_ref": pack_array(self._logml_ref),
             "step": self._step,
@@ -857,6 +871,13 @@ class BayesEstimator:
             "reseeds": self.reseeds,
             "rng": rng_state(self._rng),
         }
+
+    def _packed_particles(self) -> dict[str, Any]:
+        """``pack_array`` of the particles, packed again only when the array was replaced (moves and restarts replace
+        it, nothing writes into it): a 200-drone state packs 9.6 MB of them at every answer."""
+        if self._packed is None or self._packed[0] is not self._particles:
+            self._packed = (self._particles, pack_array(self._particles))
+        return dict(self._packed[1])
 
     @classmethod
     def from_state(cls, state: dict[str, Any]) -> BayesEstimator:
