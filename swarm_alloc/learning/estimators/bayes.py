@@ -117,8 +117,8 @@ LOST_NATS = 3.0
 #: itself when ratings are (a cloud even 0.2° wide in d = 36 lies outside most of the narrow cones it sits in)
 RESEED_ANGLE = 3.0
 RESEED_STEPS = 12
-#: restarts and slice moves run on problems up to this dimension d (above, their many evaluations cost a station
-#: cycle seconds: 50 drones, d = 200)
+#: restarts and slice moves run on problems up to this dimension d (above, a restart cost a 50-drone station cycle
+#: about a second; a slice move evaluates the posterior several times as often as a random-walk step)
 EXACT_MAX_D = 64
 #: particles (an equally weighted resample) on which :meth:`BayesEstimator.choose` scores candidate plans
 CHOOSE_PARTICLES = 500
