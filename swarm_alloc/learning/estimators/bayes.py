@@ -47,7 +47,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import logsumexp
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.estimators.base import (
@@ -74,6 +73,7 @@ from swarm_alloc.learning.estimators.directions import (
     vmf_sample,
 )
 from swarm_alloc.learning.estimators.great_circle import HalfSpaces, circle_move, slice_move
+from swarm_alloc.learning.estimators.logsum import logsumexp
 from swarm_alloc.tp.optimality import (
     NUMERIC_SLACK,
     CertificateStack,
@@ -285,13 +285,13 @@ class BayesEstimator:
         self._logp_outcome: Floats = np.log(np.stack([1.0 - self._e2, self._e2, self._e1, 1.0 - self._e1]))
         tol = o["tolerance"]
         self._taus: Floats = np.array(TOLERANCE_GRID if tol == "learn" else [float(tol)], dtype=np.float64)
-        self._log_hyper_prior: Floats = (log_prior - logsumexp(log_prior))[None, :] - math.log(self._taus.size)
+        self._log_hyper_prior: Floats = (log_prior - logsumexp(log_prior, axis=0))[None, :] - math.log(self._taus.size)
         self._lambda = 0.5 ** (1.0 / o["half_life"]) if math.isfinite(o["half_life"]) else 1.0
         # the comparisons' flip rate, on its own grid (a comparison is not a rating)
         flip = np.array(ERROR_GRID, dtype=np.float64)
         flip_prior = ERROR_PRIOR_POWER * np.log1p(-flip)
         self._cmp_logp: Floats = np.log(np.stack([1.0 - flip, flip]))  # (2, G): agree, disagree
-        self._cmp_log_prior: Floats = flip_prior - logsumexp(flip_prior)
+        self._cmp_log_prior: Floats = flip_prior - logsumexp(flip_prior, axis=0)
         self._flips: Floats = flip
 
     # -- the posterior -------------------------------------------------------------------------------------------

@@ -12,7 +12,9 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
-from scipy.special import gammaln, ive, logsumexp
+from scipy.special import gammaln, ive
+
+from swarm_alloc.learning.estimators.logsum import logsumexp
 
 Floats = NDArray[np.float64]
 

@@ -25,7 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.special import logsumexp
+
+from swarm_alloc.learning.estimators.logsum import logsumexp
 
 Floats = NDArray[np.float64]
 
@@ -58,15 +59,21 @@ class HalfSpaces:
         return out
 
 
+def tangents(rng: np.random.Generator, particles: Floats) -> Floats:
+    """A random unit direction orthogonal to each particle (K, d): the great circle p cos θ + q sin θ through p."""
+    q = rng.normal(size=particles.shape)
+    q -= np.sum(q * particles, axis=1, keepdims=True) * particles
+    out: Floats = q / np.linalg.norm(q, axis=1, keepdims=True)
+    return out
+
+
 def circle_move(rng: np.random.Generator, particles: Floats, answers: HalfSpaces) -> Floats:
     """One exact Gibbs step of every particle (K, d) along its own random great circle, for the answers'
     likelihood (module docstring); the new unit particles (K, d)."""
     k, d = particles.shape
     if not answers.normals.shape[0] or d < 2:
         return particles.copy()
-    q = rng.normal(size=(k, d))
-    q -= np.sum(q * particles, axis=1, keepdims=True) * particles
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q = tangents(rng, particles)
     a = particles @ answers.normals.T  # (K, N)
     b = q @ answers.normals.T
     flat = (np.abs(a) < FLAT) & (np.abs(b) < FLAT)
@@ -112,10 +119,8 @@ def slice_move(rng: np.random.Generator, particles: Floats, log_target: Callable
     the target restricted to it leave the target invariant (hit-and-run on the sphere), so the move is exact for
     every factor of the posterior at once and never rejects; narrow sets cost more shrinks, not a stuck chain.
     Returns the new particles (K, d) and their log target (K,)."""
-    k, d = particles.shape
-    q = rng.normal(size=(k, d))
-    q -= np.sum(q * particles, axis=1, keepdims=True) * particles
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    k = particles.shape[0]
+    q = tangents(rng, particles)
     level = current - rng.exponential(size=k)
     theta: Floats = np.asarray(rng.uniform(0.0, 2.0 * np.pi, size=k))
     lo, hi = theta - 2.0 * np.pi, theta.copy()
