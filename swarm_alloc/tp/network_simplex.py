@@ -7,6 +7,7 @@ module that knows POT's internals (and falls back to ``ot.emd`` when they change
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -38,27 +39,45 @@ def emd(
     potentials.  The potentials are feasible everywhere (those of zero-weight nodes are repaired).  ``live``
     says the caller knows every supply and demand is positive.
     """
+    flows, total, potentials = emd_lazy(cost, supply, demand, alpha_init, beta_init, live)
+    return (flows, total, *potentials())
+
+
+def emd_lazy(
+    cost: Floats,
+    supply: Floats,
+    demand: Floats,
+    alpha_init: Floats | None = None,
+    beta_init: Floats | None = None,
+    live: bool = False,
+) -> tuple[Floats, float, Callable[[], tuple[Floats, Floats]]]:
+    """:func:`emd` with the potentials computed only when asked for: (flows, cost, potentials()).  Most solves
+    want the plan alone, and with zero-weight nodes the potentials' repair cost more than the solve."""
     m, n = cost.shape
     if live or (supply.all() and demand.all()):
-        return _emd(cost, supply, demand, alpha_init, beta_init)
+        flows, total, alpha, beta = _emd(cost, supply, demand, alpha_init, beta_init)
+        return flows, total, lambda: (alpha, beta)
     # the C++ core reports zero-weight nodes infeasible: solve on the live rows and columns only
     rows = np.flatnonzero(supply)
     cols = np.flatnonzero(demand)
     sub_flows, total, sub_alpha, sub_beta = _emd(
-        np.ascontiguousarray(cost[np.ix_(rows, cols)]),
+        np.ascontiguousarray(cost[rows[:, None], cols]),
         supply[rows],
         demand[cols],
         None if alpha_init is None else alpha_init[rows],
         None if beta_init is None else beta_init[cols],
     )
     flows = np.zeros((m, n))
-    flows[np.ix_(rows, cols)] = sub_flows
-    alpha = np.zeros(m)
-    beta = np.zeros(n)
-    alpha[rows] = sub_alpha
-    beta[cols] = sub_beta
-    alpha, beta = repair_null_potentials(cost, supply, demand, alpha, beta)
-    return flows, total, alpha, beta
+    flows[rows[:, None], cols] = sub_flows
+
+    def potentials() -> tuple[Floats, Floats]:
+        alpha = np.zeros(m)
+        beta = np.zeros(n)
+        alpha[rows] = sub_alpha
+        beta[cols] = sub_beta
+        return repair_null_potentials(cost, supply, demand, alpha, beta)
+
+    return flows, total, potentials
 
 
 def _emd(

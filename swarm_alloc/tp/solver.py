@@ -136,17 +136,17 @@ def solve_balanced(problem: BalancedProblem, method: str = "auto") -> TransportP
 def _solve_network_simplex(
     problem: BalancedProblem, alpha_init: Floats | None, beta_init: Floats | None
 ) -> TransportPlan:
-    from swarm_alloc.tp.network_simplex import emd
+    from swarm_alloc.tp.network_simplex import emd_lazy
 
     if problem.live:
         # the common case: no zero amounts to filter, and the balanced total is positive
-        if problem.m and problem.n:
-            return _plan(problem, *emd(problem.cost, problem.supply, problem.demand, alpha_init, beta_init, True))
+        if not (problem.m and problem.n):
+            return _empty_plan(problem)
     elif problem.m == 0 or problem.n == 0 or not problem.supply.any():
         return _empty_plan(problem)
-    else:
-        return _plan(problem, *emd(problem.cost, problem.supply, problem.demand, alpha_init, beta_init, False))
-    return _empty_plan(problem)
+    flows, total, potentials = emd_lazy(problem.cost, problem.supply, problem.demand, alpha_init, beta_init,
+                                        problem.live)
+    return _plan(problem, flows, total, None, None, source=potentials)
 
 
 def _plan(
