@@ -23,7 +23,7 @@ import math
 import os
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -57,6 +57,8 @@ class Case:
     label: str = "grid"
     answer: str = "rating"
     options: dict[str, Any] = field(default_factory=dict)
+    #: the rounds of exact scores (coincidence and regret on the held-out set)
+    checkpoints: tuple[int, ...] = CHECKPOINTS
 
     def group(self) -> tuple[Any, ...]:
         """The key of the seed-mean this run belongs to."""
@@ -117,7 +119,7 @@ def run_case(case: Case) -> dict[str, Any]:
         mode=case.mode,
         answer=case.answer,
         held_out=held_out_situations(case.m, case.n, 1000 + case.seed),
-        exact_at=[c for c in CHECKPOINTS if c <= case.rounds],
+        exact_at=[c for c in case.checkpoints if c <= case.rounds],
         perception_noise=case.perception_noise,
         unit_loss=case.unit_loss,
         seed=case.seed,
@@ -185,7 +187,7 @@ def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
         row = _row_keys(case)
         row["seeds"] = len(runs)
         row["rounds_to_95"] = rounds_to(curve, 0.95)
-        for c in CHECKPOINTS:
+        for c in case["checkpoints"]:
             vals = [r["exact"][str(c)] for r in runs if str(c) in r["exact"]]
             if vals:
                 row[f"coincidence@{c}"] = float(np.mean([v["coincidence"] for v in vals]))
@@ -399,6 +401,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rounds", type=int, help="rounds per run (default 250, quick 100)")
     parser.add_argument("--sizes", help="comma-separated m×n sizes, e.g. 2x3,3x4 (default 2x3,3x4,5x10)")
     parser.add_argument(
+        "--checkpoints",
+        help="comma-separated rounds of exact scores, e.g. 25,30,100,150 (default 25,100,250; the answers table "
+        "shows coincidence and regret at each)",
+    )
+    parser.add_argument(
         "--parts",
         default=",".join(DEFAULT_PARTS),
         help=f"which of {','.join(PARTS)} to run (default {','.join(DEFAULT_PARTS)})",
@@ -408,6 +415,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="worker processes")
     parser.add_argument("--png", default="learning.png", help="where to write the learning-curve figure")
     parser.add_argument("--json", action="store_true", help="print the results as JSON")
+
+
+def parse_checkpoints(text: str) -> tuple[int, ...]:
+    """``--checkpoints``: sorted distinct rounds ≥ 1."""
+    from swarm_alloc.errors import InvalidProblemError
+
+    try:
+        rounds = sorted({int(part) for part in text.split(",") if part.strip()})
+    except ValueError:
+        raise InvalidProblemError(
+            f"--checkpoints: expected comma-separated rounds, e.g. 25,100, got {text!r}"
+        ) from None
+    if not rounds or rounds[0] < 1:
+        raise InvalidProblemError(f"--checkpoints: expected rounds ≥ 1, got {text!r}")
+    return tuple(rounds)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -430,6 +452,9 @@ def run(args: argparse.Namespace) -> int:
         from swarm_alloc.bench.learning_answers import build_answer_cases
 
         cases += build_answer_cases(args.quick, args.seeds, args.rounds, sizes)
+    if args.checkpoints:
+        checkpoints = parse_checkpoints(args.checkpoints)
+        cases = [replace(c, checkpoints=checkpoints) for c in cases]
     # the slow cases first, so that the workers finish together
     cases.sort(key=lambda c: -(c.m * c.n * c.rounds * (3 if c.mode == "experiment" else 1)))
     results: list[dict[str, Any]] = []

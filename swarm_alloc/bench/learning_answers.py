@@ -61,22 +61,27 @@ def build_answer_cases(
 
 
 def format_answers_table(rows: list[dict[str, Any]]) -> str:
-    """A markdown table of the answers part's rows (the summary rows labelled "answers")."""
+    """A markdown table of the answers part's rows (the summary rows labelled "answers"): rounds to 95 %, and the
+    mean coincidence / regret at each checkpoint the rows have (:data:`CHECKPOINTS` unless ``--checkpoints``)."""
     chosen = [r for r in rows if r["label"] == "answers"]
     chosen.sort(key=lambda r: (ANSWER_KINDS.index(r["answer"]), r["m"] * r["n"], r["estimator"] != "seed"))
-    head = ["answer", "m×n", "est", "seeds", "r→95%", *(f"regret@{c} %" for c in CHECKPOINTS), "floor (answers ≥)"]
+    checkpoints = sorted({int(k.split("@")[1]) for r in chosen for k in r if k.startswith("regret@")}) or list(
+        CHECKPOINTS
+    )
+    head = ["answer", "m×n", "est", "seeds", "r→95%", *(f"coin / regret % @{c}" for c in checkpoints),
+            "floor (answers ≥)"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in chosen:
         floor = floor_answers(r["m"], r["n"], r["error"])
         floor_text = "—" if floor is None else f"{floor}" + (" (1-bit)" if r["answer"] == "correction" else "")
         if r.get("unsupported"):
-            cells = [f"— ({r['unsupported']})", *("—" for _ in CHECKPOINTS)]
+            cells = [f"— ({r['unsupported']})", *("—" for _ in checkpoints)]
         else:
             reached = r["rounds_to_95"]
             cells = [f">{r['rounds']}" if reached is None else str(reached)]
-            for c in CHECKPOINTS:
-                v = r.get(f"regret@{c}")
-                cells.append("–" if v is None else f"{100 * v:.2f}")
+            for c in checkpoints:
+                coin, regret = r.get(f"coincidence@{c}"), r.get(f"regret@{c}")
+                cells.append("–" if coin is None or regret is None else f"{coin:.2f} / {100 * regret:.2f}")
         lines.append(
             "| "
             + " | ".join([r["answer"], f"{r['m']}×{r['n']}", r["estimator"], str(r["seeds"]), *cells, floor_text])
