@@ -20,7 +20,8 @@ Exact moves alternate with those steps (:mod:`.great_circle`): along a random gr
 for the whole posterior when ratings are remembered (their cones' intersection is far narrower than a random walk's
 steps in high dimension), and a Gibbs step from the comparisons' piecewise-constant likelihood when only comparisons
 are (the prior by a Metropolis–Hastings correction). Particles that lost the answers' small set (the cone fit far
-more probable than all of them) restart at the cone fit, and exact moves spread them.
+more probable than all of them) restart at the cone fit (in a narrow cloud around it when only comparisons are
+remembered), and exact moves spread them. The point estimate is the posterior mean (:meth:`BayesEstimator.direction`).
 
 Drift.  Old ratings fade with a half-life (``half_life`` ratings), and a CUSUM of log(P_fresh(q) / P_post(q)) —
 how much better a fresh draw from the prior predicts each rating than the posterior — detects a change of
