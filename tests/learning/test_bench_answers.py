@@ -88,14 +88,14 @@ def test_command_prints_the_answers_table(capsys: pytest.CaptureFixture[str]) ->
 
 def test_checkpoints_choose_the_rounds_of_exact_scores(capsys: pytest.CaptureFixture[str]) -> None:
     args = ["bench", "learning", "--seeds", "1", "--rounds", "6", "--sizes", "2x3", "--jobs", "1",
-            "--parts", "answers", "--png", "", "--checkpoints", "4,2"]
+            "--parts", "answers", "--png", "", "--checkpoints", "4,2", "--json"]
     assert main(args) == 0
-    out = capsys.readouterr().out
-    assert "coin / regret % @2" in out and "coin / regret % @4" in out and "@25" not in out
-    assert main([*args, "--json"]) == 0
-    rows = [r for r in json.loads(capsys.readouterr().out)["rows"] if "unsupported" not in r]
+    every = json.loads(capsys.readouterr().out)["rows"]
+    rows = [r for r in every if "unsupported" not in r]
     assert rows and all({"coincidence@2", "regret@2", "coincidence@4", "regret@4"} <= set(r) for r in rows)
     assert all("regret@25" not in r for r in rows)
+    table = format_answers_table(every)
+    assert "coin / regret % @2" in table and "coin / regret % @4" in table and "@25" not in table
 
 
 @pytest.mark.parametrize("bad", ["x", "0,5", ","])
