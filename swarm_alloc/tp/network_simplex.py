@@ -32,27 +32,15 @@ def emd(
     alpha_init: Floats | None = None,
     beta_init: Floats | None = None,
     live: bool = False,
-) -> tuple[Floats, float, Floats, Floats]:
-    """Solve the balanced ``min Σ cost·x`` TP; returns (flows float64 (m, n), cost, alpha (m,), beta (n,)).
+) -> tuple[Floats, float, Callable[[], tuple[Floats, Floats]]]:
+    """Solve the balanced ``min Σ cost·x`` TP; returns (flows float64 (m, n), cost, potentials() → (alpha (m,),
+    beta (n,))), the potentials computed only when asked for: most solves want the plan alone, and with zero-weight
+    nodes the potentials' repair costs more than the solve.
 
     ``cost`` must be C-contiguous float64; ``alpha_init``/``beta_init`` warm-start the simplex from previous
     potentials.  The potentials are feasible everywhere (those of zero-weight nodes are repaired).  ``live``
     says the caller knows every supply and demand is positive.
     """
-    flows, total, potentials = emd_lazy(cost, supply, demand, alpha_init, beta_init, live)
-    return (flows, total, *potentials())
-
-
-def emd_lazy(
-    cost: Floats,
-    supply: Floats,
-    demand: Floats,
-    alpha_init: Floats | None = None,
-    beta_init: Floats | None = None,
-    live: bool = False,
-) -> tuple[Floats, float, Callable[[], tuple[Floats, Floats]]]:
-    """:func:`emd` with the potentials computed only when asked for: (flows, cost, potentials()).  Most solves
-    want the plan alone, and with zero-weight nodes the potentials' repair cost more than the solve."""
     m, n = cost.shape
     if live or (supply.all() and demand.all()):
         flows, total, alpha, beta = _emd(cost, supply, demand, alpha_init, beta_init)

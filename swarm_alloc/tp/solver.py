@@ -136,16 +136,12 @@ def solve_balanced(problem: BalancedProblem, method: str = "auto") -> TransportP
 def _solve_network_simplex(
     problem: BalancedProblem, alpha_init: Floats | None, beta_init: Floats | None
 ) -> TransportPlan:
-    from swarm_alloc.tp.network_simplex import emd_lazy
+    from swarm_alloc.tp.network_simplex import emd
 
-    if problem.live:
-        # the common case: no zero amounts to filter, and the balanced total is positive
-        if not (problem.m and problem.n):
-            return _empty_plan(problem)
-    elif problem.m == 0 or problem.n == 0 or not problem.supply.any():
+    # a live problem (the common case: no zero amounts to filter) has a positive balanced total
+    if problem.m == 0 or problem.n == 0 or not (problem.live or problem.supply.any()):
         return _empty_plan(problem)
-    flows, total, potentials = emd_lazy(problem.cost, problem.supply, problem.demand, alpha_init, beta_init,
-                                        problem.live)
+    flows, total, potentials = emd(problem.cost, problem.supply, problem.demand, alpha_init, beta_init, problem.live)
     return _plan(problem, flows, total, None, None, source=potentials)
 
 
@@ -323,6 +319,7 @@ class TransportSolver:
                 beta_init = np.append(beta_init, (cost[:, n] - alpha_init).min())
             if dummy_row:
                 alpha_init = np.append(alpha_init, (cost[m] - beta_init).min())
-        flows, total, alpha, beta = emd(cost, full_a, full_b, alpha_init, beta_init, live)
+        flows, total, potentials = emd(cost, full_a, full_b, alpha_init, beta_init, live)
+        alpha, beta = potentials()  # the next solve's warm start
         self._alpha, self._beta = alpha[:m], beta[:n]
         return _plan(problem, flows, total, alpha, beta, "network-simplex")
