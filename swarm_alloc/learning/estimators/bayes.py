@@ -673,24 +673,18 @@ class BayesEstimator:
                 and float(self.log_posterior(guide[None, :])[0]) > float((logml + logp).max()) + LOST_NATS):
             particles = (np.repeat(guide[None, :], k, axis=0) if self._plans
                          else vmf_sample(self._rng, guide, self._reseed_kappa, k))
-            counts = self._history_counts(particles)
-            cmp = self._history_cmp(particles)
-            logml = self._log_ml_all(counts, cmp)
-            logp = self._prior.log_density(particles)
+            counts, cmp, logml, logp = self._scored(particles)
             moves += RESEED_STEPS
             self.reseeds += 1
+        # the moves alternate: an exact one along a great circle — a slice move for the whole posterior when ratings
+        # are remembered, a Gibbs step for the comparisons alone otherwise — and the random-walk/prior/guided one (a
+        # restart's extra moves are all exact)
+        slices = bool(self._plans) and self.d <= EXACT_MAX_D
         for step in range(moves):
-            # the moves alternate: an exact one along a great circle — a slice move for the whole posterior when
-            # ratings are remembered, a Gibbs step for the comparisons alone otherwise — and the random-walk/prior/
-            # guided one (a restart's extra moves are all exact)
-            slice_ok = bool(self._plans) and self.d <= EXACT_MAX_D
-            if (slice_ok or comparisons is not None) and (step % 2 == 0 or step >= steps):
-                if slice_ok:
+            if (slices or comparisons is not None) and (step % 2 == 0 or step >= steps):
+                if slices:
                     particles, _ = slice_move(self._rng, particles, self.log_posterior, logml + logp)
-                    counts = self._history_counts(particles)
-                    cmp = self._history_cmp(particles)
-                    logml = self._log_ml_all(counts, cmp)
-                    logp = self._prior.log_density(particles)
+                    counts, cmp, logml, logp = self._scored(particles)
                     continue
                 assert comparisons is not None
                 # exact along a great circle for the comparisons; the prior by Metropolis–Hastings
@@ -741,6 +735,13 @@ class BayesEstimator:
         self._cmp_counts = cmp
         self._logml_ref = logml
         self.moves += 1
+
+    def _scored(self, particles: Floats) -> tuple[Floats, Floats, Floats, Floats]:
+        """For directions (K, d): the ratings' outcome counts (K, L, 4), the comparisons' (K, 2), the log marginal
+        likelihood of all answers (K,) and the prior's log density (K,)."""
+        counts = self._history_counts(particles)
+        cmp = self._history_cmp(particles)
+        return counts, cmp, self._log_ml_all(counts, cmp), self._prior.log_density(particles)
 
     def _walk_noise(self, particles: Floats) -> Callable[[], Floats]:
         """Draws (K, d) of N(0, Σ + 10⁻⁶ I), Σ the particles' (K, d) covariance: the random walk's steps. Above
