@@ -20,6 +20,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -177,10 +178,7 @@ class PlanCertificate:
     def of(cls, plan: ArrayLike) -> PlanCertificate:
         """Build the certificate of an (m, n) plan (nonnegative flows; only its support matters)."""
         x = np.asarray(plan)
-        if x.ndim != 2 or x.shape[0] < 2 or x.shape[1] < 2:
-            raise InvalidProblemError(f"plan: expected an (m, n) array with m, n ≥ 2, got shape {x.shape}")
-        if (x < 0).any():
-            raise InvalidProblemError("plan: expected nonnegative flows")
+        _check_flows(x, x.shape)
         m, n = x.shape
         support = x > 0
         rows_of: list[list[int]] = [[] for _ in range(m)]
@@ -246,10 +244,7 @@ class PlanCertificate:
         if len(shapes) != 1:
             raise InvalidProblemError(f"plans: expected plans of one shape, got {sorted(shapes)}")
         x = np.stack(arrays)
-        if x.ndim != 3 or x.shape[1] < 2 or x.shape[2] < 2:
-            raise InvalidProblemError(f"plan: expected an (m, n) array with m, n ≥ 2, got shape {x.shape[1:]}")
-        if (x < 0).any():
-            raise InvalidProblemError("plan: expected nonnegative flows")
+        _check_flows(x, x.shape[1:])
         s_count, m, n = x.shape
         support = x > 0
         component, parent, parent_cell, depth, components = _forests(support)
@@ -281,6 +276,14 @@ class PlanCertificate:
         full[np.arange(mn), np.arange(mn)] += 1.0
         free = (np.arange(1, m)[:, None] * n + np.arange(1, n)[None, :]).ravel()
         return np.ascontiguousarray(full[:, free])
+
+
+def _check_flows(x: NDArray[Any], plan_shape: tuple[int, ...]) -> None:
+    """One plan's or a stack's flows ``x``, each plan of ``plan_shape``: (m, n) with m, n ≥ 2, nonnegative."""
+    if len(plan_shape) != 2 or plan_shape[0] < 2 or plan_shape[1] < 2:
+        raise InvalidProblemError(f"plan: expected an (m, n) array with m, n ≥ 2, got shape {plan_shape}")
+    if (x < 0).any():
+        raise InvalidProblemError("plan: expected nonnegative flows")
 
 
 def _forests(support: Bools) -> tuple[Ints, Ints, Ints, Ints, Ints]:
