@@ -21,11 +21,13 @@ what makes a 20 %-lossy link work: the opening packet (COUNT, REQUEST_LIST, CLEA
 (``ITEM_TIMEOUT_S``, ``ITEM_RETRIES``).
 Any sign of progress (a request answered, an item received) restores the full budget. An upload silent for a
 default timeout mid-transfer starts again with MISSION_COUNT (the vehicle may have dropped it, e.g. on a late
-duplicate of an earlier MISSION_ACK), and so does one that sees the vehicle answer a stale REQUEST_LIST; at
-most MAX_RETRIES restarts per upload.
+duplicate of an earlier MISSION_ACK), and so does one that sees the vehicle answer a stale REQUEST_LIST, or say
+it is not receiving (MAV_MISSION_ERROR, OPERATION_CANCELLED: ArduPilot's answer to the last item re-sent after its
+final ACK was lost, or to a late duplicate of an earlier upload's item); at most MAX_RETRIES restarts per upload.
 
 Download (MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_REQUEST_INT n → MISSION_ITEM[_INT] n → MISSION_ACK)
-and clear (MISSION_CLEAR_ALL → MISSION_ACK) follow the same pattern. Any state can be cancelled.
+and clear (MISSION_CLEAR_ALL → MISSION_ACK) follow the same pattern, and pass over up to MAX_RETRIES refusals that
+say the vehicle is not receiving (late answers to an earlier upload). Any state can be cancelled.
 """
 
 from __future__ import annotations
@@ -100,6 +102,8 @@ _COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
 _ACCEPTED = mavlink.MAV_MISSION_ACCEPTED
 _NO_SPACE = mavlink.MAV_MISSION_NO_SPACE
 _INVALID_SEQUENCE = mavlink.MAV_MISSION_INVALID_SEQUENCE
+#: refusals that say the vehicle has no transfer of ours running (rather than judging our mission): start again
+_NOT_RECEIVING = (mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_OPERATION_CANCELLED)
 _CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
 #: byte offsets of the opaque_id extension (absent from pymavlink 2.4.50) in MISSION_ACK and MISSION_COUNT
 _ACK_OPAQUE_ID_OFFSET = 4
@@ -199,6 +203,7 @@ class _Machine:
     started_at: float = 0.0
     deadline: float | None = None
     _last_sent: tuple[Message, ...] = field(default=(), repr=False)
+    _stale_refusals: int = 0
 
     @property
     def done(self) -> bool:
@@ -218,6 +223,15 @@ class _Machine:
 
     def _wait(self) -> Step:
         return _new_step(Step, ((), self.deadline))
+
+    def _stale(self, result: int) -> bool:
+        """Whether a refused MISSION_ACK ``result`` may be a late answer to an earlier transfer (the vehicle says
+        it is not receiving, e.g. ArduPilot's ERROR for a duplicated item of the last upload), to be passed over:
+        at most MAX_RETRIES times per transfer."""
+        if result not in _NOT_RECEIVING or self._stale_refusals >= MAX_RETRIES:
+            return False
+        self._stale_refusals += 1
+        return True
 
     def _fail(self, error: LinkError, send: tuple[Message, ...] = ()) -> Step:
         self.state = State.FAILED
@@ -265,7 +279,8 @@ class MissionUpload(_Machine):
 
     Answers MISSION_REQUEST and MISSION_REQUEST_INT alike with MISSION_ITEM_INT; answers duplicated, late and
     reordered requests; ignores MISSION_ACK INVALID_SEQUENCE mid-transfer (ArduPilot sends it for an item it
-    did not expect) and, before the first request, a late ACK ACCEPTED of an earlier upload; re-sends COUNT
+    did not expect) and, before the first request, a late ACK ACCEPTED of an earlier upload; starts again when
+    the vehicle says it is not receiving (it may have accepted the mission and its ACK was lost); re-sends COUNT
     while the autopilot says NO_SPACE during its first seconds; an ACK ACCEPTED after some but not all items
     were requested is a ``RemoteProtocolError``.
     """
@@ -383,6 +398,11 @@ class MissionUpload(_Machine):
                 self.deadline = now + NO_SPACE_RETRY_S
                 self.retries = 0
                 return self._wait()  # the deadline re-sends COUNT
+        if self._stale(result):
+            # the vehicle says it is not receiving: ArduPilot's MAV_MISSION_ERROR for an item re-sent after its final
+            # ACK was lost (start again: it may hold our mission or none), or for a late duplicate of an item
+            # sent before (pass over: it is requesting our items, or will answer our COUNT)
+            return self._restart(now) if self.state is _SENDING and self.retries else self._wait()
         stage = "count" if self.state is State.COUNTING else "items"
         return self._fail(MissionRejected(result, self.sysid, stage, self.mission_type))
 
@@ -452,7 +472,7 @@ class MissionDownload(_Machine):
                 return self._arm(now, ITEM_TIMEOUT_S, (self._request(0),))
             return self._wait()
         if msg_id == _ACK:
-            if message.type in (_ACCEPTED, _INVALID_SEQUENCE):
+            if message.type in (_ACCEPTED, _INVALID_SEQUENCE) or self._stale(message.type):
                 return self._wait()  # late answers to an earlier upload: we only ask for items that exist
             return self._fail(MissionRejected(message.type, self.sysid, "download", self.mission_type))
         if self.state is not State.RECEIVING or message.seq != len(self._items):
@@ -513,6 +533,8 @@ class MissionClear(_Machine):
             self.state = State.DONE
             self.deadline = None
             return Step((), None)
+        if self._stale(message.type):
+            return self._wait()  # a late answer to an earlier upload; the deadline re-sends CLEAR_ALL
         return self._fail(MissionRejected(message.type, self.sysid, "clear", self.mission_type))
 
     def _timeout(self, now: float) -> Step:

@@ -10,9 +10,11 @@ fence, rally) and runs at most one transfer at a time:
   old mission intact. An item that arrives out of order is answered by re-requesting the expected one
   (ArduPilot flavor: MISSION_ACK MAV_MISSION_INVALID_SEQUENCE first, then carry on; PX4 flavor: an item from
   the future aborts with that error). Silence re-requests the expected item every ``rerequest_s`` (0.2 s: MAVSDK
-  needs it on lossy links), ``retries`` times, then gives up with MAV_MISSION_OPERATION_CANCELLED. When the last
-  item arrives again after the final ACK, the ACK is repeated; it is also repeated ``FINAL_ACK_REPEATS`` times
-  unasked, ``rerequest_s`` apart, until the ground station sends its next transfer message. The final ACK
+  needs it on lossy links), ``retries`` times, then gives up with MAV_MISSION_OPERATION_CANCELLED. PX4 flavor:
+  when the last item arrives again after the final ACK, the ACK is repeated; it is also repeated
+  ``FINAL_ACK_REPEATS`` times unasked, ``rerequest_s`` apart, until the ground station sends its next transfer
+  message. ArduPilot flavor, as ArduPilot: an item while no upload runs (the last one re-sent because the final
+  ACK was lost, too) is answered MAV_MISSION_ERROR, and the final ACK is never repeated. The final ACK
   carries ``opaque_id``, a CRC-32 of the stored items (never 0), also reported in MISSION_COUNT on download and
   MISSION_CURRENT.mission_id.
 - **download** — MISSION_REQUEST_LIST → MISSION_COUNT → the ground station requests items in any order
@@ -255,6 +257,9 @@ class MissionServer:
     def _on_item(self, msg: Any, partner: Partner, now: float) -> list[Any]:
         upload = self._upload
         if upload is None or upload.partner != partner or msg.mission_type != upload.mission_type:
+            if self.ardupilot:  # ArduPilot: an item while it is not receiving one is an error
+                self.counters.ignored += 1
+                return [self._ack(partner, mavlink.MAV_MISSION_ERROR, msg.mission_type)]
             final = self._final
             if (final is not None and final.partner == partner and msg.seq == final.last_seq
                     and msg.mission_type == final.mission_type and now < final.until):
@@ -291,7 +296,7 @@ class MissionServer:
         self._changed.append(mission_type)
         self.counters.uploads += 1
         opaque = self.ids[mission_type]
-        if items:
+        if items and not self.ardupilot:
             self._final = _FinalAck(partner, mission_type, len(items) - 1, opaque, now + FINAL_ACK_MEMORY_S,
                                     now + self.rerequest_s)
         return [self._ack(partner, mavlink.MAV_MISSION_ACCEPTED, mission_type, opaque)]

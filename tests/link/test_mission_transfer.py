@@ -49,9 +49,13 @@ def ack(result: int, mission_type: int = 0) -> Any:
 
 def run_upload(machine: MissionUpload, vehicle: Any, clock: FakeClock, n: int) -> None:
     machine.start(clock.now())
+    run_upload_from_count(machine, vehicle, clock, n)
+
+
+def run_upload_from_count(machine: MissionUpload, vehicle: Any, clock: FakeClock, n: int) -> None:
+    """The vehicle requests every item of a (re-)sent MISSION_COUNT, then accepts."""
     for seq in range(n):
-        step = machine.handle(vehicle(request(seq)), clock.now())
-        assert names(step) == ["MISSION_ITEM_INT"]
+        assert names(machine.handle(vehicle(request(seq)), clock.now())) == ["MISSION_ITEM_INT"]
     machine.handle(vehicle(ack(mavlink.MAV_MISSION_ACCEPTED)), clock.now())
 
 
@@ -136,6 +140,62 @@ def test_upload_recovers_a_lost_final_ack_by_resending_the_last_item(vehicle: An
     assert [m.seq for m in step.send] == [1]
     machine.handle(v(ack(0)), clock.now())
     assert machine.state is State.DONE and machine.result is not None and machine.result.resent == 1
+
+
+def test_upload_starts_again_when_a_re_sent_last_item_is_refused(vehicle: Any, make_waypoints: Any) -> None:
+    # ArduPilot: the final ACK ACCEPTED is lost; the last item, re-sent, reaches a vehicle no longer receiving,
+    # which answers MAV_MISSION_ERROR. Whether it holds our mission is unknown: upload it again
+    v, clock = vehicle(), FakeClock()
+    machine = MissionUpload(make_waypoints(2), **GCS)
+    machine.start(clock.now())
+    machine.handle(v(request(0)), clock.now())
+    step = machine.handle(v(request(1)), clock.now())
+    clock.set(step.deadline)
+    assert [m.seq for m in machine.poll(clock.now()).send] == [1]
+    step = machine.handle(v(ack(mavlink.MAV_MISSION_ERROR)), clock.now())
+    assert names(step) == ["MISSION_COUNT"] and machine.state is State.COUNTING
+    run_upload_from_count(machine, v, clock, 2)
+    assert machine.state is State.DONE and machine.result is not None and machine.result.resent == 2
+
+
+def test_upload_passes_over_a_late_error_for_an_earlier_upload_while_counting(
+    vehicle: Any, make_waypoints: Any
+) -> None:
+    # a duplicated item of the last upload reached the vehicle after that upload ended: its ERROR is no verdict
+    v, clock = vehicle(), FakeClock()
+    machine = MissionUpload(make_waypoints(2), **GCS)
+    machine.start(clock.now())
+    step = machine.handle(v(ack(mavlink.MAV_MISSION_ERROR)), clock.now())
+    assert step.send == () and machine.state is State.COUNTING  # passed over: our COUNT is on its way
+    run_upload_from_count(machine, v, clock, 2)
+    assert machine.state is State.DONE
+
+
+def test_upload_whose_count_is_always_refused_as_not_receiving_fails_naming_it(
+    vehicle: Any, make_waypoints: Any
+) -> None:
+    v, clock = vehicle(), FakeClock()
+    machine = MissionUpload(make_waypoints(2), **GCS)
+    step = machine.start(clock.now())
+    while not machine.done:
+        machine.handle(v(ack(mavlink.MAV_MISSION_ERROR)), clock.now())
+        clock.set(step.deadline)
+        step = machine.poll(clock.now())
+    assert isinstance(machine.error, MissionRejected) and machine.error.stage == "count"
+    assert clock.now() < 1 + MAX_RETRIES * HANDSHAKE_TIMEOUT_S
+
+
+def test_upload_refused_after_every_restart_fails_naming_the_refusal(vehicle: Any, make_waypoints: Any) -> None:
+    v, clock = vehicle(), FakeClock()
+    machine = MissionUpload(make_waypoints(1), **GCS)
+    machine.start(clock.now())
+    for _ in range(MAX_RETRIES + 1):
+        step = machine.handle(v(request(0)), clock.now())
+        clock.set(step.deadline)
+        machine.poll(clock.now())
+        machine.handle(v(ack(mavlink.MAV_MISSION_ERROR)), clock.now())
+    assert machine.state is State.FAILED and isinstance(machine.error, MissionRejected)
+    assert machine.error.result == mavlink.MAV_MISSION_ERROR
 
 
 def test_upload_restarts_when_the_vehicle_dropped_it(vehicle: Any, make_waypoints: Any) -> None:

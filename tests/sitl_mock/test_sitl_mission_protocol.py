@@ -248,6 +248,15 @@ def test_ardupilot_sends_invalid_sequence_mid_transfer_and_carries_on() -> None:
     assert done.type == M.MAV_MISSION_ACCEPTED
 
 
+def test_ardupilot_answers_an_item_after_its_final_ack_with_an_error_and_never_repeats_the_ack() -> None:
+    server = MissionServer(1, ardupilot=True, home_item=home)
+    server.handle(wire(M.MAVLink_mission_count_message(1, 1, 1, 0)), 0.0)
+    (done,) = server.handle(wire(item_int(0)), 0.0)
+    assert done.type == M.MAV_MISSION_ACCEPTED and server.deadline() is None
+    (again,) = server.handle(wire(item_int(0)), 0.3)  # the ground station lost the ACK and re-sends
+    assert again.type == M.MAV_MISSION_ERROR and len(server.stores[0]) == 1
+
+
 # ---------------------------------------------------------------------------------------------- robustness
 
 MESSAGES = st.sampled_from([

@@ -36,9 +36,11 @@ def test_the_demo_flies_on_five_arducopter_vehicles(tmp_path: Path) -> None:
     assert fleet["lockstep"] is False and fleet["demand_truth"] is None and fleet["vehicles_heard"] == [1, 2, 3, 4, 5]
     started = {e["sysid"] for e in report["events"] if e["kind"] == "mission_started"}
     assert len(started) >= 4, report["events"][:20]
-    # the vehicles' own words reach the station (ArduCopter refuses to arm until its EKF uses GPS)
-    said = [e["detail"]["text"] for e in report["events"] if e["kind"] == "vehicle_says"]
-    assert any("Arm" in text for text in said), said
+    # the vehicles' own words (STATUSTEXT) reach the station: "PreArm: Need Position Estimate" while the EKF waits
+    # for GPS (if the first arm comes before it is ready: timing), "Auto mission changed" when a re-plan replaces
+    # the mission flown
+    said = {e["detail"]["text"] for e in report["events"] if e["kind"] == "vehicle_says"}
+    assert said & {"PreArm: Need Position Estimate", "Auto mission changed, restarted command"}, said
     assert summary["demand_rmse_raw"] is None  # nothing sensed: no demand to score
 
 
