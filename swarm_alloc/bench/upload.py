@@ -34,6 +34,9 @@ CASES: tuple[tuple[int, int], ...] = ((1, 20), (1, 200), (10, 200))  # (vehicles
 CLIENTS = ("link", "mavsdk", "pymavlink")
 #: an upload that takes longer than this fails the benchmark instead of hanging it, s
 UPLOAD_TIMEOUT_S = 120.0
+#: tries of one timed upload: a peer's failure (MAVSDK times out now and then on a busy machine) is reported, the
+#: upload run again
+UPLOAD_TRIES = 3
 #: system id of the plain pymavlink station (ours is 255, MAVSDK's ground station 245)
 PLAIN_SYSID = 250
 
@@ -346,9 +349,11 @@ async def _cases(
     reps: int,
     raw: dict[str, dict[str, list[float]]],
     cpu: dict[str, dict[str, list[float]]],
+    failures: dict[str, list[str]],
 ) -> None:
     """Every case ``reps`` times per station, the stations taking turns run by run (the order rotating); ``raw``
-    gets each upload's wall time, ``cpu`` the CPU time of this (the event loop's) thread during it."""
+    gets each upload's wall time, ``cpu`` the CPU time of this (the event loop's) thread during it. An upload
+    that fails is noted in ``failures`` (case: error) and run again, up to ``UPLOAD_TRIES`` times."""
     names = list(stations)
     for vehicles, items in cases:
         key = f"{vehicles}x{items}"
@@ -356,13 +361,27 @@ async def _cases(
         for rep in range(reps):
             for client in names[rep % len(names) :] + names[: rep % len(names)]:
                 station = stations[client]
-                await asyncio.sleep(SETTLE_S)
-                station.settle()
-                gc.collect()  # no station pays for the garbage another one (or its own preparation) left
-                start, start_cpu = time.perf_counter(), time.thread_time()
-                await asyncio.wait_for(station.upload(missions[client]), UPLOAD_TIMEOUT_S)
-                raw[client].setdefault(key, []).append(time.perf_counter() - start)
-                cpu[client].setdefault(key, []).append(time.thread_time() - start_cpu)
+                for tries in range(1, UPLOAD_TRIES + 1):
+                    await asyncio.sleep(SETTLE_S)
+                    station.settle()
+                    gc.collect()  # no station pays for the garbage another one (or its own preparation) left
+                    start, start_cpu = time.perf_counter(), time.thread_time()
+                    try:
+                        await asyncio.wait_for(station.upload(missions[client]), UPLOAD_TIMEOUT_S)
+                    except Exception as error:  # a peer's own error type (MAVSDK's MissionRawError): any
+                        failures[client].append(f"{key}: {_short(error)}")
+                        if tries == UPLOAD_TRIES:
+                            raise
+                        continue
+                    raw[client].setdefault(key, []).append(time.perf_counter() - start)
+                    cpu[client].setdefault(key, []).append(time.thread_time() - start_cpu)
+                    break
+
+
+def _short(error: BaseException) -> str:
+    """An error's type and first line, at most 120 characters (MAVSDK's repeat every item of the mission)."""
+    text = str(error).splitlines()[0] if str(error) else ""
+    return f"{type(error).__name__}: {text[:120]}"
 
 
 async def _main(args: argparse.Namespace) -> dict[str, Any]:
@@ -380,6 +399,7 @@ async def _main(args: argparse.Namespace) -> dict[str, Any]:
     common = ["--drones", str(args.vehicles), "--flavor", args.flavor, "--status-s", "0", "--ardupilot-ready-s", "0"]
     raw: dict[str, dict[str, list[float]]] = {c: {} for c in clients}
     cpu: dict[str, dict[str, list[float]]] = {c: {} for c in clients}
+    failures: dict[str, list[str]] = {c: [] for c in clients}
     stations = {c: STATIONS[c]() for c in clients}
     try:
         with ExitStack() as fleets:
@@ -399,7 +419,7 @@ async def _main(args: argparse.Namespace) -> dict[str, Any]:
                 await station.wait(sysids[client])
                 station.settle()
                 await station.upload(station.prepare({s: waypoint_rows(5, s) for s in sysids[client]}))  # warm-up
-            await _cases(stations, sysids, cases, args.reps, raw, cpu)
+            await _cases(stations, sysids, cases, args.reps, raw, cpu, failures)
     finally:
         for station in stations.values():
             await station.close()
@@ -428,6 +448,7 @@ async def _main(args: argparse.Namespace) -> dict[str, Any]:
         "goals": _goal_lines(medians, args.vehicles),
         "thread_cpu_median_s": cpu_medians,
         "cpu_ratios": cpu_ratios,
+        "failures": failures,
     }
 
 
@@ -466,4 +487,7 @@ def run(args: argparse.Namespace) -> int:
     for ratio, by_case in result["cpu_ratios"].items():
         figures = ", ".join(f"{case} {value:.2f}" for case, value in by_case.items())
         console.print(f"CPU time of the loop's thread per upload, {ratio} (steadier than wall time): {figures}")
+    for client, errors in result["failures"].items():
+        if errors:
+            console.print(f"{client}: {len(errors)} failed upload(s), each run again: {'; '.join(errors)}")
     return 0

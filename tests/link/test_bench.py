@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from typing import Any
 
 import pytest
 
@@ -38,6 +39,36 @@ def test_bench_upload_times_all_three_stations_on_every_case() -> None:
     assert (
         isinstance(cpu, dict) and set(cpu) == {"link/pymavlink"} and all(r > 0 for r in cpu["link/pymavlink"].values())
     )
+
+
+def test_a_failed_peer_upload_is_reported_and_run_again_then_raised() -> None:
+    import asyncio
+
+    from swarm_alloc.bench import upload
+
+    class Flaky:  # a station whose uploads fail ``fail`` times, then succeed
+        def __init__(self, fail: int) -> None:
+            self.fail = fail
+
+        def settle(self) -> None: ...
+
+        def prepare(self, missions: dict[int, list[object]]) -> dict[int, list[object]]:
+            return missions
+
+        async def upload(self, items: dict[int, list[object]]) -> None:
+            if self.fail:
+                self.fail -= 1
+                raise RuntimeError("timeout\n" + "item " * 100)
+
+    raw: dict[str, dict[str, list[float]]] = {"peer": {}}
+    cpu: dict[str, dict[str, list[float]]] = {"peer": {}}
+    failures: dict[str, list[str]] = {"peer": []}
+    stations: dict[str, Any] = {"peer": Flaky(upload.UPLOAD_TRIES - 1)}
+    asyncio.run(upload._cases(stations, {"peer": [1]}, ((1, 3),), 1, raw, cpu, failures))
+    assert len(raw["peer"]["1x3"]) == 1 and failures["peer"] == ["1x3: RuntimeError: timeout"] * 2
+    stations = {"peer": Flaky(upload.UPLOAD_TRIES)}
+    with pytest.raises(RuntimeError):
+        asyncio.run(upload._cases(stations, {"peer": [1]}, ((1, 3),), 1, raw, cpu, failures))
 
 
 def test_bench_telemetry_compares_the_ingest_path_with_the_raw_parser() -> None:
