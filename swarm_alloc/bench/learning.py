@@ -196,7 +196,9 @@ def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
             at = int(case["drift_at"])
             back = rounds_to(curve, 0.95, at)
             row["recovery_rounds"] = None if back is None else back - at
-            row["coincidence_before_drift"] = float(curve[at - 1])
+            # round ``at`` is scored on the new truth already (the operator changes before its next answer):
+            # the last score on the old one is round at − 1's, curve[at − 2]
+            row["coincidence_before_drift"] = float(curve[at - 2])
         row["curve"] = curve.tolist()
         row["angle_curve"] = angle.tolist()
         rows.append(row)
