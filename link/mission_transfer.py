@@ -102,9 +102,9 @@ _COMMAND_ACK = mavlink.MAVLINK_MSG_ID_COMMAND_ACK
 _ACCEPTED = mavlink.MAV_MISSION_ACCEPTED
 _NO_SPACE = mavlink.MAV_MISSION_NO_SPACE
 _INVALID_SEQUENCE = mavlink.MAV_MISSION_INVALID_SEQUENCE
-#: refusals that say the vehicle has no transfer of ours running (rather than judging our mission): start again
-_NOT_RECEIVING = (mavlink.MAV_MISSION_ERROR, mavlink.MAV_MISSION_OPERATION_CANCELLED)
 _CANCELLED = mavlink.MAV_MISSION_OPERATION_CANCELLED
+#: refusals that say the vehicle has no transfer of ours running, not what it thinks of our mission
+_NOT_RECEIVING = (mavlink.MAV_MISSION_ERROR, _CANCELLED)
 #: byte offsets of the opaque_id extension (absent from pymavlink 2.4.50) in MISSION_ACK and MISSION_COUNT
 _ACK_OPAQUE_ID_OFFSET = 4
 _COUNT_OPAQUE_ID_OFFSET = 5

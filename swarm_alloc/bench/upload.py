@@ -379,7 +379,7 @@ async def _cases(
 
 
 def _short(error: BaseException) -> str:
-    """An error's type and first line, at most 120 characters (MAVSDK's repeat every item of the mission)."""
+    """An error's type and first line, at most 120 characters (MAVSDK's repeats every item of the mission)."""
     text = str(error).splitlines()[0] if str(error) else ""
     return f"{type(error).__name__}: {text[:120]}"
 
