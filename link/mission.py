@@ -61,6 +61,8 @@ KNOWN_FRAMES = frozenset(
 )
 #: commands whose position fields an autopilot may ignore and return as it likes (return to launch)
 _POSITIONLESS_COMMANDS = frozenset({mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH})
+#: the largest finite float32: the params and z of a mission item travel as float32
+FLOAT32_MAX = 3.4028234663852886e38
 
 
 @dataclass(frozen=True, slots=True)
@@ -205,7 +207,8 @@ def validate_mission(items: Sequence[MissionItem], mission_type: int = MissionTy
 
     Checks: every item is a ``MissionItem`` of ``mission_type``; seq runs 0, 1, …, n−1 in order; at most one
     item has ``current`` = 1 (exactly one for a non-empty MISSION); frames are known MAV_FRAMEs; ``current`` and
-    ``autocontinue`` are 0 or 1; the integer fields fit their wire types; float fields are finite or NaN.
+    ``autocontinue`` are 0 or 1; the integer fields fit their wire types; float fields fit a float32 (beyond it
+    the wire would carry ±inf) or are NaN.
     """
     if mission_type not in (MissionType.MISSION, MissionType.FENCE, MissionType.RALLY):
         raise InvalidMission(None, "mission_type", "0 (mission), 1 (fence) or 2 (rally)", mission_type)
@@ -237,8 +240,8 @@ def validate_mission(items: Sequence[MissionItem], mission_type: int = MissionTy
             if not -1_800_000_000 <= item.y <= 1_800_000_000:
                 raise InvalidMission(index, "y", "a longitude × 1e7 in [-180°, 180°]", item.y)
         for name in ("param1", "param2", "param3", "param4", "z"):
-            if math.isinf(getattr(item, name)):
-                raise InvalidMission(index, name, "a finite number or NaN", getattr(item, name))
+            if abs(getattr(item, name)) > FLOAT32_MAX:  # NaN compares False: allowed
+                raise InvalidMission(index, name, "a float32 (|v| ≤ 3.4e38) or NaN", getattr(item, name))
         currents += item.current
     if currents > 1:
         raise InvalidMission(None, "current", "exactly one item with current=1", currents)

@@ -328,6 +328,7 @@ def test_upload_filters_replies_by_source_and_target(vehicle: Any, make_waypoint
         ([MissionItem(0, REL_INT, WAYPOINT, current=1, x=950_000_000)], "x"),
         ([MissionItem(0, REL_INT, WAYPOINT, current=1, autocontinue=2)], "autocontinue"),
         ([MissionItem(0, REL_INT, WAYPOINT, current=1, param1=float("inf"))], "param1"),
+        ([MissionItem(0, REL_INT, WAYPOINT, current=1, z=1e39)], "z"),  # finite, but ±inf as a float32
         ([MissionItem(0, REL_INT, WAYPOINT, current=1, mission_type=1)], "mission_type"),
     ],
 )
