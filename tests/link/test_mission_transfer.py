@@ -129,15 +129,19 @@ def test_upload_poll_before_the_deadline_sends_nothing(make_waypoints: Any) -> N
     assert step.send == () and step.deadline == first.deadline
 
 
+def lose_the_final_ack(machine: MissionUpload, vehicle: Any, clock: FakeClock) -> None:
+    """A 2-item upload whose final ACK is lost: both items requested and sent, then the last one re-sent."""
+    machine.start(clock.now())
+    machine.handle(vehicle(request(0)), clock.now())
+    step = machine.handle(vehicle(request(1)), clock.now())
+    clock.set(step.deadline)
+    assert [m.seq for m in machine.poll(clock.now()).send] == [1]
+
+
 def test_upload_recovers_a_lost_final_ack_by_resending_the_last_item(vehicle: Any, make_waypoints: Any) -> None:
     v, clock = vehicle(), FakeClock()
     machine = MissionUpload(make_waypoints(2), **GCS)
-    machine.start(clock.now())
-    machine.handle(v(request(0)), clock.now())
-    step = machine.handle(v(request(1)), clock.now())
-    clock.set(step.deadline)  # the ACK was lost
-    step = machine.poll(clock.now())
-    assert [m.seq for m in step.send] == [1]
+    lose_the_final_ack(machine, v, clock)
     machine.handle(v(ack(0)), clock.now())
     assert machine.state is State.DONE and machine.result is not None and machine.result.resent == 1
 
@@ -147,11 +151,7 @@ def test_upload_starts_again_when_a_re_sent_last_item_is_refused(vehicle: Any, m
     # which answers MAV_MISSION_ERROR. Whether it holds our mission is unknown: upload it again
     v, clock = vehicle(), FakeClock()
     machine = MissionUpload(make_waypoints(2), **GCS)
-    machine.start(clock.now())
-    machine.handle(v(request(0)), clock.now())
-    step = machine.handle(v(request(1)), clock.now())
-    clock.set(step.deadline)
-    assert [m.seq for m in machine.poll(clock.now()).send] == [1]
+    lose_the_final_ack(machine, v, clock)
     step = machine.handle(v(ack(mavlink.MAV_MISSION_ERROR)), clock.now())
     assert names(step) == ["MISSION_COUNT"] and machine.state is State.COUNTING
     run_upload_from_count(machine, v, clock, 2)
