@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
-from swarm_alloc.tp.solver import solve_transport
+from swarm_alloc.tp.solver import plan_flows
 
 
 def extend_matrix(value: ArrayLike) -> Floats:
@@ -33,9 +33,9 @@ def strip_matrix(value: ArrayLike) -> Floats:
 
 def extend_situation(supply: ArrayLike, demand: ArrayLike) -> SupplyDemand:
     """(a⁺ (m + 1,), b⁺ (n + 1,)) of the module docstring."""
-    a = np.asarray(supply, dtype=np.int64)
-    b = np.asarray(demand, dtype=np.int64)
-    return np.concatenate([[b.sum()], a]).astype(np.int64), np.concatenate([[a.sum()], b]).astype(np.int64)
+    a = np.asarray(supply, dtype=np.int64).tolist()
+    b = np.asarray(demand, dtype=np.int64).tolist()
+    return np.array([sum(b), *a], dtype=np.int64), np.array([sum(a), *b], dtype=np.int64)
 
 
 def extend_plan(plan: ArrayLike, supply: ArrayLike, demand: ArrayLike) -> Ints:
@@ -57,8 +57,9 @@ def extend_plan(plan: ArrayLike, supply: ArrayLike, demand: ArrayLike) -> Ints:
 
 def whole_plan(value: ArrayLike, supply: ArrayLike, demand: ArrayLike) -> Ints:
     """The best plan (m, n) for the field's {a, b} under C: the extended problem's optimum, stripped (row sums ≤ a,
-    column sums ≤ b; a unit worth less than nothing is left undone)."""
+    column sums ≤ b; a unit worth less than nothing is left undone). ``value`` must be finite (the learners' and
+    the decision core's are): this is their inner loop, solved without the input checks."""
     a_ext, b_ext = extend_situation(supply, demand)
-    flows = solve_transport(extend_matrix(value), a_ext, b_ext).flows
-    out: Ints = np.ascontiguousarray(flows[1:, 1:], dtype=np.int64)
+    flows = plan_flows(extend_matrix(value), a_ext, b_ext)
+    out: Ints = np.ascontiguousarray(flows[1:, 1:])
     return out

@@ -380,3 +380,20 @@ def test_amounts_of_every_length_are_checked_and_0_1_amounts_found(size: int) ->
         wrong[size - 2] = bad
         with pytest.raises(InvalidProblemError, match=rf"demand\[{size - 2}\]: expected {message}"):
             solve_transport(value, ones, wrong)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_unchecked_path_gives_solve_transports_plan_ties_included(seed: int) -> None:
+    """plan_flows (the learners' inner loop) is solve_transport(...).flows: balanced or either dummy, zero rows and
+    columns, assignments and empty sides, and integer values full of ties."""
+    from swarm_alloc.tp.solver import plan_flows
+
+    rng = np.random.default_rng(seed)
+    for t in range(500):
+        m, n = int(rng.integers(1, 7)), int(rng.integers(1, 12))
+        value = rng.integers(-3, 4, (m, n)).astype(float) if t % 2 else rng.normal(size=(m, n))
+        supply = rng.integers(0, rng.integers(1, 6), m)
+        demand = rng.integers(0, rng.integers(1, 6), n)
+        flows = plan_flows(value, supply, demand)
+        assert flows.dtype == np.int64
+        np.testing.assert_array_equal(flows, solve_transport(value, supply, demand).flows)

@@ -100,10 +100,11 @@ def check_candidates(m: int, n: int, candidates: Sequence[Situation]) -> list[tu
 
 
 def dtp_plan(value: Floats, supply: Ints, demand: Ints) -> Ints:
-    """The DTP plan (m, n) of ``value`` for one situation (the shared solver)."""
-    from swarm_alloc.tp import solve_transport
+    """The DTP plan (m, n) of a finite ``value`` for one checked situation (the shared solver, without its input
+    checks: the learners' inner loop)."""
+    from swarm_alloc.tp.solver import plan_flows
 
-    return solve_transport(value, supply, demand).flows
+    return plan_flows(value, supply, demand)
 
 
 def rng_state(rng: np.random.Generator) -> dict[str, Any]:
