@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -65,8 +66,6 @@ def test_every_way_runs_in_every_round_in_a_rotated_order(capsys: pytest.Capture
 
 
 def test_the_loop_runs_in_a_fresh_process_with_the_workers_numerical_settings() -> None:
-    import os
-
     before = os.environ.get("OPENBLAS_NUM_THREADS")
     with bench.loop_process() as pool:
         pid, blas = pool.submit(bench._process_settings).result()
@@ -174,7 +173,12 @@ def test_a_local_cluster_runs_its_workers_with_one_blas_thread_no_profiler_and_n
 ) -> None:
     script = tmp_path / "cluster_settings.py"
     script.write_text(SCRIPT, encoding="utf-8")
-    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=True)
+    # from an environment without the threshold: a Dask nanny started earlier in this test process (another test's)
+    # leaves it in os.environ, and what is checked here is that the study's own settings never set it
+    env = {k: v for k, v in os.environ.items() if k != "MALLOC_TRIM_THRESHOLD_"}
+    done = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=120, check=True, env=env
+    )
     answer = json.loads(done.stdout.strip().splitlines()[-1])
     # the workers: one BLAS thread, no profiler, no malloc trim threshold, a 1 s tick; and this process's dask
     # config still has distributed's defaults (the settings were only for the cluster), its environment no trim
