@@ -94,8 +94,8 @@ def plan_flows(value: Floats, supply: NDArray[np.int64], demand: NDArray[np.int6
     """``solve_transport(value, supply, demand).flows`` without the input checks, for the learners' inner loops that
     re-solve thousands of small problems from arrays checked once: ``value`` a finite float64 (m, n), ``supply``
     (m,) and ``demand`` (n,) non-negative integers. The same balanced problem goes to the same solver, so the plan
-    is the same, ties included; at 5 × 11 it takes a quarter of the time (the checks and the plan object cost
-    three times the solve)."""
+    is the same, ties included; at 5 × 11 it takes less than half the time (the checks and the plan object cost
+    more than the solve)."""
     listed_a, listed_b = supply.tolist(), demand.tolist()  # small: Python's sum and max beat numpy's reductions
     total_a, total_b = sum(listed_a), sum(listed_b)
     if not (total_a and total_b) or (max(listed_a) <= 1 and max(listed_b) <= 1):
