@@ -234,22 +234,30 @@ def balance(
         return BalancedProblem(
             cost, a, b, m, n, False, False, maximize, shift, a_positive and b_positive, small, total_supply
         )
+    closed, a_out, b_out = close_with_dummy(c, a, b, excess, unserved, unmet)
+    cost, shift = to_nonnegative_cost(closed, maximize)
+    total = total_supply if excess > 0 else total_demand
+    return BalancedProblem(
+        cost, a_out, b_out, m, n, excess < 0, excess > 0, maximize, shift, a_positive and b_positive, small, total
+    )
+
+
+def close_with_dummy(
+    c: Floats, a: Floats, b: Floats, excess: float, unserved: Floats | float, unmet: Floats | float
+) -> tuple[Floats, Floats, Floats]:
+    """(value, supply, demand) of an unbalanced problem closed — a new array — by a dummy column worth
+    ``unserved`` that takes ``excess`` > 0 units of supply, or a dummy row worth ``unmet`` that gives −``excess``
+    units of demand."""
+    m, n = c.shape
     if excess > 0:
-        cost = np.empty((m, n + 1))
-        cost[:, :n] = c
-        cost[:, n] = unserved
-        a_out, b_out = a, np.append(b, excess)
-        live = a_positive and b_positive
-        total = total_supply
-    else:
-        cost = np.empty((m + 1, n))
-        cost[:m] = c
-        cost[m] = unmet
-        a_out, b_out = np.append(a, -excess), b
-        live = a_positive and b_positive
-        total = total_demand
-    cost, shift = to_nonnegative_cost(cost, maximize)
-    return BalancedProblem(cost, a_out, b_out, m, n, excess < 0, excess > 0, maximize, shift, live, small, total)
+        closed = np.empty((m, n + 1))
+        closed[:, :n] = c
+        closed[:, n] = unserved
+        return closed, a, np.append(b, excess)
+    closed = np.empty((m + 1, n))
+    closed[:m] = c
+    closed[m] = unmet
+    return closed, np.append(a, -excess), b
 
 
 def to_nonnegative_cost(value: Floats, maximize: bool) -> tuple[Floats, float]:

@@ -15,6 +15,7 @@ from swarm_alloc.tp.problem import (
     check_dummy_value,
     check_value,
     checked_amounts,
+    close_with_dummy,
     to_nonnegative_cost,
 )
 
@@ -106,19 +107,10 @@ def plan_flows(value: Floats, supply: NDArray[np.int64], demand: NDArray[np.int6
     b = np.array(listed_b, dtype=np.float64)
     excess = total_a - total_b
     if excess == 0:
-        cost = np.subtract(float(value.max()), value)
-        a_out, b_out = a, b
-    else:  # the dummy column (unserved supply) or row (unmet demand), worth 0, as ``balance`` builds it
-        cost = np.empty((m, n + 1) if excess > 0 else (m + 1, n))
-        if excess > 0:
-            cost[:, :n] = value
-            cost[:, n] = 0.0
-            a_out, b_out = a, np.array([*listed_b, excess], dtype=np.float64)
-        else:
-            cost[:m] = value
-            cost[m] = 0.0
-            a_out, b_out = np.array([*listed_a, -excess], dtype=np.float64), b
-        np.subtract(float(cost.max()), cost, out=cost)
+        cost, a_out, b_out = np.subtract(float(value.max()), value), a, b
+    else:  # closed by a dummy worth 0, as ``balance`` closes it
+        closed, a_out, b_out = close_with_dummy(value, a, b, excess, 0.0, 0.0)
+        cost, _ = to_nonnegative_cost(closed, True)
     from swarm_alloc.tp.network_simplex import emd
 
     flows, _, _ = emd(cost, a_out, b_out, None, None, 0 not in listed_a and 0 not in listed_b)
