@@ -64,7 +64,7 @@ from swarm_alloc.learning.estimators.base import (
     unpack_array,
 )
 from swarm_alloc.learning.estimators.choice_report import ChoiceReport, entropy_bits
-from swarm_alloc.learning.estimators.comparisons import coin_toss_pair, feasible_plan
+from swarm_alloc.learning.estimators.comparisons import feasible_plan, most_telling_pair
 from swarm_alloc.learning.estimators.cone_fit import fit_centre, fit_cones
 from swarm_alloc.learning.estimators.directions import (
     PRIOR_ANGLES,
@@ -345,6 +345,13 @@ class BayesEstimator:
         h = self._hyper_posterior().sum(axis=0)
         return float(h @ self._e1), float(h @ self._e2)
 
+    def comparison_flip_rate(self) -> float:
+        """Posterior mean of the comparisons' flip rate."""
+        log_ml = self._cmp_log_ml(self._cmp_counts)[:, None]
+        joint = np.exp(self._cmp_counts @ self._cmp_logp + self._cmp_log_prior - log_ml)  # (K, G): P(rate | c_k)
+        p = self._weights() @ joint
+        return float(p @ self._flips / p.sum())
+
     def tolerance(self) -> float:
         """Posterior mean of τ."""
         return float(self._hyper_posterior().sum(axis=1) @ self._taus)
@@ -549,9 +556,10 @@ class BayesEstimator:
 
     def choose_comparison(self, candidates: Sequence[Situation]) -> tuple[int, Ints, Ints]:
         """The candidate situation and two feasible plans for it whose comparison is expected to teach most: the
-        pair, among the DTP plans of the posterior mean and of posterior samples, whose answer is the nearest
-        to a coin toss under the posterior (on an equally weighted resample of the particles). The plans solved are
-        bounded: at most :data:`SOLVE_CELLS` cells × solves, the first candidates' first (deterministic)."""
+        pair, among the DTP plans of the posterior mean and of posterior samples, whose answer (at the learned flip
+        rate) tells most about the best plans of all the candidates, on an equally weighted resample of the particles
+        (:func:`~swarm_alloc.learning.estimators.comparisons.most_telling_pair`). The plans solved are bounded: at most
+        :data:`SOLVE_CELLS` cells × solves, the first candidates' first (deterministic)."""
         checked = check_candidates(self.m, self.n, candidates)
         directions = self._sample_directions(max(4, self.options["samples_per_candidate"]))
         checked = checked[: self._solvable(len(directions))]
@@ -567,7 +575,7 @@ class BayesEstimator:
                 x = dtp_plan(value, a, b)
                 distinct.setdefault(x.tobytes(), x)
             plans.append(list(distinct.values()))
-        best = coin_toss_pair(sample, plans)
+        best = most_telling_pair(sample, plans, self.comparison_flip_rate())
         if best is None:
             # every sample makes the same plan in every candidate: nothing to split (the answer is a tie)
             a, b = checked[0]

@@ -1,14 +1,20 @@
-"""Comparisons of two plans for one situation (DESIGN §5): checking the plans, and the pair nearest a coin toss."""
+"""Comparisons of two plans for one situation (DESIGN §5): checking the plans, and the pair whose answer tells most."""
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.estimators.base import Floats, Ints, check_plan
+from swarm_alloc.learning.estimators.predictive_gain import best_plan_labels, predictive_bits
+
+#: the plans of one candidate situation paired for a comparison: those most often best under the posterior draws
+#: (28 pairs at most)
+PAIR_PLANS = 8
 
 
 def feasible_plan(m: int, n: int, name: str, plan: ArrayLike, supply: Ints, demand: Ints) -> Ints:
@@ -19,20 +25,29 @@ def feasible_plan(m: int, n: int, name: str, plan: ArrayLike, supply: Ints, dema
     return x
 
 
-def coin_toss_pair(sample: Floats, plans: Sequence[Sequence[Ints]]) -> tuple[int, Ints, Ints] | None:
+def most_telling_pair(sample: Floats, plans: Sequence[Sequence[Ints]], flip: float) -> tuple[int, Ints, Ints] | None:
     """(candidate index, plan A, plan B): among each candidate's distinct plans, the pair whose answer "A is worth
-    more than B" has a share of the equally weighted directions ``sample`` (S, d) nearest to one half; None if
-    no candidate has two plans."""
-    best: tuple[float, int, Ints, Ints] | None = None
+    more than B" (flipped at rate ``flip``) tells most about the best plans of all the candidates
+    (:func:`~swarm_alloc.learning.estimators.predictive_gain.predictive_bits`, on the equally weighted directions
+    ``sample`` (S, d)); the pair nearest a coin toss when no answer tells anything about them. Pairs are formed among
+    each candidate's :data:`PAIR_PLANS` plans most often best. None if no candidate has two plans."""
+    labels = best_plan_labels(sample, plans)
+    queries: list[tuple[int, int, int]] = []
+    prefer: list[NDArray[np.bool_]] = []
     for k, distinct in enumerate(plans):
         if len(distinct) < 2:
             continue
         reduced = np.array([x[1:, 1:].ravel() for x in distinct], dtype=np.float64)  # (P, d)
-        worth = sample @ reduced.T  # (S, P): L(X) up to the situation's constant
-        share = (worth[:, :, None] > worth[:, None, :]).mean(axis=0)  # (P, P)
-        gap = np.abs(share - 0.5)
-        gap[np.tril_indices(len(distinct))] = np.inf
-        i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
-        if best is None or gap[i, j] < best[0]:
-            best = (float(gap[i, j]), k, distinct[int(i)], distinct[int(j)])
-    return None if best is None else best[1:]
+        worth = sample @ reduced.T  # (S, P): the worth of each plan up to the situation's constant
+        often = np.argsort(-np.bincount(labels[k], minlength=len(distinct)), kind="stable")[:PAIR_PLANS]
+        for i, j in itertools.combinations(np.sort(often), 2):
+            queries.append((k, int(i), int(j)))
+            prefer.append(worth[:, i] > worth[:, j])
+    if not queries:
+        return None
+    likelihood = np.where(np.array(prefer), 1.0 - flip, flip)  # (Q, S): P(answer "A" | direction)
+    score = predictive_bits(likelihood, labels)
+    if not score.max() > 0.0:
+        score = -np.abs(likelihood.mean(axis=1) - 0.5)
+    k, i, j = queries[int(np.argmax(score))]
+    return k, plans[k][i], plans[k][j]
