@@ -128,6 +128,11 @@ MIN_CHOOSE_PARTICLES = 100
 #: the default ``choose_budget``: reduced costs (candidate plans' cells × particles) one choice may compute
 CHOOSE_BUDGET = 10_000_000
 
+#: comparisons are chosen for what they tell about the candidates' best plans up to this dimension d; above, the
+#: pair nearest a coin toss (the few plans that a handful of draws make per candidate stand for the posterior's best
+#: plans too thinly there: at 5×10, 20 truths, 4.8 % held-out regret at 150 comparisons against the coin toss's 4.1 %)
+PREDICTIVE_MAX_D = 12
+
 # the four outcome counts kept per particle and tolerance level
 _OK_GOOD, _OK_BAD, _NO_GOOD, _NO_BAD = 0, 1, 2, 3
 
@@ -558,8 +563,9 @@ class BayesEstimator:
         """The candidate situation and two feasible plans for it whose comparison is expected to teach most: the
         pair, among the DTP plans of the posterior mean and of posterior samples, whose answer (at the learned flip
         rate) tells most about the best plans of all the candidates, on an equally weighted resample of the particles
-        (:func:`~swarm_alloc.learning.estimators.comparisons.most_telling_pair`). The plans solved are bounded: at most
-        :data:`SOLVE_CELLS` cells × solves, the first candidates' first (deterministic)."""
+        (:func:`~swarm_alloc.learning.estimators.comparisons.most_telling_pair`) — above :data:`PREDICTIVE_MAX_D`, the
+        pair nearest a coin toss. The plans solved are bounded: at most :data:`SOLVE_CELLS` cells × solves, the first
+        candidates' first (deterministic)."""
         checked = check_candidates(self.m, self.n, candidates)
         directions = self._sample_directions(max(4, self.options["samples_per_candidate"]))
         checked = checked[: self._solvable(len(directions))]
@@ -575,7 +581,7 @@ class BayesEstimator:
                 x = dtp_plan(value, a, b)
                 distinct.setdefault(x.tobytes(), x)
             plans.append(list(distinct.values()))
-        best = most_telling_pair(sample, plans, self.comparison_flip_rate())
+        best = most_telling_pair(sample, plans, self.comparison_flip_rate(), predictive=self.d <= PREDICTIVE_MAX_D)
         if best is None:
             # every sample makes the same plan in every candidate: nothing to split (the answer is a tie)
             a, b = checked[0]

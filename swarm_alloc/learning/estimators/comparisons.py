@@ -25,12 +25,15 @@ def feasible_plan(m: int, n: int, name: str, plan: ArrayLike, supply: Ints, dema
     return x
 
 
-def most_telling_pair(sample: Floats, plans: Sequence[Sequence[Ints]], flip: float) -> tuple[int, Ints, Ints] | None:
+def most_telling_pair(
+    sample: Floats, plans: Sequence[Sequence[Ints]], flip: float, predictive: bool = True
+) -> tuple[int, Ints, Ints] | None:
     """(candidate index, plan A, plan B): among each candidate's distinct plans, the pair whose answer "A is worth
     more than B" (flipped at rate ``flip``) tells most about the best plans of all the candidates
     (:func:`~swarm_alloc.learning.estimators.predictive_gain.predictive_bits`, on the equally weighted directions
-    ``sample`` (S, d)); the pair nearest a coin toss when no answer tells anything about them. Pairs are formed among
-    each candidate's :data:`PAIR_PLANS` plans most often best. None if no candidate has two plans."""
+    ``sample`` (S, d)); the pair nearest a coin toss when no answer tells anything about them, or when not
+    ``predictive``. Pairs are formed among each candidate's :data:`PAIR_PLANS` plans most often best. None if no
+    candidate has two plans."""
     labels = best_plan_labels(sample, plans)
     queries: list[tuple[int, int, int]] = []
     prefer: list[NDArray[np.bool_]] = []
@@ -45,9 +48,9 @@ def most_telling_pair(sample: Floats, plans: Sequence[Sequence[Ints]], flip: flo
             prefer.append(worth[:, i] > worth[:, j])
     if not queries:
         return None
-    likelihood = np.where(np.array(prefer), 1.0 - flip, flip)  # (Q, S): P(answer "A" | direction)
-    score = predictive_bits(likelihood, labels)
+    a_better = np.array(prefer)  # (Q, S)
+    score = predictive_bits(np.where(a_better, 1.0 - flip, flip), labels) if predictive else np.zeros(len(queries))
     if not score.max() > 0.0:
-        score = -np.abs(likelihood.mean(axis=1) - 0.5)
+        score = -np.abs(a_better.mean(axis=1) - 0.5)  # multiples of 1/S: ties go to the first pair
     k, i, j = queries[int(np.argmax(score))]
     return k, plans[k][i], plans[k][j]
