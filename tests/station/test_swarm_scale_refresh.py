@@ -12,7 +12,7 @@ C = np.array([[9.0, 1.0, 5.0, 2.0], [1.0, 8.0, 2.0, 6.0], [4.0, 3.0, 9.0, 1.0]])
 
 
 def run(refresh: bool) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, object]]:
-    """Six cycles as the station runs them — decide; the question: compare, learn its answer, (refresh); the cycle's
+    """Ten cycles as the station runs them — decide; the question: compare, learn its answer, (refresh); the cycle's
     end: its review (the estimate now), learn its rating — and what they planned."""
     estimator = make_estimator("bayes", 3, 4, prior=C, seed=3)
     core = DecisionCore(
@@ -20,7 +20,7 @@ def run(refresh: bool) -> tuple[list[np.ndarray], list[np.ndarray], dict[str, ob
     )
     rng = np.random.default_rng(4)
     flows, estimates = [], []
-    for cycle in range(6):
+    for cycle in range(10):
         a, b = rng.integers(1, 5, 3), rng.integers(1, 4, 4)
         decision = core.decide(a, b, t=10.0 * cycle, trigger="period")
         flows.append(decision.flows)
