@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from swarm_alloc.learning.estimators.comparisons import most_telling_pair
-from swarm_alloc.learning.estimators.predictive_gain import best_plan_labels, predictive_bits
+from swarm_alloc.learning.estimators.predictive_gain import plan_worths, predictive_bits
 from swarm_alloc.learning.protocol import situations
 from swarm_alloc.tp import solve_transport
 
@@ -63,8 +63,9 @@ def test_the_pair_chosen_is_two_plans_of_one_candidate_and_none_without_two() ->
     k, x, y = chosen
     keys = {p.tobytes() for p in plans[k]}
     assert x.tobytes() in keys and y.tobytes() in keys and not np.array_equal(x, y)
-    # the labels: each direction's best plan at each candidate
-    for distinct, label in zip(plans, best_plan_labels(sample, plans), strict=True):
-        worth = np.array([[float(c @ p[1:, 1:].ravel()) for p in distinct] for c in sample])
-        assert np.array_equal(label, worth.argmax(axis=1))
+    # the worths: each direction's worth of each plan at each candidate (the reduced plan)
+    for distinct, worth in zip(plans, plan_worths(sample, plans), strict=True):
+        expected = np.array([[float(c @ p[1:, 1:].ravel()) for p in distinct] for c in sample])
+        assert worth == pytest.approx(expected)
+        assert np.array_equal(worth.argmax(axis=1), expected.argmax(axis=1))
     assert most_telling_pair(sample, [[plans[0][0]], [plans[1][0]]], 0.1) is None

@@ -10,7 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.estimators.base import Floats, Ints, check_plan
-from swarm_alloc.learning.estimators.predictive_gain import best_plan_labels, predictive_bits
+from swarm_alloc.learning.estimators.predictive_gain import plan_worths, predictive_bits
 
 #: the plans of one candidate situation paired for a comparison: those most often best under the posterior draws
 #: (28 pairs at most)
@@ -34,14 +34,13 @@ def most_telling_pair(
     ``sample`` (S, d)); the pair nearest a coin toss when no answer tells anything about them, or when not
     ``predictive``. Pairs are formed among each candidate's :data:`PAIR_PLANS` plans most often best. None if no
     candidate has two plans."""
-    labels = best_plan_labels(sample, plans)
+    worths = plan_worths(sample, plans)
+    labels = [worth.argmax(axis=1) for worth in worths]  # per candidate, each draw's best plan there
     queries: list[tuple[int, int, int]] = []
     prefer: list[NDArray[np.bool_]] = []
-    for k, distinct in enumerate(plans):
+    for k, (distinct, worth) in enumerate(zip(plans, worths, strict=True)):
         if len(distinct) < 2:
             continue
-        reduced = np.array([x[1:, 1:].ravel() for x in distinct], dtype=np.float64)  # (P, d)
-        worth = sample @ reduced.T  # (S, P): the worth of each plan up to the situation's constant
         often = np.argsort(-np.bincount(labels[k], minlength=len(distinct)), kind="stable")[:PAIR_PLANS]
         for i, j in itertools.combinations(np.sort(often), 2):
             queries.append((k, int(i), int(j)))

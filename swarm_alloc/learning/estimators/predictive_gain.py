@@ -19,14 +19,14 @@ import numpy as np
 from swarm_alloc.learning.estimators.base import Floats, Ints
 
 
-def best_plan_labels(sample: Floats, plans: Sequence[Sequence[Ints]]) -> list[Ints]:
-    """Per target situation, (S,): the index, among that situation's (m, n) ``plans``, of the plan worth most
-    for each direction of ``sample`` (S, d) — the worth c̃ · x̃ of the reduced plan, up to the situation's constant."""
-    labels = []
+def plan_worths(sample: Floats, plans: Sequence[Sequence[Ints]]) -> list[Floats]:
+    """Per target situation, (S, P): the worth c̃ · x̃ of each of its P (m, n) ``plans`` (the reduced plan, up to the
+    situation's constant) for each direction of ``sample`` (S, d); a draw's best plan there is the row's argmax."""
+    worths = []
     for distinct in plans:
         reduced = np.array([x[1:, 1:].ravel() for x in distinct], dtype=np.float64)  # (P, d)
-        labels.append(np.argmax(sample @ reduced.T, axis=1).astype(np.int64))
-    return labels
+        worths.append(sample @ reduced.T)
+    return worths
 
 
 def predictive_bits(likelihood: Floats, labels: Sequence[Ints]) -> Floats:
