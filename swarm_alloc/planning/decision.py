@@ -24,7 +24,8 @@ only when its expected regret under the posterior — E_c[(L_c(X*_c) − L_c(X))
 ``regret_samples`` draws of the estimator, on the field's {a, b} — is within ``experiment_budget`` (None: always,
 the benchmark's protocol); otherwise the best plan flies and the experiment becomes ``Decision.question``, a
 question about a plan that is not flown ("would this plan be good here?"), which the station asks within the
-operator's time budget.
+operator's time budget. When the station asks no rating questions, an experiment is chosen only if some plan's
+expected regret can be within the budget (:meth:`DecisionCore.least_expected_regret`, one solve beyond the draws').
 
 Richer answers (:meth:`DecisionCore.compare`, :meth:`~DecisionCore.learn_comparison`,
 :meth:`~DecisionCore.learn_correction`): a comparison of two plans for one situation, and a correction — the
@@ -213,7 +214,9 @@ class DecisionCore:
     default variants; ``first_cycle``: the number of the first decision (a resumed session goes on counting);
     ``conservative``: plan with the estimate the posterior expects to decide best among the prior (``prior``, (m, n)
     or None), the estimate so far, the estimator's newest and a few draws
-    (:mod:`~swarm_alloc.planning.planning_estimate`) — else with the estimator's own point estimate.
+    (:mod:`~swarm_alloc.planning.planning_estimate`) — else with the estimator's own point estimate;
+    ``rating_questions``: an experiment over the budget is asked about as a rating question (else, when even the
+    least expected regret of any plan — :meth:`least_expected_regret` — is over the budget, no experiment is chosen).
     """
 
     def __init__(
@@ -229,6 +232,7 @@ class DecisionCore:
         regret_samples: int = REGRET_SAMPLES,
         conservative: bool = False,
         prior: ArrayLike | None = None,
+        rating_questions: bool = True,
     ) -> None:
         if mode not in MODES:
             raise InvalidProblemError(f"mode: expected one of {', '.join(MODES)}, got {mode!r}")
@@ -246,6 +250,9 @@ class DecisionCore:
         self.candidates = candidates
         self.experiment_budget = experiment_budget
         self.regret_samples = regret_samples
+        self.rating_questions = rating_questions
+        #: experiments not chosen because no plan's expected regret could be within the budget
+        self.skipped_experiments = 0
         self.rng = rng if rng is not None else np.random.default_rng()
         self.next_cycle = first_cycle
         self.planning = (
@@ -314,6 +321,34 @@ class DecisionCore:
                 break
         return total / len(draws)
 
+    def _regret_draws(self, supply: Ints, demand: Ints) -> tuple[Floats, Floats]:
+        """``regret_samples`` draws (N, m, n) of the posterior and the worth L_c(X*_c) of each one's best plan on
+        {a, b}, (N,)."""
+        draws = self._draws(self.regret_samples)
+        bests = np.array([float((c * self.best_plan(c, supply, demand)).sum()) for c in draws])
+        return draws, bests
+
+    def least_expected_regret(self, supply: Ints, demand: Ints, draws: Floats, bests: Floats) -> float:
+        """A lower bound, over the same ``draws`` and their ``bests`` (:meth:`_regret_draws`), of the expected
+        regret of every plan for {a, b} (rows ≤ a, columns ≤ b): without the clip at 0 the regret is linear in X,
+        E_c[(L*_c − L_c(X)) / |L*_c|] = (Σ_c sign L*_c − Σ_ij x_ij W_ij) / N with W = Σ_c c / |L*_c| (draws with
+        L*_c = 0 left out), so the least of it is one more extended solve: the best plan under W."""
+        used = bests != 0.0
+        if not used.any():
+            return 0.0
+        scale = np.abs(bests[used])
+        w = np.einsum("kij,k->ij", draws[used], 1.0 / scale)
+        x = whole_plan(w, supply, demand)
+        return max(0.0, float(np.sign(bests[used]).sum() - (w * x).sum()) / len(draws))
+
+    @staticmethod
+    def _mean_regret(draws: Floats, bests: Floats, plan: Ints) -> float:
+        """:meth:`expected_regret` of ``plan`` over given draws (N, m, n) and their ``bests`` (N,)."""
+        worths = np.einsum("kij,ij->k", draws, plan.astype(np.float64))
+        used = bests != 0.0
+        terms = np.maximum(0.0, bests[used] - worths[used]) / np.abs(bests[used])
+        return float(terms.sum()) / len(draws)
+
     def decide(
         self, supply: ArrayLike, demand: ArrayLike, *, t: float, trigger: str, variants: Variants | None = None
     ) -> Decision:
@@ -332,16 +367,25 @@ class DecisionCore:
         choice: int | None = None
         regret: float | None = None
         question: Question | None = None
-        experiment = (
-            self._experiment(a, b, shown_a, shown_b, int(flows.sum()), variants) if self.mode == "experiment" else None
-        )
+        budget = self.experiment_budget
+        experimenting = self.mode == "experiment"
+        drawn: tuple[Floats, Floats] | None = None
+        if experimenting and budget is not None and not self.rating_questions:
+            # an experiment over the budget would be neither flown nor asked about: when no plan can be within it,
+            # none is chosen
+            drawn = self._regret_draws(a, b)
+            if self.least_expected_regret(a, b, *drawn) > budget:
+                experimenting = False
+                self.skipped_experiments += 1
+        experiment = self._experiment(a, b, shown_a, shown_b, int(flows.sum()), variants) if experimenting else None
         if experiment is not None:
             index, plan, exp_a, exp_b = experiment
-            if self.experiment_budget is None:
+            if budget is None:
                 flows, shown_a, shown_b, choice = plan, exp_a, exp_b, index
             else:
-                regret = self.expected_regret(a, b, plan, above=self.experiment_budget)
-                if regret <= self.experiment_budget:
+                regret = (self.expected_regret(a, b, plan, above=budget) if drawn is None
+                          else self._mean_regret(*drawn, plan))
+                if regret <= budget:
                     flows, shown_a, shown_b, choice = plan, exp_a, exp_b, index
                 else:
                     question = Question(

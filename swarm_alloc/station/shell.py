@@ -54,7 +54,7 @@ from swarm_alloc.station.clock import TimeDriver
 from swarm_alloc.station.flight import FleetLink, Flight, UploadOutcome, build_missions
 from swarm_alloc.station.operators import Operator
 from swarm_alloc.station.preset_keeper import PresetKeeper
-from swarm_alloc.station.questions import QuestionBudget, QuestionPicker, QuestionRecord
+from swarm_alloc.station.questions import QuestionBudget, QuestionPicker, QuestionRecord, default_kinds
 from swarm_alloc.station.store import Store
 from swarm_alloc.station.stored_models import ModelRecord
 from swarm_alloc.station.tracking import DroneTrack, FleetTracker
@@ -217,6 +217,7 @@ class Station:
         self.m, self.n = mission.m, mission.n
         self.sysids = [d.sysid for d in mission.drones]
         learning = mission.learning
+        kinds = default_kinds(estimator.name, learning.mode) if learning.questions is None else learning.questions
         self.core = DecisionCore(
             estimator,
             mode=learning.mode,
@@ -227,10 +228,9 @@ class Station:
             experiment_budget=learning.experiment_budget,
             conservative=True,
             prior=prior_matrix(mission),
+            rating_questions="rating" in kinds and learning.questions_per_hour > 0,
         )
-        self.picker = QuestionPicker(
-            self.core, learning.questions, QuestionBudget(learning.questions_per_hour, driver.now())
-        )
+        self.picker = QuestionPicker(self.core, kinds, QuestionBudget(learning.questions_per_hour, driver.now()))
         self.presets = (
             None
             if estimator.name not in ESTIMATORS

@@ -54,6 +54,7 @@ class Recorder:
         return np.stack([self.samples[k % len(self.samples)] for k in range(count)])
 
     def choose(self, candidates: Sequence[tuple[ArrayLike, ArrayLike]]) -> tuple[int, np.ndarray]:
+        self.seen.append(("choose", ()))
         a, b = candidates[0]
         value = self.value if self.experiment is None else extend_matrix(self.experiment)
         return 0, solve_transport(value, a, b).flows
@@ -128,6 +129,40 @@ def test_an_experiment_within_the_budget_flies() -> None:
     decision = core.decide(np.array([4, 3, 5]), np.array([3, 3, 3, 3]), t=0.0, trigger="start")
     assert decision.choice == 0 and decision.question is None
     assert decision.expected_regret == pytest.approx(0.0)
+
+
+def test_the_least_expected_regret_bounds_every_plans_over_the_same_draws() -> None:
+    rng = np.random.default_rng(4)
+    samples = [C + rng.normal(0.0, 3.0, C.shape) for _ in range(6)]
+    core = DecisionCore(Recorder(C, samples=samples), whole_decision=True, regret_samples=6)
+    a, b = np.array([4, 3, 5]), np.array([3, 3, 3, 3])
+    draws, bests = core._regret_draws(a, b)
+    bound = core.least_expected_regret(a, b, draws, bests)
+    assert bound > 0.0  # the draws disagree: no plan is best for all of them
+    plans = [whole_plan(c, a, b) for c in [*samples, C[:, ::-1]]]
+    # plans that leave work undone, and one that does nothing
+    plans += [np.minimum(x, rng.integers(0, 2, x.shape)) for x in plans] + [np.zeros_like(plans[0])]
+    regrets = [core._mean_regret(draws, bests, x) for x in plans]
+    assert min(regrets) >= bound - 1e-12
+    assert regrets[0] == pytest.approx(core.expected_regret(a, b, plans[0]))  # the same draws, drawn again
+
+
+def test_asking_no_ratings_the_core_chooses_no_experiment_when_none_could_fly() -> None:
+    a, b = np.array([4, 3, 5]), np.array([3, 3, 3, 3])
+    spread = Recorder(C, samples=[C, C[:, ::-1], C[::-1]])
+    core = DecisionCore(spread, mode="experiment", whole_decision=True, experiment_budget=0.02, candidates=1,
+                        rating_questions=False)
+    decision = core.decide(a, b, t=0.0, trigger="start")
+    assert ("choose", ()) not in spread.seen and core.skipped_experiments == 1
+    assert decision.choice is None and decision.flows.tolist() == whole_plan(C, a, b).tolist()
+    # the posterior sure of C: the best plan is within any budget, so an experiment is chosen, and flies
+    sure = Recorder(C, samples=[C])
+    sure.experiment = C * 1.01
+    core = DecisionCore(sure, mode="experiment", whole_decision=True, experiment_budget=0.02, candidates=1,
+                        rating_questions=False)
+    decision = core.decide(a, b, t=0.0, trigger="start")
+    assert ("choose", ()) in sure.seen and core.skipped_experiments == 0
+    assert decision.choice == 0 and decision.expected_regret == pytest.approx(0.0)
 
 
 def test_without_a_budget_every_experiment_flies_as_the_benchmark_protocol_says() -> None:
