@@ -144,7 +144,8 @@ SUBPARTS = {
         "to a question, after the cycle: DecisionCore.refresh)"
     ),
     "choose": "decide: the estimator's experiment choice (choose: candidate plans, their scores)",
-    "regret": "decide: the expected regret of the experiment (DecisionCore.expected_regret)",
+    "regret": "decide: the expected regret of the experiment, and the least any plan could have (DecisionCore."
+    "expected_regret, regret_draws, least_expected_regret)",
     "compare": "after: a comparison chosen (DecisionCore.compare: the estimator's choose_comparison)",
     "learn_question": "after: the estimator learns the answer (DecisionCore.learn_question)",
     "store_event": "after (and in the cycle): an event stored, an answer with the estimator's state (record_event)",
@@ -266,7 +267,8 @@ def _instrument(station: Any, store: Any, parts: _Parts) -> None:
     parts.wrap(station.flight, "fly", "uploads")
     parts.wrap(station.core, "decide", "decide")
     parts.wrap(station.core, "learn", "learn")
-    parts.wrap(station.core, "expected_regret", "regret")
+    for name in ("expected_regret", "regret_draws", "least_expected_regret"):
+        parts.wrap(station.core, name, "regret")
     parts.wrap(station.core, "compare", "compare")
     parts.wrap(station.core, "learn_question", "learn_question")
     parts.wrap(station.core.learner, "choose", "choose")
@@ -333,6 +335,7 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                 units: list[int] = []
                 uploads: list[int] = []
                 choices: list[dict[str, Any]] = []
+                skipped = first_skipped = station.core.skipped_experiments
                 for _ in range(cycles):
                     await driver.advance(gap)  # one request: the fleet flies the whole gap
                     station.look()
@@ -351,8 +354,11 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
                     units.append(record.units_planned)
                     uploads.append(sum(not u["skipped"] for u in record.uploads))
                     choice = getattr(session.estimator, "last_choice", None)
-                    if choice is not None and hasattr(choice, "as_dict"):
+                    # an experiment not chosen leaves the estimator's last choice as it was
+                    fresh = station.core.skipped_experiments == skipped
+                    if choice is not None and hasattr(choice, "as_dict") and fresh:
                         choices.append(choice.as_dict())
+                    skipped = station.core.skipped_experiments
                 fleet.stop()
     seconds = np.array(wall)
     settled = np.array(after)
@@ -374,6 +380,8 @@ async def _latency(mission: Any, scenario: Path, cycles: int, gap: float, workdi
         "plan_and_upload_p50_s": float(np.percentile(planning, 50)),
         "learn_and_store_p50_s": float(np.percentile(seconds - np.array(planning), 50)),
         "choices": choices,
+        # cycles whose experiment was not chosen: no plan's expected regret could be within the budget
+        "experiments_skipped": skipped - first_skipped,
         "parts": parts.summary(),
         "parts_per_cycle": parts.cycles,  # the slow cycles' parts: what makes the p95
         "after_parts": parts.after_summary(),
@@ -475,6 +483,8 @@ def run(args: argparse.Namespace) -> int:
             f"{picks[-1]['plans']} × {picks[-1]['particles']}; {hit}/{len(picks)})",
             "",
         )
+    table.add_row("experiments not chosen (no plan could fly within the budget)",
+                  f"{cycle['experiments_skipped']} of {cycle['cycles']} cycles", "")
     table.add_row(
         "units planned / missions uploaded per cycle",
         f"{cycle['mean_units_planned']:.0f} / {cycle['mean_missions_uploaded']:.0f}",

@@ -321,7 +321,7 @@ class DecisionCore:
                 break
         return total / len(draws)
 
-    def _regret_draws(self, supply: Ints, demand: Ints) -> tuple[Floats, Floats]:
+    def regret_draws(self, supply: Ints, demand: Ints) -> tuple[Floats, Floats]:
         """``regret_samples`` draws (N, m, n) of the posterior and the worth L_c(X*_c) of each one's best plan on
         {a, b}, (N,)."""
         draws = self._draws(self.regret_samples)
@@ -329,7 +329,7 @@ class DecisionCore:
         return draws, bests
 
     def least_expected_regret(self, supply: Ints, demand: Ints, draws: Floats, bests: Floats) -> float:
-        """A lower bound, over the same ``draws`` and their ``bests`` (:meth:`_regret_draws`), of the expected
+        """A lower bound, over the same ``draws`` and their ``bests`` (:meth:`regret_draws`), of the expected
         regret of every plan for {a, b} (rows ≤ a, columns ≤ b): without the clip at 0 the regret is linear in X,
         E_c[(L*_c − L_c(X)) / |L*_c|] = (Σ_c sign L*_c − Σ_ij x_ij W_ij) / N with W = Σ_c c / |L*_c| (draws with
         L*_c = 0 left out), so the least of it is one more extended solve: the best plan under W."""
@@ -373,7 +373,7 @@ class DecisionCore:
         if experimenting and budget is not None and not self.rating_questions:
             # an experiment over the budget would be neither flown nor asked about: when no plan can be within it,
             # none is chosen
-            drawn = self._regret_draws(a, b)
+            drawn = self.regret_draws(a, b)
             if self.least_expected_regret(a, b, *drawn) > budget:
                 experimenting = False
                 self.skipped_experiments += 1

@@ -40,6 +40,8 @@ class FakeStation:
             decide=self._decide,
             learn=lambda: spend(0.05),
             expected_regret=lambda: spend(0.0),
+            regret_draws=lambda: spend(0.008),
+            least_expected_regret=lambda: spend(0.002),
             compare=lambda: spend(0.25),
             learn_question=lambda: spend(0.0005),
             learner=learner,
@@ -55,6 +57,8 @@ class FakeStation:
 
     def _decide(self) -> None:
         self.core.planning.choose()
+        self.core.regret_draws()
+        self.core.least_expected_regret()
         self.core.learner.choose()
         self.spend(0.03)
 
@@ -109,7 +113,7 @@ def test_each_part_is_the_time_of_its_calls_and_the_parts_add_up(monkeypatch: py
         "look": 0.001,
         "finish": 0.155,
         "situation": 0.002,
-        "decide": 0.4,
+        "decide": 0.41,
         "store_plan": 0.03,
         "missions": 0.04,
         "uploads": 0.2,
@@ -120,16 +124,16 @@ def test_each_part_is_the_time_of_its_calls_and_the_parts_add_up(monkeypatch: py
         "store_rating": 0.04,
         "planning_estimate": 0.07,
         "choose": 0.3,
-        "regret": 0.0,
+        "regret": 0.01,
         "compare": 0.25,
         "learn_question": 0.0005,
         "store_event": 0.0015,
     }
     for cycle in parts.cycles:
         assert cycle == pytest.approx(expected)
-        assert sum(cycle[k] for k in (*bench.PARTS, "other")) == pytest.approx(1.085)
+        assert sum(cycle[k] for k in (*bench.PARTS, "other")) == pytest.approx(1.095)
     summary = parts.summary()
-    assert summary["decide"]["p50_s"] == pytest.approx(0.4) and summary["decide"]["share"] == pytest.approx(0.4 / 1.085)
+    assert summary["decide"]["p50_s"] == pytest.approx(0.41) and summary["decide"]["share"] == pytest.approx(0.41 / 1.095)
 
 
 @pytest.mark.timeout(240)
@@ -141,8 +145,11 @@ def test_bench_station_reports_every_part_of_the_cycle(capsys: pytest.CaptureFix
     assert set(parts) == {*bench.PARTS, "other", *bench.SUBPARTS}
     assert sum(parts[k]["share"] for k in (*bench.PARTS, "other")) == pytest.approx(1.0)
     assert parts["other"]["mean_s"] >= -1e-6  # the named parts never exceed the cycle
-    for part in ("decide", "choose", "missions", "uploads", "finish"):
+    for part in ("decide", "regret", "missions", "uploads", "finish"):
         assert parts[part]["mean_s"] > 0, part
+    # an experiment is chosen in the cycles where some plan could fly within the budget, and only there
+    chosen = cycle["cycles"] - cycle["experiments_skipped"]
+    assert len(cycle["choices"]) == chosen and (parts["choose"]["mean_s"] > 0) == (chosen > 0)
     assert cycle["after_parts"]["store_rating"]["mean_s"] > 0  # the last rating's commit, after the new missions
     assert parts["decide"]["mean_s"] >= parts["choose"]["mean_s"] + parts["regret"]["mean_s"]
     assert parts["finish"]["mean_s"] >= parts["learn"]["mean_s"] + parts["estimator_state"]["mean_s"]

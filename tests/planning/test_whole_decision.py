@@ -136,7 +136,7 @@ def test_the_least_expected_regret_bounds_every_plans_over_the_same_draws() -> N
     samples = [C + rng.normal(0.0, 3.0, C.shape) for _ in range(6)]
     core = DecisionCore(Recorder(C, samples=samples), whole_decision=True, regret_samples=6)
     a, b = np.array([4, 3, 5]), np.array([3, 3, 3, 3])
-    draws, bests = core._regret_draws(a, b)
+    draws, bests = core.regret_draws(a, b)
     bound = core.least_expected_regret(a, b, draws, bests)
     assert bound > 0.0  # the draws disagree: no plan is best for all of them
     plans = [whole_plan(c, a, b) for c in [*samples, C[:, ::-1]]]
