@@ -133,7 +133,8 @@ def test_each_part_is_the_time_of_its_calls_and_the_parts_add_up(monkeypatch: py
         assert cycle == pytest.approx(expected)
         assert sum(cycle[k] for k in (*bench.PARTS, "other")) == pytest.approx(1.095)
     summary = parts.summary()
-    assert summary["decide"]["p50_s"] == pytest.approx(0.41) and summary["decide"]["share"] == pytest.approx(0.41 / 1.095)
+    assert summary["decide"]["p50_s"] == pytest.approx(0.41)
+    assert summary["decide"]["share"] == pytest.approx(0.41 / 1.095)
 
 
 @pytest.mark.timeout(240)

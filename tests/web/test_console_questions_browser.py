@@ -147,18 +147,30 @@ def test_the_flying_plan_edited_in_the_page_is_learned_and_flies(tmp_path: Path,
                 continue  # another cycle by now: the page dropped (or the operator cancels) the edit unsent
             typed = page.eval_on_selector_all("#plan-table input", "els => els.map(e => [e.dataset.row, "
                                               "e.dataset.col, e.value])")
-            try:
-                page.click("#fly-plan", timeout=2_000)
-            except PlaywrightTimeout:
-                continue
+            for _click in range(3):
+                try:
+                    page.click("#fly-plan", timeout=2_000)
+                    break
+                except PlaywrightTimeout:
+                    # on a loaded machine a click whose wait timed out may still arrive: see what the page says
+                    # before clicking again (a second send of the same edit is answered "unchanged", below)
+                    try:
+                        expect(page.locator("#plan-error")).not_to_have_text("", timeout=5_000)
+                        break
+                    except AssertionError:
+                        continue
             expect(page.locator("#plan-error")).not_to_have_text("", timeout=30_000)
             said = page.locator("#plan-error").inner_text()
             if "flies" in said:
                 break
-            # "unchanged": the page sent the flying plan itself. Seen about once in ten runs on a loaded machine: the
-            # table's inputs, read back after typing, held the plan as shown instead of the edit. Not understood yet;
-            # the test tries again (the plan is still not corrected), and still needs an edit that flies
-            assert any(w in said for w in ("not the running cycle", "neither flying", "ended", "unchanged")), (
+            now = replay.get()
+            flown = None if now is None else now["plan"]
+            if ("unchanged" in said and flown is not None and flown["cycle"] == plan["cycle"] and flown["corrected"]
+                    and flown["flows"] == edit):
+                # the same edit sent twice: a click of an earlier try was delivered after its wait timed out, and
+                # this edit flies already — the station rightly calls the second one unchanged
+                break
+            assert any(w in said for w in ("not the running cycle", "neither flying", "ended")), (
                 said, plan, edit, typed)
         else:
             raise AssertionError("eight cycles in a row ended before the edit was sent")
