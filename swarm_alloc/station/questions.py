@@ -51,12 +51,10 @@ def default_kinds(estimator_name: str, mode: str) -> tuple[str, ...]:
 
 
 class QuestionPicker:
-    """Which question (if any) a cycle asks: ``kinds`` in turn (None: :func:`default_kinds` of the core's
-    estimator), within ``budget``."""
+    """Which question (if any) a cycle asks: ``kinds`` in turn (a mission that names none asks
+    :func:`default_kinds`, which the station resolves before it builds its core), within ``budget``."""
 
-    def __init__(self, core: DecisionCore, kinds: Sequence[str] | None, budget: QuestionBudget) -> None:
-        if kinds is None:
-            kinds = default_kinds(core.estimator.name, core.mode)
+    def __init__(self, core: DecisionCore, kinds: Sequence[str], budget: QuestionBudget) -> None:
         for kind in kinds:
             if kind not in QUESTION_KINDS:
                 raise InvalidProblemError(f"questions: expected kinds among {', '.join(QUESTION_KINDS)}, "
