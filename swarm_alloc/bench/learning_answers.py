@@ -1,6 +1,7 @@
 """``bench learning --parts answers``: what each kind of answer teaches — ratings, comparisons, corrections.
 
-Per answer kind × size ∈ {3×4, 4×10, 5×10} × estimator (the seed's eq. 14 beside the posterior learner "bayes"),
+Per answer kind × size ∈ {3×4, 4×10, 5×10} × estimator (the seed's eq. 14 beside the posterior learner "bayes" and
+the Gaussian learner "gaussian", the one for comparisons in high dimension),
 experiment mode, ε = 0.1 (ratings flipped, comparisons flipped; corrections are the operator's optimal plan after
 a bad rating), no prior, 10 seeds, 250 rounds: rounds to 95 % and the exact regret at rounds 25 / 100 / 250, beside
 the information floor of DESIGN §5 — the answers a learner needs at least when each answer is one bit at flip
@@ -18,6 +19,8 @@ from typing import Any
 from swarm_alloc.bench.learning import CHECKPOINTS, ESTIMATOR_NAMES, Case
 
 ANSWER_KINDS = ("rating", "comparison", "correction")
+#: the estimators of the answers part
+ANSWER_ESTIMATORS = (*ESTIMATOR_NAMES, "gaussian")
 ANSWER_SIZES = ((3, 4), (4, 10), (5, 10))
 #: DESIGN §5's information floor: size → bits for 95 % coincidence (median of 10 truths)
 FLOOR_BITS: dict[tuple[int, int], float] = {(3, 4): 13.0, (5, 10): 210.0}
@@ -56,15 +59,20 @@ def build_answer_cases(
     sizes = sizes or (ANSWER_SIZES[:1] if quick else ANSWER_SIZES)
     return [
         Case(e, m, n, "experiment", s, rounds, error=ANSWER_ERROR, label="answers", answer=kind)
-        for kind, (m, n), e, s in itertools.product(ANSWER_KINDS, sizes, ESTIMATOR_NAMES, range(n_seeds))
+        for kind, (m, n), e, s in itertools.product(ANSWER_KINDS, sizes, ANSWER_ESTIMATORS, range(n_seeds))
     ]
+
+
+def _order(estimator: str) -> int:
+    """The row order of an estimator in the answers table (the answers part's order; others last)."""
+    return ANSWER_ESTIMATORS.index(estimator) if estimator in ANSWER_ESTIMATORS else len(ANSWER_ESTIMATORS)
 
 
 def format_answers_table(rows: list[dict[str, Any]]) -> str:
     """A markdown table of the answers part's rows (the summary rows labelled "answers"): rounds to 95 %, and the
     mean coincidence / regret at each checkpoint the rows have (:data:`CHECKPOINTS` unless ``--checkpoints``)."""
     chosen = [r for r in rows if r["label"] == "answers"]
-    chosen.sort(key=lambda r: (ANSWER_KINDS.index(r["answer"]), r["m"] * r["n"], r["estimator"] != "seed"))
+    chosen.sort(key=lambda r: (ANSWER_KINDS.index(r["answer"]), r["m"] * r["n"], _order(r["estimator"])))
     checkpoints = sorted({int(k.split("@")[1]) for r in chosen for k in r if k.startswith("regret@")}) or list(
         CHECKPOINTS
     )

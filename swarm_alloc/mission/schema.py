@@ -66,7 +66,7 @@ Mode = Literal["normal", "experiment"]
 QuestionKind = Literal["rating", "comparison"]
 Prior = Literal["value-model", "none"]
 #: the names of ``swarm_alloc.learning.estimators.ESTIMATORS`` (this layer is below learning; a test keeps them equal)
-Estimator = Literal["seed", "bayes", "posterior"]
+Estimator = Literal["seed", "bayes", "posterior", "gaussian"]
 
 #: the flavours of autopilot a drone may have (they number mission items differently)
 FLAVORS: tuple[str, ...] = get_args(Flavor)

@@ -46,12 +46,12 @@ def test_the_floor_is_the_design_table() -> None:
     assert floor_answers(4, 10, 0.1) is None
 
 
-def test_the_answer_cases_cover_kinds_sizes_and_both_estimators() -> None:
+def test_the_answer_cases_cover_kinds_sizes_and_the_three_estimators() -> None:
     cases = build_answer_cases(False, None)
-    assert len(cases) == 3 * 3 * 2 * 10
+    assert len(cases) == 3 * 3 * 3 * 10
     assert {c.answer for c in cases} == {"rating", "comparison", "correction"}
     assert {(c.m, c.n) for c in cases} == {(3, 4), (4, 10), (5, 10)}
-    assert {c.estimator for c in cases} == {"seed", "bayes"}
+    assert {c.estimator for c in cases} == {"seed", "bayes", "gaussian"}
     assert all(c.rounds == 250 and c.mode == "experiment" and c.error == 0.1 for c in cases)
 
 
@@ -79,6 +79,7 @@ def test_command_prints_the_answers_table(capsys: pytest.CaptureFixture[str]) ->
     out = capsys.readouterr().out
     assert "answer kinds" in out and "| rating | 2×3 | seed | 1 |" in out
     assert "| comparison | 2×3 | seed | 1 | — (" in out and "| comparison | 2×3 | bayes | 1 | — (" not in out
+    assert "| comparison | 2×3 | gaussian | 1 |" in out and "| comparison | 2×3 | gaussian | 1 | — (" not in out
     assert main([*args, "--json"]) == 0
     rows = json.loads(capsys.readouterr().out)["rows"]
     assert {r["answer"] for r in rows} == {"rating", "comparison", "correction"} and {r["label"] for r in rows} == {

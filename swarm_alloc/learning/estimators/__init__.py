@@ -2,8 +2,9 @@
 
     make_estimator("seed", m, n, prior=C0, seed=1)     # eq. (14) of the seed paper (SeedEstimator)
     make_estimator("bayes", m, n, prior=C0, seed=1)    # the posterior learner (BayesEstimator)
+    make_estimator("gaussian", m, n, seed=1)           # a Gaussian belief, for comparisons in high dimension
 
-Both need m, n ≥ 2; with one class or one drone there is nothing to learn, and the station plans with
+All need m, n ≥ 2; with one class or one drone there is nothing to learn, and the station plans with
 ``fixed.FixedEstimator`` (the prior, kept).
 
 Every estimator has ``observe(supply, demand, plan, good)``, ``matrix()``, ``direction()``,
@@ -19,13 +20,15 @@ from numpy.typing import ArrayLike
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.estimators.base import Estimator
 from swarm_alloc.learning.estimators.bayes import BayesEstimator
+from swarm_alloc.learning.estimators.gaussian import GaussianEstimator
 from swarm_alloc.learning.estimators.seed import SeedEstimator
 
 #: estimator name → class; "posterior" is an alias of "bayes"
-ESTIMATORS: dict[str, type[SeedEstimator] | type[BayesEstimator]] = {
+ESTIMATORS: dict[str, type[SeedEstimator] | type[BayesEstimator] | type[GaussianEstimator]] = {
     "seed": SeedEstimator,
     "bayes": BayesEstimator,
     "posterior": BayesEstimator,
+    "gaussian": GaussianEstimator,
 }
 
 
@@ -51,4 +54,6 @@ def restore(state: dict[str, Any]) -> Estimator:
     return cls.from_state(state)
 
 
-__all__ = ["ESTIMATORS", "BayesEstimator", "Estimator", "SeedEstimator", "make_estimator", "restore"]
+__all__ = [
+    "ESTIMATORS", "BayesEstimator", "Estimator", "GaussianEstimator", "SeedEstimator", "make_estimator", "restore",
+]
