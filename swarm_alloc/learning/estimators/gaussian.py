@@ -13,10 +13,10 @@ with a prior C0, per prior strength of :data:`PRIOR_STRENGTHS`), weighted by its
 
 Why a second learner. In high dimension the particle learner's cloud collapses: at 5×10 (d = 36) after 75
 comparisons it was 1° wide and 77° from the truth. A Gaussian keeps the spread the answers leave, costs O(d²) per
-answer, and chooses the pair of plans whose answer is nearest a coin toss under it: at 5×10 it reaches 2.4–2.7 %
-held-out regret at 150 comparisons, against 4.3 % (module README of ``bench learning --parts answers``). At 3×4
-the particles do better (0.93 against 0.82 coincidence at 30 comparisons): the learner to use below d ≈ 12 is
-``bayes``.
+answer, and asks the pair of plans whose answer is nearest a coin toss under it: at 5×10, ε = 0.1, 10 truths, it
+reaches 2.78 % held-out regret at 150 comparisons where the particles reach 5.13 % (``bench learning --parts
+answers``). At 3×4 the particles do better (0.93 against 0.82 coincidence at 30 comparisons): the learner to use
+there is ``bayes``.
 
 Ratings are used as far as a Gaussian can: a good rating of X (and the operator's own plan in a correction) says
 X beats every other plan of its situation — it enters as comparisons of X against the plans that posterior draws
