@@ -18,10 +18,10 @@ reaches 2.78 % held-out regret at 150 comparisons where the particles reach 5.13
 answers``). At 3×4 the particles do better (0.93 against 0.82 coincidence at 30 comparisons): the learner to use
 there is ``bayes``.
 
-Ratings are used as far as a Gaussian can: a good rating of X (and the operator's own plan in a correction) says
-X beats every other plan of its situation — it enters as comparisons of X against the plans that posterior draws
-make there (:data:`IMPLIED_DRAWS`), at the same flip rate. A bad rating (c̃ outside a cone: not a convex set) is
-counted and not used; ``bayes`` uses it.
+Ratings are used as far as a Gaussian can: the operator's own plan X in a correction beats the other plans of its
+situation — it enters as comparisons of X against the plans that posterior draws make there (:data:`IMPLIED_DRAWS`),
+at the same flip rate; a plan rated good, against one draw's plan (:data:`RATED_DRAWS`). A bad rating (c̃ outside
+a cone: not a convex set) is counted and not used; ``bayes`` uses it.
 """
 
 from __future__ import annotations
@@ -57,8 +57,12 @@ from swarm_alloc.tp.optimality import matrix_from_reduced, reduced_dimension, re
 PRIOR_STRENGTHS = (0.0, 1.0, 3.0, 10.0)
 #: posterior draws whose plans are the candidates of a choice (besides the belief's mean)
 CHOICE_DRAWS = 8
-#: posterior draws whose plans a good rating's plan is compared with
+#: posterior draws whose plans the operator's own plan (a correction) is compared with …
 IMPLIED_DRAWS = 8
+#: … and a plan rated good: it is acceptable to them (within their tolerance), not surely better than every other
+#: (survey-10, seed 1: with 8 draws the held-out regret rose from the prior's 10.2 % to 26 % after the first good
+#: rating; with 1, at most 10.8 %)
+RATED_DRAWS = 1
 #: posterior draws that choose a rating experiment (the share of them that makes a plan)
 RATING_DRAWS = 32
 #: the largest d: every filter holds a d × d covariance (d = 1000: 8 MB each)
@@ -234,22 +238,22 @@ class GaussianEstimator:
     def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
         """One rating: a good plan beats the plans posterior draws make for its situation (module docstring); a
         bad one is counted only."""
-        a, b = check_situation(self.m, self.n, supply, demand)
+        check_situation(self.m, self.n, supply, demand)
         x = check_plan(self.m, self.n, plan)
         self.observations += 1
         if not good:
             self.unused_bad += 1
             return
-        self._good_plan(a, b, x)
+        self._good_plan(x, RATED_DRAWS)
 
-    def _good_plan(self, a: Ints, b: Ints, x: Ints) -> None:
-        """X is optimal for {a, b}: it beats every other plan the draws make there (plans of the same shipped
-        sub-situation as X; a plan that serves other rows or columns is not comparable in c̃)."""
+    def _good_plan(self, x: Ints, draws: int) -> None:
+        """X is a good plan: it beats the plans ``draws`` draws of the belief make for the sub-situation X ships (a
+        plan that serves other rows or columns is not comparable in c̃)."""
         rows, cols = x.sum(axis=1), x.sum(axis=0)
         if not rows.any():
             return
         seen = {x.tobytes()}
-        for c in self._draw_directions(IMPLIED_DRAWS):
+        for c in self._draw_directions(draws):
             y = dtp_plan(matrix_from_reduced(c, self.m, self.n), rows, cols)
             if y.tobytes() not in seen:
                 seen.add(y.tobytes())
@@ -261,7 +265,7 @@ class GaussianEstimator:
         x = feasible_plan(self.m, self.n, "shown", shown, a, b)
         y = feasible_plan(self.m, self.n, "corrected", corrected, a, b)
         self._take(self._gap(y, x))
-        self._good_plan(a, b, y)
+        self._good_plan(y, IMPLIED_DRAWS)
         self.observations += 1
 
     # -- questions -----------------------------------------------------------------------------------------------
