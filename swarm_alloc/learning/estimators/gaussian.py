@@ -194,7 +194,7 @@ class GaussianEstimator:
         for f in np.flatnonzero(w >= NEGLIGIBLE):
             eps = float(self._flips[f])
             mean = gaps @ self._mu[f]
-            spread = np.sqrt(np.maximum(np.einsum("kd,de,ke->k", gaps, self._sigma[f], gaps), 1e-300))
+            spread = np.sqrt(np.maximum(np.einsum("kd,kd->k", gaps @ self._sigma[f], gaps), 1e-300))
             p += w[f] * (eps + (1.0 - 2.0 * eps) * ndtr(mean / spread))
         return p
 
