@@ -126,6 +126,13 @@ def test_the_state_restores_the_same_future() -> None:
     assert np.array_equal(est.matrix(), copy.matrix())
 
 
+def test_a_covariance_rounding_left_indefinite_still_gives_draws() -> None:
+    est = GaussianEstimator(3, 4, seed=0, flip_rate=0.1)
+    est._sigma[0] = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, -1e-9])
+    draws = est.sample_matrices(5)
+    assert draws.shape == (5, 3, 4) and np.isfinite(draws).all()
+
+
 def test_a_prior_near_the_truth_is_trusted_by_the_evidence() -> None:
     m, n = 4, 10
     true = true_matrix(np.random.default_rng(11), m, n)

@@ -171,12 +171,18 @@ class GaussianEstimator:
         return out
 
     def _factor(self, f: int) -> Floats:
-        """A Cholesky factor of filter f's covariance (cached until it moves)."""
+        """A factor L (d, d) with L Lᵀ = filter f's covariance (cached until it moves): Cholesky's, or — when
+        rounding in many rank-one downdates left it not quite positive definite — the eigenvectors scaled by the
+        square roots of its eigenvalues clipped at 0."""
         factor = self._chol.get(f)
         if factor is None:
             sigma = self._sigma[f]
-            jitter = 1e-12 * max(1.0, float(np.trace(sigma)) / self.d)
-            factor = np.linalg.cholesky(sigma + jitter * np.eye(self.d))
+            jitter = 1e-12 * max(1.0, abs(float(np.trace(sigma))) / self.d)
+            try:
+                factor = np.linalg.cholesky(sigma + jitter * np.eye(self.d))
+            except np.linalg.LinAlgError:
+                values, vectors = np.linalg.eigh(0.5 * (sigma + sigma.T))
+                factor = vectors * np.sqrt(np.clip(values, 0.0, None))[None, :]
             self._chol[f] = factor
         return factor
 
