@@ -107,6 +107,18 @@ def dtp_plan(value: Floats, supply: Ints, demand: Ints) -> Ints:
     return plan_flows(value, supply, demand)
 
 
+def distinct_plans(values: Sequence[Floats], situations: Sequence[tuple[Ints, Ints]]) -> list[list[Ints]]:
+    """Per checked situation, the distinct DTP plans of ``values`` (each (m, n)), in the order first made."""
+    out: list[list[Ints]] = []
+    for a, b in situations:
+        distinct: dict[bytes, Ints] = {}
+        for value in values:
+            x = dtp_plan(value, a, b)
+            distinct.setdefault(x.tobytes(), x)
+        out.append(list(distinct.values()))
+    return out
+
+
 def rng_state(rng: np.random.Generator) -> dict[str, Any]:
     """A JSON-serializable copy of a Generator's bit-generator state."""
     return dict(rng.bit_generator.state)

@@ -57,6 +57,7 @@ from swarm_alloc.learning.estimators.base import (
     check_candidates,
     check_plan,
     check_situation,
+    distinct_plans,
     dtp_plan,
     pack_array,
     rng_from_state,
@@ -574,13 +575,7 @@ class BayesEstimator:
         size = min(CHOOSE_PARTICLES, w.size)
         index = np.minimum(np.searchsorted(np.cumsum(w), (self._rng.uniform() + np.arange(size)) / size), w.size - 1)
         sample = self._particles[index]
-        plans: list[list[Ints]] = []
-        for a, b in checked:
-            distinct: dict[bytes, Ints] = {}
-            for value in values:
-                x = dtp_plan(value, a, b)
-                distinct.setdefault(x.tobytes(), x)
-            plans.append(list(distinct.values()))
+        plans = distinct_plans(values, checked)
         best = most_telling_pair(sample, plans, self.comparison_flip_rate(), predictive=self.d <= PREDICTIVE_MAX_D)
         if best is None:
             # every sample makes the same plan in every candidate: nothing to split (the answer is a tie)

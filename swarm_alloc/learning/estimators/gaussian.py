@@ -42,6 +42,7 @@ from swarm_alloc.learning.estimators.base import (
     check_candidates,
     check_plan,
     check_situation,
+    distinct_plans,
     dtp_plan,
     pack_array,
     rng_from_state,
@@ -282,15 +283,7 @@ class GaussianEstimator:
         checked = check_candidates(self.m, self.n, candidates)
         directions = np.vstack([self.direction()[None, :], self._draw_directions(CHOICE_DRAWS)])
         values = [matrix_from_reduced(c, self.m, self.n) for c in directions]
-        checked = checked[: max(1, SOLVE_CELLS // (self.m * self.n * len(values)))]
-        out: list[list[Ints]] = []
-        for a, b in checked:
-            distinct: dict[bytes, Ints] = {}
-            for value in values:
-                x = dtp_plan(value, a, b)
-                distinct.setdefault(x.tobytes(), x)
-            out.append(list(distinct.values()))
-        return out
+        return distinct_plans(values, checked[: max(1, SOLVE_CELLS // (self.m * self.n * len(values)))])
 
     def choose_comparison(self, candidates: Sequence[Situation]) -> tuple[int, Ints, Ints]:
         """The candidate situation and two of its plans (those of the belief's mean and draws) whose comparison is
