@@ -133,6 +133,10 @@ CHOOSE_BUDGET = 10_000_000
 #: pair nearest a coin toss (the few plans that a handful of draws make per candidate stand for the posterior's best
 #: plans too thinly there: at 5×10, 20 truths, 4.8 % held-out regret at 150 comparisons against the coin toss's 4.1 %)
 PREDICTIVE_MAX_D = 12
+#: … and up to it, the pairs are those of this many times ``samples_per_candidate`` draws' plans: more pairs to
+#: tell from (3×4, ε = 0.1, scratch: mean coincidence at 25 / 30 comparisons 0.89 / 0.946 → 0.93 / 0.950 on truths
+#: 10–59, and 0.93 → 0.96 at 30 on truths 0–9, with 24 draws instead of 12; ratings keep 12: with 24 they were worse)
+COMPARISON_DRAWS_FACTOR = 2
 
 # the four outcome counts kept per particle and tolerance level
 _OK_GOOD, _OK_BAD, _NO_GOOD, _NO_BAD = 0, 1, 2, 3
@@ -568,7 +572,8 @@ class BayesEstimator:
         pair nearest a coin toss. The plans solved are bounded: at most :data:`SOLVE_CELLS` cells × solves, the first
         candidates' first (deterministic)."""
         checked = check_candidates(self.m, self.n, candidates)
-        directions = self._sample_directions(max(4, self.options["samples_per_candidate"]))
+        wide = COMPARISON_DRAWS_FACTOR if self.d <= PREDICTIVE_MAX_D else 1
+        directions = self._sample_directions(max(4, wide * self.options["samples_per_candidate"]))
         checked = checked[: self._solvable(len(directions))]
         values = [matrix_from_reduced(c, self.m, self.n, self._base) for c in directions]
         w = self._weights()

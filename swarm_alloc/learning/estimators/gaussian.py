@@ -15,7 +15,7 @@ Why a second learner. In high dimension the particle learner's cloud collapses: 
 comparisons it was 1° wide and 77° from the truth. A Gaussian keeps the spread the answers leave, costs O(d²) per
 answer, and asks the pair of plans whose answer is nearest a coin toss under it: at 5×10, ε = 0.1, 10 truths, it
 reaches 2.78 % held-out regret at 150 comparisons where the particles reach 5.13 % (``bench learning --parts
-answers``). At 3×4 the particles do better (0.93 against 0.82 coincidence at 30 comparisons): the learner to use
+answers``). At 3×4 the particles do better (0.96 against 0.77 coincidence at 30 comparisons): the learner to use
 there is ``bayes``.
 
 Ratings are used as far as a Gaussian can: the operator's own plan X in a correction beats the other plans of its
