@@ -10,14 +10,11 @@ import pytest
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.estimators import Estimator, make_estimator, restore
 from swarm_alloc.learning.estimators.base import dtp_plan
+from swarm_alloc.learning.estimators.comparisons import plan_gap
 from swarm_alloc.learning.estimators.gaussian import MAX_D, GaussianEstimator
 from swarm_alloc.learning.protocol import situation, true_matrix
 from swarm_alloc.learning.scores import HeldOut, held_out_situations
 from swarm_alloc.tp.optimality import reduced_vector
-
-
-def _gap(x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    return (x[1:, 1:] - y[1:, 1:]).astype(np.float64).ravel()
 
 
 def _teach(est: GaussianEstimator, true: np.ndarray, rounds: int, flip: float, seed: int) -> None:
@@ -46,7 +43,7 @@ def test_one_comparison_moves_the_belief_to_the_preferred_side() -> None:
     a, b = np.array([3, 2, 2]), np.array([2, 2, 2, 1])
     x = np.array([[2, 0, 0, 1], [0, 2, 0, 0], [0, 0, 2, 0]])
     y = np.array([[0, 2, 0, 1], [2, 0, 0, 0], [0, 0, 2, 0]])
-    gap = _gap(x, y)
+    gap = plan_gap(x, y)
     before = float(est.predictive(gap[None])[0])
     est.observe_comparison(a, b, x, y)
     assert abs(before - 0.5) < 1e-12  # the uniform prior: a coin toss
@@ -84,7 +81,7 @@ def test_the_question_is_a_pair_of_plans_of_the_chosen_situation_near_a_coin_tos
     for plan in (x, y):
         assert (plan.sum(axis=1) == a).all() and (plan.sum(axis=0) == b).all()
     assert not np.array_equal(x, y)
-    p = float(est.predictive(_gap(x, y)[None])[0])
+    p = float(est.predictive(plan_gap(x, y)[None])[0])
     assert 0.2 < p < 0.8
     index, plan = est.choose(candidates)
     a, b = candidates[index]
@@ -107,7 +104,7 @@ def test_a_good_rating_and_a_correction_move_it_a_bad_rating_is_counted_only() -
     shown = dtp_plan(-true, a, b)
     corrected = GaussianEstimator(m, n, seed=0)
     corrected.observe_correction(a, b, shown, best)
-    assert float(corrected.predictive(_gap(best, shown)[None])[0]) > 0.7
+    assert float(corrected.predictive(plan_gap(best, shown)[None])[0]) > 0.7
 
 
 def test_the_state_restores_the_same_future() -> None:

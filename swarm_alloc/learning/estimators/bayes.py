@@ -65,7 +65,7 @@ from swarm_alloc.learning.estimators.base import (
     unpack_array,
 )
 from swarm_alloc.learning.estimators.choice_report import ChoiceReport, entropy_bits
-from swarm_alloc.learning.estimators.comparisons import feasible_plan, most_telling_pair
+from swarm_alloc.learning.estimators.comparisons import feasible_plan, most_telling_pair, plan_gap
 from swarm_alloc.learning.estimators.cone_fit import fit_centre, fit_cones
 from swarm_alloc.learning.estimators.directions import (
     PRIOR_ANGLES,
@@ -540,7 +540,7 @@ class BayesEstimator:
             self._rejuvenate(self.options["move_steps"])
 
     def _add_comparison(self, x: Ints, y: Ints) -> None:
-        diff = (x[1:, 1:] - y[1:, 1:]).astype(np.float64).ravel()
+        diff = plan_gap(x, y)
         self._counts *= self._lambda
         self._cmp_counts *= self._lambda
         agree = (self._particles @ diff >= -NUMERIC_SLACK).astype(np.float64)

@@ -25,6 +25,13 @@ def feasible_plan(m: int, n: int, name: str, plan: ArrayLike, supply: Ints, dema
     return x
 
 
+def plan_gap(x: Ints, y: Ints) -> Floats:
+    """x̃ − ỹ (d,) of two plans of one situation: a comparison's half-space normal (their rows and columns agree, so
+    the cells off the first row and column decide)."""
+    out: Floats = (x[1:, 1:] - y[1:, 1:]).astype(np.float64).ravel()
+    return out
+
+
 def most_telling_pair(
     sample: Floats, plans: Sequence[Sequence[Ints]], flip: float, predictive: bool = True
 ) -> tuple[int, Ints, Ints] | None:

@@ -50,7 +50,7 @@ from swarm_alloc.learning.estimators.base import (
     unpack_array,
 )
 from swarm_alloc.learning.estimators.bayes import ERROR_GRID, ERROR_PRIOR_POWER, SOLVE_CELLS
-from swarm_alloc.learning.estimators.comparisons import feasible_plan
+from swarm_alloc.learning.estimators.comparisons import feasible_plan, plan_gap
 from swarm_alloc.tp.optimality import matrix_from_reduced, reduced_dimension, reduced_vector
 
 #: prior strengths κ / √d tried with a prior C0 (belief N(κ·ĉ0, I)): the prior's direction is typically
@@ -228,18 +228,12 @@ class GaussianEstimator:
             self._log_evidence[f] += math.log(max(evidence, 1e-300))
         self._chol.clear()
 
-    @staticmethod
-    def _gap(x: Ints, y: Ints) -> Floats:
-        """x̃ − ỹ of two plans of one situation (d,)."""
-        out: Floats = (x[1:, 1:] - y[1:, 1:]).astype(np.float64).ravel()
-        return out
-
     def observe_comparison(self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike, other: ArrayLike) -> None:
         """For one situation the operator prefers plan ``preferred`` to ``other`` (both (m, n), feasible for it)."""
         a, b = check_situation(self.m, self.n, supply, demand)
         x = feasible_plan(self.m, self.n, "preferred", preferred, a, b)
         y = feasible_plan(self.m, self.n, "other", other, a, b)
-        self._take(self._gap(x, y))
+        self._take(plan_gap(x, y))
         self.observations += 1
 
     def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
@@ -264,14 +258,14 @@ class GaussianEstimator:
             y = dtp_plan(matrix_from_reduced(c, self.m, self.n), rows, cols)
             if y.tobytes() not in seen:
                 seen.add(y.tobytes())
-                self._take(self._gap(x, y))
+                self._take(plan_gap(x, y))
 
     def observe_correction(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike, corrected: ArrayLike) -> None:
         """The operator rejected ``shown`` and gave ``corrected``: it beats ``shown`` and is a good plan."""
         a, b = check_situation(self.m, self.n, supply, demand)
         x = feasible_plan(self.m, self.n, "shown", shown, a, b)
         y = feasible_plan(self.m, self.n, "corrected", corrected, a, b)
-        self._take(self._gap(y, x))
+        self._take(plan_gap(y, x))
         self._good_plan(y, IMPLIED_DRAWS)
         self.observations += 1
 
@@ -292,7 +286,7 @@ class GaussianEstimator:
         pairs = [(k, i, j) for k, ps in enumerate(plans) for i in range(len(ps)) for j in range(i + 1, len(ps))]
         if not pairs:
             return 0, plans[0][0], plans[0][0]
-        gaps = np.array([self._gap(plans[k][i], plans[k][j]) for k, i, j in pairs])
+        gaps = np.array([plan_gap(plans[k][i], plans[k][j]) for k, i, j in pairs])
         k, i, j = pairs[int(np.argmin(np.abs(self.predictive(gaps) - 0.5)))]
         return k, plans[k][i], plans[k][j]
 
