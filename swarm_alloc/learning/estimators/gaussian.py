@@ -237,8 +237,8 @@ class GaussianEstimator:
         self.observations += 1
 
     def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
-        """One rating: a good plan beats the plans posterior draws make for its situation (module docstring); a
-        bad one is counted only."""
+        """One rating: a good plan beats the plan one draw of the belief makes for its situation (:data:`RATED_DRAWS`,
+        module docstring); a bad one is counted only."""
         check_situation(self.m, self.n, supply, demand)
         x = check_plan(self.m, self.n, plan)
         self.observations += 1
