@@ -3,12 +3,12 @@
 Each of the missions demo, survey-10 and drift is replayed (:func:`swarm_alloc.station.replay.run_replay`: the
 lockstep fleet, the station, the mission's simulated operator; no console, no progress output, its out dir a
 temporary folder) for ``--seeds`` seeds (the mission's own seed and the next ones; default 10, quick 2), once with
-the mission's estimator ("bayes") and once with the seed's (``learning.estimator`` overridden as a study does,
-:mod:`swarm_alloc.study.overrides`; the mission's ``learning.options`` dropped for another estimator), in
-``--jobs`` processes.  From each ``report.json``, per cycle: ``regret`` (held-out, the estimate the cycle planned
-with), ``plan_regret`` (the flown plan's own), ``units_planned`` and ``coincidence``.
+each estimator of :data:`REPLAY_ESTIMATORS` — the mission's own first — (``learning.estimator`` overridden as a
+study does, :mod:`swarm_alloc.study.overrides`; the mission's ``learning.options`` dropped for another
+estimator), in ``--jobs`` processes.  From each ``report.json``, per cycle: ``regret`` (held-out, the estimate the
+cycle planned with), ``plan_regret`` (the flown plan's own), ``units_planned`` and ``coincidence``.
 
-Per mission × estimator (means over seeds)::
+Per mission × estimator (means over seeds; ``own``: the mission file's estimator)::
 
     prior      held-out regret of cycle 0 (the prior's)
     final      held-out regret of the last cycle
@@ -38,7 +38,8 @@ from typing import Any
 import numpy as np
 
 MISSIONS = ("demo", "survey-10", "drift")
-REPLAY_ESTIMATORS = ("bayes", "seed")
+#: the estimators every mission is flown with: the two posterior learners and the seed paper's
+REPLAY_ESTIMATORS = ("bayes", "gaussian", "seed")
 #: rounding slack of the checks (regret shares)
 _SLACK = 1e-12
 #: the issue's checks: name → (what it says, test on one seed's figures)
@@ -57,6 +58,8 @@ class ReplayTask:
     estimator: str
     seed: int
     duration: float | None = None
+    #: ``estimator`` is the mission file's own
+    own: bool = False
 
 
 def mission_text(mission: str, estimator: str) -> str:
@@ -130,7 +133,8 @@ def summarize_replays(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
     for (mission, estimator), group in groups.items():
         scored = [(run, f) for run in group if (f := figures(run)) is not None]
         row: dict[str, Any] = {"mission": mission, "estimator": estimator, "m": group[0]["m"], "n": group[0]["n"],
-                               "seeds": len(group), "scored": len(scored)}
+                               "seeds": len(group), "scored": len(scored),
+                               "own": bool(group[0]["task"].get("own", False))}
         for key in ("prior", "final", "flown", "worst", "coincidence"):
             values = [f[key] for _run, f in scored if np.isfinite(f[key])]
             row[key] = float(np.mean(values)) if values else None
@@ -145,7 +149,7 @@ def summarize_replays(runs: list[dict[str, Any]]) -> list[dict[str, Any]]:
         row["curve"] = curve
         rows.append(row)
     rows.sort(key=lambda r: (MISSIONS.index(r["mission"]) if r["mission"] in MISSIONS else len(MISSIONS),
-                             r["mission"], REPLAY_ESTIMATORS.index(r["estimator"])
+                             r["mission"], not r["own"], REPLAY_ESTIMATORS.index(r["estimator"])
                              if r["estimator"] in REPLAY_ESTIMATORS else 9))
     return rows
 
@@ -166,7 +170,8 @@ def format_replays(result: dict[str, Any]) -> str:
             passed = r[f"{name}_passed"]
             checks.append(f"{'pass' if r['scored'] and passed == r['scored'] else 'fail'} ({passed}/{r['scored']})")
         coin = "–" if r["coincidence"] is None else f"{r['coincidence']:.3f}"
-        lines.append("| " + " | ".join([r["mission"], f"{r['m']}×{r['n']}", r["estimator"], str(r["seeds"]),
+        estimator = f"{r['estimator']} (own)" if r.get("own") else r["estimator"]
+        lines.append("| " + " | ".join([r["mission"], f"{r['m']}×{r['n']}", estimator, str(r["seeds"]),
                                          pct(r["prior"]), pct(r["final"]), pct(r["flown"]), pct(r["worst"]), coin,
                                          *checks]) + " |")
     if result.get("figure"):
@@ -211,14 +216,17 @@ def mission_floor(mission: str, m: int, n: int) -> int | None:
 
 
 def build_tasks(missions: tuple[str, ...], seeds: int, duration: float | None) -> list[ReplayTask]:
-    """Every mission × estimator × seed (the mission's own seed and the next ``seeds − 1``)."""
+    """Every mission × estimator × seed (the mission's own seed and the next ``seeds − 1``), the mission's own
+    estimator first."""
     from swarm_alloc.station.session import resolve_mission
 
     tasks: list[ReplayTask] = []
     for mission in missions:
-        first = int(resolve_mission(mission).seed)
-        for estimator in REPLAY_ESTIMATORS:
-            tasks.extend(ReplayTask(mission, estimator, first + k, duration) for k in range(seeds))
+        spec = resolve_mission(mission)
+        first, own = int(spec.seed), str(spec.learning.estimator)
+        for estimator in sorted(REPLAY_ESTIMATORS, key=lambda e: e != own):
+            tasks.extend(ReplayTask(mission, estimator, first + k, duration, own=estimator == own)
+                         for k in range(seeds))
     return tasks
 
 

@@ -24,8 +24,9 @@ from swarm_alloc.cli import main
 
 
 def fake_run(mission: str, estimator: str, seed: int, regret: list[float | None], plan: list[float | None],
-             units: list[int]) -> dict[str, Any]:
-    return {"task": {"mission": mission, "estimator": estimator, "seed": seed, "duration": None}, "m": 3, "n": 5,
+             units: list[int], own: bool = False) -> dict[str, Any]:
+    return {"task": {"mission": mission, "estimator": estimator, "seed": seed, "duration": None, "own": own},
+            "m": 3, "n": 5,
             "estimator": estimator, "regret": regret, "plan_regret": plan, "units_planned": units,
             "coincidence": [0.1 * k for k in range(len(regret))]}
 
@@ -61,23 +62,31 @@ def test_the_checks_count_the_seeds_that_pass() -> None:
 def test_the_override_sets_the_estimator_and_drops_the_other_ones_options() -> None:
     seed = tomllib.loads(mission_text("survey-10", "seed"))
     assert seed["learning"]["estimator"] == "seed" and seed["learning"].get("options", {}) == {}
-    own = tomllib.loads(mission_text("survey-10", "bayes"))
-    assert own["learning"]["estimator"] == "bayes"
-    tasks = build_tasks(("demo", "drift"), 3, 60.0)
-    assert len(tasks) == 2 * 2 * 3 and {t.estimator for t in tasks} == {"bayes", "seed"}
+    own = tomllib.loads(mission_text("survey-10", "gaussian"))
+    assert own["learning"]["estimator"] == "gaussian"
+    tasks = build_tasks(("demo", "survey-10"), 3, 60.0)
+    assert len(tasks) == 2 * 3 * 3 and {t.estimator for t in tasks} == {"bayes", "gaussian", "seed"}
+    # each mission's own estimator first, and marked
+    assert [(t.estimator, t.own) for t in tasks if t.mission == "demo"][::3] == [
+        ("bayes", True), ("gaussian", False), ("seed", False)]
+    assert [(t.estimator, t.own) for t in tasks if t.mission == "survey-10"][::3] == [
+        ("gaussian", True), ("bayes", False), ("seed", False)]
     assert sorted({t.seed for t in tasks if t.mission == "demo"}) == [7, 8, 9]
     assert all(t.duration == 60.0 for t in tasks)
 
 
 def test_the_part_draws_the_figure_from_its_runs(tmp_path: Path) -> None:
     def runner(task: ReplayTask) -> dict[str, Any]:
-        return fake_run(task.mission, task.estimator, task.seed, [0.2, 0.1, 0.05], [0.1, 0.1, 0.1], [1, 1, 1])
+        return fake_run(task.mission, task.estimator, task.seed, [0.2, 0.1, 0.05], [0.1, 0.1, 0.1], [1, 1, 1],
+                        own=task.own)
 
     args = argparse.Namespace(missions="demo,survey-10", seeds=2, quick=False, duration=None, jobs=2,
                               png=str(tmp_path / "learning.png"))
     result = run_replays_part(args, runner)
-    assert [(r["mission"], r["estimator"], r["seeds"]) for r in result["rows"]] == [
-        ("demo", "bayes", 2), ("demo", "seed", 2), ("survey-10", "bayes", 2), ("survey-10", "seed", 2)]
+    assert [(r["mission"], r["estimator"], r["own"], r["seeds"]) for r in result["rows"]] == [
+        ("demo", "bayes", True, 2), ("demo", "gaussian", False, 2), ("demo", "seed", False, 2),
+        ("survey-10", "gaussian", True, 2), ("survey-10", "bayes", False, 2), ("survey-10", "seed", False, 2)]
+    assert "| survey-10 | 3×5 | gaussian (own) | 2 |" in format_replays(result)
     assert result["figure"] == str(tmp_path / "learning-replays.png")
     assert Path(result["figure"]).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -91,7 +100,7 @@ def test_one_short_replay_per_estimator_through_the_command(tmp_path: Path,
     out = json.loads(capsys.readouterr().out)
     rows = out["replays"]["rows"]
     assert [(r["mission"], r["estimator"], r["seeds"], r["scored"]) for r in rows] == [
-        ("demo", "bayes", 1, 1), ("demo", "seed", 1, 1)]
+        ("demo", "bayes", 1, 1), ("demo", "gaussian", 1, 1), ("demo", "seed", 1, 1)]
     for r in rows:
         assert 0.0 <= r["final"] <= 1.0 and r["prior"] >= 0.0 and r["worst"] >= r["prior"]
         assert len(r["curve"]) >= 2 and r["floor_answers"] is None  # 3×5: DESIGN §5 gives no floor
