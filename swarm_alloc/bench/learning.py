@@ -1,13 +1,14 @@
 """``swarm-alloc bench learning``: every inverse-TP estimator side by side on the protocol of DESIGN §5.
 
 The grid: estimator × (m, n) ∈ {(2, 3), (3, 4), (5, 10)} × ε ∈ {0, 0.1} × prior ∈ {none, σ 0.3, σ 1.0} × mode ∈
-{normal, experiment}, 10 seeds, 250 rounds; a drift case (C* replaced at round 100); and the uncertainty cases at
-3×4 (30 % of ratings lost; type I 0.1 alone; type II 0.1 alone; a noisy perceived situation; execution losing
-units).  Per cell: rounds to 95 % (the first round after which the seed-mean coincidence stays ≥ 0.95), exact
-coincidence and regret at rounds 25/100/250 on 300 held-out situations, recovery after the drift.  Runs are
-paired: a seed fixes C*, the prior, the held-out set and the operator for every estimator and mode.  ``--png``
-draws angle and coincidence against the round per estimator (the seed paper's Fig. 2).  Last, the supervisor's
-audit (:func:`swarm_alloc.learning.audit.audit_power`): how often honest, careless and corrupt operators are flagged.
+{normal, experiment}, 10 seeds, 250 rounds; a drift case (C* replaced at round 100; ratings, and comparisons alone);
+and the uncertainty cases at 3×4 (30 % of ratings lost; type I 0.1 alone; type II 0.1 alone; a noisy perceived
+situation; execution losing units). Per cell: rounds to 95 % (the first round after which the seed-mean coincidence
+stays ≥ 0.95), exact coincidence and regret at rounds 25/100/250 on 300 held-out situations, recovery after the
+drift. Runs are paired: a seed fixes C*, the prior, the held-out set and the operator for every estimator and mode.
+``--png`` draws angle and coincidence against the round per estimator (the seed paper's Fig. 2). Last, the
+supervisor's audit (:func:`swarm_alloc.learning.audit.audit_power`): how often honest, careless and corrupt
+operators are flagged.
 
 Two more parts: ``answers`` (:mod:`swarm_alloc.bench.learning_answers`: ratings, comparisons and corrections side
 by side, beside the information floor) and ``replays`` (:mod:`swarm_alloc.bench.learning_replays`: the built-in
@@ -242,6 +243,12 @@ def build_cases(
         else [
             Case(e, m, n, mode, s, rounds, error=0.1, drift_at=drift_at, label="drift")
             for e, (m, n), mode, s in itertools.product(ESTIMATOR_NAMES, drift_sizes, ("experiment",), range(n_seeds))
+        ]
+        # the station's default question: comparisons alone must show the change too (the seed's eq. (14) takes none)
+        + [
+            Case("bayes", m, n, "experiment", s, rounds, error=0.1, drift_at=drift_at, label="drift, comparisons",
+                 answer="comparison")
+            for (m, n), s in itertools.product(drift_sizes, range(n_seeds))
         ]
     )
     u_seeds = 2 if quick else n_seeds

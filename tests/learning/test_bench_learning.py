@@ -39,6 +39,9 @@ def test_the_grid_follows_the_protocol() -> None:
     assert {c.prior for c in grid} == {None, 0.3, 1.0} and {c.error for c in grid} == {0.0, 0.1}
     drift = [c for c in cases if c.label == "drift"]
     assert drift and all(c.drift_at == 100 for c in drift)
+    by_comparisons = [c for c in cases if c.label == "drift, comparisons"]
+    assert len(by_comparisons) == 2 * 10 and {(c.estimator, c.answer, c.drift_at) for c in by_comparisons} == {
+        ("bayes", "comparison", 100)}
     assert {c.label for c in cases} >= {"lost 30%", "type I 0.1", "type II 0.1", "perception σ1", "unit loss 2%"}
 
 
