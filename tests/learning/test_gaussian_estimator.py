@@ -123,6 +123,29 @@ def test_the_state_restores_the_same_future() -> None:
     assert np.array_equal(est.matrix(), copy.matrix())
 
 
+def test_a_change_of_preferences_is_found_the_new_ones_learned_and_the_state_keeps_the_watch() -> None:
+    m, n = 3, 4
+    first = true_matrix(np.random.default_rng([0, m, n]), m, n)
+    then = -first  # the operator now wants the opposite: every answer the belief is sure of comes out wrong
+    watching = GaussianEstimator(m, n, seed=1, flip_rate=0.05)
+    blind = GaussianEstimator(m, n, seed=1, flip_rate=0.05, change_threshold=float("inf"))
+    for est in (watching, blind):
+        _teach(est, first, 60, 0.05, seed=5)
+    assert watching.changes == []
+    _teach(watching, then, 3, 0.05, seed=6)
+    copy = restore(json.loads(json.dumps(watching.state())))
+    assert isinstance(copy, GaussianEstimator)
+    for est in (watching, copy):
+        _teach(est, then, 27, 0.05, seed=7)
+    _teach(blind, then, 30, 0.05, seed=6)
+    assert watching.changes and 60 < watching.changes[0] <= 75
+    assert copy.changes == watching.changes and np.array_equal(copy.matrix(), watching.matrix())
+    truth = reduced_vector(then) / np.linalg.norm(reduced_vector(then))
+    assert float(watching.direction() @ truth) > 0.5 > float(blind.direction() @ truth)
+    with pytest.raises(InvalidProblemError, match="change_threshold"):
+        GaussianEstimator(m, n, change_threshold=0.0)
+
+
 def test_a_covariance_rounding_left_indefinite_still_gives_draws() -> None:
     est = GaussianEstimator(3, 4, seed=0, flip_rate=0.1)
     est._sigma[0] = np.diag([1.0, 1.0, 1.0, 1.0, 1.0, -1e-9])

@@ -18,6 +18,12 @@ reaches 2.78 % held-out regret at 150 comparisons where the particles reach 5.13
 answers``). At 3×4 the particles do better (0.96 against 0.77 coincidence at 30 comparisons): the learner to use
 there is ``bayes``.
 
+A change of preferences: a CUSUM of log(P_fresh / P_post) over the operator's comparisons, P_fresh the predictive of
+a fresh belief that took the comparisons since the CUSUM's last zero (the Bayes factor of a change there, as in
+``bayes``); past ``change_threshold`` that fresh belief replaces the old one. At 3×4, C* replaced after 60
+comparisons, truths 0–19, the coincidence 40 comparisons later went from 0.37 to 0.63; at 5×10, after 100, a
+fresh start rarely predicts better than the still broad belief and the detector seldom fires.
+
 Ratings are used as far as a Gaussian can: the operator's own plan X in a correction beats the other plans of its
 situation — it enters as comparisons of X against the plans that posterior draws make there (:data:`IMPLIED_DRAWS`),
 at the same flip rate; a plan rated good, against one draw's plan (:data:`RATED_DRAWS`). A bad rating (c̃ outside
@@ -80,6 +86,8 @@ class GaussianEstimator:
         prior: an (m, n) a-priori matrix C0, or None (the uniform direction).
         seed: seeds every random choice.
         flip_rate: the operator's flip rate if known; None learns it on ``ERROR_GRID``.
+        change_threshold: the CUSUM level (nats) that declares a change of preferences (module docstring);
+            ``inf`` disables it.
     """
 
     name = "gaussian"
@@ -87,7 +95,8 @@ class GaussianEstimator:
     takes_comparisons = True
 
     def __init__(
-        self, m: int, n: int, *, prior: ArrayLike | None = None, seed: int = 0, flip_rate: float | None = None
+        self, m: int, n: int, *, prior: ArrayLike | None = None, seed: int = 0, flip_rate: float | None = None,
+        change_threshold: float = 8.0,
     ) -> None:
         if m < 2 or n < 2:
             raise InvalidProblemError(f"shape: expected m, n ≥ 2, got ({m}, {n})")
@@ -100,8 +109,11 @@ class GaussianEstimator:
             )
         if flip_rate is not None and not 0.0 <= float(flip_rate) < 0.5:
             raise InvalidProblemError(f"flip_rate: expected a rate in [0, 0.5), got {flip_rate!r}")
+        if not float(change_threshold) > 0.0:
+            raise InvalidProblemError(f"change_threshold: expected nats > 0 (inf: off), got {change_threshold!r}")
         self.seed = int(seed)
         self.flip_rate = None if flip_rate is None else float(flip_rate)
+        self.change_threshold = float(change_threshold)
         self._base: Floats | None = None
         unit = np.zeros(d)
         if prior is not None:
@@ -123,6 +135,14 @@ class GaussianEstimator:
         self._mu: Floats = grid_strength.ravel()[:, None] * unit[None, :]
         self._sigma: Floats = np.repeat(np.eye(d)[None], self._flips.size, axis=0)
         self._log_evidence: Floats = np.zeros(self._flips.size)
+        #: the means before any answer (the covariances were I)
+        self._mu0: Floats = self._mu.copy()
+        # the change detector: its CUSUM, the comparisons since its last zero and a fresh belief that took them
+        self._cusum = 0.0
+        self._window: list[Floats] = []
+        self._fresh: GaussianEstimator | None = None
+        #: the answer counts at which a change of preferences was declared
+        self.changes: list[int] = []
         self._rng = np.random.default_rng(self.seed)
         self._chol: dict[int, Floats] = {}
         self.observations = 0
@@ -228,12 +248,45 @@ class GaussianEstimator:
             self._log_evidence[f] += math.log(max(evidence, 1e-300))
         self._chol.clear()
 
+    def _compare(self, gap: Floats) -> None:
+        """Take one comparison the operator made (``gap`` (d,): preferred − other) and watch it for a change."""
+        if not gap.any() or math.isinf(self.change_threshold):
+            self._take(gap)
+            return
+        p_post = float(self.predictive(gap[None, :])[0])
+        p_fresh = self._start_predictive(gap) if self._fresh is None else float(self._fresh.predictive(gap[None, :])[0])
+        self._take(gap)
+        self._cusum = max(0.0, self._cusum + math.log(max(p_fresh, 1e-300)) - math.log(max(p_post, 1e-300)))
+        if self._cusum == 0.0:
+            self._window, self._fresh = [], None
+            return
+        if self._fresh is None:
+            self._fresh = self._start()
+        self._fresh._take(gap)
+        self._window.append(gap)
+        if self._cusum > self.change_threshold:  # the fresh start explains the window better: it is the belief now
+            self._mu, self._sigma, self._log_evidence = self._fresh._mu, self._fresh._sigma, self._fresh._log_evidence
+            self._chol.clear()
+            self.changes.append(self.observations)
+            self._cusum, self._window, self._fresh = 0.0, [], None
+
+    def _start_predictive(self, gap: Floats) -> float:
+        """P(the answer ``gap`` (d,)) under the belief before any answer: each filter N(μ0, I) at its prior weight."""
+        w = np.exp(self._log_prior)
+        p = self._flips + (1.0 - 2.0 * self._flips) * ndtr(self._mu0 @ gap / float(np.linalg.norm(gap)))
+        return float(w @ p / w.sum())
+
+    def _start(self) -> GaussianEstimator:
+        """A fresh belief: this one before any answer (no change detector of its own)."""
+        return GaussianEstimator(self.m, self.n, prior=self._base, seed=self.seed, flip_rate=self.flip_rate,
+                                 change_threshold=math.inf)
+
     def observe_comparison(self, supply: ArrayLike, demand: ArrayLike, preferred: ArrayLike, other: ArrayLike) -> None:
         """For one situation the operator prefers plan ``preferred`` to ``other`` (both (m, n), feasible for it)."""
         a, b = check_situation(self.m, self.n, supply, demand)
         x = feasible_plan(self.m, self.n, "preferred", preferred, a, b)
         y = feasible_plan(self.m, self.n, "other", other, a, b)
-        self._take(plan_gap(x, y))
+        self._compare(plan_gap(x, y))
         self.observations += 1
 
     def observe(self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, good: bool) -> None:
@@ -265,7 +318,7 @@ class GaussianEstimator:
         a, b = check_situation(self.m, self.n, supply, demand)
         x = feasible_plan(self.m, self.n, "shown", shown, a, b)
         y = feasible_plan(self.m, self.n, "corrected", corrected, a, b)
-        self._take(plan_gap(y, x))
+        self._compare(plan_gap(y, x))
         self._good_plan(y, IMPLIED_DRAWS)
         self.observations += 1
 
@@ -315,11 +368,15 @@ class GaussianEstimator:
         """JSON-serializable state; :meth:`from_state` restores it exactly (the same future outputs)."""
         return {
             "name": self.name,
-            "version": 1,
+            "version": 2,
             "m": self.m,
             "n": self.n,
             "seed": self.seed,
             "flip_rate": self.flip_rate,
+            "change_threshold": self.change_threshold,
+            "cusum": self._cusum,
+            "window": [g.tolist() for g in self._window],
+            "changes": list(self.changes),
             "base": None if self._base is None else self._base.tolist(),
             "mu": pack_array(self._mu),
             "sigma": pack_array(self._sigma),
@@ -333,7 +390,7 @@ class GaussianEstimator:
     def from_state(cls, state: dict[str, Any]) -> GaussianEstimator:
         """The estimator :meth:`state` described."""
         est = cls(int(state["m"]), int(state["n"]), prior=state["base"], seed=int(state["seed"]),
-                  flip_rate=state["flip_rate"])
+                  flip_rate=state["flip_rate"], change_threshold=float(state.get("change_threshold", 8.0)))
         mu, sigma, evidence = (unpack_array(state[k]) for k in ("mu", "sigma", "log_evidence"))
         if mu.shape != est._mu.shape or sigma.shape != est._sigma.shape or evidence.shape != est._log_evidence.shape:
             raise InvalidProblemError(f"state: expected a belief of {est._mu.shape[0]} filters of d = {est.d}")
@@ -341,4 +398,12 @@ class GaussianEstimator:
         est.observations = int(state["observations"])
         est.unused_bad = int(state["unused_bad"])
         est._rng = rng_from_state(state["rng"])
+        # version 2: the change detector (a version 1 state starts it afresh)
+        est._cusum = float(state.get("cusum", 0.0))
+        est._window = [np.array(g, dtype=np.float64) for g in state.get("window", [])]
+        est.changes = [int(c) for c in state.get("changes", [])]
+        if est._window:
+            est._fresh = est._start()
+            for gap in est._window:
+                est._fresh._take(gap)
         return est
