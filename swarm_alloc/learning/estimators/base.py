@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import math
 from collections.abc import Sequence
 from typing import Any, Protocol, runtime_checkable
 
@@ -117,6 +118,12 @@ def distinct_plans(values: Sequence[Floats], situations: Sequence[tuple[Ints, In
             distinct.setdefault(x.tobytes(), x)
         out.append(list(distinct.values()))
     return out
+
+
+def cusum_step(level: float, p_fresh: float, p_post: float) -> float:
+    """A change detector's CUSUM after one answer: ``level`` + log(p_fresh / p_post), floored at 0 (both
+    probabilities of the answer, a fresh start's and the posterior's, taken as at least 1e-300)."""
+    return max(0.0, level + math.log(max(p_fresh, 1e-300)) - math.log(max(p_post, 1e-300)))
 
 
 def rng_state(rng: np.random.Generator) -> dict[str, Any]:

@@ -58,6 +58,7 @@ from swarm_alloc.learning.estimators.base import (
     check_candidates,
     check_plan,
     check_situation,
+    cusum_step,
     distinct_plans,
     dtp_plan,
     pack_array,
@@ -570,7 +571,7 @@ class BayesEstimator:
         weights = np.exp(self._fresh_loglik - self._fresh_loglik.max())
         fresh = float((weights @ p_fresh) / weights.sum() if conditioned else p_fresh.mean())
         self._fresh_loglik += np.log(np.maximum(p_fresh, 1e-300))
-        self._cusum = max(0.0, self._cusum + math.log(max(fresh, 1e-300)) - math.log(max(p_post, 1e-300)))
+        self._cusum = cusum_step(self._cusum, fresh, p_post)
         if self._cusum == 0.0:
             self._window_start = self.observations
             self._fresh_loglik[:] = 0.0

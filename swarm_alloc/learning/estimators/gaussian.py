@@ -48,6 +48,7 @@ from swarm_alloc.learning.estimators.base import (
     check_candidates,
     check_plan,
     check_situation,
+    cusum_step,
     distinct_plans,
     dtp_plan,
     pack_array,
@@ -256,7 +257,7 @@ class GaussianEstimator:
         p_post = float(self.predictive(gap[None, :])[0])
         p_fresh = self._start_predictive(gap) if self._fresh is None else float(self._fresh.predictive(gap[None, :])[0])
         self._take(gap)
-        self._cusum = max(0.0, self._cusum + math.log(max(p_fresh, 1e-300)) - math.log(max(p_post, 1e-300)))
+        self._cusum = cusum_step(self._cusum, p_fresh, p_post)
         if self._cusum == 0.0:
             self._window, self._fresh = [], None
             return
