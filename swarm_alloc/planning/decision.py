@@ -56,7 +56,7 @@ from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.planning.planning_estimate import PlanningEstimate
-from swarm_alloc.planning.whole_decision import ExtendedLearner, WholeDecision, whole_plan
+from swarm_alloc.planning.whole_decision import ExtendedLearner, WholeDecision, whole_plan, whole_plans
 from swarm_alloc.tp import solve_transport
 from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
 
@@ -256,7 +256,7 @@ class DecisionCore:
         self.rng = rng if rng is not None else np.random.default_rng()
         self.next_cycle = first_cycle
         self.planning = (
-            PlanningEstimate(self.m, self.n, prior, self.best_plan, np.random.default_rng(self.rng.integers(2**63)))
+            PlanningEstimate(self.m, self.n, prior, self.best_plans, np.random.default_rng(self.rng.integers(2**63)))
             if conservative
             else None
         )
@@ -302,6 +302,12 @@ class DecisionCore:
             return whole_plan(value, supply, demand)
         return np.asarray(solve_transport(value, supply, demand).flows, dtype=np.int64)
 
+    def best_plans(self, values: ArrayLike, supply: ArrayLike, demand: ArrayLike) -> Ints:
+        """:meth:`best_plan` of each of ``values`` (K, m, n) on one situation: the plans (K, m, n)."""
+        if self.whole_decision:
+            return whole_plans(values, supply, demand)
+        return np.stack([self.best_plan(value, supply, demand) for value in np.asarray(values)])
+
     def expected_regret(
         self, supply: ArrayLike, demand: ArrayLike, plan: ArrayLike, above: float | None = None
     ) -> float:
@@ -325,7 +331,8 @@ class DecisionCore:
         """``regret_samples`` draws (N, m, n) of the posterior and the worth L_c(X*_c) of each one's best plan on
         {a, b}, (N,)."""
         draws = self._draws(self.regret_samples)
-        bests = np.array([float((c * self.best_plan(c, supply, demand)).sum()) for c in draws])
+        bests = np.array([float((c * x).sum()) for c, x in zip(draws, self.best_plans(draws, supply, demand),
+                                                                  strict=True)])
         return draws, bests
 
     def least_expected_regret(self, supply: Ints, demand: Ints, draws: Floats, bests: Floats) -> float:

@@ -39,22 +39,23 @@ MARGIN = 0.002
 #: … and by this many standard errors of the paired difference (the draws are few: a lucky draw must not switch)
 SURE = 2.0
 
-BestPlan = Callable[[ArrayLike, ArrayLike, ArrayLike], Ints]
+#: best_plans(values (K, m, n), a, b) -> the best plan of each, (K, m, n)
+BestPlans = Callable[[ArrayLike, ArrayLike, ArrayLike], Ints]
 Sampler = Callable[[int], Floats]
 
 
 class PlanningEstimate:
     """Chooses the estimate that plans (module docstring) for an m × n problem.
 
-    ``prior``: C0 (m, n) or None; ``best_plan(value, a, b)``: the core's best plan; ``rng``: draws the generic
-    situations; ``margin``: the hysteresis.
+    ``prior``: C0 (m, n) or None; ``best_plans(values, a, b)``: the core's best plan of each of values (K, m, n);
+    ``rng``: draws the generic situations; ``margin``: the hysteresis.
     """
 
-    def __init__(self, m: int, n: int, prior: ArrayLike | None, best_plan: BestPlan, rng: np.random.Generator,
+    def __init__(self, m: int, n: int, prior: ArrayLike | None, best_plans: BestPlans, rng: np.random.Generator,
                  margin: float = MARGIN) -> None:
         self.m, self.n = m, n
         self.prior = None if prior is None else np.asarray(prior, dtype=np.float64)
-        self.best_plan = best_plan
+        self.best_plans = best_plans
         self.rng = rng
         self.margin = margin
         large = m * n > WORK_CELLS
@@ -84,17 +85,16 @@ class PlanningEstimate:
         if CANDIDATE_DRAWS:
             candidates += list(np.asarray(sample(CANDIDATE_DRAWS), dtype=np.float64))
         draws = np.asarray(sample(self.draws), dtype=np.float64)
-        regrets = []  # per (situation, draw): (K,) relative regrets of the candidates
+        regrets = []  # per situation: (draws with L_c(X*_c) ≠ 0, K) relative regrets of the candidates
         for a, b in situations:
-            plans = np.stack([self.best_plan(c, a, b) for c in candidates]).astype(np.float64)  # (K, m, n)
-            for c in draws:
-                best = float((c * self.best_plan(c, a, b)).sum())
-                if best != 0.0:
-                    values = np.einsum("kij,ij->k", plans, c)
-                    regrets.append(np.maximum(0.0, best - values) / abs(best))
-        if not regrets:
+            plans = self.best_plans(candidates, a, b).astype(np.float64)  # (K, m, n)
+            bests = (draws * self.best_plans(draws, a, b)).sum(axis=(1, 2))  # (D,)
+            used = bests != 0.0
+            values = np.einsum("kij,dij->dk", plans, draws[used])
+            regrets.append(np.maximum(0.0, bests[used, None] - values) / np.abs(bests[used, None]))
+        table = np.concatenate(regrets)  # (N, K)
+        if not table.size:
             return self.current
-        table = np.array(regrets)  # (N, K)
         scores = table.mean(axis=0)
         self.last_scores = scores.tolist()
         k = int(np.argmin(scores))

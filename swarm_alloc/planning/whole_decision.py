@@ -28,10 +28,17 @@ from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.tp.arrays import Floats, Ints
-from swarm_alloc.tp.extended import extend_matrix, extend_plan, extend_situation, strip_matrix, whole_plan
+from swarm_alloc.tp.extended import (
+    extend_matrix,
+    extend_plan,
+    extend_situation,
+    strip_matrix,
+    whole_plan,
+    whole_plans,
+)
 
 __all__ = ["ExtendedLearner", "WholeDecision", "extend_matrix", "extend_plan", "extend_situation", "strip_matrix",
-           "whole_plan"]
+           "whole_plan", "whole_plans"]
 
 
 class ExtendedLearner(Protocol):

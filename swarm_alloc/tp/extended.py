@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.tp.arrays import Floats, Ints, SupplyDemand
-from swarm_alloc.tp.solver import plan_flows
+from swarm_alloc.tp.solver import plan_flows, plan_flows_many
 
 
 def extend_matrix(value: ArrayLike) -> Floats:
@@ -62,4 +62,14 @@ def whole_plan(value: ArrayLike, supply: ArrayLike, demand: ArrayLike) -> Ints:
     a_ext, b_ext = extend_situation(supply, demand)
     flows = plan_flows(extend_matrix(value), a_ext, b_ext)
     out: Ints = np.ascontiguousarray(flows[1:, 1:])
+    return out
+
+
+def whole_plans(values: ArrayLike, supply: ArrayLike, demand: ArrayLike) -> Ints:
+    """:func:`whole_plan` of each of ``values`` (K, m, n) on one situation: the plans (K, m, n)."""
+    v = np.asarray(values, dtype=np.float64)
+    a_ext, b_ext = extend_situation(supply, demand)
+    extended = np.zeros((v.shape[0], v.shape[1] + 1, v.shape[2] + 1))
+    extended[:, 1:, 1:] = v
+    out: Ints = np.ascontiguousarray(plan_flows_many(extended, a_ext, b_ext)[:, 1:, 1:])
     return out

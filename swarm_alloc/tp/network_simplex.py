@@ -68,6 +68,11 @@ def emd(
     return flows, total, potentials
 
 
+def positive_flows(cost: Floats, supply: Floats, demand: Floats) -> Floats:
+    """The flows (m, n) of the balanced ``min Σ cost·x`` TP whose every supply and demand is positive (cold start)."""
+    return _emd(cost, supply, demand, None, None)[0]
+
+
 def _emd(
     cost: Floats, supply: Floats, demand: Floats, alpha_init: Floats | None, beta_init: Floats | None
 ) -> tuple[Floats, float, Floats, Floats]:

@@ -15,7 +15,6 @@ from swarm_alloc.tp.problem import (
     check_dummy_value,
     check_value,
     checked_amounts,
-    close_with_dummy,
     to_nonnegative_cost,
 )
 
@@ -95,26 +94,72 @@ def plan_flows(value: Floats, supply: NDArray[np.int64], demand: NDArray[np.int6
     """``solve_transport(value, supply, demand).flows`` without the input checks, for the learners' inner loops that
     re-solve thousands of small problems from arrays checked once: ``value`` a finite float64 (m, n), ``supply``
     (m,) and ``demand`` (n,) non-negative integers. The same balanced problem goes to the same solver, so the plan
-    is the same, ties included; at 5 × 11 it takes less than half the time (the checks and the plan object cost
+    is the same, ties included; at 5 × 11 it takes a third of the time (the checks and the plan object cost
     more than the solve)."""
-    listed_a, listed_b = supply.tolist(), demand.tolist()  # small: Python's sum and max beat numpy's reductions
-    total_a, total_b = sum(listed_a), sum(listed_b)
-    if not (total_a and total_b) or (max(listed_a) <= 1 and max(listed_b) <= 1):
-        # nothing to ship, or an assignment (scipy's): the full path
-        return solve_transport(value, supply, demand).flows
-    m, n = value.shape
-    a = np.array(listed_a, dtype=np.float64)
-    b = np.array(listed_b, dtype=np.float64)
-    excess = total_a - total_b
-    if excess == 0:
-        cost, a_out, b_out = np.subtract(float(value.max()), value), a, b
-    else:  # closed by a dummy worth 0, as ``balance`` closes it
-        closed, a_out, b_out = close_with_dummy(value, a, b, excess, 0.0, 0.0)
-        cost, _ = to_nonnegative_cost(closed, True)
-    from swarm_alloc.tp.network_simplex import emd
+    return _Situation(supply, demand).flows(value)
 
-    flows, _, _ = emd(cost, a_out, b_out, None, None, 0 not in listed_a and 0 not in listed_b)
-    return np.ascontiguousarray(flows[:m, :n], dtype=np.int64)
+
+def plan_flows_many(values: Floats, supply: NDArray[np.int64], demand: NDArray[np.int64]) -> NDArray[np.int64]:
+    """:func:`plan_flows` of each of ``values`` (K, m, n) on one situation: the plans (K, m, n), each the one
+    :func:`plan_flows` gives, with the work that depends on the situation alone done once."""
+    situation = _Situation(supply, demand)
+    out = np.empty(values.shape, dtype=np.int64)
+    for k, value in enumerate(values):
+        out[k] = situation.flows(value)
+    return out
+
+
+class _Situation:
+    """One checked situation {a, b} prepared for solving many values: its live rows and columns (the network
+    simplex takes positive weights only) and the dummy that balances it (worth 0, as ``balance`` closes it)."""
+
+    def __init__(self, supply: NDArray[np.int64], demand: NDArray[np.int64]) -> None:
+        listed_a, listed_b = supply.tolist(), demand.tolist()  # small: Python's sum and max beat numpy's reductions
+        total_a, total_b = sum(listed_a), sum(listed_b)
+        #: nothing to ship, or an assignment (scipy's): the full path
+        self.full = not (total_a and total_b) or (max(listed_a) <= 1 and max(listed_b) <= 1)
+        self.supply, self.demand = supply, demand
+        self.excess = total_a - total_b
+        self.dense = 0 not in listed_a and 0 not in listed_b
+        if self.dense:
+            a, b = listed_a, listed_b
+        else:
+            self.rows, self.cols = supply.nonzero()[0], demand.nonzero()[0]
+            a, b = [x for x in listed_a if x], [x for x in listed_b if x]
+        if self.excess > 0:
+            b = [*b, self.excess]
+        elif self.excess < 0:
+            a = [*a, -self.excess]
+        self.a, self.b = np.array(a, dtype=np.float64), np.array(b, dtype=np.float64)
+
+    def flows(self, value: Floats) -> NDArray[np.int64]:
+        """The plan (m, n) for a finite ``value`` (m, n)."""
+        if self.full:
+            return solve_transport(value, self.supply, self.demand).flows
+        top = float(value.max())
+        excess = self.excess
+        if excess:  # the dummy's 0 is among the values
+            top = max(top, 0.0)
+        live = value if self.dense else value.take(self.rows, 0).take(self.cols, 1)
+        p, q = live.shape
+        if excess == 0:
+            cost = np.subtract(top, live)
+        elif excess > 0:
+            cost = np.empty((p, q + 1))
+            np.subtract(top, live, out=cost[:, :q])
+            cost[:, q] = top
+        else:
+            cost = np.empty((p + 1, q))
+            np.subtract(top, live, out=cost[:p])
+            cost[p] = top
+        from swarm_alloc.tp.network_simplex import positive_flows
+
+        flows = positive_flows(cost, self.a, self.b)
+        if self.dense:
+            return np.ascontiguousarray(flows[:p, :q], dtype=np.int64)
+        out = np.zeros(value.shape, dtype=np.int64)
+        out[self.rows[:, None], self.cols] = flows[:p, :q]
+        return out
 
 
 _SolveOnes = Callable[[object, object, object, bool, object, object], "TransportPlan | None"]

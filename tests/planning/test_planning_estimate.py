@@ -13,8 +13,8 @@ TRUTH = RNG.uniform(0, 10, size=(3, 4))
 PRIOR = TRUTH + RNG.normal(0, 1.0, size=(3, 4))
 
 
-def best(value: object, a: object, b: object) -> np.ndarray:
-    return np.asarray(solve_transport(value, a, b).flows)
+def best(values: object, a: object, b: object) -> np.ndarray:
+    return np.stack([solve_transport(value, a, b).flows for value in np.asarray(values)])
 
 
 def chooser() -> PlanningEstimate:

@@ -108,13 +108,20 @@ def dtp_plan(value: Floats, supply: Ints, demand: Ints) -> Ints:
     return plan_flows(value, supply, demand)
 
 
+def dtp_plans(values: Floats, supply: Ints, demand: Ints) -> Ints:
+    """:func:`dtp_plan` of each of ``values`` (K, m, n) on one checked situation: the plans (K, m, n)."""
+    from swarm_alloc.tp.solver import plan_flows_many
+
+    return plan_flows_many(np.asarray(values, dtype=np.float64), supply, demand)
+
+
 def distinct_plans(values: Sequence[Floats], situations: Sequence[tuple[Ints, Ints]]) -> list[list[Ints]]:
     """Per checked situation, the distinct DTP plans of ``values`` (each (m, n)), in the order first made."""
     out: list[list[Ints]] = []
+    stack = np.asarray(values, dtype=np.float64)
     for a, b in situations:
         distinct: dict[bytes, Ints] = {}
-        for value in values:
-            x = dtp_plan(value, a, b)
+        for x in dtp_plans(stack, a, b):
             distinct.setdefault(x.tobytes(), x)
         out.append(list(distinct.values()))
     return out

@@ -61,6 +61,7 @@ from swarm_alloc.learning.estimators.base import (
     cusum_step,
     distinct_plans,
     dtp_plan,
+    dtp_plans,
     pack_array,
     rng_from_state,
     rng_state,
@@ -818,7 +819,7 @@ class BayesEstimator:
         started = time.perf_counter()
         checked = check_candidates(self.m, self.n, candidates)
         directions = self._sample_directions(self.options["samples_per_candidate"])
-        values = [matrix_from_reduced(c, self.m, self.n, self._base) for c in directions]
+        values = np.array([matrix_from_reduced(c, self.m, self.n, self._base) for c in directions])
         solvable = self._solvable(len(values))
         budget_s = self.options["choose_budget_s"]
         plans: list[Ints] = []
@@ -831,8 +832,7 @@ class BayesEstimator:
             if k >= solvable:
                 break
             seen: set[bytes] = set()
-            for value in values:
-                x = dtp_plan(value, a, b)
+            for x in dtp_plans(values, a, b):
                 key = x.tobytes()
                 if key not in seen:
                     seen.add(key)

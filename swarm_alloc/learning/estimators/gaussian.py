@@ -50,7 +50,7 @@ from swarm_alloc.learning.estimators.base import (
     check_situation,
     cusum_step,
     distinct_plans,
-    dtp_plan,
+    dtp_plans,
     pack_array,
     rng_from_state,
     rng_state,
@@ -308,8 +308,8 @@ class GaussianEstimator:
         if not rows.any():
             return
         seen = {x.tobytes()}
-        for c in self._draw_directions(draws):
-            y = dtp_plan(matrix_from_reduced(c, self.m, self.n), rows, cols)
+        values = np.array([matrix_from_reduced(c, self.m, self.n) for c in self._draw_directions(draws)])
+        for y in dtp_plans(values, rows, cols):
             if y.tobytes() not in seen:
                 seen.add(y.tobytes())
                 self._take(plan_gap(x, y))
@@ -349,12 +349,11 @@ class GaussianEstimator:
         time — the rating whose answer is nearest a coin toss among the plans the belief makes (the first
         candidates as many as :data:`SOLVE_CELLS` allows)."""
         checked = check_candidates(self.m, self.n, candidates)
-        values = [matrix_from_reduced(c, self.m, self.n) for c in self._draw_directions(RATING_DRAWS)]
+        values = np.array([matrix_from_reduced(c, self.m, self.n) for c in self._draw_directions(RATING_DRAWS)])
         best: tuple[float, int, Ints] | None = None
         for k, (a, b) in enumerate(checked[: max(1, SOLVE_CELLS // (self.m * self.n * RATING_DRAWS))]):
             made: dict[bytes, tuple[int, Ints]] = {}
-            for value in values:
-                x = dtp_plan(value, a, b)
+            for x in dtp_plans(values, a, b):
                 made[x.tobytes()] = (made.get(x.tobytes(), (0, x))[0] + 1, x)
             for count, x in made.values():
                 score = abs(count / RATING_DRAWS - 0.5)
