@@ -9,7 +9,7 @@ import pytest
 
 from swarm_alloc.errors import InvalidProblemError
 from swarm_alloc.learning.estimators import Estimator, make_estimator, restore
-from swarm_alloc.learning.estimators.base import dtp_plan
+from swarm_alloc.learning.estimators.base import dtp_plan, pack_array
 from swarm_alloc.learning.estimators.comparisons import plan_gap
 from swarm_alloc.learning.estimators.gaussian import MAX_D, GaussianEstimator
 from swarm_alloc.learning.protocol import situation, true_matrix
@@ -121,6 +121,25 @@ def test_the_state_restores_the_same_future() -> None:
     assert one[0] == two[0] and np.array_equal(one[1], two[1]) and np.array_equal(one[2], two[2])
     assert np.array_equal(est.sample_matrices(3), copy.sample_matrices(3))
     assert np.array_equal(est.matrix(), copy.matrix())
+
+
+def test_the_state_keeps_one_triangle_of_each_covariance_and_still_reads_a_full_one() -> None:
+    m, n = 4, 6
+    est = GaussianEstimator(m, n, seed=4)
+    _teach(est, true_matrix(np.random.default_rng(5), m, n), 10, 0.1, seed=6)
+    state = est.state()
+    d, filters = est.d, est._sigma.shape[0]
+    assert "sigma" not in state and state["sigma_upper"]["float64"] == [filters, d * (d + 1) // 2]
+    full = {**state, "version": 2, "sigma": pack_array(est._sigma)}  # what version 2 stored
+    del full["sigma_upper"]
+    for kept in (state, full):
+        copy = restore(json.loads(json.dumps(kept)))
+        assert isinstance(copy, GaussianEstimator)
+        assert np.array_equal(copy._sigma, est._sigma)  # bit for bit: Σ is symmetric
+        assert np.array_equal(copy.matrix(), est.matrix())
+    assert len(json.dumps(state)) < 0.6 * len(json.dumps(full))
+    with pytest.raises(InvalidProblemError, match="sigma_upper"):
+        restore({**state, "sigma_upper": pack_array(np.zeros((filters, 3)))})
 
 
 def test_a_change_of_preferences_is_found_the_new_ones_learned_and_the_state_keeps_the_watch() -> None:

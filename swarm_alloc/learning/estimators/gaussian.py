@@ -368,7 +368,7 @@ class GaussianEstimator:
         """JSON-serializable state; :meth:`from_state` restores it exactly (the same future outputs)."""
         return {
             "name": self.name,
-            "version": 2,
+            "version": 3,
             "m": self.m,
             "n": self.n,
             "seed": self.seed,
@@ -379,7 +379,8 @@ class GaussianEstimator:
             "changes": list(self.changes),
             "base": None if self._base is None else self._base.tolist(),
             "mu": pack_array(self._mu),
-            "sigma": pack_array(self._sigma),
+            # every update keeps Σ symmetric bit for bit (Σ − k·(Σg)(Σg)ᵀ from I): its upper triangle is all of it
+            "sigma_upper": pack_array(self._sigma[:, *np.triu_indices(self.d)]),
             "log_evidence": pack_array(self._log_evidence),
             "observations": self.observations,
             "unused_bad": self.unused_bad,
@@ -391,14 +392,18 @@ class GaussianEstimator:
         """The estimator :meth:`state` described."""
         est = cls(int(state["m"]), int(state["n"]), prior=state["base"], seed=int(state["seed"]),
                   flip_rate=state["flip_rate"], change_threshold=float(state.get("change_threshold", 8.0)))
-        mu, sigma, evidence = (unpack_array(state[k]) for k in ("mu", "sigma", "log_evidence"))
+        mu, evidence = unpack_array(state["mu"]), unpack_array(state["log_evidence"])
+        if "sigma" in state:  # versions 1 and 2
+            sigma = unpack_array(state["sigma"])
+        else:
+            sigma = _symmetric(unpack_array(state["sigma_upper"]), est.d)
         if mu.shape != est._mu.shape or sigma.shape != est._sigma.shape or evidence.shape != est._log_evidence.shape:
             raise InvalidProblemError(f"state: expected a belief of {est._mu.shape[0]} filters of d = {est.d}")
         est._mu, est._sigma, est._log_evidence = mu.copy(), sigma.copy(), evidence.copy()
         est.observations = int(state["observations"])
         est.unused_bad = int(state["unused_bad"])
         est._rng = rng_from_state(state["rng"])
-        # version 2: the change detector (a version 1 state starts it afresh)
+        # version 2: the change detector (a version 1 state starts it afresh); version 3: Σ's upper triangle only
         est._cusum = float(state.get("cusum", 0.0))
         est._window = [np.array(g, dtype=np.float64) for g in state.get("window", [])]
         est.changes = [int(c) for c in state.get("changes", [])]
@@ -407,3 +412,16 @@ class GaussianEstimator:
             for gap in est._window:
                 est._fresh._take(gap)
         return est
+
+
+def _symmetric(upper: Floats, d: int) -> Floats:
+    """The (F, d, d) stack of symmetric matrices whose upper triangles (F, d(d + 1)/2) are ``upper`` (row by row)."""
+    if upper.ndim != 2 or upper.shape[1] != d * (d + 1) // 2:
+        raise InvalidProblemError(
+            f"state: expected sigma_upper of shape (filters, {d * (d + 1) // 2}), got {upper.shape}"
+        )
+    rows, cols = np.triu_indices(d)
+    out = np.empty((upper.shape[0], d, d))
+    out[:, rows, cols] = upper
+    out[:, cols, rows] = upper
+    return out
