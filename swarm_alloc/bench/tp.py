@@ -17,6 +17,11 @@ assignments, scipy ``linear_sum_assignment``.  Each timed call includes building
 (C, a, b) and reading its flows back.  A solver is skipped at a size when its projected time for one call (from
 the size before, scaled by the growth in cells) exceeds ``--max-seconds``.
 
+- **learner batch**: the learners' inner loop — :data:`BATCH_VALUES` value matrices (posterior draws) on one field
+  situation (m classes × n drones, a few drones idle), each solved as the whole decision (the extended problem:
+  a dummy row and column worth 0, :mod:`swarm_alloc.tp.extended`). Ours: ``whole_plans`` (the batch),
+  ``whole_plan`` one at a time, ``solve_transport`` on the extended problem (with its checks); the peer: POT
+  ``ot.emd`` on the extended problem's live rows and columns. Reported per plan.
 - **assignment ÷ scipy (the goal)**: issue 14's figure — ``solve_transport`` (``auto``) against scipy
   ``linear_sum_assignment`` on n×n all-ones problems, minimize and maximize, every call on arrays no call has
   seen before (each solver its own copies), batches interleaved; the ratio of the medians beside the goal ≤ 1.1.
@@ -41,6 +46,10 @@ DEFAULT_SIZES = "3x4,10x10,100x100,300x300,1000x1000"
 DEFAULT_ASSIGNMENT_SIZES = "10,100,300,1000"
 DEFAULT_RESOLVE_SIZES = "10x10,100x100,300x300,1000x1000"
 DEFAULT_GOAL_SIZES = "10,100,1000"
+DEFAULT_BATCH_SIZES = "3x5,4x10"
+#: value matrices per situation in the learner batch (the planning estimate's posterior draws)
+BATCH_VALUES = 32
+BATCH_WORKLOAD = f"learner batch ({BATCH_VALUES} values on one situation, whole decision)"
 #: issue 14: an assignment by ``solve_transport`` takes at most this many times scipy's ``linear_sum_assignment``
 ASSIGNMENT_GOAL = 1.1
 GOAL_WORKLOAD = "assignment ÷ scipy (fresh arrays)"
@@ -58,6 +67,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--goal-sizes", default=DEFAULT_GOAL_SIZES, help="assignment-goal sizes n (''=none; default %(default)s)"
+    )
+    parser.add_argument(
+        "--batch-sizes", default=DEFAULT_BATCH_SIZES, help="learner-batch sizes (''=none; default %(default)s)"
     )
     parser.add_argument("--instances", type=int, default=0, help="instances per size (default: by size)")
     parser.add_argument("--repeats", type=int, default=0, help="timed repeats per instance (default: by size)")
@@ -134,6 +146,7 @@ def run(args: argparse.Namespace) -> int:
         assignment_sizes=parse_sizes(args.assignment_sizes, square=True),
         resolve_sizes=parse_sizes(args.resolve_sizes),
         goal_sizes=[n for n, _ in parse_sizes(args.goal_sizes, square=True)],
+        batch_sizes=parse_sizes(args.batch_sizes),
         instances=args.instances,
         repeats=args.repeats,
         resolves=args.resolves,
@@ -624,12 +637,71 @@ def bench_assignment_goal(sizes: list[int], *, seed: int, budget_s: float = 0.6)
     return results
 
 
+def bench_learner_batch(sizes: list[tuple[int, int]], *, seed: int, situations: int = 20) -> list[Result]:
+    """The learner batch (module docstring): per size, ``situations`` field situations with :data:`BATCH_VALUES`
+    values each; every solver takes them in turn (the order alternating), several times; the median seconds per
+    plan, ratios to POT, objectives checked against POT's."""
+    import numpy as np
+    import ot
+
+    from swarm_alloc.learning.protocol import situation
+    from swarm_alloc.tp import solve_transport
+    from swarm_alloc.tp.extended import extend_matrix, extend_situation, whole_plan, whole_plans
+
+    def batch(values: Any, a: Any, b: Any) -> list[float]:
+        return [float((v * x).sum()) for v, x in zip(values, whole_plans(values, a, b), strict=True)]
+
+    def each(values: Any, a: Any, b: Any) -> list[float]:
+        return [float((v * whole_plan(v, a, b)).sum()) for v in values]
+
+    def checked(values: Any, a: Any, b: Any) -> list[float]:
+        a_ext, b_ext = extend_situation(a, b)
+        return [solve_transport(extend_matrix(v), a_ext, b_ext).objective for v in values]
+
+    def pot(values: Any, a: Any, b: Any) -> list[float]:
+        a_ext, b_ext = extend_situation(a, b)
+        rows, cols = np.flatnonzero(a_ext), np.flatnonzero(b_ext)
+        out = []
+        for v in values:
+            live = extend_matrix(v)[np.ix_(rows, cols)]
+            flows = ot.emd(a_ext[rows].astype(float), b_ext[cols].astype(float), live.max() - live)
+            out.append(float((flows * live).sum()))
+        return out
+
+    solvers = {"ours: whole_plans (batch)": batch, "ours: whole_plan (one at a time)": each,
+               "ours: solve_transport (checked)": checked, "POT ot.emd": pot}
+    results: list[Result] = []
+    for m, n in sizes:
+        rng = np.random.default_rng([seed, m, n, 32])
+        problems = []
+        for _ in range(situations):
+            a, b = situation(rng, m, n)
+            b = b * (rng.uniform(size=n) > 0.2)  # a few drones idle: zero weights, as in the field
+            problems.append((rng.normal(size=(BATCH_VALUES, m, n)), a, b))
+        times: dict[str, list[float]] = {name: [] for name in solvers}
+        objectives: dict[str, list[float]] = {}
+        for k in range(5):
+            for name in (list(solvers) if k % 2 == 0 else list(solvers)[::-1]):
+                started = time.perf_counter()
+                objectives[name] = [o for values, a, b in problems for o in solvers[name](values, a, b)]
+                times[name].append((time.perf_counter() - started) / (situations * BATCH_VALUES))
+        peer = statistics.median(times["POT ot.emd"])
+        best = np.asarray(objectives["POT ot.emd"])
+        for name, spent in times.items():
+            median = statistics.median(spent)
+            correct = bool(np.allclose(objectives[name], best, rtol=1e-9, atol=1e-9))
+            results.append(Result(BATCH_WORKLOAD, f"{m}×{n}", name, name.startswith("ours"), median,
+                                  situations * BATCH_VALUES * len(spent), median / peer, correct))
+    return results
+
+
 def run_benchmarks(
     *,
     cold_sizes: list[tuple[int, int]],
     assignment_sizes: list[tuple[int, int]],
     resolve_sizes: list[tuple[int, int]],
     goal_sizes: list[int] | None = None,
+    batch_sizes: list[tuple[int, int]] | None = None,
     instances: int = 0,
     repeats: int = 0,
     resolves: int = 10,
@@ -665,6 +737,7 @@ def run_benchmarks(
     )
     results += bench_resolve(resolve_sizes, resolves=resolves, repeats=repeats, max_seconds=max_seconds, seed=seed)
     results += bench_assignment_goal(goal_sizes or [], seed=seed)
+    results += bench_learner_batch(batch_sizes or [], seed=seed)
     return results
 
 

@@ -66,6 +66,16 @@ def test_the_assignment_goal_compares_ours_with_scipy_in_both_senses() -> None:
         assert ours.note.startswith("goal ≤ 1.1: ") and ours.extra["cpu_time_ratio"] > 0
 
 
+def test_the_learner_batch_times_ours_beside_pot_on_the_whole_decision() -> None:
+    results = tp.run_benchmarks(cold_sizes=[], assignment_sizes=[], resolve_sizes=[], batch_sizes=[(3, 5)])
+    rows = {r.solver: r for r in results if r.workload == tp.BATCH_WORKLOAD}
+    assert set(rows) == {"ours: whole_plans (batch)", "ours: whole_plan (one at a time)",
+                         "ours: solve_transport (checked)", "POT ot.emd"}
+    for row in rows.values():
+        assert row.correct and row.median_s and row.median_s > 0 and row.size == "3×5"
+    assert rows["POT ot.emd"].ratio_to_fastest_peer == 1.0 and not rows["POT ot.emd"].ours
+
+
 def test_too_slow_solvers_are_skipped_with_a_note() -> None:
     results = tp.run_benchmarks(
         cold_sizes=[(3, 4), (30, 40)],
@@ -81,7 +91,7 @@ def test_too_slow_solvers_are_skipped_with_a_note() -> None:
 
 def test_command_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
     argv = ["bench", "tp", "--sizes", "3x4", "--assignment-sizes", "", "--resolve-sizes", "", "--goal-sizes", "",
-            "--instances", "1"]
+            "--batch-sizes", "", "--instances", "1"]
     assert cli.main([*argv, "--repeats", "1", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert {row["solver"] for row in data["results"]} >= {"ours: auto", "POT ot.emd", "OR-Tools min-cost flow"}
