@@ -13,7 +13,9 @@ Two measurements, each against a ``sitl_mock`` fleet running as a subprocess on 
    p50 / p95 / max over ``--cycles`` cycles, and how much of a cycle planned the new one and uploaded it
    (situation, decision, missions, uploads) and how much learned the last answer and stored it; and where each
    cycle's time goes, part by part (:data:`PARTS`, which add up to the cycle, and :data:`SUBPARTS` within them):
-   the calls of that one station timed (wrapped on its instances), p50, mean and mean share of a cycle.
+   the calls of that one station timed (wrapped on its instances), p50, mean and mean share of a cycle. The
+   widened mission learns with ``--estimator`` (default ``bayes``, the station's default: ``survey-10``'s own
+   ``gaussian`` suits its ten drones, and at 200 its state per answer would be 24 covariances of 800 × 800).
 2. **Replay speed** of ``survey-10`` (10 drones): ``--replay-s`` seconds of mission time replayed end to end
    (fleet, station, simulated operator, store, report), as simulated seconds per wall second.
 
@@ -46,6 +48,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         type=int,
         default=4,
         help="task classes (≥ 4: survey-10's four and copies of them; default: %(default)s)",
+    )
+    parser.add_argument(
+        "--estimator",
+        default="bayes",
+        help="the widened mission's learner (default: %(default)s, the station's default)",
     )
     parser.add_argument("--cycles", type=int, default=20, help="timed cycles (default: %(default)s)")
     parser.add_argument(
@@ -424,6 +431,7 @@ def run(args: argparse.Namespace) -> int:
     with tempfile.TemporaryDirectory(prefix="bench-station-") as tmp:
         workdir = Path(tmp)
         text = widened_mission_text(find_mission("survey-10").read_text(), args.drones, args.classes)
+        text = re.sub(r'(?m)^estimator = ".*"', f'estimator = "{args.estimator}"', text)
         path = workdir / f"survey-{args.drones}x{args.classes}.toml"
         path.write_text(text)
         mission = parse_mission(text, str(path))

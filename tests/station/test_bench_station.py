@@ -33,6 +33,14 @@ def test_bench_station_times_cycles_that_upload_missions(capsys: pytest.CaptureF
     assert cycle["parts"]["store_rating"]["mean_s"] == 0.0
     assert cycle["after_parts"]["store_rating"]["mean_s"] > 0.0
     assert len(cycle["after_parts_per_cycle"]) == 2 and 0.0 <= cycle["after_p50_s"] <= cycle["after_max_s"]
+    # the widened survey-10 learns with the station's default, not the learner survey-10 keeps for its ten drones
+    assert cycle["estimator"] == "bayes" and cycle["note"] is None
+
+
+def test_bench_station_times_the_learner_asked_for(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["bench", "station", "--drones", "12", "--cycles", "1", "--gap", "4", "--replay-s", "0", "--json"]
+    assert cli.main([*argv, "--estimator", "gaussian"]) == 0
+    assert json.loads(capsys.readouterr().out)["cycle"]["estimator"] == "gaussian"
 
 
 def test_the_widened_mission_copies_classes_and_who_serves_them() -> None:
