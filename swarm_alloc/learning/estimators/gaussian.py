@@ -73,8 +73,9 @@ IMPLIED_DRAWS = 8
 RATED_DRAWS = 1
 #: posterior draws that choose a rating experiment (the share of them that makes a plan)
 RATING_DRAWS = 32
-#: the largest d: every filter holds a d × d covariance (d = 1000: 8 MB each)
-MAX_D = 1000
+#: the largest d: every filter holds a d × d covariance, and the state after each answer keeps one triangle of each
+#: (at d = 200, 24 filters: 3.9 MB, as much as ``bayes``'s particles at 200 drones; at 800 it would be 61 MB)
+MAX_D = 200
 #: a filter whose weight is below this takes no part in predictions and draws
 NEGLIGIBLE = 1e-9
 
