@@ -100,14 +100,16 @@ class WorkField:
         if not self.units:
             return []
         open_now = self.open_mask(t)
+        inside = None
         if airborne.any():
             distance = np.hypot(positions[:, None, 0] - self.pos[None, :, 0],
                                 positions[:, None, 1] - self.pos[None, :, 1])
             inside = (distance <= self.radius) & airborne[:, None] & open_now[None, :]
+        if inside is not None and inside.any():
             self.dwell = np.where(inside, self.dwell + dt, 0.0)
             self._dwelling = True
             finished = np.flatnonzero((self.dwell >= self._hold_due[None, :]).any(axis=0) & open_now)
-        else:  # nobody can dwell: every dwell is 0, and only units without a hold finish
+        else:  # nobody dwells: every dwell is 0, and only units without a hold finish
             if self._dwelling:
                 self.dwell = np.zeros_like(self.dwell)
                 self._dwelling = False
