@@ -94,8 +94,8 @@ def plan_flows(value: Floats, supply: NDArray[np.int64], demand: NDArray[np.int6
     """``solve_transport(value, supply, demand).flows`` without the input checks, for the learners' inner loops that
     re-solve thousands of small problems from arrays checked once: ``value`` a finite float64 (m, n), ``supply``
     (m,) and ``demand`` (n,) non-negative integers. The same balanced problem goes to the same solver, so the plan
-    is the same, ties included; at 5 × 11 it takes a third of the time (the checks and the plan object cost
-    more than the solve)."""
+    is the same, ties included; at 5 × 11 with idle drones it takes less than half the time (the checks and the
+    plan object cost more than the solve)."""
     return _Situation(supply, demand).flows(value)
 
 
