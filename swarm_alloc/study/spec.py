@@ -412,18 +412,20 @@ def _mission_text(path: str, mission: MissionSource, config: Configuration, wher
 
 def _check_estimator(path: str, mission: Any, source: MissionSource, config: Configuration,
                      where: dict[str, str]) -> None:
-    """Build the estimator once, so that a bad ``learning.options`` entry fails now, not in every task."""
+    """Build the estimator once, as a session does (on the whole decision's (m + 1) × (n + 1) problem), so that a
+    bad ``learning.options`` entry, or a learner that cannot hold the mission's size, fails now, not in every task."""
     from swarm_alloc.errors import InvalidProblemError
     from swarm_alloc.learning.estimators import make_estimator
 
     learning = mission.learning
     try:
-        make_estimator(learning.estimator, mission.m, mission.n, seed=0, **dict(learning.options))
+        make_estimator(learning.estimator, mission.m + 1, mission.n + 1, seed=0, **dict(learning.options))
     except (InvalidProblemError, TypeError, ValueError) as error:
         fields = [f for f in config.overrides if f.startswith("learning.")]
         field_name = where.get(fields[0], fields[0]) if fields else "missions"
         raise InputFileError(path, field_name, f"estimator options that {learning.estimator!r} accepts in mission "
-                             f"{source.ref} ({error})", dict(learning.options)) from None
+                             f"{source.ref}, at its {mission.m} classes × {mission.n} drones ({error})",
+                             dict(learning.options)) from None
 
 
 def _lookup(overrides: Mapping[str, Any], field_name: str) -> Any:

@@ -163,3 +163,19 @@ def test_timeout_is_read_and_does_not_change_what_a_task_is() -> None:
     assert [t.key for t in plain.tasks] == [t.key for t in timed.tasks]  # finished results stay valid
     with pytest.raises(InputFileError, match="timeout_s"):
         study("timeout_s = 0\n")
+
+
+def test_a_learner_that_cannot_hold_a_missions_whole_decision_is_refused_before_any_task(tmp_path: Path) -> None:
+    from swarm_alloc.bench.station import widened_mission_text
+    from swarm_alloc.mission import find_mission
+
+    # 4 classes × 50 drones: the whole decision learns 4 × 50 = 200 values, at gaussian's limit; × 51 is past it
+    for drones, refused in ((50, False), (51, True)):
+        mission = tmp_path / f"survey-{drones}.toml"
+        mission.write_text(widened_mission_text(find_mission("survey-10").read_text(), drones))
+        text = HEAD.replace('["demo"]', f'["{mission}"]')
+        if refused:
+            with pytest.raises(InputFileError, match="gaussian"):
+                parse_study(text, "s.toml", base=tmp_path)
+        else:
+            parse_study(text, "s.toml", base=tmp_path)
