@@ -115,8 +115,9 @@ def dtp_plans(values: Floats, supply: Ints, demand: Ints) -> Ints:
     return plan_flows_many(np.asarray(values, dtype=np.float64), supply, demand)
 
 
-def distinct_plans(values: Sequence[Floats], situations: Sequence[tuple[Ints, Ints]]) -> list[list[Ints]]:
-    """Per checked situation, the distinct DTP plans of ``values`` (each (m, n)), in the order first made."""
+def distinct_plans(values: Floats | Sequence[Floats], situations: Sequence[tuple[Ints, Ints]]) -> list[list[Ints]]:
+    """Per checked situation, the distinct DTP plans of ``values`` ((K, m, n), or K matrices (m, n)), in the order
+    first made."""
     out: list[list[Ints]] = []
     stack = np.asarray(values, dtype=np.float64)
     for a, b in situations:

@@ -209,6 +209,11 @@ class GaussianEstimator:
             self._chol[f] = factor
         return factor
 
+    def _plan_values(self, directions: Floats) -> Floats:
+        """The matrices (K, m, n) the belief's plans are made with for ``directions`` (K, d): c̃ with a first row and
+        column of 0 (every representative makes the same plans)."""
+        return np.array([matrix_from_reduced(c, self.m, self.n) for c in directions]).reshape(-1, self.m, self.n)
+
     def sample_matrices(self, count: int) -> Floats:
         """``count`` draws of C (count, m, n) from the belief, each a representative like :meth:`matrix`."""
         if count < 0:
@@ -309,8 +314,7 @@ class GaussianEstimator:
         if not rows.any():
             return
         seen = {x.tobytes()}
-        values = np.array([matrix_from_reduced(c, self.m, self.n) for c in self._draw_directions(draws)])
-        for y in dtp_plans(values, rows, cols):
+        for y in dtp_plans(self._plan_values(self._draw_directions(draws)), rows, cols):
             if y.tobytes() not in seen:
                 seen.add(y.tobytes())
                 self._take(plan_gap(x, y))
@@ -331,7 +335,7 @@ class GaussianEstimator:
         of the belief's mean and :data:`CHOICE_DRAWS` draws."""
         checked = check_candidates(self.m, self.n, candidates)
         directions = np.vstack([self.direction()[None, :], self._draw_directions(CHOICE_DRAWS)])
-        values = [matrix_from_reduced(c, self.m, self.n) for c in directions]
+        values = self._plan_values(directions)
         return distinct_plans(values, checked[: max(1, SOLVE_CELLS // (self.m * self.n * len(values)))])
 
     def choose_comparison(self, candidates: Sequence[Situation]) -> tuple[int, Ints, Ints]:
@@ -350,7 +354,7 @@ class GaussianEstimator:
         time — the rating whose answer is nearest a coin toss among the plans the belief makes (the first
         candidates as many as :data:`SOLVE_CELLS` allows)."""
         checked = check_candidates(self.m, self.n, candidates)
-        values = np.array([matrix_from_reduced(c, self.m, self.n) for c in self._draw_directions(RATING_DRAWS)])
+        values = self._plan_values(self._draw_directions(RATING_DRAWS))
         best: tuple[float, int, Ints] | None = None
         for k, (a, b) in enumerate(checked[: max(1, SOLVE_CELLS // (self.m * self.n * RATING_DRAWS))]):
             made: dict[bytes, tuple[int, Ints]] = {}
