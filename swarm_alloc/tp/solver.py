@@ -131,6 +131,9 @@ class _Situation:
         elif self.excess < 0:
             a = [*a, -self.excess]
         self.a, self.b = np.array(a, dtype=np.float64), np.array(b, dtype=np.float64)
+        from swarm_alloc.tp.network_simplex import positive_flows  # POT loads on first use (a slow import)
+
+        self._solve = positive_flows
 
     def flows(self, value: Floats) -> NDArray[np.int64]:
         """The plan (m, n) for a finite ``value`` (m, n)."""
@@ -152,9 +155,7 @@ class _Situation:
             cost = np.empty((p + 1, q))
             np.subtract(top, live, out=cost[:p])
             cost[p] = top
-        from swarm_alloc.tp.network_simplex import positive_flows
-
-        flows = positive_flows(cost, self.a, self.b)
+        flows = self._solve(cost, self.a, self.b)
         if self.dense:
             return np.ascontiguousarray(flows[:p, :q], dtype=np.int64)
         out = np.zeros(value.shape, dtype=np.int64)
