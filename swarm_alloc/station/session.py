@@ -90,15 +90,20 @@ def open_session(store: Store, mission: Any, *, seed: int, resume: bool, config:
         from swarm_alloc.planning.whole_decision import extend_matrix
 
         prior = prior_matrix(mission)
+        extended = None if prior is None else extend_matrix(prior)
         try:
-            estimator = make_estimator(
-                learning.estimator, mission.m + 1, mission.n + 1,
-                prior=None if prior is None else extend_matrix(prior), seed=seed, **dict(learning.options)
-            )
-        except InvalidProblemError as error:  # e.g. a learner that cannot hold this many drones
-            raise InputFileError(str(mission.path), "learning.estimator",
-                                 f"a learner for {mission.m} classes × {mission.n} drones ({error})",
-                                 learning.estimator) from None
+            estimator = make_estimator(learning.estimator, mission.m + 1, mission.n + 1, prior=extended, seed=seed,
+                                       **dict(learning.options))
+        except InvalidProblemError as error:  # options it does not take, or a size it cannot hold
+            try:
+                make_estimator(learning.estimator, mission.m + 1, mission.n + 1, prior=extended, seed=seed)
+            except InvalidProblemError:
+                raise InputFileError(str(mission.path), "learning.estimator",
+                                     f"a learner for {mission.m} classes × {mission.n} drones ({error})",
+                                     learning.estimator) from None
+            raise InputFileError(str(mission.path), "learning.options",
+                                 f"options that {learning.estimator!r} takes ({error})",
+                                 dict(learning.options)) from None
     note = None if learnable(mission.m, mission.n) else (
         f"learning needs m, n ≥ 2 (this mission has {mission.m} class{'es' if mission.m != 1 else ''} × "
         f"{mission.n} drone{'s' if mission.n != 1 else ''}): planning with the prior value matrix, not learning "

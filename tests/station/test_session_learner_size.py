@@ -1,5 +1,5 @@
-"""A mission whose learner cannot hold its size is refused in one line naming the file and the field, before the
-store records a session."""
+"""A mission whose learner cannot hold its size, or does not take its options, is refused in one line naming the
+file and the field, before the store records a session."""
 
 from __future__ import annotations
 
@@ -28,3 +28,14 @@ def test_a_learner_too_small_for_the_fleet_names_the_file_and_the_field(tmp_path
     bayes.write_text(text.replace('estimator = "gaussian"', 'estimator = "bayes"'))
     with Store.open(tmp_path / "other.db") as store:
         assert open_session(store, resolve_mission(str(bayes)), seed=1, resume=False, config={}).estimator.name
+
+
+def test_options_the_learner_does_not_take_name_learning_options(tmp_path: Path) -> None:
+    path = tmp_path / "demo-bogus.toml"
+    text = find_mission("demo").read_text()
+    path.write_text(text.replace("candidates = 20", "candidates = 20\noptions = { bogus = 1 }"))
+    with Store.open(tmp_path / "station.db") as store:
+        with pytest.raises(InputFileError, match=r"learning\.options: .*bogus") as raised:
+            open_session(store, resolve_mission(str(path)), seed=1, resume=False, config={})
+        assert str(path) in str(raised.value)
+        assert store.latest_session() is None
