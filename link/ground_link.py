@@ -260,6 +260,17 @@ class GroundLink:
         self._transport.remember((host, port))
         self._send_heartbeat((host, port))
 
+    def pause_reading(self) -> None:
+        """Take in nothing more until :meth:`resume_reading`: the vehicles' state and the events stay what they
+        are; what arrives meanwhile waits in the system's buffers and is taken in, in order, when reading resumes."""
+        if self._transport is not None:
+            self._transport.pause_reading()
+
+    def resume_reading(self) -> None:
+        """Take in again what arrives, first what waited while reading was paused."""
+        if self._transport is not None:
+            self._transport.resume_reading()
+
     def peers(self) -> tuple[Address, ...]:
         """Where our HEARTBEAT goes: the peers of ``add_peer`` and (``udpin``) up to ``MAX_PEERS`` addresses that
         sent valid packets in the last ``PEER_SILENT_S``; the fixed peer of the other transports."""

@@ -99,6 +99,8 @@ class Transport:
         self.local_port: int | None = None
         self.bytes_out = 0
         self.send_errors = 0
+        #: False while reading is paused (:meth:`pause_reading`)
+        self.reading = True
 
     def send(self, data: bytes, address: Address | None = None) -> None:
         raise NotImplementedError
@@ -112,6 +114,23 @@ class Transport:
 
     def forget(self, address: Address) -> None:
         """Stop sending to a peer ``remember`` added (udpin; others ignore it)."""
+
+    def pause_reading(self) -> None:
+        """Take nothing in until :meth:`resume_reading`: what arrives meanwhile waits in the system's buffers and
+        is read, in order, once reading resumes."""
+        if self.reading:
+            self.reading = False
+            self._watch_input(False)
+
+    def resume_reading(self) -> None:
+        """Take in again what arrives (and what waited while reading was paused)."""
+        if not self.reading:
+            self.reading = True
+            self._watch_input(True)
+
+    def _watch_input(self, on: bool) -> None:
+        """Start (``on``) or stop the event loop's reading of this transport."""
+        raise NotImplementedError
 
     def close(self) -> None:
         raise NotImplementedError
@@ -176,7 +195,15 @@ class _UdpTransport(Transport):
         if hasattr(select, "poll"):  # (not on Windows: there a wake-up ends with a read that finds nothing)
             self._pending = select.poll()
             self._pending.register(sock.fileno(), select.POLLIN)
-        loop.add_reader(sock.fileno(), self._readable)
+        if self.reading:
+            loop.add_reader(sock.fileno(), self._readable)
+
+    def _watch_input(self, on: bool) -> None:
+        if self._sock is not None and self._loop is not None:
+            if on:
+                self._loop.add_reader(self._sock.fileno(), self._readable)
+            else:
+                self._loop.remove_reader(self._sock.fileno())
 
     def _readable(self) -> None:
         sock, receiver = self._sock, self._receiver
@@ -307,6 +334,15 @@ class _TcpTransport(Transport):
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._transport = transport
         self.local_port = int(transport.get_extra_info("sockname")[1])
+        if not self.reading:
+            transport.pause_reading()
+
+    def _watch_input(self, on: bool) -> None:
+        if self._transport is not None and not self._transport.is_closing():
+            if on:
+                self._transport.resume_reading()
+            else:
+                self._transport.pause_reading()
 
     def send(self, data: bytes, address: Address | None = None) -> None:
         if self._transport is not None and not self._transport.is_closing():
@@ -362,7 +398,15 @@ class _SerialTransport(Transport):
         self._fd = fd
         self._receiver = receiver
         self._loop = asyncio.get_running_loop()
-        self._loop.add_reader(fd, self._readable)
+        if self.reading:
+            self._loop.add_reader(fd, self._readable)
+
+    def _watch_input(self, on: bool) -> None:
+        if self._fd is not None and self._loop is not None:
+            if on:
+                self._loop.add_reader(self._fd, self._readable)
+            else:
+                self._loop.remove_reader(self._fd)
 
     def _readable(self) -> None:
         if self._fd is None or self._receiver is None:

@@ -58,11 +58,15 @@ SPAN_BUMP = 2.0**-20
 
 
 class TimeDriver(Protocol):
-    """The station clock: ``now()`` in s, and ``await advance(s)`` to let ``s`` seconds of it pass."""
+    """The station clock: ``now()`` in s, ``await advance(s)`` to let ``s`` seconds of it pass, and ``await
+    ahead(s)`` to let the next ``s`` start passing while the station handles the last ones (a lockstep fleet
+    steps meanwhile; the next ``advance(s)`` completes them; real time passes anyway: nothing to do)."""
 
     def now(self) -> float: ...
 
     async def advance(self, seconds: float) -> None: ...
+
+    async def ahead(self, seconds: float) -> bool: ...
 
 
 class RealTimeDriver:
@@ -81,9 +85,19 @@ class RealTimeDriver:
     async def advance(self, seconds: float) -> None:
         await asyncio.sleep(max(0.0, seconds) / self.speedup)
 
+    async def ahead(self, seconds: float) -> bool:
+        """Real time passes while the station works: nothing to start (False)."""
+        return False
+
 
 class _Commands(Protocol):
     async def command(self, sysid: int, command_id: int, *params: float) -> Any: ...
+
+
+class _Input(Protocol):
+    def pause_reading(self) -> None: ...
+
+    def resume_reading(self) -> None: ...
 
 
 class LockstepDriver:
@@ -112,6 +126,7 @@ class LockstepDriver:
         start: float = 0.0,
         clock: FakeClock | None = None,
         packets_out: Callable[[], int] | None = None,
+        link_input: _Input | None = None,
     ) -> None:
         preferred = [s for s in sysids if s not in set(avoid)]
         self.order = preferred + [s for s in sysids if s not in preferred]
@@ -119,8 +134,9 @@ class LockstepDriver:
         self.failed_masters: list[int] = []
         #: advances acknowledged (the station's steps and the waits' steps)
         self.steps = 0
-        #: of them, advances made while link calls waited; barriers asked for
+        #: of them, advances made while link calls waited, and advances started ahead; barriers asked for
         self.wait_steps = 0
+        self.steps_ahead = 0
         self.barriers = 0
         self.clock = clock
         if clock is not None and packets_out is None:
@@ -132,24 +148,95 @@ class LockstepDriver:
         self._pump: asyncio.Task[None] | None = None
         self._idle = asyncio.Event()  # set while no request to the master is in flight
         self._idle.set()
+        self._input = link_input if clock is not None else None
+        #: the advance started by :meth:`ahead` and not completed by :meth:`advance` yet: its span (s), its task
+        self._ahead: tuple[float, asyncio.Task[None]] | None = None
+        self._reading = asyncio.Event()  # set while the link takes its input in (cleared by ahead)
+        self._reading.set()
 
     def now(self) -> float:
         return self._now if self.clock is None else self.clock.now()
 
     async def advance(self, seconds: float) -> None:
+        """Let ``seconds`` pass: returns once the fleet has stepped through them and all it reported is in. An
+        advance started by :meth:`ahead` is completed instead (it must be of the same span)."""
+        if self._ahead is not None:
+            started, step = self._ahead
+            self._ahead = None
+            if abs(seconds - started) > 1e-9:
+                raise InvalidArgumentError("seconds", f"the span of the advance started ahead ({started} s)", seconds)
+            self._resume_input()
+            await step
+            return
         if seconds <= 0:
             return
         async with self._lock:
             await self._advance(seconds)
 
+    async def ahead(self, seconds: float) -> bool:
+        """Start the next advance of ``seconds`` now, and return as soon as its request is out: the fleet steps
+        through them while the station handles what it heard before (on the other core). ``now()`` is already
+        the time after the span. The link takes nothing in until the next :meth:`advance` (which completes this
+        one), barrier or paced call, so what the station reads until then is what the fleet said before the span,
+        whatever the fleet's speed; and whatever the station sends meanwhile reaches the fleet after the span.
+
+        So the station acts at each step on the fleet's report of the step before — a reaction time of one step,
+        the same at every speed. Nothing happens (the next advance makes the step) without a clock and a link
+        input to pause, or while another request to the fleet is in flight; returns whether the step started."""
+        if self._input is None or self.clock is None or seconds <= 0 or self._ahead is not None or self._lock.locked():
+            return False
+        if not self.order:
+            raise LockstepError(self.failed_masters)
+        await self._lock.acquire()
+        self._input.pause_reading()
+        self._reading.clear()
+        span = self._span(seconds)
+        self.clock.advance(seconds)
+        await self._settle()
+        self._idle.clear()
+        request = asyncio.ensure_future(self.link.command(self.order[0], MAV_CMD_ADVANCE, span, float(self.steps + 1)))
+        request.add_done_callback(_retrieved)  # its failure is the step's (below), not an unhandled one
+        step = asyncio.create_task(self._step_ahead(request, span), name="lockstep ahead")
+        step.add_done_callback(_retrieved)  # a run that ends by another error never takes this step in
+        self._ahead = (seconds, step)
+        self.steps_ahead += 1
+        await self._settle()  # the request goes out; its acknowledgement waits with the rest of the input
+        return True
+
+    async def _step_ahead(self, request: asyncio.Future[Any], span: float) -> None:
+        """The advance :meth:`ahead` started (it holds the lock): once the link reads again, the master's
+        acknowledgement — or, from a master that died meanwhile, none, and the next master is asked."""
+        try:
+            try:
+                await self._reading.wait()
+                await asyncio.wait_for(asyncio.shield(request), MASTER_WALL_TIMEOUT_S)
+            except (TimeoutError, LinkError):
+                self.failed_masters.append(self.order.pop(0))
+                await self._request(MAV_CMD_ADVANCE, span, float(self.steps + 1))
+            self.steps += 1
+        finally:
+            request.cancel()  # (done by now, unless the run is being cancelled)
+            self._idle.set()
+            self._lock.release()
+
+    def _resume_input(self) -> None:
+        if self._input is not None and not self._reading.is_set():
+            self._input.resume_reading()
+            self._reading.set()
+
     async def sync(self) -> None:
         """A barrier: returns once the fleet has answered everything sent before it (no virtual time passes)."""
+        self._resume_input()
         async with self._lock:
             await self._to_master(MAV_CMD_SYNC)
             self.barriers += 1
 
+    def _span(self, seconds: float) -> float:
+        """param1 of the next advance request (module docstring: :data:`SPAN_BUMP`)."""
+        return float(seconds) * (1.0 + (SPAN_BUMP if self.steps % 2 else 0.0))
+
     async def _advance(self, seconds: float) -> None:
-        span = float(seconds) * (1.0 + (SPAN_BUMP if self.steps % 2 else 0.0))
+        span = self._span(seconds)
         if self.clock is not None:
             # the clock moves first, and what its timers set off is sent before the request: whatever the station
             # sends while the fleet steps reads the new time and reaches the fleet after the span, however the
@@ -190,6 +277,7 @@ class LockstepDriver:
         Without a clock: just ``await call``. Raises what the call raises (or ``LockstepError``)."""
         if self.clock is None:
             return await call
+        self._resume_input()  # its answers come after the step started ahead, if one is
         task = asyncio.ensure_future(call)
         self._waiting.add(task)
         try:
@@ -237,6 +325,12 @@ class LockstepDriver:
             await asyncio.sleep(0)
             if ready is not None and not ready:
                 return
+
+
+def _retrieved(future: asyncio.Future[Any]) -> None:
+    """Mark a future's exception as seen (what it raised is handled where it is awaited)."""
+    if not future.cancelled():
+        future.exception()
 
 
 class PacedLink:

@@ -140,8 +140,10 @@ class _Run:
     loop_wall_s: float
     #: a real-autopilot fleet's description (None: the lockstep sitl_mock fleet)
     fleet: dict[str, Any] | None = None
-    #: lockstep advances made while link calls waited, and barriers asked for (None: not a lockstep fleet)
+    #: lockstep advances made while link calls waited, advances started ahead, and barriers asked for (None: not a
+    #: lockstep fleet)
     wait_steps: int | None = None
+    steps_ahead: int | None = None
     barriers: int | None = None
 
 
@@ -228,6 +230,7 @@ async def _replay(
         driver.now(),
         loop_wall,
         wait_steps=driver.wait_steps,
+        steps_ahead=driver.steps_ahead,
         barriers=driver.barriers,
     )
 
@@ -289,7 +292,9 @@ async def _meet_fleet(link: Any, mission: Any, clock: Any | None = None) -> Any:
         order = heard + [s for s in sysids if s not in heard]
         if clock is None:
             return LockstepDriver(link, order, avoid=avoid)
-        return LockstepDriver(link, order, avoid=avoid, clock=clock, packets_out=lambda: link.stats().packets_out)
+        return LockstepDriver(
+            link, order, avoid=avoid, clock=clock, packets_out=lambda: link.stats().packets_out, link_input=link
+        )
 
     if clock is not None:
         await driver_for([s for s in sysids if s in link.vehicles()]).sync()  # every HEARTBEAT of t = 0 is in
@@ -423,6 +428,7 @@ def build_report(mission: Any, seed: int, run: _Run, wall_s: float) -> dict[str,
         "speed_x": run.sim_s / run.loop_wall_s if run.loop_wall_s > 0 else None,
         "lockstep_steps": run.lockstep_steps,
         "lockstep_wait_steps": run.wait_steps,
+        "lockstep_steps_ahead": run.steps_ahead,
         "lockstep_barriers": run.barriers,
         "plan_and_upload_wall_s_p50": float(np.percentile(replans, 50)) if replans else None,
         "plan_and_upload_wall_s_p95": float(np.percentile(replans, 95)) if replans else None,

@@ -307,13 +307,19 @@ class Station:
         try:
             await self._warm_up()
             await self._new_cycle("start" if self.core.next_cycle == 0 else "resume")
-            while self.driver.now() < self.duration_s - 1e-9:
-                await self.driver.advance(min(self.settings.step_s, self.duration_s - self.driver.now()))
-                trigger = self._step()
+            span = self._next_span()
+            while span > 0:
+                await self.driver.advance(span)  # (completes the step started ahead)
+                heard = self.driver.now()
+                span = self._next_span()
+                started = span > 0 and await self.driver.ahead(span)  # a lockstep fleet makes it meanwhile
+                trigger = self._step(heard)
                 await self.flight.step_starts()
-                if trigger is not None and self.driver.now() < self.duration_s - 1e-9:
+                if trigger is not None and heard < self.duration_s - 1e-9:
                     async with self._cycle_lock:
                         await self._new_cycle(trigger)
+                if not started:
+                    span = self._next_span()
             await self._new_cycle(None)
             await self._answers_in()
             if self.presets is not None:
@@ -444,11 +450,11 @@ class Station:
             self.look()
             self.on_step(self.driver.now())
 
-    def _step(self) -> str | None:
-        """One look at the fleet and the trigger rule's verdict."""
+    def _step(self, heard: float) -> str | None:
+        """One look at what the fleet reported up to ``heard`` (station clock, s) and the trigger rule's verdict."""
         if self._asking is not None and self._asking.done() and not self._asking.cancelled():
             self._asking.result()  # an operator that failed ends the run with its error
-        fired = self.look()
+        fired = self.look(heard)
         self.on_step(self.driver.now())
         current = self._current
         done = np.zeros((self.m, self.n), np.int64) if current is None else current.done
@@ -465,9 +471,10 @@ class Station:
 
     # -- looking at the fleet ----------------------------------------------------------------------------
 
-    def look(self) -> frozenset[str]:
-        """Take in what the fleet reported since the last look; returns the trigger events that fired."""
-        now = self.driver.now()
+    def look(self, heard: float | None = None) -> frozenset[str]:
+        """Take in what the fleet reported since the last look, up to ``heard`` (s; default: now — later when the
+        fleet is making the next step already); returns the trigger events that fired."""
+        now = self.driver.now() if heard is None else heard
         look = self.fleet.look(self.flight.telemetry, now)
         if self._current is not None:
             self._current.done += look.done
@@ -494,6 +501,11 @@ class Station:
         for unit in self.fleet.open_units(self.driver.now()):
             known[unit.class_index] += 1
         return self.situations.situation(self._snapshot, known=known.tolist())
+
+    def _next_span(self) -> float:
+        """The station's next step (s): ``step_s``, less at the end of the mission, 0 once it is over."""
+        left = self.duration_s - self.driver.now()
+        return min(self.settings.step_s, left) if left > 1e-9 else 0.0
 
     def _unread_classes(self) -> bool:
         """Whether some class has no smoothed level yet (never read by any drone) and no known open unit."""

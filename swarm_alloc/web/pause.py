@@ -54,6 +54,10 @@ class PausableDriver:
         await self._running.wait()
         await self.inner.advance(seconds)
 
+    async def ahead(self, seconds: float) -> bool:
+        # paused: nothing starts; the next advance waits for the resume, then makes the step
+        return False if self.paused else bool(await self.inner.ahead(seconds))
+
     def __getattr__(self, name: str) -> Any:  # steps, failed_masters, … of the wrapped driver
         return getattr(self.inner, name)
 

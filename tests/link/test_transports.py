@@ -181,6 +181,43 @@ async def test_udpin_takes_bursts_in_order_and_the_largest_datagram_whole(wait_u
     assert transport.bytes_out == 0
 
 
+async def test_a_paused_udpin_link_takes_nothing_in_until_it_resumes_then_all_in_order(wait_until: Any) -> None:
+    import socket
+
+    async with GroundLink("udpin:127.0.0.1:0") as gl:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as vehicle:
+            vehicle.bind(("127.0.0.1", 0))
+            gl.pause_reading()
+            for sysid in (7, 8, 9):
+                vehicle.sendto(_telemetry_bytes(sysid), ("127.0.0.1", gl.local_port))
+            await asyncio.sleep(0.2)
+            assert gl.vehicles() == {} and gl.stats().packets_in == 0
+            gl.pause_reading()  # (twice is once)
+            gl.resume_reading()
+            await wait_until(lambda: len(gl.vehicles()) == 3)
+            assert gl.stats().packets_in == 9 and gl.telemetry(9).named_values["demand.1"].value == 2.5
+
+
+async def test_a_paused_tcp_link_takes_nothing_in_until_it_resumes(wait_until: Any) -> None:
+    sent = asyncio.Event()
+
+    async def serve(reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        writer.write(_telemetry_bytes(4))
+        await writer.drain()
+        sent.set()
+        await reader.read(1)  # until the station hangs up
+
+    server = await asyncio.start_server(serve, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    async with server, GroundLink(f"tcp:127.0.0.1:{port}") as gl:
+        gl.pause_reading()
+        await sent.wait()
+        await asyncio.sleep(0.2)
+        assert gl.vehicles() == {}
+        gl.resume_reading()
+        await wait_until(lambda: 4 in gl.vehicles() and "demand.1" in gl.telemetry(4).named_values)
+
+
 async def test_udp_sends_wait_in_order_while_the_socket_has_no_room_and_are_bounded() -> None:
     """A socket that refuses sends for lack of room (EAGAIN): they wait, in order, until it is writable; what
     would pass ``MAX_BACKLOG_BYTES`` is dropped and counted, as are sends the system rejects."""

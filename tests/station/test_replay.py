@@ -80,6 +80,7 @@ def test_the_same_seed_gives_the_same_report(tmp_path: Path) -> None:
         reports.append(json.loads((tmp_path / name / "report.json").read_text()))
     assert without_timing(reports[0]) == without_timing(reports[1])
     assert without_timing(reports[0]) != without_timing(reports[2])
+    assert reports[0]["timing"]["lockstep_steps_ahead"] > 50  # the fleet stepped while the station worked
 
 
 def test_a_lost_drone_is_noticed_and_its_work_replanned_within_5_s(tmp_path: Path) -> None:

@@ -133,6 +133,9 @@ class CountingDriver:
     async def advance(self, seconds: float) -> None:
         self.t += seconds
 
+    async def ahead(self, seconds: float) -> bool:
+        return False  # like real time: nothing to start ahead
+
 
 async def test_paused_clock_does_not_advance_until_resumed() -> None:
     driver = PausableDriver(CountingDriver())
