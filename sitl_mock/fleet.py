@@ -60,7 +60,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl_mock.autopilot import Autopilot, statustext
 from sitl_mock.flavors import FLAVORS
-from sitl_mock.geo import local_m
+from sitl_mock.geo import local_m, local_m_many
 from sitl_mock.scenario import Scenario
 from sitl_mock.world import WorkField
 
@@ -189,8 +189,8 @@ class Fleet:
 
     def _work(self, t0: float, dt: float) -> list[Out]:
         vehicles = [a.vehicle for a in self.autopilots.values()]
-        positions = np.array([local_m(self.origin[0], self.origin[1], v.lat, v.lon) for v in vehicles])
         airborne = np.array([not v.landed and not v.dead for v in vehicles])
+        positions = local_m_many(self.origin, [v.lat for v in vehicles], [v.lon for v in vehicles])
         out: list[Out] = []
         for done in self.world.step(t0, dt, positions, airborne):
             text = f"unit {done.unit} class {done.task_class} done"

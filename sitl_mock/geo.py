@@ -9,6 +9,9 @@ so that a position the station computes and one the fleet flies agree.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+
+import numpy as np
 
 #: mean Earth radius, m (IUGG R1: the value of swarm_alloc.mission.geodesy.EARTH_RADIUS_M)
 EARTH_RADIUS_M = 6_371_008.8
@@ -26,6 +29,15 @@ def local_m(lat0: float, lon0: float, lat: float, lon: float) -> tuple[float, fl
     north = math.radians(lat - lat0) * EARTH_RADIUS_M
     east = math.radians(lon - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
     return north, east
+
+
+def local_m_many(origin: tuple[float, float], lats: Sequence[float], lons: Sequence[float]) -> np.ndarray:
+    """:func:`local_m` of many points from ``origin`` (lat0, lon0): (north, east) metres, shape (len(lats), 2)."""
+    lat0, lon0 = origin
+    out = np.empty((len(lats), 2))
+    out[:, 0] = np.radians(np.asarray(lats, dtype=float) - lat0) * EARTH_RADIUS_M
+    out[:, 1] = np.radians(np.asarray(lons, dtype=float) - lon0) * EARTH_RADIUS_M * math.cos(math.radians(lat0))
+    return out
 
 
 def distance_m(lat0: float, lon0: float, lat: float, lon: float) -> float:

@@ -64,6 +64,19 @@ class WorkField:
         #: units a vehicle completes without dwelling (hold 0)
         self._instant = self._hold_due <= 0.0
         self._dwelling = False
+        self._open_key: tuple[int, int] | None = None
+        self._open = (np.zeros(0, dtype=np.int64), self.pos[:0], self.radius[:, :0], self._hold_due[:0],
+                      self._instant[:0])
+
+    def _open_units(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The open units at ``t`` (indices, ascending), with their positions (U', 2), radii (V, U'), holds and
+        whether they need none — computed again only when a unit has appeared or been completed since."""
+        key = (bisect.bisect_right(self._appear_sorted, t + 1e-9), len(self.completions))
+        if key != self._open_key:
+            cols = np.flatnonzero(self.open_mask(t))
+            self._open_key = key
+            self._open = (cols, self.pos[cols], self.radius[:, cols], self._hold_due[cols], self._instant[cols])
+        return self._open
 
     def open_mask(self, t: float) -> np.ndarray:
         return (self.appear <= t + 1e-9) & ~self.done
@@ -99,21 +112,21 @@ class WorkField:
         """
         if not self.units:
             return []
-        open_now = self.open_mask(t)
+        cols, pos, radius, hold_due, instant = self._open_units(t)  # only open units can be dwelt in
         inside = None
-        if airborne.any():
-            distance = np.hypot(positions[:, None, 0] - self.pos[None, :, 0],
-                                positions[:, None, 1] - self.pos[None, :, 1])
-            inside = (distance <= self.radius) & airborne[:, None] & open_now[None, :]
+        if airborne.any() and cols.size:
+            distance = np.hypot(positions[:, None, 0] - pos[None, :, 0], positions[:, None, 1] - pos[None, :, 1])
+            inside = (distance <= radius) & airborne[:, None]
         if inside is not None and inside.any():
-            self.dwell = np.where(inside, self.dwell + dt, 0.0)
+            dwell = np.where(inside, self.dwell[:, cols] + dt, 0.0)
+            self.dwell[:, cols] = dwell  # (the other units' dwell is 0: never open yet, or reset when done)
             self._dwelling = True
-            finished = np.flatnonzero((self.dwell >= self._hold_due[None, :]).any(axis=0) & open_now)
+            finished = cols[(dwell >= hold_due[None, :]).any(axis=0)]
         else:  # nobody dwells: every dwell is 0, and only units without a hold finish
             if self._dwelling:
                 self.dwell = np.zeros_like(self.dwell)
                 self._dwelling = False
-            finished = np.flatnonzero(self._instant & open_now)
+            finished = cols[instant]
         out = []
         for unit in finished:
             vehicle = int(np.argmax(self.dwell[:, unit]))
