@@ -51,7 +51,8 @@ def row_fields(row: Row) -> dict[str, Any]:
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--reps", type=int, default=7, help="timed runs per case and client (median), default 7")
+    parser.add_argument("--reps", type=int, default=15, help="timed runs per case and client (median), default 15: "
+                        "a 1×200 upload is about 30 ms of round trips, and 7 runs leave its median ±5 %% between runs")
     parser.add_argument("--vehicles", type=int, default=10, help="vehicles in the concurrent case, default 10")
     parser.add_argument("--flavor", choices=("px4", "ardupilot"), default="px4", help="sitl_mock flavor")
     parser.add_argument("--clients", default=",".join(CLIENTS), help=f"comma-separated subset of {CLIENTS}")
