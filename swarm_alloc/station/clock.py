@@ -18,6 +18,11 @@ the way, say — the driver lets virtual time pass (:meth:`LockstepDriver.paced`
 nothing more is said, then an advance of :data:`WAIT_STEP_S` of virtual time, over and over. So a timeout costs
 no wall time, and what happens — which packets the fleet's seeded fault model loses, which the link re-sends —
 depends on virtual time only: the same seed gives the same replay.
+
+The station's loop steps ahead (:meth:`LockstepDriver.ahead`): once a step's report is in, the next advance goes
+out at once, and the fleet makes that step on the other core while the station handles the report. The link
+takes nothing in meanwhile (its input is paused until the station asks the fleet for something), so the station
+acts on the report of the step before, one step of reaction time, whatever the speed of either side.
 """
 
 from __future__ import annotations
@@ -163,10 +168,10 @@ class LockstepDriver:
         if self._ahead is not None:
             started, step = self._ahead
             self._ahead = None
-            if abs(seconds - started) > 1e-9:
-                raise InvalidArgumentError("seconds", f"the span of the advance started ahead ({started} s)", seconds)
             self._resume_input()
             await step
+            if abs(seconds - started) > 1e-9:  # (refused once that step is in: the driver goes on)
+                raise InvalidArgumentError("seconds", f"the span of the advance started ahead ({started} s)", seconds)
             return
         if seconds <= 0:
             return

@@ -52,7 +52,7 @@ async def test_the_fleet_steps_ahead_and_the_station_hears_it_only_when_it_asks(
         sysid = mission.drones[0].sysid
         await driver.advance(1.0)
         start = driver.now()
-        heard = link.telemetry(sysid)
+        heard, steps = link.telemetry(sysid), driver.steps
         assert await driver.ahead(1.0)
         assert driver.now() == pytest.approx(start + 1.0)  # the station's clock is after the step already
         await asyncio.sleep(0.5)  # the fleet has made the step (wall time), and said so
@@ -61,7 +61,7 @@ async def test_the_fleet_steps_ahead_and_the_station_hears_it_only_when_it_asks(
         later = link.telemetry(sysid)
         assert later.last_heartbeat == pytest.approx(start + 1.0) and later != heard
         await driver.advance(1.0)  # completes the step started ahead: no other step is made
-        assert driver.steps == 2 + round(start) - 1 and driver.now() == pytest.approx(start + 1.0)
+        assert driver.steps == steps + 1 and driver.now() == pytest.approx(start + 1.0)
 
 
 async def test_what_the_station_sends_after_starting_a_step_reaches_the_fleet_after_it(tmp_path: Path) -> None:
@@ -95,4 +95,7 @@ async def test_an_advance_of_another_span_than_the_step_started_ahead_is_refused
         assert not await driver.ahead(1.0)  # one at a time
         with pytest.raises(InvalidArgumentError, match="started ahead"):
             await driver.advance(2.0)
+        before = driver.steps
+        await driver.advance(1.0)  # the step started ahead was taken in all the same: the driver goes on
+        assert driver.steps == before + 1
 
