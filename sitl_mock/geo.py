@@ -32,7 +32,8 @@ def local_m(lat0: float, lon0: float, lat: float, lon: float) -> tuple[float, fl
 
 
 def local_m_many(origin: tuple[float, float], lats: Sequence[float], lons: Sequence[float]) -> np.ndarray:
-    """:func:`local_m` of many points from ``origin`` (lat0, lon0): (north, east) metres, shape (len(lats), 2)."""
+    """:func:`local_m` of many points from ``origin`` (lat0, lon0): (north, east) metres, shape (len(lats), 2) —
+    the same operations in the same order, so the same values to the bit."""
     lat0, lon0 = origin
     out = np.empty((len(lats), 2))
     out[:, 0] = np.radians(np.asarray(lats, dtype=float) - lat0) * EARTH_RADIUS_M

@@ -68,10 +68,14 @@ class WorkField:
         self._open = (np.zeros(0, dtype=np.int64), self.pos[:0], self.radius[:, :0], self._hold_due[:0],
                       self._instant[:0])
 
+    def _changes(self, t: float) -> tuple[int, int]:
+        """(units appeared by ``t``, completions so far): the open units change only when this does."""
+        return bisect.bisect_right(self._appear_sorted, t + 1e-9), len(self.completions)
+
     def _open_units(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The open units at ``t`` (indices, ascending), with their positions (U', 2), radii (V, U'), holds and
         whether they need none — computed again only when a unit has appeared or been completed since."""
-        key = (bisect.bisect_right(self._appear_sorted, t + 1e-9), len(self.completions))
+        key = self._changes(t)
         if key != self._open_key:
             cols = np.flatnonzero(self.open_mask(t))
             self._open_key = key
@@ -95,7 +99,7 @@ class WorkField:
 
     def record(self, t: float) -> None:
         """Append the truth to the history if it changed."""
-        key = (bisect.bisect_right(self._appear_sorted, t + 1e-9), len(self.completions))
+        key = self._changes(t)
         if key == self._last_key:
             return
         self._last_key = key
