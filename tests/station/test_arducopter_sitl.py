@@ -67,8 +67,11 @@ def test_a_vehicle_killed_mid_mission_has_its_work_replanned(tmp_path: Path) -> 
             for sysid, track in station.tracks.items():
                 if sysid != 2:
                     seen["later"].update(track.seq_units.values())
+            if _taken_over(seen) and station.duration_s > t + 10.0:
+                station.duration_s = t + 10.0  # seen: the mission ends soon, however busy the machine was
 
-    result = run_replay(str(ardupilot_demo(tmp_path, 3)), seed=2, out_dir=tmp_path / "out", duration=260.0,
+    # a long mission, ended by ``chaos`` once another drone has drone 2's work: waits on the takeover, not on time
+    result = run_replay(str(ardupilot_demo(tmp_path, 3)), seed=2, out_dir=tmp_path / "out", duration=600.0,
                         progress=False, fleet="arducopter", arducopter=str(binary), speedup=SPEEDUP,
                         first_instance=70, chaos=chaos, console=capture)
     report = result.report
@@ -79,10 +82,13 @@ def test_a_vehicle_killed_mid_mission_has_its_work_replanned(tmp_path: Path) -> 
     assert after and after[0]["trigger"] == "vehicle_lost", [(c["t_start"], c["trigger"]) for c in report["cycles"]]
     assert all(row[1] == 0 for c in after for row in c["flows"])  # drone 2 (column 1) gets nothing more
     assert 2 in report["summary"]["lost_drones"]
-    pending = seen["pending"]
-    station = seen["station"]
-    taken_over = {uid for uid in pending if uid in seen["later"] or station.done_by.get(uid) not in (None, 2)}
-    assert taken_over, f"none of drone 2's open units {sorted(pending)} went to another drone"
+    assert _taken_over(seen), f"none of drone 2's open units {sorted(seen['pending'])} went to another drone"
+
+
+def _taken_over(seen: dict[str, Any]) -> set[int]:
+    """Drone 2's units open when it was killed that another drone was given or did."""
+    done_by = seen["station"].done_by
+    return {uid for uid in seen["pending"] if uid in seen["later"] or done_by.get(uid) not in (None, 2)}
 
 
 def test_gcs_flies_arducopter_vehicles_someone_else_started(tmp_path: Path) -> None:
