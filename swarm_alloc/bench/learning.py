@@ -10,8 +10,9 @@ drift. Runs are paired: a seed fixes C*, the prior, the held-out set and the ope
 supervisor's audit (:func:`swarm_alloc.learning.audit.audit_power`): how often honest, careless and corrupt
 operators are flagged.
 
-Two more parts: ``answers`` (:mod:`swarm_alloc.bench.learning_answers`: ratings, comparisons and corrections side
-by side, beside the information floor) and ``replays`` (:mod:`swarm_alloc.bench.learning_replays`: the built-in
+More parts: ``answers`` (:mod:`swarm_alloc.bench.learning_answers`: ratings, comparisons and corrections side
+by side, beside the information floor), ``floor`` (:mod:`swarm_alloc.bench.learning_floor`: each truth's own floor
+beside the rounds the posterior learner takes) and ``replays`` (:mod:`swarm_alloc.bench.learning_replays`: the built-in
 missions flown end to end, learning judged on the station's own reports; asked for by name, it takes long).
 """
 
@@ -88,17 +89,24 @@ def estimator_options(name: str, m: int, n: int) -> dict[str, Any]:
     return {}
 
 
+def protocol_truth(seed: int, m: int, n: int) -> tuple[np.random.Generator, np.ndarray]:
+    """A seed's C* (m, n) at one size, and the generator that then draws its prior: every part's truth of a seed."""
+    from swarm_alloc.learning.protocol import true_matrix
+
+    rng = np.random.default_rng([seed, m, n])
+    return rng, true_matrix(rng, m, n)
+
+
 def run_case(case: Case) -> dict[str, Any]:
     """Run one case; the learning curves (fast coincidence and angle per round) and the exact checkpoints."""
     from swarm_alloc.errors import InvalidProblemError
     from swarm_alloc.learning.estimators import make_estimator
-    from swarm_alloc.learning.protocol import noisy_prior, true_matrix
+    from swarm_alloc.learning.protocol import noisy_prior
     from swarm_alloc.learning.scores import held_out_situations
     from swarm_alloc.learning.simulated_operator import Drift, SimulatedOperator
     from swarm_alloc.planning.adaptive_loop import AdaptiveLoop, unsupported
 
-    rng = np.random.default_rng([case.seed, case.m, case.n])
-    true = true_matrix(rng, case.m, case.n)
+    rng, true = protocol_truth(case.seed, case.m, case.n)
     prior = noisy_prior(rng, true, case.prior)
     operator = SimulatedOperator(
         true,
@@ -206,9 +214,9 @@ def summarize(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return rows
 
 
-PARTS = ("grid", "drift", "uncertain", "speed", "answers", "replays")
+PARTS = ("grid", "drift", "uncertain", "speed", "answers", "floor", "replays")
 #: what runs without --parts (the replays take half an hour: asked for by name)
-DEFAULT_PARTS = ("grid", "drift", "uncertain", "speed", "answers")
+DEFAULT_PARTS = ("grid", "drift", "uncertain", "speed", "answers", "floor")
 
 
 def build_cases(
@@ -498,6 +506,11 @@ def run(args: argparse.Namespace) -> int:
     drawn = args.png and any(r["label"] == "grid" for r in rows)
     if drawn:
         plot_curves(rows, args.png)
+    floor = None
+    if "floor" in parts:
+        from swarm_alloc.bench.learning_floor import run_floor_part
+
+        floor = run_floor_part(args, sizes)
     replays = None
     if "replays" in parts:
         from swarm_alloc.bench.learning_replays import run_replays_part
@@ -505,6 +518,8 @@ def run(args: argparse.Namespace) -> int:
         replays = run_replays_part(args)
     if args.json:
         out = {"rows": rows, "audit_3x4": audit, "speed_5x10": speed}
+        if floor is not None:
+            out["floor"] = floor
         if replays is not None:
             out["replays"] = replays
         print(json.dumps(out, allow_nan=False))
@@ -517,6 +532,10 @@ def run(args: argparse.Namespace) -> int:
 
             print("\nanswer kinds (experiment mode, ε 0.1, no prior; floor: DESIGN §5, one-bit answers at ε):")
             print(format_answers_table(rows))
+        if floor is not None:
+            from swarm_alloc.bench.learning_floor import format_floor
+
+            print("\n" + format_floor(floor))
         if replays is not None:
             from swarm_alloc.bench.learning_replays import format_replays
 

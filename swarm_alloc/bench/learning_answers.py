@@ -13,10 +13,10 @@ kind with an error) gets a row with "—" and the reason.
 from __future__ import annotations
 
 import itertools
-import math
 from typing import Any
 
 from swarm_alloc.bench.learning import CHECKPOINTS, ESTIMATOR_NAMES, Case
+from swarm_alloc.learning.floor import bits_per_answer
 
 ANSWER_KINDS = ("rating", "comparison", "correction")
 #: the estimators of the answers part
@@ -28,13 +28,6 @@ FLOOR_BITS: dict[tuple[int, int], float] = {(3, 4): 13.0, (5, 10): 210.0}
 FLOOR_ANSWERS: dict[tuple[int, int], dict[float, int]] = {(3, 4): {0.0: 13, 0.1: 24}, (5, 10): {0.0: 210, 0.1: 400}}
 #: the flip rate of the answers part
 ANSWER_ERROR = 0.1
-
-
-def bits_per_answer(error: float) -> float:
-    """1 − H(ε): the most one binary answer at flip rate ε can carry (bits)."""
-    if error <= 0.0 or error >= 1.0:
-        return 1.0
-    return 1.0 + error * math.log2(error) + (1.0 - error) * math.log2(1.0 - error)
 
 
 def floor_answers(m: int, n: int, error: float) -> int | None:
