@@ -40,3 +40,16 @@ def test_a_change_is_found_from_comparisons_alone_and_the_new_preferences_learne
 def test_no_change_is_declared_while_the_operator_keeps_their_preferences(answer: str) -> None:
     estimator, coincidence = run(2, answer, drift=False)
     assert estimator.changes == [] and coincidence[-1] >= 0.9
+
+
+def test_a_recent_window_finds_a_change_the_long_window_learned_past() -> None:
+    # truth 5: the detector's window began at answer 7, so its fresh start had learned the first preferences and
+    # predicted the answers after the change like the posterior; it found the change 40 answers late (at 100)
+    estimator, coincidence = run(5, "comparison", drift=True)
+    assert CHANGE_AT < estimator.changes[0] <= CHANGE_AT + 12
+    assert min(coincidence[-10:]) >= 0.9
+    # the windows are kept in the state, and a restored estimator goes on with them
+    assert estimator._recent
+    restored = BayesEstimator.from_state(estimator.state())
+    assert [(w[0], w[2]) for w in restored._recent] == [(w[0], w[2]) for w in estimator._recent]
+    assert all(np.array_equal(a[1], b[1]) for a, b in zip(restored._recent, estimator._recent, strict=True))

@@ -27,7 +27,9 @@ Drift.  Old answers fade with a half-life (``half_life`` answers), and a CUSUM o
 how much better a fresh start predicts each answer than the posterior: fresh prior draws for a rating, and for a
 comparison the same draws conditioned on the answers since the CUSUM's last zero — detects a change of
 preferences: past ``change_threshold`` the answers before the CUSUM's last zero are dropped and the posterior is
-rebuilt from the prior and the recent answers.
+rebuilt from the prior and the recent answers. Recent windows of comparisons, each with its own fresh start, sum the
+same ratio beside it (a window-limited likelihood-ratio test), so that a CUSUM whose fresh start learned the old
+preferences does not hide a change; the one that passes the threshold says which answers the rebuilt posterior keeps.
 
 Experiment mode.  For every candidate situation, the plans of the posterior mean and of a few posterior samples
 are candidate plans; the one shown maximizes the expected information of its rating (the mutual information of the
@@ -141,8 +143,23 @@ PREDICTIVE_MAX_D = 12
 #: 10–59, and 0.93 → 0.96 at 30 on truths 0–9, with 24 draws instead of 12; ratings keep 12: with 24 they were worse)
 COMPARISON_DRAWS_FACTOR = 2
 
+#: the change detector's recent windows (:meth:`BayesEstimator._changed`): one begun every this many comparisons …
+RECENT_EVERY = 4
+#: … the newest this many kept (they reach about 40 answers back)
+RECENT_WINDOWS = 10
+
 # the four outcome counts kept per particle and tolerance level
 _OK_GOOD, _OK_BAD, _NO_GOOD, _NO_BAD = 0, 1, 2, 3
+
+
+def _fresh_predictive(loglik: Floats, p_fresh: Floats, conditioned: bool) -> float:
+    """An answer's probability under fresh prior draws (F,) that gave it ``p_fresh`` (F,): their mean, or, when
+    ``conditioned``, their mean weighted by ``loglik`` (F,), the log likelihood of the answers they were conditioned
+    on."""
+    if not conditioned:
+        return float(p_fresh.mean())
+    weights = np.exp(loglik - loglik.max())
+    return float((weights @ p_fresh) / weights.sum())
 
 
 class BayesEstimator:
@@ -239,6 +256,8 @@ class BayesEstimator:
         self._fresh: Floats = self._prior.sample(self._rng, 400)
         #: log P(the answers since the window start | fresh draw k): the fresh draws conditioned on the window
         self._fresh_loglik: Floats = np.zeros(self._fresh.shape[0])
+        #: the recent windows (:meth:`_changed`): [start, log P(answers since start | fresh draw k) (F,), score]
+        self._recent: list[list[Any]] = []
         self._step = 0.5
         # remembered ratings: plans, ratings, and the rating index t at which each arrived
         self._plans: list[Ints] = []
@@ -568,15 +587,32 @@ class BayesEstimator:
         start would have learned them: a fresh prior predicts nearly every pair at a coin toss, too weakly to
         stand out against a posterior's confident mistakes (3×4, ε = 0.1, comparisons alone, C* replaced at
         answer 60, truths 0–29: coincidence 40 answers later 0.73 unconditioned, 0.87 conditioned; ratings
-        0.82 / 0.80)."""
-        weights = np.exp(self._fresh_loglik - self._fresh_loglik.max())
-        fresh = float((weights @ p_fresh) / weights.sum() if conditioned else p_fresh.mean())
-        self._fresh_loglik += np.log(np.maximum(p_fresh, 1e-300))
+        0.82 / 0.80).
+
+        A window that began long before a change has conditioned its fresh start on the old preferences, and then
+        predicts like the posterior: the recent windows — one begun at a comparison every :data:`RECENT_EVERY`
+        answers, the newest :data:`RECENT_WINDOWS` kept — sum the same log ratio with fresh starts conditioned on
+        their own answers only (a window-limited likelihood-ratio test). A change is declared by whichever window
+        passes the threshold; the restart keeps the answers since its start (:attr:`_window_start`)."""
+        log_p = np.log(np.maximum(p_fresh, 1e-300))
+        if conditioned and self.observations % RECENT_EVERY == 0:
+            self._recent = [*self._recent, [self.observations - 1, np.zeros_like(log_p), 0.0]][-RECENT_WINDOWS:]
+        for window in self._recent:
+            fresh = _fresh_predictive(window[1], p_fresh, conditioned)
+            window[2] += math.log(max(fresh, 1e-300) / max(p_post, 1e-300))
+            window[1] = window[1] + log_p
+        fresh = _fresh_predictive(self._fresh_loglik, p_fresh, conditioned)
+        self._fresh_loglik += log_p
         self._cusum = cusum_step(self._cusum, fresh, p_post)
         if self._cusum == 0.0:
             self._window_start = self.observations
             self._fresh_loglik[:] = 0.0
-        return bool(self._cusum > self.options["change_threshold"])
+        threshold = self.options["change_threshold"]
+        fired = [w for w in self._recent if w[2] > threshold and w[2] > self._cusum]
+        if fired:
+            self._window_start = int(max(fired, key=lambda w: w[2])[0])
+            return True
+        return bool(self._cusum > threshold)
 
     def observe_correction(self, supply: ArrayLike, demand: ArrayLike, shown: ArrayLike, corrected: ArrayLike) -> None:
         """The operator rejected ``shown`` and gave ``corrected``, their own plan (both (m, n), feasible).
@@ -692,6 +728,7 @@ class BayesEstimator:
         self._cusum = 0.0
         self._window_start = self.observations
         self._fresh_loglik[:] = 0.0
+        self._recent = []
         self._rejuvenate(2 * self.options["move_steps"])
 
     def _rejuvenate(self, steps: int) -> None:
@@ -910,6 +947,7 @@ class BayesEstimator:
             "cusum": self._cusum,
             "window_start": self._window_start,
             "fresh_loglik": pack_array(self._fresh_loglik),
+            "recent": [[int(start), pack_array(loglik), float(score)] for start, loglik, score in self._recent],
             "changes": list(self.changes),
             "moves": self.moves,
             "reseeds": self.reseeds,
@@ -951,6 +989,8 @@ class BayesEstimator:
         est._window_start = int(state["window_start"])
         if "fresh_loglik" in state:  # earlier states: the fresh draws unconditioned
             est._fresh_loglik = unpack_array(state["fresh_loglik"])
+        est._recent = [[int(start), unpack_array(loglik), float(score)]
+                       for start, loglik, score in state.get("recent", [])]  # earlier states: none
         est.changes = [int(c) for c in state["changes"]]
         est.moves = int(state["moves"])
         est.reseeds = int(state.get("reseeds", 0))
