@@ -97,12 +97,18 @@ def protocol_truth(seed: int, m: int, n: int) -> tuple[np.random.Generator, np.n
     return rng, true_matrix(rng, m, n)
 
 
+def protocol_held_out(seed: int, m: int, n: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """A seed's 300 held-out situations at one size (their own seed): every part scores a seed's truth on these."""
+    from swarm_alloc.learning.scores import held_out_situations
+
+    return held_out_situations(m, n, 1000 + seed)
+
+
 def run_case(case: Case) -> dict[str, Any]:
     """Run one case; the learning curves (fast coincidence and angle per round) and the exact checkpoints."""
     from swarm_alloc.errors import InvalidProblemError
     from swarm_alloc.learning.estimators import make_estimator
     from swarm_alloc.learning.protocol import noisy_prior
-    from swarm_alloc.learning.scores import held_out_situations
     from swarm_alloc.learning.simulated_operator import Drift, SimulatedOperator
     from swarm_alloc.planning.adaptive_loop import AdaptiveLoop, unsupported
 
@@ -127,7 +133,7 @@ def run_case(case: Case) -> dict[str, Any]:
         operator,
         mode=case.mode,
         answer=case.answer,
-        held_out=held_out_situations(case.m, case.n, 1000 + case.seed),
+        held_out=protocol_held_out(case.seed, case.m, case.n),
         exact_at=[c for c in case.checkpoints if c <= case.rounds],
         perception_noise=case.perception_noise,
         unit_loss=case.unit_loss,

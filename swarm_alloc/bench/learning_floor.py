@@ -19,9 +19,9 @@ from typing import Any
 
 import numpy as np
 
-from swarm_alloc.bench.learning import Case, protocol_truth, run_case
+from swarm_alloc.bench.learning import Case, protocol_held_out, protocol_truth, run_case
 from swarm_alloc.learning.floor import bits_for_coincidence
-from swarm_alloc.learning.scores import held_out_situations, rounds_to
+from swarm_alloc.learning.scores import rounds_to
 
 #: the answer kinds the part compares
 FLOOR_KINDS = ("rating", "comparison")
@@ -37,7 +37,7 @@ def truth_floor(job: tuple[int, int, int, int]) -> dict[str, Any]:
     """(m, n, seed, max draws) → the seed's truth's floor (:class:`~swarm_alloc.learning.floor.FloorEstimate`)."""
     m, n, seed, draws = job
     _, true = protocol_truth(seed, m, n)
-    estimate = bits_for_coincidence(true, held_out_situations(m, n, 1000 + seed), np.random.default_rng([seed, 0xF1]),
+    estimate = bits_for_coincidence(true, protocol_held_out(seed, m, n), np.random.default_rng([seed, 0xF1]),
                                     max_draws=draws)
     return {"m": m, "n": n, "seed": seed, "bits": estimate.bits, "low": estimate.low, "high": estimate.high,
             "hits": estimate.hits, "draws": estimate.draws, "answers": estimate.answers(FLOOR_ERROR)}

@@ -51,5 +51,5 @@ def test_a_recent_window_finds_a_change_the_long_window_learned_past() -> None:
     # the windows are kept in the state, and a restored estimator goes on with them
     assert estimator._recent
     restored = BayesEstimator.from_state(estimator.state())
-    assert [(w[0], w[2]) for w in restored._recent] == [(w[0], w[2]) for w in estimator._recent]
-    assert all(np.array_equal(a[1], b[1]) for a, b in zip(restored._recent, estimator._recent, strict=True))
+    assert [(w.start, w.score) for w in restored._recent] == [(w.start, w.score) for w in estimator._recent]
+    assert all(np.array_equal(a.loglik, b.loglik) for a, b in zip(restored._recent, estimator._recent, strict=True))

@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -150,6 +151,16 @@ RECENT_WINDOWS = 10
 
 # the four outcome counts kept per particle and tolerance level
 _OK_GOOD, _OK_BAD, _NO_GOOD, _NO_BAD = 0, 1, 2, 3
+
+
+@dataclass
+class _Window:
+    """One of the change detector's recent windows (:meth:`BayesEstimator._changed`): the index of its first answer,
+    log P(its answers | fresh draw k) (F,), and its sum of log(P_fresh / P_post)."""
+
+    start: int
+    loglik: Floats
+    score: float = 0.0
 
 
 def _fresh_predictive(loglik: Floats, p_fresh: Floats, conditioned: bool) -> float:
@@ -256,8 +267,8 @@ class BayesEstimator:
         self._fresh: Floats = self._prior.sample(self._rng, 400)
         #: log P(the answers since the window start | fresh draw k): the fresh draws conditioned on the window
         self._fresh_loglik: Floats = np.zeros(self._fresh.shape[0])
-        #: the recent windows (:meth:`_changed`): [start, log P(answers since start | fresh draw k) (F,), score]
-        self._recent: list[list[Any]] = []
+        #: the change detector's recent windows (:meth:`_changed`)
+        self._recent: list[_Window] = []
         self._step = 0.5
         # remembered ratings: plans, ratings, and the rating index t at which each arrived
         self._plans: list[Ints] = []
@@ -596,11 +607,11 @@ class BayesEstimator:
         passes the threshold; the restart keeps the answers since its start (:attr:`_window_start`)."""
         log_p = np.log(np.maximum(p_fresh, 1e-300))
         if conditioned and self.observations % RECENT_EVERY == 0:
-            self._recent = [*self._recent, [self.observations - 1, np.zeros_like(log_p), 0.0]][-RECENT_WINDOWS:]
+            self._recent = [*self._recent, _Window(self.observations - 1, np.zeros_like(log_p))][-RECENT_WINDOWS:]
         for window in self._recent:
-            fresh = _fresh_predictive(window[1], p_fresh, conditioned)
-            window[2] += math.log(max(fresh, 1e-300) / max(p_post, 1e-300))
-            window[1] = window[1] + log_p
+            fresh = _fresh_predictive(window.loglik, p_fresh, conditioned)
+            window.score += math.log(max(fresh, 1e-300) / max(p_post, 1e-300))
+            window.loglik = window.loglik + log_p
         fresh = _fresh_predictive(self._fresh_loglik, p_fresh, conditioned)
         self._fresh_loglik += log_p
         self._cusum = cusum_step(self._cusum, fresh, p_post)
@@ -608,9 +619,9 @@ class BayesEstimator:
             self._window_start = self.observations
             self._fresh_loglik[:] = 0.0
         threshold = self.options["change_threshold"]
-        fired = [w for w in self._recent if w[2] > threshold and w[2] > self._cusum]
+        fired = [w for w in self._recent if w.score > threshold and w.score > self._cusum]
         if fired:
-            self._window_start = int(max(fired, key=lambda w: w[2])[0])
+            self._window_start = max(fired, key=lambda w: w.score).start
             return True
         return bool(self._cusum > threshold)
 
@@ -947,7 +958,7 @@ class BayesEstimator:
             "cusum": self._cusum,
             "window_start": self._window_start,
             "fresh_loglik": pack_array(self._fresh_loglik),
-            "recent": [[int(start), pack_array(loglik), float(score)] for start, loglik, score in self._recent],
+            "recent": [[w.start, pack_array(w.loglik), w.score] for w in self._recent],
             "changes": list(self.changes),
             "moves": self.moves,
             "reseeds": self.reseeds,
@@ -989,7 +1000,7 @@ class BayesEstimator:
         est._window_start = int(state["window_start"])
         if "fresh_loglik" in state:  # earlier states: the fresh draws unconditioned
             est._fresh_loglik = unpack_array(state["fresh_loglik"])
-        est._recent = [[int(start), unpack_array(loglik), float(score)]
+        est._recent = [_Window(int(start), unpack_array(loglik), float(score))
                        for start, loglik, score in state.get("recent", [])]  # earlier states: none
         est.changes = [int(c) for c in state["changes"]]
         est.moves = int(state["moves"])
