@@ -61,6 +61,9 @@ class Case:
     options: dict[str, Any] = field(default_factory=dict)
     #: the rounds of exact scores (coincidence and regret on the held-out set)
     checkpoints: tuple[int, ...] = CHECKPOINTS
+    #: the rounds at which what the posterior learned is measured (:func:`~swarm_alloc.learning.floor.bits_learned`;
+    #: estimators with a ``log_posterior``, d ≤ 12)
+    learned_at: tuple[int, ...] = ()
 
     def group(self) -> tuple[Any, ...]:
         """The key of the seed-mean this run belongs to."""
@@ -105,9 +108,11 @@ def protocol_held_out(seed: int, m: int, n: int) -> list[tuple[np.ndarray, np.nd
 
 
 def run_case(case: Case) -> dict[str, Any]:
-    """Run one case; the learning curves (fast coincidence and angle per round) and the exact checkpoints."""
+    """Run one case; the learning curves (fast coincidence and angle per round), the exact checkpoints and, at the
+    ``learned_at`` rounds, the bits the posterior learned."""
     from swarm_alloc.errors import InvalidProblemError
     from swarm_alloc.learning.estimators import make_estimator
+    from swarm_alloc.learning.floor import bits_learned
     from swarm_alloc.learning.protocol import noisy_prior
     from swarm_alloc.learning.simulated_operator import Drift, SimulatedOperator
     from swarm_alloc.planning.adaptive_loop import AdaptiveLoop, unsupported
@@ -139,8 +144,20 @@ def run_case(case: Case) -> dict[str, Any]:
         unit_loss=case.unit_loss,
         seed=case.seed,
     )
+    learned: dict[str, dict[str, float]] = {}
+    log_posterior = getattr(estimator, "log_posterior", None)
+    if case.learned_at and log_posterior is None:
+        raise InvalidProblemError(f"learned_at: {case.estimator} keeps no posterior to measure")
+
+    def measure_learned(_: int) -> None:
+        if loop.rounds in case.learned_at:
+            assert log_posterior is not None
+            estimate = bits_learned(log_posterior, (case.m - 1) * (case.n - 1),
+                                    np.random.default_rng([case.seed, loop.rounds]))
+            learned[str(loop.rounds)] = {"bits": estimate.bits, "ess": estimate.ess}
+
     try:
-        records = loop.run(case.rounds)
+        records = loop.run(case.rounds, progress=measure_learned if case.learned_at else None)
     except (InvalidProblemError, NotImplementedError) as error:
         # an estimator refusing an answer kind says so when first given one: "—" and its reason in the table
         if case.answer == "rating":
@@ -156,6 +173,7 @@ def run_case(case: Case) -> dict[str, Any]:
         "coincidence": [float(r.coincidence or 0.0) for r in records],
         "angle": [float(r.angle or 0.0) for r in records],
         "exact": exact,
+        "learned": learned,
         "good": sum(r.rating is True for r in records),
         "lost": sum(not r.answered for r in records),
     }

@@ -12,12 +12,17 @@ Screening is exact: a direction may miss at most ⌊(1 − level)·R⌋ of the R
 the first ``screen`` is out without testing the rest. The count of hits h of N draws is Poisson, so the bits are
 log2(N / h) within about ±2/(h^½ ln 2) (two standard errors): draws go on, chunk by chunk, until ``min_hits`` hits
 or ``max_draws``. Practical up to about 20 bits (3×4 needs 11–17); at 5×10 (≈ 210 bits) no draw ever hits.
+
+What a learner's answers taught, in the same unit: :func:`bits_learned` is the divergence KL(posterior ‖ uniform) of
+its posterior over directions from the uniform sphere. A posterior spread evenly over the truth's 95 % region has
+learned exactly the truth's floor; one that has learned fewer bits is wider than that region (it may still centre
+on it: a point estimate can coincide before the answers prove it).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,3 +103,39 @@ def bits_for_coincidence(
     spread = 2.0 / (math.sqrt(hits) * math.log(2.0))
     bits = math.log2(draws / hits)
     return FloorEstimate(bits, max(0.0, bits - spread), bits + spread, hits, draws)
+
+
+@dataclass(frozen=True)
+class LearnedEstimate:
+    """What a posterior has learned: ``bits`` = KL(posterior ‖ uniform sphere), estimated from ``draws`` uniform
+    directions whose posterior weights have an effective sample size ``ess`` (a few dozen or more: the estimate is
+    sound; near 1: the posterior is narrower than the draws resolve, and ``bits`` is too low)."""
+
+    bits: float
+    ess: float
+    draws: int
+
+
+def bits_learned(
+    log_posterior: Callable[[np.ndarray], np.ndarray], d: int, rng: np.random.Generator, *, draws: int = 1_000_000
+) -> LearnedEstimate:
+    """KL(posterior ‖ uniform) in bits of a posterior over unit directions in R^d, given its unnormalized log density
+    (K, d) → (K,) (an estimator's ``log_posterior``), by importance sampling ``draws`` uniform directions:
+    Σ w_k log p_k − log mean p_k, w ∝ p (module docstring)."""
+    if d < 1 or draws < 1:
+        raise InvalidProblemError(f"d and draws: expected at least 1, got {d} and {draws}")
+    parts = []
+    for start in range(0, draws, CHUNK):
+        directions = rng.normal(size=(min(CHUNK, draws - start), d))
+        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        parts.append(np.asarray(log_posterior(directions), dtype=np.float64))
+    logp = np.concatenate(parts)
+    if not np.isfinite(logp.max()):
+        raise InvalidProblemError("log_posterior: no draw has a finite log density")
+    top = float(logp.max())
+    w = np.exp(logp - top)
+    log_mean = top + math.log(float(w.mean()))
+    w /= w.sum()
+    finite = w > 0.0
+    divergence = float(w[finite] @ logp[finite]) - log_mean
+    return LearnedEstimate(max(0.0, divergence) / math.log(2.0), float(1.0 / (w @ w)), int(logp.size))

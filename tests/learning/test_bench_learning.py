@@ -31,6 +31,14 @@ def test_a_case_and_its_summary() -> None:
     assert row["rounds_to_95"] is not None and row["rounds_to_95"] <= 25
 
 
+def test_a_case_measures_what_its_posterior_learned_where_asked() -> None:
+    run = run_case(Case("bayes", 2, 3, "experiment", 0, 12, error=0.1, checkpoints=(), learned_at=(4, 12)))
+    early, late = run["learned"]["4"], run["learned"]["12"]
+    assert 0.0 < early["bits"] < late["bits"] and late["ess"] > 10
+    with pytest.raises(InvalidProblemError, match="no posterior"):
+        run_case(Case("seed", 2, 3, "experiment", 0, 5, checkpoints=(), learned_at=(5,)))
+
+
 def test_the_grid_follows_the_protocol() -> None:
     cases = build_cases(False, None)
     grid = [c for c in cases if c.label == "grid"]

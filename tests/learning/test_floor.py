@@ -13,7 +13,7 @@ import pytest
 from swarm_alloc.bench.learning_floor import format_floor, run_floor_part
 from swarm_alloc.cli import main
 from swarm_alloc.errors import InvalidProblemError
-from swarm_alloc.learning.floor import bits_for_coincidence, bits_per_answer
+from swarm_alloc.learning.floor import bits_for_coincidence, bits_learned, bits_per_answer
 from swarm_alloc.learning.protocol import true_matrix
 from swarm_alloc.learning.scores import STRICT, held_out_situations
 from swarm_alloc.tp import solve_transport
@@ -66,18 +66,47 @@ def test_bad_input_is_one_clear_error(true: np.ndarray, kwargs: dict[str, float]
         bits_for_coincidence(true, held_out_situations(2, 3, 0, 10), np.random.default_rng(0), **kwargs)  # type: ignore[arg-type]
 
 
+def test_a_posterior_on_a_quarter_of_the_sphere_has_learned_two_bits() -> None:
+    def quarter(u: np.ndarray) -> np.ndarray:
+        return np.where((u[:, 0] > 0) & (u[:, 1] > 0), 0.0, -np.inf)
+
+    learned = bits_learned(quarter, 6, np.random.default_rng(0), draws=400_000)
+    assert abs(learned.bits - 2.0) < 0.01 and learned.ess == pytest.approx(100_000, rel=0.02)
+
+
+def test_a_soft_posterior_has_learned_its_divergence_from_the_sphere() -> None:
+    # density ∝ 1 on one half, e^-3 on the other: KL = Σ p log2(2p) over the halves' masses p
+    p = 1.0 / (1.0 + math.exp(-3.0))
+    expected = p * math.log2(2 * p) + (1 - p) * math.log2(2 * (1 - p))
+    learned = bits_learned(lambda u: np.where(u[:, 0] > 0, 0.0, -3.0), 6, np.random.default_rng(1), draws=400_000)
+    assert abs(learned.bits - expected) < 0.01
+    flat = bits_learned(lambda u: np.zeros(len(u)), 6, np.random.default_rng(2), draws=1000)
+    assert flat.bits == 0.0 and flat.ess == pytest.approx(1000)
+
+
+def test_learned_bits_refuse_bad_input() -> None:
+    with pytest.raises(InvalidProblemError, match="no draw"):
+        bits_learned(lambda u: np.full(len(u), -np.inf), 3, np.random.default_rng(0), draws=100)
+    with pytest.raises(InvalidProblemError, match="at least 1"):
+        bits_learned(lambda u: np.zeros(len(u)), 0, np.random.default_rng(0))
+
+
 def test_the_part_gives_each_truth_its_floor_and_the_rounds_beside_it() -> None:
-    args = argparse.Namespace(seeds=2, quick=True, rounds=15, jobs=1)
+    args = argparse.Namespace(seeds=2, quick=True, rounds=30, jobs=1)
     part = run_floor_part(args, ((2, 3),))
     assert [r["seed"] for r in part["rows"]] == [0, 1]
     for row in part["rows"]:
         assert row["bits"] is not None and row["bits"] > 1.0 and row["answers"] > row["bits"]
         for kind in ("rating", "comparison"):
-            assert row[f"rounds_{kind}"] is None or 1 <= row[f"rounds_{kind}"] <= 15
+            assert row[f"rounds_{kind}"] is None or 1 <= row[f"rounds_{kind}"] <= 30
+            # 30 answers about a circle teach something, and no more than their 30 bits
+            assert 0.5 < row[f"learned_{kind}"] < 30.0
     summary = {s["answer"]: s for s in part["summary"]}
     assert set(summary) == {"rating", "comparison"} and all(s["truths"] == 2 for s in summary.values())
+    assert all(0 <= s["learned_floor"] <= 2 and s["median_learned"] > 0.5 for s in summary.values())
     text = format_floor(part)
     assert "| 2×3 | 0 |" in text and "2×3 ratings: median" in text and "2×3 comparisons: median" in text
+    assert "bits learned by 30" in text and "the posterior had learned a median of" in text
 
 
 def test_the_part_refuses_a_size_no_draw_can_measure() -> None:
