@@ -15,8 +15,8 @@ or ``max_draws``. Practical up to about 20 bits (3×4 needs 11–17); at 5×10 (
 
 What a learner's answers taught, in the same unit: :func:`bits_learned` is the divergence KL(posterior ‖ uniform) of
 its posterior over directions from the uniform sphere. A posterior spread evenly over the truth's 95 % region has
-learned exactly the truth's floor; one that has learned fewer bits is wider than that region (it may still centre
-on it: a point estimate can coincide before the answers prove it).
+learned exactly the truth's floor; one that has learned fewer bits cannot lie wholly within that region (it may
+still centre on it: a point estimate can coincide before the answers prove it).
 """
 
 from __future__ import annotations
