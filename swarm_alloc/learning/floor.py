@@ -29,6 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from swarm_alloc.errors import InvalidProblemError
+from swarm_alloc.learning.estimators.directions import uniform_directions
 from swarm_alloc.learning.scores import STRICT
 from swarm_alloc.tp import solve_transport
 from swarm_alloc.tp.optimality import CertificateStack
@@ -89,8 +90,7 @@ def bits_for_coincidence(
     hits = draws = 0
     while draws < max_draws and hits < min_hits:
         size = min(CHUNK, max_draws - draws)
-        directions = rng.normal(size=(size, d))
-        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        directions = uniform_directions(rng, size, d)
         if first is not None:
             misses = (~first.optimal(directions, -STRICT)).sum(axis=0)
             directions = directions[misses <= allowed]
@@ -126,8 +126,7 @@ def bits_learned(
         raise InvalidProblemError(f"d and draws: expected at least 1, got {d} and {draws}")
     parts = []
     for start in range(0, draws, CHUNK):
-        directions = rng.normal(size=(min(CHUNK, draws - start), d))
-        directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+        directions = uniform_directions(rng, min(CHUNK, draws - start), d)
         parts.append(np.asarray(log_posterior(directions), dtype=np.float64))
     logp = np.concatenate(parts)
     if not np.isfinite(logp.max()):
